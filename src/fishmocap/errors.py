@@ -1,0 +1,23 @@
+"""The project's exception types: user-facing, one-line messages."""
+
+from __future__ import annotations
+
+
+class FishmocapError(Exception):
+    """Base class: the CLI prints ``error: <message>`` and exits non-zero."""
+
+
+class SourceError(FishmocapError):
+    """A video, image sequence or camera cannot be opened or read."""
+
+
+class NoFishError(FishmocapError):
+    """No fish (moving object / main object) was found where one was required."""
+
+
+class FormatError(FishmocapError, ValueError):
+    """A motion file, model file or points file is malformed."""
+
+
+class MissingDependencyError(FishmocapError, ImportError):
+    """An optional dependency needed by the requested feature is not installed."""
