@@ -21,3 +21,10 @@ class FormatError(FishmocapError, ValueError):
 
 class MissingDependencyError(FishmocapError, ImportError):
     """An optional dependency needed by the requested feature is not installed."""
+
+
+class FeatureError(FishmocapError):
+    """A contour is unusable for feature extraction (too small, degenerate, no fins…).
+
+    The capture pipeline turns it into an untracked frame; the model builder reports it.
+    """
