@@ -1,0 +1,227 @@
+"""End-to-end jobs built from the stages: what the CLI commands and the demo run.
+
+Each function checks its inputs, does the work and writes its outputs atomically; a
+failure leaves no half-written file behind (and an existing output untouched).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from .errors import FishmocapError, FormatError
+from .model import TargetModel
+from .motion import Motion
+
+PathLike = str | os.PathLike[str]
+
+
+def capture_to_files(
+    video: PathLike | int,
+    params: Any,
+    output: PathLike,
+    *,
+    overlay: PathLike | None = None,
+    progress: bool = True,
+) -> Motion:
+    """Capture ``video`` with ``params`` (a CaptureParams); write the motion file and an overlay."""
+    from .capture.pipeline import capture_video
+    from .io.motionfile import save_motion
+    from .io.sources import open_source
+    from .render.overlay import draw_overlay
+    from .render.writers import open_writer
+
+    with open_source(video) as src:
+        writer_cm = (
+            open_writer(overlay, fps=src.fps, size=(src.width, src.height))
+            if overlay is not None
+            else contextlib.nullcontext(None)
+        )
+        with writer_cm as writer:
+            on_frame = None
+            if writer is not None:
+
+                def on_frame(frame: Any, result: Any) -> None:
+                    writer.write(draw_overlay(frame.image, result.pose))
+
+            motion = capture_video(src, params, progress=progress, on_frame=on_frame)
+    save_motion(motion, output)
+    return motion
+
+
+def model_to_files(
+    source: PathLike,
+    output: PathLike,
+    *,
+    preview: PathLike | None = None,
+    points: PathLike | dict[str, Any] | None = None,
+    density: float = 1.0,
+    flip: bool = False,
+    u_num: int = 3,
+    l_num: int = 15,
+    harmonics: int = 5,
+) -> TargetModel:
+    """Build a target model from a picture or a 3D mesh; write the model file and a preview."""
+    from .io.modelfile import save_model
+    from .target.build import build_model
+    from .target.preview import save_preview
+
+    pts = load_points(points) if isinstance(points, (str, os.PathLike)) else points
+    model = build_model(
+        source, density=density, points=pts, flip=flip, u_num=u_num, l_num=l_num, harmonics=harmonics
+    )
+    save_model(model, output)
+    if preview is not None:
+        save_preview(model, preview)
+    return model
+
+
+def load_points(path: PathLike) -> dict[str, Any]:
+    """Read a POINTS.json of named control points (Table I names)."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"points file not found: {p}")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise FormatError(f"points file {p}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise FormatError(f"points file {p}: expected an object of named points, got {type(data).__name__}")
+    return data
+
+
+def retarget_to_file(
+    motion_path: PathLike,
+    model_path: PathLike,
+    output: PathLike,
+    *,
+    side_by_side: bool = False,
+    interp: int = 5,
+    smooth: str = "kalman",
+    deform: str = "rigid",
+    first_frame: int | None = None,
+    size: tuple[int, int] | None = None,
+    background: str = "white",
+    source: PathLike | None = None,
+    edits: PathLike | list[Any] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Retarget a motion file onto a model file and write the result, chosen by extension.
+
+    ``.json`` writes the explicit model's control points per output frame, ``.glb`` a
+    glTF 2.0 binary with the animation, anything else a rendered video/GIF/WebP/PNG folder.
+    """
+    from .io.modelfile import load_model
+    from .io.motionfile import load_motion
+    from .retarget.twolevel import retarget_motion
+
+    motion = load_motion(motion_path)
+    model = load_model(model_path)
+    edit_list = _load_edits(edits)
+    anim = retarget_motion(
+        motion, model, interp=interp, smooth=smooth, deform=deform, first_frame=first_frame,
+        edits=edit_list, progress=progress,
+    )
+    out = Path(output)
+    name = out.name.lower()
+    if name.endswith(".json"):
+        from .io.animationfile import save_controls_json
+
+        save_controls_json(anim, out, motion=motion)
+    elif name.endswith(".glb"):
+        from .render.gltf import export_glb
+
+        export_glb(model, anim, out)
+    else:
+        from .render.animate import render_animation
+
+        render_animation(
+            model, anim, out, motion=motion, size=size, background=background,
+            side_by_side=side_by_side, source=source, progress=progress,
+        )
+    return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
+
+
+def _load_edits(edits: PathLike | list[Any] | None) -> list[Any] | None:
+    if edits is None:
+        return None
+    from .retarget import edits as edits_mod
+
+    if isinstance(edits, list):
+        return edits
+    return edits_mod.load_edits(edits)
+
+
+def run_demo(
+    outdir: PathLike, *, progress: bool = True, seconds: float = 6.0, seed: int = 7
+) -> dict[str, Path]:
+    """The whole pipeline on the bundled default: synthetic video → capture → model → retarget."""
+    from importlib import resources
+
+    from .capture.pipeline import CaptureParams
+    from .io.motionfile import save_motion
+    from .synth import generate_fish_video
+
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    outputs: dict[str, Path] = {}
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, flush=True)
+
+    say(f"[1/4] generating a {seconds:g} s synthetic top-view fish video (960x544) …")
+    video = out / "synthetic_fish.mp4"
+    synth = generate_fish_video(video, width=960, height=544, fps=30.0, seconds=seconds, seed=seed)
+    truth_path = out / "synthetic_fish.truth.motion.json"
+    save_motion(synth.truth, truth_path)
+    outputs["video"] = video
+    outputs["truth"] = truth_path
+
+    say("[2/4] capturing its motion (paper §III–IV) …")
+    motion_path = out / "fish.motion.json"
+    overlay_path = out / "capture_overlay.mp4"
+    motion = capture_to_files(video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress)
+    outputs["motion"] = motion_path
+    outputs["overlay"] = overlay_path
+    say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")
+    with contextlib.suppress(Exception):
+        from .synth import score_motion
+
+        s = score_motion(motion, synth.truth, synth.body_length, warmup_s=1.0)
+        say(
+            "      vs ground truth: head {head_median_bl:.2%} BL, tail {tail_median_bl:.2%} BL, "
+            "axis {axis_mean_bl:.2%} BL, m_dir {m_dir_median_deg:.1f}° (medians)".format(**s)
+        )
+
+    say("[3/4] building a target model from the bundled cartoon fish (Twemoji, CC-BY 4.0) …")
+    picture = resources.files("fishmocap") / "data" / "cartoon_fish.png"
+    with resources.as_file(picture) as pic:
+        model_path = out / "cartoon_fish.fishmodel"
+        preview_path = out / "cartoon_fish_preview.png"
+        model = model_to_files(pic, model_path, preview=preview_path)
+    outputs["model"] = model_path
+    outputs["preview"] = preview_path
+    say(f"      {model.n_vertices} vertices, {model.n_triangles} triangles")
+
+    say("[4/4] retargeting the motion onto it (paper §V) and rendering …")
+    anim_path = out / "cartoon_fish_side_by_side.mp4"
+    retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress)
+    outputs["animation"] = anim_path
+    glb_path = out / "cartoon_fish.glb"
+    retarget_to_file(motion_path, model_path, glb_path, progress=False)
+    outputs["glTF"] = glb_path
+    return outputs
+
+
+__all__ = [
+    "FishmocapError",
+    "capture_to_files",
+    "load_points",
+    "model_to_files",
+    "retarget_to_file",
+    "run_demo",
+]
