@@ -1,0 +1,140 @@
+"""Render a retargeted :class:`~fishmocap.animation.Animation` to a video, GIF, WebP or PNGs.
+
+Optionally on the source video, or side by side with the source and its capture overlay
+(the paper's Fig. 6).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..errors import FishmocapError
+from ..model import TargetModel
+from ..motion import Motion
+
+PathLike = str | os.PathLike[str]
+
+
+def parse_background(spec: str | None, size: tuple[int, int]) -> tuple[str, Any]:
+    """``'white'``, ``'#203040'``, ``'none'``, ``'video'`` or a picture path → (kind, value).
+
+    kind is ``'color'`` (an RGBA tuple of 0..1 floats), ``'video'`` or ``'image'`` (an RGB
+    array resized to ``size``).
+    """
+    from PIL import ImageColor
+
+    if spec is None or spec.lower() in ("none", "transparent"):
+        return "color", (0.0, 0.0, 0.0, 0.0)
+    if spec.lower() in ("video", "source"):
+        return "video", None
+    try:
+        rgb = ImageColor.getrgb(spec)
+        return "color", (rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, 1.0)
+    except ValueError:
+        pass
+    p = Path(spec)
+    if not p.is_file():
+        raise FishmocapError(
+            f"background {spec!r}: not a colour name, #rrggbb, 'video', 'none' or an existing picture"
+        )
+    img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+    if img is None:
+        raise FishmocapError(f"background {spec!r}: cannot read the picture")
+    img = cv2.cvtColor(cv2.resize(img, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+    return "image", img
+
+
+def _source_frames(path: str, indices: np.ndarray) -> Iterator[np.ndarray]:
+    """Yield the source frame for each (non-decreasing) integer index, decoding once."""
+    from ..io.sources import open_source
+
+    with open_source(path) as src:
+        it = iter(src)
+        current = None
+        pos = -1
+        for idx in indices:
+            while pos < idx:
+                try:
+                    frame = next(it)
+                except StopIteration:
+                    break
+                current, pos = frame.image, frame.index
+            if current is None:
+                raise FishmocapError(f"source {path!r}: no frame to show for index {int(idx)}")
+            yield current
+
+
+def render_animation(
+    model: TargetModel,
+    anim: Any,
+    output: PathLike,
+    *,
+    motion: Motion | None = None,
+    size: tuple[int, int] | None = None,
+    background: str | None = "white",
+    side_by_side: bool = False,
+    source: PathLike | None = None,
+    progress: bool = True,
+) -> None:
+    """Render every frame of ``anim`` and write ``output`` (format by extension, atomic)."""
+    from tqdm import tqdm
+
+    from .gl import Renderer
+    from .writers import open_writer
+
+    if size is None:
+        if motion is not None:
+            size = (motion.source.width, motion.source.height)
+        else:
+            size = (int(round(anim.world_size[0] / anim.scale_k)), int(round(anim.world_size[1] / anim.scale_k)))
+    size = (int(size[0]) + int(size[0]) % 2, int(size[1]) + int(size[1]) % 2)
+    kind, value = parse_background(background, size)
+    need_source = kind == "video" or side_by_side
+    src_path: str | None = None
+    if need_source:
+        src_path = str(source) if source is not None else (motion.source.path if motion else None)
+        if not src_path or not (Path(src_path).exists() or str(src_path).isdigit()):
+            raise FishmocapError(
+                f"source video {src_path!r} not found; pass --source with the video the motion came from"
+            )
+    renderer = Renderer(
+        model, size=size, world_size=tuple(anim.world_size),
+        background=value if kind == "color" else (1.0, 1.0, 1.0, 1.0),
+    )
+    n = len(anim.times)
+    src_idx = np.floor(np.asarray(anim.source_index) + 1e-6).astype(np.int64)
+    frames_iter: Iterator[np.ndarray | None] = (
+        _source_frames(src_path, src_idx) if src_path else iter([None] * n)
+    )
+    poses = {f.index: f.pose for f in motion.frames} if motion is not None else {}
+    out_size = size
+    compose = None
+    if side_by_side:
+        from .compose import side_by_side as compose
+        from .overlay import draw_overlay
+
+        probe = compose(np.zeros((size[1], size[0], 3), np.uint8), np.zeros((size[1], size[0], 4), np.uint8))
+        out_size = (probe.shape[1], probe.shape[0])
+    with open_writer(output, fps=float(anim.fps), size=out_size) as writer:
+        for i in tqdm(range(n), desc="rendering", unit="frame", disable=not progress):
+            src_frame = next(frames_iter)
+            bg_img = None
+            if kind == "video" and src_frame is not None:
+                bg_img = cv2.resize(src_frame, size, interpolation=cv2.INTER_AREA)
+            elif kind == "image":
+                bg_img = value
+            rgba = renderer.render(anim.vertices[i], background_image=bg_img)
+            if compose is not None and src_frame is not None:
+                left = draw_overlay(src_frame, poses.get(int(src_idx[i])))
+                writer.write(compose(left, rgba))
+            else:
+                writer.write(rgba)
+    close = getattr(renderer, "close", None)
+    if close:
+        close()
