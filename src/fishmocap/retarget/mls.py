@@ -1,0 +1,222 @@
+"""Moving-least-squares deformation of 2D points (Schaefer, McPhail, Warren 2006; ref. [25]).
+
+For a point ``v`` and control points ``p_i`` moved to ``q_i`` MLS finds the transform
+``l_v`` (affine, similarity or rigid) minimising ``sum_i w_i |l_v(p_i) - q_i|^2`` with
+``w_i = 1 / |p_i - v|^(2 alpha)`` and returns ``l_v(v)``. Control points need not be
+vertices (§V A of the paper relies on that for the medial-axis samples).
+
+Everything that depends only on the rest pose (weights, weighted centroids, the
+per-point moment matrices) is folded into a few per-point matrices in
+:class:`MLSDeformer.__init__`, so :meth:`MLSDeformer.deform` is one matrix product
+(affine, similarity) or one matrix product plus a normalisation (rigid):
+
+* affine and similarity MLS are *linear* in the targets ``q``: ``f(v) = sum_j B_vj q_j``.
+  For the similarity case we write 2D points as complex numbers, where the similarity
+  ``x -> s x`` is a complex multiplication, so ``B`` is a complex ``(V, C)`` matrix;
+* rigid MLS is the similarity result's direction rescaled to ``|v - p*|``
+  (Schaefer et al., §2.3): ``f_r(v) = |v - p*| f_vec / |f_vec| + q*``.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from ..errors import FishmocapError
+
+__all__ = ["DeformKind", "DeformationError", "MLSDeformer", "mls_deform", "DEFORM_KINDS"]
+
+DeformKind = Literal["affine", "similarity", "rigid"]
+DEFORM_KINDS: tuple[str, ...] = ("affine", "similarity", "rigid")
+
+# Points closer than this (relative to the control points' extent) to a control point are
+# snapped onto it: the limit of MLS as v -> p_k is q_k (interpolation property).
+_SNAP_REL = 1e-9
+# Affine MLS needs a non-singular weighted moment matrix at every point.
+_AFFINE_MIN_RATIO = 1e-12
+
+
+class DeformationError(FishmocapError, ValueError):
+    """Control points or targets that MLS cannot use (wrong shape, degenerate, non-finite)."""
+
+
+def _as_xy(name: str, value: object, *, min_len: int = 1) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < min_len:
+        raise DeformationError(
+            f"{name}: expected an (N, 2) array with N >= {min_len}, got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise DeformationError(f"{name}: contains non-finite coordinates")
+    return arr
+
+
+class MLSDeformer:
+    """MLS deformation of fixed rest points by moving control points (ref. [25]).
+
+    Parameters
+    ----------
+    rest_points : (V, 2) float array
+        Points to deform (mesh vertices, junctions …), any units, at rest.
+    rest_controls : (C, 2) float array
+        Control points at rest, same units; they need not coincide with points.
+    kind : {"rigid", "similarity", "affine"}
+        The class of local transform (Schaefer et al. §2.1–2.3). ``"rigid"`` has the
+        least distortion; ``"affine"`` needs control points that are not collinear.
+    alpha : float
+        Weight exponent, ``w_i = 1 / |p_i - v|^(2 alpha)``; must be > 0.
+
+    Attributes
+    ----------
+    n_points, n_controls : int
+    affine_conditioning : float
+        For ``kind="affine"``: the smallest ratio of eigenvalues (min/max) of the weighted
+        moment matrix over all points (1 = isotropic, -> 0 = collinear controls); ``1.0``
+        for the other kinds.
+
+    Raises
+    ------
+    DeformationError
+        Bad shapes, non-finite values, ``alpha <= 0``, fewer than 2 distinct control
+        points (1 for ``affine``: 3 non-collinear ones) or an unknown ``kind``.
+    """
+
+    def __init__(
+        self,
+        rest_points: np.ndarray,
+        rest_controls: np.ndarray,
+        *,
+        kind: DeformKind = "rigid",
+        alpha: float = 1.0,
+    ) -> None:
+        if kind not in DEFORM_KINDS:
+            raise DeformationError(f"kind: expected one of {DEFORM_KINDS}, got {kind!r}")
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise DeformationError(f"alpha: expected a positive number, got {alpha!r}")
+        v = _as_xy("rest_points", rest_points, min_len=0)
+        p = _as_xy("rest_controls", rest_controls, min_len=1)
+        self.kind: DeformKind = kind
+        self.alpha = float(alpha)
+        self.n_points = int(v.shape[0])
+        self.n_controls = int(p.shape[0])
+        self.affine_conditioning = 1.0
+
+        extent = float(np.ptp(p, axis=0).max()) if len(p) > 1 else 0.0
+        if extent <= 0.0:
+            raise DeformationError(
+                f"rest_controls: expected at least 2 distinct control points, got {len(p)} "
+                "coinciding ones"
+            )
+        # Squared distances in units of the control extent: weights are scale-free and
+        # stay far from overflow for any alpha used in practice.
+        d2 = ((v[:, None, :] - p[None, :, :]) ** 2).sum(-1) / extent**2  # (V, C)
+        nearest = np.argmin(d2, axis=1) if self.n_points else np.zeros(0, np.int64)
+        snapped = d2[np.arange(self.n_points), nearest] <= _SNAP_REL**2
+        d2[snapped] = 1.0  # any finite value; these rows are overwritten below
+        w = d2 ** (-self.alpha)  # w_i = 1 / |p_i - v|^(2 alpha)
+        wn = w / w.sum(axis=1, keepdims=True)  # normalised weights: p* = wn @ p
+        p_star = wn @ p  # (V, 2)
+        p_hat = p[None, :, :] - p_star[:, None, :]  # (V, C, 2)
+        v_hat = v - p_star  # (V, 2)
+
+        if kind == "affine":
+            # Schaefer et al. §2.1: f_a(v) = (v - p*) (sum_i w_i p̂_i^T p̂_i)^-1 sum_j w_j p̂_j^T q̂_j + q*
+            m = np.einsum("vc,vca,vcb->vab", w, p_hat, p_hat)
+            eig = np.linalg.eigvalsh(m)
+            ratio = eig[:, 0] / np.maximum(eig[:, 1], np.finfo(float).tiny)
+            ratio = np.where(snapped, 1.0, ratio)
+            self.affine_conditioning = float(ratio.min()) if self.n_points else 1.0
+            if self.affine_conditioning < _AFFINE_MIN_RATIO:
+                raise DeformationError(
+                    "rest_controls: affine MLS needs control points that are not collinear "
+                    f"(moment-matrix eigenvalue ratio {self.affine_conditioning:.1e})"
+                )
+            minv = np.linalg.inv(np.where(snapped[:, None, None], np.eye(2), m))
+            a = np.einsum("va,vab,vcb->vc", v_hat, minv, p_hat) * w  # A_j (Schaefer et al. §2.1)
+            # sum_j A_j (q_j - q*) + q*  with q* = wn @ q: fold q* into one matrix.
+            b = a + (1.0 - a.sum(axis=1, keepdims=True)) * wn
+            self._matrix: np.ndarray = b
+        else:
+            # Complex form: conj(p̂_i) v̂ = p̂_i·v̂ + i (p̂_i × v̂), i.e. Schaefer's A_i
+            # (§2.2) written as the complex number of its similarity 2x2 block.
+            pc = p_hat[..., 0] + 1j * p_hat[..., 1]  # (V, C)
+            vc = v_hat[:, 0] + 1j * v_hat[:, 1]  # (V,)
+            c = w * np.conj(pc) * vc[:, None]  # w_i A_i
+            if kind == "similarity":
+                mu_s = (w * (pc.real**2 + pc.imag**2)).sum(axis=1, keepdims=True)  # μ_s
+                c = c / mu_s
+                # f_s(v) = sum_i q̂_i A_i / μ_s + q*, again folded into one matrix.
+                self._matrix = c + (1.0 - c.sum(axis=1, keepdims=True)) * wn
+            else:
+                # f_vec(v) = sum_i q̂_i A_i = c @ q - (sum_i c_i) q*  (the last term is 0 in
+                # exact arithmetic; kept so that round-off cannot bias the direction).
+                self._matrix = c
+                self._csum = c.sum(axis=1)
+                self._wn = wn
+                self._len = np.abs(vc)  # |v - p*|
+        if snapped.any():
+            rows = np.nonzero(snapped)[0]
+            one_hot = np.zeros((len(rows), self.n_controls))
+            one_hot[np.arange(len(rows)), nearest[rows]] = 1.0
+            if kind == "rigid":
+                self._matrix[rows] = 0.0
+                self._csum[rows] = 0.0
+                self._wn[rows] = one_hot
+                self._len[rows] = 0.0
+            else:
+                self._matrix[rows] = one_hot
+        self.snapped = snapped
+
+    def deform(self, targets: np.ndarray) -> np.ndarray:
+        """Deformed positions of the rest points when the controls move to ``targets``.
+
+        Parameters
+        ----------
+        targets : (C, 2) float array
+            Target positions ``q_i`` of the control points, same units as the rest pose.
+
+        Returns
+        -------
+        (V, 2) float64 array
+        """
+        q = np.asarray(targets, dtype=np.float64)
+        if q.shape != (self.n_controls, 2):
+            raise DeformationError(
+                f"targets: expected shape ({self.n_controls}, 2), got {q.shape}"
+            )
+        if self.kind == "affine":
+            return self._matrix @ q
+        qc = q[:, 0] + 1j * q[:, 1]
+        if self.kind == "similarity":
+            z = self._matrix @ qc
+            return np.stack([z.real, z.imag], axis=1)
+        q_star = self._wn @ qc
+        f_vec = self._matrix @ qc - self._csum * q_star
+        norm = np.abs(f_vec)
+        # f_r(v) = |v - p*| f_vec / |f_vec| + q*   (Schaefer et al. §2.3)
+        z = np.where(norm > 0.0, self._len / np.where(norm > 0.0, norm, 1.0), 0.0) * f_vec
+        z = z + q_star
+        return np.stack([z.real, z.imag], axis=1)
+
+
+def mls_deform(
+    points: np.ndarray,
+    controls: np.ndarray,
+    targets: np.ndarray,
+    *,
+    kind: DeformKind = "rigid",
+    alpha: float = 1.0,
+) -> np.ndarray:
+    """One-shot MLS: ``MLSDeformer(points, controls, kind=kind, alpha=alpha).deform(targets)``.
+
+    Parameters
+    ----------
+    points : (V, 2) float array
+    controls, targets : (C, 2) float array
+
+    Returns
+    -------
+    (V, 2) float64 array
+    """
+    return MLSDeformer(points, controls, kind=kind, alpha=alpha).deform(targets)
