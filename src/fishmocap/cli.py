@@ -105,7 +105,10 @@ def cmd_capture(args: argparse.Namespace) -> int:
     )
     if args.background:
         kw["background"] = args.background
-    params = CaptureParams(**kw)
+    try:
+        params = CaptureParams(**kw)
+    except (TypeError, ValueError) as exc:
+        raise FishmocapError(f"capture options: {exc}") from None
     t0 = time.perf_counter()
     motion = capture_to_files(args.video, params, out, overlay=overlay, progress=args.progress)
     dt = time.perf_counter() - t0
