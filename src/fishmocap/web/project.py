@@ -1,0 +1,706 @@
+"""An editor project: a folder with a source video, its motion, target models and edits.
+
+Layout
+------
+::
+
+    PROJECT/
+      project.json          which files are what, and the retargeting options
+      <video>               the source video (or an image folder)
+      <name>.motion.json    the captured motion (``fishmocap capture``)
+      <model>.fishmodel     one or more target models (``fishmocap model``)
+      edits.json            the edits (format of :mod:`fishmocap.retarget.edits`)
+      .editor/              undo/redo history and the session (see :mod:`.store`)
+      exports/              what the editor's Export buttons write
+
+``project.json`` is optional: without it the folder is searched (one ``*.motion.json``,
+every ``*.fishmodel``, the video the motion names or the one video file). Every name
+that comes from a request is checked against the folder: nothing outside it is read or
+written.
+
+The project only uses the package's public API: ``io``, ``retarget``, ``render`` and
+``workflows`` (the very functions ``fishmocap retarget`` runs, so an export here is the
+same result as that command with these edits).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import re
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._atomic import write_text_atomic
+from ..errors import FishmocapError, FormatError
+from ..model import TargetModel
+from ..motion import Motion
+from .store import EditStore, SessionStore
+
+PathLike = str | os.PathLike[str]
+
+PROJECT_FILE = "project.json"
+EDITS_FILE = "edits.json"
+STATE_DIR = ".editor"
+EXPORT_DIR = "exports"
+MODEL_SUFFIX = ".fishmodel"
+MOTION_SUFFIX = ".motion.json"
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
+EXPORT_FORMATS = ("mp4", "gif", "glb")
+
+#: What a name from a request may look like: one path component, no leading dot.
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$")
+
+#: Retargeting options of ``fishmocap retarget`` the project may set (with its defaults).
+RETARGET_DEFAULTS: dict[str, Any] = {
+    "interp": 5,
+    "smooth": "kalman",
+    "deform": "rigid",
+    "first_frame": None,
+    "background": "white",
+}
+
+
+class ProjectError(FishmocapError):
+    """A project folder is incomplete or a request names something it does not hold."""
+
+
+def safe_name(name: str, what: str = "name") -> str:
+    """Check a file name from a request: one path component, no traversal, no dot-file."""
+    if not isinstance(name, str) or not _SAFE_NAME.match(name) or ".." in name:
+        raise ProjectError(f"{what} {name!r}: expected a plain file name inside the project")
+    return name
+
+
+def inside(root: Path, path: Path) -> Path:
+    """``path`` resolved, checked to lie inside ``root`` (symlinks followed)."""
+    resolved = path.resolve()
+    if resolved != root and root not in resolved.parents:
+        raise ProjectError(f"{path}: outside the project folder {root}")
+    return resolved
+
+
+# -- layout ------------------------------------------------------------------------------
+@dataclass
+class Layout:
+    """Where a project's files are (all inside ``root``)."""
+
+    root: Path
+    motion: Path
+    models: dict[str, Path]
+    video: Path | None
+    retarget: dict[str, Any] = field(default_factory=lambda: dict(RETARGET_DEFAULTS))
+
+    def to_json(self) -> dict[str, Any]:
+        rel = lambda p: p.relative_to(self.root).as_posix()  # noqa: E731
+        return {
+            "format": "fishmocap.project",
+            "version": 1,
+            "video": rel(self.video) if self.video else None,
+            "motion": rel(self.motion),
+            "models": {k: rel(v) for k, v in self.models.items()},
+            "retarget": self.retarget,
+        }
+
+
+def _check_retarget(opts: Any, where: str) -> dict[str, Any]:
+    if not isinstance(opts, dict):
+        raise FormatError(f"{where}: 'retarget' must be an object, got {type(opts).__name__}")
+    unknown = sorted(set(opts) - set(RETARGET_DEFAULTS))
+    if unknown:
+        raise FormatError(f"{where}: unknown retarget options {unknown}; expected {sorted(RETARGET_DEFAULTS)}")
+    out = dict(RETARGET_DEFAULTS)
+    out.update(opts)
+    if not isinstance(out["interp"], int) or not 0 <= out["interp"] <= 30:
+        raise FormatError(f"{where}: retarget.interp must be an integer 0..30, got {out['interp']!r}")
+    if out["smooth"] not in ("kalman", "none"):
+        raise FormatError(f"{where}: retarget.smooth must be 'kalman' or 'none', got {out['smooth']!r}")
+    if out["deform"] not in ("rigid", "similarity", "affine"):
+        raise FormatError(f"{where}: retarget.deform must be rigid/similarity/affine, got {out['deform']!r}")
+    ff = out["first_frame"]
+    if ff is not None and (not isinstance(ff, int) or ff < 0):
+        raise FormatError(f"{where}: retarget.first_frame must be null or an integer >= 0, got {ff!r}")
+    return out
+
+
+def read_layout(root: PathLike) -> Layout:
+    """Find a project's files: from ``project.json`` when present, else by searching."""
+    root_p = Path(root).resolve()
+    if not root_p.is_dir():
+        raise ProjectError(f"project folder not found: {root}")
+    pj = root_p / PROJECT_FILE
+    if pj.exists():
+        try:
+            doc = json.loads(pj.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise FormatError(f"{pj}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        if not isinstance(doc, dict) or "motion" not in doc:
+            raise FormatError(f"{pj}: expected an object with 'motion', 'models' and 'video'")
+
+        def rel(value: Any, what: str) -> Path:
+            if not isinstance(value, str) or not value:
+                raise FormatError(f"{pj}: {what} must be a file name, got {value!r}")
+            p = inside(root_p, root_p / value)
+            if not p.exists():
+                raise ProjectError(f"{pj}: {what} {value!r} does not exist")
+            return p
+
+        models_doc = doc.get("models") or {}
+        if not isinstance(models_doc, dict):
+            raise FormatError(f"{pj}: 'models' must map names to files")
+        models = {safe_name(k, "model name"): rel(v, f"model {k!r}") for k, v in models_doc.items()}
+        video = rel(doc["video"], "video") if doc.get("video") else None
+        return Layout(
+            root_p, rel(doc["motion"], "motion"), models, video,
+            _check_retarget(doc.get("retarget", {}), str(pj)),
+        )
+    motions = sorted(root_p.glob(f"*{MOTION_SUFFIX}"))
+    motions = [m for m in motions if ".truth." not in m.name] or motions
+    if not motions:
+        raise ProjectError(
+            f"project {root}: no {PROJECT_FILE} and no *{MOTION_SUFFIX}; "
+            "create one with `fishmocap edit DIR --video V --picture P`"
+        )
+    if len(motions) > 1:
+        raise ProjectError(
+            f"project {root}: several motion files ({', '.join(m.name for m in motions)}); "
+            f"name one in {PROJECT_FILE}"
+        )
+    models = {p.name[: -len(MODEL_SUFFIX)]: p for p in sorted(root_p.glob(f"*{MODEL_SUFFIX}"))}
+    videos = [p for p in sorted(root_p.iterdir()) if p.suffix.lower() in VIDEO_SUFFIXES]
+    return Layout(root_p, motions[0], models, videos[0] if len(videos) == 1 else None)
+
+
+def create_project(
+    root: PathLike, video: PathLike, picture: PathLike, *, progress: bool = True,
+    say: Callable[[str], None] = print,
+) -> Layout:
+    """Make a project from a video and a picture (or 3D mesh): capture, build the model.
+
+    The video and picture are copied into the folder (the project is self-contained).
+    """
+    import shutil
+
+    from ..capture.pipeline import CaptureParams
+    from ..workflows import capture_to_files, model_to_files
+
+    root_p = Path(root)
+    video_p, picture_p = Path(video), Path(picture)
+    if not video_p.exists():
+        raise FileNotFoundError(f"video not found: {video}")
+    if not picture_p.is_file():
+        raise FileNotFoundError(f"picture or mesh not found: {picture}")
+    root_p.mkdir(parents=True, exist_ok=True)
+    root_p = root_p.resolve()
+    vid_dst = root_p / video_p.name
+    if video_p.resolve() != vid_dst:
+        if video_p.is_dir():
+            shutil.copytree(video_p, vid_dst, dirs_exist_ok=True)
+        else:
+            shutil.copy2(video_p, vid_dst)
+    pic_dst = root_p / picture_p.name
+    if picture_p.resolve() != pic_dst:
+        shutil.copy2(picture_p, pic_dst)
+    stem = re.sub(r"[^A-Za-z0-9_.\-]", "_", video_p.stem) or "video"
+    motion_path = root_p / f"{stem}{MOTION_SUFFIX}"
+    say(f"[1/2] capturing the fish's motion from {video_p.name} …")
+    motion = capture_to_files(vid_dst, CaptureParams(), motion_path, progress=progress)
+    say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")
+    if not motion.tracked_frames:
+        raise ProjectError(f"video {video}: the fish was not tracked in any frame")
+    mname = re.sub(r"[^A-Za-z0-9_.\-]", "_", picture_p.stem).lstrip(".") or "model"
+    model_path = root_p / f"{mname}{MODEL_SUFFIX}"
+    say(f"[2/2] building the target model from {picture_p.name} …")
+    model = model_to_files(pic_dst, model_path)
+    say(f"      {model.n_vertices} vertices, {model.n_triangles} triangles")
+    layout = Layout(root_p, motion_path, {mname: model_path}, vid_dst)
+    write_text_atomic(root_p / PROJECT_FILE, json.dumps(layout.to_json(), indent=1) + "\n")
+    return layout
+
+
+# -- edits in the store ------------------------------------------------------------------
+def _edits_module() -> Any:
+    from ..retarget import edits
+
+    return edits
+
+
+def validate_edit(raw: Any) -> dict[str, Any]:
+    """One edit from JSON → the normalised JSON dict of :mod:`fishmocap.retarget.edits`."""
+    mod = _edits_module()
+    if not isinstance(raw, dict):
+        raise ValueError(f"expected an edit object, got {type(raw).__name__}")
+    clean = {k: v for k, v in raw.items() if k != "id"}
+    return mod.edit_from_dict(clean).to_dict()
+
+
+def dump_edits(edits: list[dict[str, Any]]) -> Any:
+    mod = _edits_module()
+    return mod.edits_to_json([mod.edit_from_dict(e) for e in edits])
+
+
+def load_edits_doc(doc: Any) -> list[Any]:
+    mod = _edits_module()
+    return [e.to_dict() for e in mod.edits_from_json(doc)]
+
+
+def edit_objects(edits: list[dict[str, Any]]) -> list[Any]:
+    mod = _edits_module()
+    return [mod.edit_from_dict(e) for e in edits]
+
+
+# -- the frames of the source video ------------------------------------------------------
+class FrameCache:
+    """Source frames, decoded once in the background and kept as JPEG bytes.
+
+    Scrubbing needs random access; video files decode forward. A thread walks the video
+    once (``open_source``) and keeps each frame JPEG-compressed (a few tens of kB), and a
+    request for frame ``i`` waits only until that frame is decoded.
+    """
+
+    def __init__(self, spec: str | None, frame_count: int, size: tuple[int, int]) -> None:
+        self.spec = spec
+        self.size = size
+        self._frames: dict[int, bytes] = {}
+        self._done = spec is None
+        self._error: str | None = None if spec else "the project has no source video"
+        self._cond = threading.Condition()
+        self.frame_count = frame_count
+        if spec is not None:
+            threading.Thread(target=self._decode, name="fishmocap-frames", daemon=True).start()
+
+    def _decode(self) -> None:
+        import cv2
+
+        from ..io.sources import open_source
+
+        try:
+            with open_source(self.spec) as src:  # type: ignore[arg-type]
+                for frame in src:
+                    ok, buf = cv2.imencode(
+                        ".jpg", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR),
+                        [cv2.IMWRITE_JPEG_QUALITY, 92],
+                    )
+                    with self._cond:
+                        if ok:
+                            self._frames[int(frame.index)] = buf.tobytes()
+                        self._cond.notify_all()
+        except Exception as exc:  # reported to whoever asks for a frame
+            with self._cond:
+                self._error = f"source video {self.spec!r}: {exc}"
+        finally:
+            with self._cond:
+                self._done = True
+                self._cond.notify_all()
+
+    def jpeg(self, index: int, *, timeout: float = 60.0) -> bytes | None:
+        """The frame's JPEG bytes; None when the video has no such frame."""
+        with self._cond:
+            ok = self._cond.wait_for(lambda: index in self._frames or self._done, timeout=timeout)
+            if not ok:
+                raise ProjectError(f"frame {index}: still decoding the source video, try again")
+            if index in self._frames:
+                return self._frames[index]
+            if self._error and not self._frames:
+                raise ProjectError(self._error)
+            return None
+
+    def rgb(self, index: int) -> np.ndarray | None:
+        import cv2
+
+        data = self.jpeg(index)
+        if data is None:
+            return None
+        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _blank_frame(size: tuple[int, int]) -> np.ndarray:
+    w, h = size
+    return np.full((h, w, 3), 40, np.uint8)
+
+
+def encode_jpeg(rgb: np.ndarray, quality: int = 88) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise ProjectError("could not encode a JPEG frame")
+    return buf.tobytes()
+
+
+def encode_png(rgba: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(rgba).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+# -- motion curves -----------------------------------------------------------------------
+def motion_curves(motion: Motion) -> dict[str, list[float | None]]:
+    """Tail angle (deg), heading (deg) and speed (source px / s) per source frame.
+
+    * heading: direction of ``m_dir`` measured counter-clockwise as seen on screen
+      (0° = right, 90° = up), unwrapped so a turn reads as a smooth curve;
+    * tail angle: signed angle from the body's backward axis (−``m_dir``) to
+      ``tail − center`` (positive = tail bent counter-clockwise on screen);
+    * speed: centre displacement between consecutive tracked frames × fps.
+
+    Untracked frames are ``None`` (the plots leave gaps).
+    """
+    n = len(motion.frames)
+    heading = np.full(n, np.nan)
+    tail = np.full(n, np.nan)
+    speed = np.full(n, np.nan)
+    centers = np.full((n, 2), np.nan)
+    times = np.array([f.time for f in motion.frames], dtype=np.float64)
+    for i, fr in enumerate(motion.frames):
+        p = fr.pose
+        if p is None:
+            continue
+        heading[i] = math.degrees(math.atan2(-p.m_dir[1], p.m_dir[0]))
+        back = -p.m_dir
+        t = p.tail - p.center
+        cross = back[0] * (-t[1]) - (-back[1]) * t[0]  # screen y is down: flip y
+        dot = back[0] * t[0] + back[1] * t[1]
+        tail[i] = math.degrees(math.atan2(cross, dot))
+        centers[i] = p.center
+    ok = ~np.isnan(heading)
+    if ok.any():
+        heading[ok] = np.degrees(np.unwrap(np.radians(heading[ok])))
+    for i in range(1, n):
+        if ok[i] and ok[i - 1] and times[i] > times[i - 1]:
+            speed[i] = float(np.linalg.norm(centers[i] - centers[i - 1]) / (times[i] - times[i - 1]))
+
+    def out(a: np.ndarray) -> list[float | None]:
+        return [None if not np.isfinite(v) else round(float(v), 3) for v in a]
+
+    return {"time": out(times), "tail_angle": out(tail), "heading": out(heading), "speed": out(speed)}
+
+
+# -- the project -------------------------------------------------------------------------
+def _control_names(pose: Any) -> list[str]:
+    from ..motion import POINT_NAMES
+
+    names = list(POINT_NAMES)
+    names += [f"up_axis[{i}]" for i in range(pose.u_num)]
+    names += [f"low_axis[{i}]" for i in range(pose.l_num)]
+    return names
+
+
+def pose_points(pose: Any) -> dict[str, list[float]]:
+    """Every named control point of a pose (motion-file names), for the page's handles."""
+    out: dict[str, list[float]] = {}
+    from ..motion import POINT_NAMES
+
+    for n in POINT_NAMES:
+        out[n] = [round(float(v), 3) for v in getattr(pose, n)]
+    for i, p in enumerate(pose.up_axis):
+        out[f"up_axis[{i}]"] = [round(float(v), 3) for v in p]
+    for i, p in enumerate(pose.low_axis):
+        out[f"low_axis[{i}]"] = [round(float(v), 3) for v in p]
+    return out
+
+
+class Project:
+    """The editor's model: loads a project folder, holds edits, answers the API.
+
+    Thread-safe: the HTTP server calls it from one thread per request.
+    """
+
+    def __init__(self, root: PathLike, *, video: PathLike | None = None) -> None:
+        from ..io.modelfile import load_model
+        from ..io.motionfile import load_motion
+
+        self.layout = read_layout(root)
+        self.root = self.layout.root
+        if not self.layout.models:
+            raise ProjectError(f"project {self.root}: no target model (*{MODEL_SUFFIX})")
+        self.motion: Motion = load_motion(self.layout.motion)
+        if not self.motion.frames:
+            raise ProjectError(f"{self.layout.motion}: the motion has no frames")
+        if not self.motion.tracked_frames:
+            raise ProjectError(f"{self.layout.motion}: the fish is tracked in no frame")
+        self.models: dict[str, TargetModel] = {
+            name: load_model(path) for name, path in self.layout.models.items()
+        }
+        (self.root / STATE_DIR).mkdir(exist_ok=True)
+        self.edits = EditStore(
+            self.root / EDITS_FILE, self.root / STATE_DIR / "history.json",
+            validate=validate_edit, dump=dump_edits, load=load_edits_doc,
+        )
+        self.session = SessionStore(self.root / STATE_DIR / "session.json")
+        self._lock = threading.RLock()
+        self._anims: dict[str, tuple[int, Any]] = {}
+        self._anim_locks: dict[str, threading.Lock] = {n: threading.Lock() for n in self.models}
+        self._retargeters: dict[str, Any] = {}
+        self._edited_motion: tuple[int, Motion] | None = None
+        self._overlay_cache: OrderedDict[tuple[int, int], bytes] = OrderedDict()
+        self._curves: tuple[int, dict[str, Any]] | None = None
+        self._export_lock = threading.Lock()
+        src = self.motion.source
+        video_spec: str | None = None
+        if video is not None:
+            video_spec = str(video)
+        elif self.layout.video is not None:
+            video_spec = str(self.layout.video)
+        elif src.path and Path(src.path).exists():
+            video_spec = src.path
+        self.video_spec = video_spec
+        self.frames = FrameCache(video_spec, len(self.motion.frames), (src.width, src.height))
+
+    # -- basic facts ---------------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return len(self.motion.frames)
+
+    def model(self, name: str) -> TargetModel:
+        if name not in self.models:
+            raise KeyError(f"no model named {name!r}; the project has {sorted(self.models)}")
+        return self.models[name]
+
+    def check_frame(self, index: int) -> int:
+        if not 0 <= index < self.n_frames:
+            raise KeyError(f"frame {index}: out of range 0..{self.n_frames - 1}")
+        return index
+
+    def info(self) -> dict[str, Any]:
+        src = self.motion.source
+        first = self.motion.tracked_frames[0].pose
+        return {
+            "name": self.root.name,
+            "source": {
+                "path": Path(src.path).name if src.path else None,
+                "width": src.width, "height": src.height, "fps": src.fps,
+                "frame_count": self.n_frames, "has_video": self.video_spec is not None,
+            },
+            "motion": self.layout.motion.name,
+            "models": {
+                n: {"kind": m.kind, "vertices": m.n_vertices, "triangles": m.n_triangles,
+                    "is_3d": m.is_3d, "textured": m.texture is not None}
+                for n, m in self.models.items()
+            },
+            "control_points": _control_names(first),
+            "retarget": self.layout.retarget,
+            "export_formats": list(EXPORT_FORMATS),
+            "session": self.session.get(),
+        }
+
+    # -- motion with the captured-point edits -------------------------------------------
+    def edited_motion(self) -> Motion:
+        """The motion with the source-space edits blended in (what the overlay shows)."""
+        with self._lock:
+            v = self.edits.version
+            if self._edited_motion is None or self._edited_motion[0] != v:
+                mod = _edits_module()
+                m = mod.apply_source_edits(self.motion, edit_objects(self.edits.list()))
+                self._edited_motion = (v, m)
+            return self._edited_motion[1]
+
+    def motion_json(self) -> dict[str, Any]:
+        with self._lock:
+            v = self.edits.version
+            if self._curves is None or self._curves[0] != v:
+                m = self.edited_motion()
+                frames = [
+                    {"index": f.index, "time": round(f.time, 6), "tracked": f.pose is not None,
+                     "points": pose_points(f.pose) if f.pose is not None else None}
+                    for f in m.frames
+                ]
+                self._curves = (v, {"fps": m.source.fps, "frames": frames,
+                                    "curves": motion_curves(m), "edits_version": v})
+            return self._curves[1]
+
+    def frame_jpeg(self, index: int, *, overlay: bool = True) -> bytes:
+        """Source frame ``index`` as JPEG, with the capture overlay (paper Fig. 2)."""
+        self.check_frame(index)
+        if not overlay:
+            data = self.frames.jpeg(index)
+            if data is not None:
+                return data
+            return encode_jpeg(_blank_frame(self.frames.size))
+        key = (index, self.edits.version)
+        with self._lock:
+            if key in self._overlay_cache:
+                self._overlay_cache.move_to_end(key)
+                return self._overlay_cache[key]
+        from ..render.overlay import draw_overlay
+
+        img = self.frames.rgb(index)
+        if img is None:
+            img = _blank_frame(self.frames.size)
+        pose = self.edited_motion().frames[index].pose
+        data = encode_jpeg(draw_overlay(img, pose))
+        with self._lock:
+            self._overlay_cache[key] = data
+            while len(self._overlay_cache) > 64:
+                self._overlay_cache.popitem(last=False)
+        return data
+
+    # -- model ---------------------------------------------------------------------------
+    def model_json(self, name: str) -> dict[str, Any]:
+        m = self.model(name)
+        rest = pose_points(m.rest)
+        return {
+            "name": name, "kind": m.kind, "is_3d": m.is_3d,
+            "dims": int(m.vertices.shape[1]),
+            "vertices": np.round(m.vertices, 4).ravel().tolist(),
+            "triangles": m.triangles.ravel().tolist(),
+            "uvs": None if m.uvs is None else np.round(m.uvs, 6).ravel().tolist(),
+            "colors": None if m.colors is None else np.asarray(m.colors, np.uint8).ravel().tolist(),
+            "textured": m.texture is not None,
+            "rest": rest,
+        }
+
+    def texture_png(self, name: str) -> bytes:
+        m = self.model(name)
+        if m.texture is None:
+            raise KeyError(f"model {name!r} has no texture")
+        return encode_png(np.ascontiguousarray(m.texture))
+
+    # -- retargeting ---------------------------------------------------------------------
+    def _retarget_kwargs(self) -> dict[str, Any]:
+        r = self.layout.retarget
+        return {"interp": r["interp"], "smooth": r["smooth"], "deform": r["deform"],
+                "first_frame": r["first_frame"]}
+
+    def animation(self, name: str) -> Any:
+        """The whole retargeted animation with the current edits (cached per edit version)."""
+        from ..retarget.twolevel import retarget_motion
+
+        model = self.model(name)
+        with self._anim_locks[name]:
+            v = self.edits.version
+            cached = self._anims.get(name)
+            if cached is not None and cached[0] == v:
+                return cached[1]
+            edits = edit_objects(self.edits.list())
+            anim = retarget_motion(self.motion, model, edits=edits or None, progress=False,
+                                   **self._retarget_kwargs())
+            self._anims[name] = (v, anim)
+            return anim
+
+    def _output_index(self, anim: Any, frame: int) -> int:
+        si = np.asarray(anim.source_index, dtype=np.float64)
+        return int(np.argmin(np.abs(si - frame)))
+
+    def vertices_json(self, name: str, frame: int) -> dict[str, Any]:
+        """The retargeted model at source frame ``frame`` (edits applied), world units."""
+        self.check_frame(frame)
+        anim = self.animation(name)
+        j = self._output_index(anim, frame)
+        return self._pack(anim.vertices[j], {k: v[j] for k, v in anim.controls.items()},
+                          frame=frame, tracked=bool(anim.tracked[j]), anim=anim)
+
+    def _pack(self, verts: np.ndarray, controls: dict[str, Any], *, frame: int, tracked: bool,
+              anim: Any) -> dict[str, Any]:
+        return {
+            "frame": frame,
+            "tracked": tracked,
+            "dims": int(verts.shape[1]),
+            "vertices": np.round(np.asarray(verts, np.float64), 3).ravel().tolist(),
+            "controls": {k: [round(float(c), 3) for c in v] for k, v in controls.items()},
+            "world_size": [float(anim.world_size[0]), float(anim.world_size[1])],
+            "edits_version": self.edits.version,
+        }
+
+    def _retargeter(self, name: str, anim: Any) -> Any:
+        from ..retarget.twolevel import Retargeter
+
+        with self._lock:
+            r = self._retargeters.get(name)
+            if r is None:
+                init_len = float(anim.meta["init_len"]) if hasattr(anim, "meta") and "init_len" in getattr(anim, "meta", {}) else None
+                if init_len is None:
+                    init_len = self.model(name).skeleton.body_len / float(anim.scale_k)
+                r = Retargeter(self.model(name), deform=self.layout.retarget["deform"], init_len=init_len)
+                self._retargeters[name] = r
+            return r
+
+    def preview(self, name: str, frame: int, point: str, position: Any, space: str) -> dict[str, Any]:
+        """The model at ``frame`` with one control point dragged to ``position``.
+
+        ``space='model'``: the explicit model's control point (world units) is overridden
+        on top of this frame's retargeted control points, so the preview equals the key
+        frame of the edit once it is saved. ``space='source'``: the captured point (source
+        pixels) is moved and the frame retargeted again.
+        """
+        self.check_frame(frame)
+        pos = np.asarray(position, dtype=np.float64)
+        if pos.shape != (2,) or not np.all(np.isfinite(pos)):
+            raise ValueError(f"position: expected a finite [x, y], got {position!r}")
+        if space not in ("model", "source"):
+            raise ValueError(f"space: expected 'model' or 'source', got {space!r}")
+        anim = self.animation(name)
+        j = self._output_index(anim, frame)
+        controls = {k: np.asarray(v[j], np.float64) for k, v in anim.controls.items()}
+        if space == "model":
+            if point not in controls:
+                raise ValueError(f"point {point!r}: not a control point; expected one of {sorted(controls)}")
+            pose = self.edited_motion().frames[frame].pose
+            if pose is None:
+                pose = self.motion.tracked_frames[0].pose
+            overrides = dict(controls)
+            overrides[point] = pos
+            verts, ctrl = self._retargeter(name, anim).retarget_pose(pose, overrides=overrides)
+        else:
+            pose = self.edited_motion().frames[frame].pose
+            if pose is None:
+                raise ValueError(f"frame {frame}: the fish is not tracked here, no captured point to move")
+            moved = _move_pose_point(pose, point, pos)
+            verts, ctrl = self._retargeter(name, anim).retarget_pose(moved)
+        return self._pack(np.asarray(verts), ctrl, frame=frame, tracked=True, anim=anim)
+
+    # -- export --------------------------------------------------------------------------
+    def export(self, name: str, fmt: str, *, progress: bool = False) -> Path:
+        """Write ``exports/<model>.<fmt>`` exactly as ``fishmocap retarget`` would."""
+        from ..workflows import retarget_to_file
+
+        self.model(name)
+        if fmt not in EXPORT_FORMATS:
+            raise ValueError(f"format {fmt!r}: expected one of {', '.join(EXPORT_FORMATS)}")
+        out_dir = self.root / EXPORT_DIR
+        out_dir.mkdir(exist_ok=True)
+        out = out_dir / f"{name}.{fmt}"
+        r = self.layout.retarget
+        with self._export_lock:
+            edits = edit_objects(self.edits.list())
+            retarget_to_file(
+                self.layout.motion, self.layout.models[name], out,
+                interp=r["interp"], smooth=r["smooth"], deform=r["deform"],
+                first_frame=r["first_frame"], background=r["background"],
+                source=self.video_spec, edits=edits or None, progress=progress,
+            )
+        return out
+
+    def export_path(self, filename: str) -> Path:
+        safe_name(filename, "export file")
+        p = inside(self.root, self.root / EXPORT_DIR / filename)
+        if not p.is_file():
+            raise KeyError(f"no export named {filename!r}")
+        return p
+
+
+def _move_pose_point(pose: Any, point: str, pos: np.ndarray) -> Any:
+    from ..motion import POINT_NAMES
+
+    m = re.match(r"^(up_axis|low_axis)\[(\d+)\]$", point)
+    if m:
+        arr = np.array(getattr(pose, m.group(1)))
+        i = int(m.group(2))
+        if not 0 <= i < len(arr):
+            raise ValueError(f"point {point!r}: index out of range 0..{len(arr) - 1}")
+        arr[i] = pos
+        return pose.with_points(**{m.group(1): arr})
+    if point not in POINT_NAMES:
+        raise ValueError(f"point {point!r}: not a captured point name")
+    return pose.with_points(**{point: pos})
