@@ -1,0 +1,628 @@
+"""Offscreen renderer of a deformed target model: moderngl over EGL, with a CPU fallback.
+
+The view is orthographic from the top: the world rectangle ``(0, 0)–(w, h)`` (x right,
+y down, z toward the viewer, see :class:`~fishmocap.animation.Animation`) fills the output
+image. Picture models are drawn as flat textured meshes in triangle order with alpha
+blending; 3D models get a depth test and two-sided Lambert + ambient lighting with vertex
+normals recomputed from the deformed vertices every frame.
+
+Alpha handling: textures are straight alpha (as PNGs are); they are premultiplied once at
+upload so that bilinear/mipmap filtering does not bleed the colour of transparent texels
+into the edges, blending is premultiplied "over", and the output is straight alpha again.
+
+One EGL context is created per process, on first use, and shared by every
+:class:`Renderer`; each renderer allocates its buffers once and only *writes* them per frame.
+Use a renderer from one thread.
+"""
+
+from __future__ import annotations
+
+import threading
+import warnings
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+import scipy.sparse
+
+from ..errors import FishmocapError, MissingDependencyError
+from ..model import TargetModel
+
+__all__ = ["RenderError", "Renderer", "gl_available", "vertex_normals"]
+
+Backend = Literal["auto", "gl", "cpu"]
+
+#: Direction *toward* the light in world axes (x right, y down, z toward the viewer):
+#: mostly from the viewer, a little from the top-left, so that relief reads in a top view.
+LIGHT_DIR = np.array([-0.35, -0.45, 1.0]) / np.linalg.norm([-0.35, -0.45, 1.0])
+AMBIENT = 0.35
+#: Fallback colour of a 3D mesh with neither texture nor vertex colours (RGBA, 0..1).
+DEFAULT_MESH_COLOR = (0.93, 0.55, 0.25, 1.0)
+
+
+class RenderError(FishmocapError):
+    """The renderer cannot be set up or was given unusable input."""
+
+
+# --------------------------------------------------------------------------------------
+# shared EGL context
+# --------------------------------------------------------------------------------------
+
+_ctx_lock = threading.Lock()
+_ctx: Any = None
+_ctx_error: str | None = None
+_warned_fallback = False
+
+
+def _shared_context() -> Any:
+    """The process-wide moderngl standalone EGL context (created once), or raise RenderError."""
+    global _ctx, _ctx_error
+    with _ctx_lock:
+        if _ctx is not None:
+            return _ctx
+        if _ctx_error is not None:
+            raise RenderError(_ctx_error)
+        try:
+            import moderngl
+        except ImportError as exc:  # pragma: no cover - moderngl is a core dependency
+            _ctx_error = f"OpenGL rendering needs moderngl ({exc})"
+            raise MissingDependencyError(_ctx_error) from exc
+        try:
+            _ctx = moderngl.create_standalone_context(backend="egl", require=330)
+        except Exception as exc:  # noqa: BLE001 - any EGL/driver failure means "no GL here"
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            _ctx_error = f"cannot create an OpenGL 3.3 EGL context: {msg}"
+            raise RenderError(_ctx_error) from exc
+        return _ctx
+
+
+def gl_available() -> bool:
+    """True when an offscreen OpenGL 3.3 context can be made on this machine (EGL)."""
+    try:
+        _shared_context()
+    except FishmocapError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------------------
+# geometry helpers shared by both backends
+# --------------------------------------------------------------------------------------
+
+
+def _incidence(triangles: np.ndarray, n_vertices: int) -> scipy.sparse.csr_matrix:
+    """(V, T) 0/1 matrix: vertex v belongs to triangle t."""
+    t = np.asarray(triangles, dtype=np.int64)
+    rows = t.ravel()
+    cols = np.repeat(np.arange(len(t)), 3)
+    data = np.ones(rows.size, dtype=np.float32)
+    return scipy.sparse.csr_matrix((data, (rows, cols)), shape=(n_vertices, len(t)))
+
+
+def vertex_normals(
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    *,
+    incidence: scipy.sparse.csr_matrix | None = None,
+) -> np.ndarray:
+    """Area-weighted unit vertex normals of a triangle mesh (vectorised).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float array
+        Vertex positions (any units).
+    triangles : (T, 3) int array
+    incidence : (V, T) sparse matrix, optional
+        Precomputed vertex–triangle incidence (what :class:`Renderer` caches).
+
+    Returns
+    -------
+    (V, 3) float32
+        Unit normals; a vertex of only degenerate triangles gets (0, 0, 1). The sign
+        follows the triangles' winding, which does not matter to two-sided lighting.
+    """
+    p = np.asarray(vertices, dtype=np.float32)
+    t = np.asarray(triangles)
+    a = p[t[:, 0]]
+    face = np.cross(p[t[:, 1]] - a, p[t[:, 2]] - a)  # length = 2 × area: area weighting
+    inc = incidence if incidence is not None else _incidence(t, len(p))
+    n = np.asarray(inc @ face, dtype=np.float32)
+    length = np.sqrt(np.einsum("ij,ij->i", n, n))
+    bad = length < 1e-20
+    length[bad] = 1.0
+    n /= length[:, None]
+    n[bad] = (0.0, 0.0, 1.0)
+    return n
+
+
+def _parse_color(value: Sequence[float], name: str) -> tuple[float, float, float, float]:
+    """(r, g, b[, a]): floats in 0..1, or ints in 0..255 (all ints) → straight RGBA 0..1."""
+    vals = list(value)
+    if len(vals) not in (3, 4):
+        raise RenderError(f"{name}: expected (r, g, b) or (r, g, b, a), got {tuple(vals)!r}")
+    all_int = all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in vals)
+    arr = np.asarray(vals, dtype=np.float64)
+    if all_int:
+        arr = arr / 255.0
+    if not np.all(np.isfinite(arr)) or arr.min() < 0.0 or arr.max() > 1.0:
+        raise RenderError(
+            f"{name}: expected floats in 0..1 or ints in 0..255, got {tuple(vals)!r}"
+        )
+    if arr.size == 3:
+        arr = np.append(arr, 1.0)
+    return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
+
+
+def _check_image(img: Any, name: str) -> np.ndarray:
+    arr = np.asarray(img)
+    if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.size == 0:
+        raise RenderError(
+            f"{name}: expected an RGB or RGBA uint8 image (H, W, 3|4), "
+            f"got {arr.dtype} {arr.shape}"
+        )
+    return np.ascontiguousarray(arr[:, :, :3])
+
+
+def premultiply(rgba: np.ndarray) -> np.ndarray:
+    """Straight-alpha RGBA uint8 (H, W, 4) → premultiplied RGBA uint8 (rounded)."""
+    a = rgba[..., 3:4].astype(np.uint16)
+    rgb = (rgba[..., :3].astype(np.uint16) * a + 127) // 255
+    return np.concatenate([rgb.astype(np.uint8), rgba[..., 3:4]], axis=-1)
+
+
+def unpremultiply(rgba: np.ndarray) -> np.ndarray:
+    """Premultiplied RGBA uint8 (H, W, 4) → straight alpha, in place; returns it."""
+    a = rgba[..., 3]
+    part = (a > 0) & (a < 255)
+    if part.any():
+        aa = a[part].astype(np.float32)[:, None]
+        rgb = rgba[..., :3][part].astype(np.float32) * (255.0 / aa)
+        rgba[..., :3][part] = np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
+    rgba[..., :3][a == 0] = 0
+    return rgba
+
+
+# --------------------------------------------------------------------------------------
+# GL backend
+# --------------------------------------------------------------------------------------
+
+_MESH_VS = """
+#version 330
+uniform vec2 world_size;
+uniform float z_scale;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec2 in_uv;
+in vec4 in_color;
+out vec3 v_normal;
+out vec2 v_uv;
+out vec4 v_color;
+void main() {
+    // world y grows downward; NDC y = -1 is the first row that read() returns,
+    // so the image comes back top row first without a flip.
+    vec2 ndc = in_pos.xy / world_size * 2.0 - 1.0;
+    gl_Position = vec4(ndc, -in_pos.z / z_scale, 1.0);
+    v_normal = in_normal;
+    v_uv = in_uv;
+    v_color = in_color;
+}
+"""
+
+_MESH_FS = """
+#version 330
+uniform sampler2D tex;
+uniform bool use_texture;
+uniform bool use_light;
+uniform vec3 light_dir;
+uniform float ambient;
+in vec3 v_normal;
+in vec2 v_uv;
+in vec4 v_color;
+out vec4 f_color;
+void main() {
+    vec4 c = use_texture ? texture(tex, v_uv) : v_color;   // premultiplied
+    if (c.a < 0.5 / 255.0) discard;                         // no depth for empty texels
+    if (use_light) {
+        float d = abs(dot(normalize(v_normal), light_dir)); // two-sided Lambert
+        c.rgb *= ambient + (1.0 - ambient) * d;
+    }
+    f_color = c;
+}
+"""
+
+_QUAD_VS = """
+#version 330
+in vec2 in_pos;
+out vec2 v_uv;
+void main() {
+    v_uv = in_pos * 0.5 + 0.5;     // NDC y = -1 ↔ image row 0
+    gl_Position = vec4(in_pos, 0.0, 1.0);
+}
+"""
+
+_QUAD_FS = """
+#version 330
+uniform sampler2D tex;
+in vec2 v_uv;
+out vec4 f_color;
+void main() {
+    f_color = vec4(texture(tex, v_uv).rgb, 1.0);
+}
+"""
+
+
+class _GLBackend:
+    """GPU state of one renderer in the shared context: programs, buffers, framebuffers."""
+
+    def __init__(
+        self,
+        *,
+        size: tuple[int, int],
+        world_size: tuple[float, float],
+        z_scale: float,
+        triangles: np.ndarray,
+        uvs: np.ndarray,
+        colors: np.ndarray,
+        texture: np.ndarray | None,
+        use_light: bool,
+        use_depth: bool,
+        samples: int,
+    ) -> None:
+        import moderngl
+
+        self._mgl = moderngl
+        ctx = _shared_context()
+        self.ctx = ctx
+        self.size = size
+        self.use_depth = use_depth
+        n_vertices = len(uvs)
+        self._objects: list[Any] = []
+
+        def keep(obj: Any) -> Any:
+            self._objects.append(obj)
+            return obj
+
+        self.prog = keep(ctx.program(vertex_shader=_MESH_VS, fragment_shader=_MESH_FS))
+        self.prog["world_size"].value = (float(world_size[0]), float(world_size[1]))
+        self.prog["z_scale"].value = float(z_scale)
+        self._set("use_texture", texture is not None)
+        self._set("use_light", use_light)
+        self._set("light_dir", tuple(float(v) for v in LIGHT_DIR))
+        self._set("ambient", float(AMBIENT))
+        self._set("tex", 0)
+
+        # dynamic buffers: allocated once, written every frame
+        self.pos_buf = keep(ctx.buffer(reserve=n_vertices * 12, dynamic=True))
+        self.nrm_buf = keep(ctx.buffer(reserve=n_vertices * 12, dynamic=True))
+        uv_buf = keep(ctx.buffer(np.ascontiguousarray(uvs, dtype="f4").tobytes()))
+        col_buf = keep(ctx.buffer(np.ascontiguousarray(colors, dtype="f4").tobytes()))
+        idx_buf = keep(ctx.buffer(np.ascontiguousarray(triangles, dtype="i4").tobytes()))
+        content = []
+        for buf, fmt, name in (
+            (self.pos_buf, "3f", "in_pos"),
+            (self.nrm_buf, "3f", "in_normal"),
+            (uv_buf, "2f", "in_uv"),
+            (col_buf, "4f", "in_color"),
+        ):
+            if name in self.prog:  # the compiler may drop an attribute this model never uses
+                content.append((buf, fmt, name))
+        self.vao = keep(ctx.vertex_array(self.prog, content, idx_buf, index_element_size=4))
+
+        self.tex = None
+        if texture is not None:
+            self.tex = keep(ctx.texture((texture.shape[1], texture.shape[0]), 4, texture.tobytes()))
+            self.tex.build_mipmaps()
+            self.tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            self.tex.repeat_x = False
+            self.tex.repeat_y = False
+
+        self.quad_prog = keep(ctx.program(vertex_shader=_QUAD_VS, fragment_shader=_QUAD_FS))
+        quad = np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4")
+        self.quad_vao = keep(
+            ctx.vertex_array(self.quad_prog, [(keep(ctx.buffer(quad.tobytes())), "2f", "in_pos")])
+        )
+        self.bg_tex: Any = None
+
+        samples = int(min(max(samples, 0), ctx.max_samples))
+        self.resolve_fbo = None
+        if samples > 0:
+            self.fbo = keep(
+                ctx.framebuffer(
+                    color_attachments=[keep(ctx.renderbuffer(size, 4, samples=samples))],
+                    depth_attachment=keep(ctx.depth_renderbuffer(size, samples=samples)),
+                )
+            )
+            self.resolve_fbo = keep(
+                ctx.framebuffer(color_attachments=[keep(ctx.renderbuffer(size, 4))])
+            )
+        else:
+            self.fbo = keep(
+                ctx.framebuffer(
+                    color_attachments=[keep(ctx.renderbuffer(size, 4))],
+                    depth_attachment=keep(ctx.depth_renderbuffer(size)),
+                )
+            )
+        self.samples = samples
+
+    def _set(self, name: str, value: Any) -> None:
+        if name in self.prog:
+            self.prog[name].value = value
+
+    def _upload_background(self, image: np.ndarray) -> None:
+        h, w = image.shape[:2]
+        if self.bg_tex is None or self.bg_tex.size != (w, h):
+            if self.bg_tex is not None:
+                self.bg_tex.release()
+            self.bg_tex = self.ctx.texture((w, h), 3, alignment=1)
+            self.bg_tex.filter = (self._mgl.LINEAR, self._mgl.LINEAR)
+            self.bg_tex.repeat_x = False
+            self.bg_tex.repeat_y = False
+        self.bg_tex.write(np.ascontiguousarray(image), alignment=1)
+
+    def draw(
+        self,
+        positions: np.ndarray,
+        normals: np.ndarray | None,
+        clear_color: tuple[float, float, float, float],
+        background_image: np.ndarray | None,
+        *,
+        readback: bool = True,
+    ) -> np.ndarray | None:
+        mgl = self._mgl
+        ctx = self.ctx
+        self.pos_buf.write(positions)
+        if normals is not None:
+            self.nrm_buf.write(normals)
+        self.fbo.use()
+        ctx.viewport = (0, 0, *self.size)
+        r, g, b, a = clear_color
+        ctx.clear(r * a, g * a, b * a, a, depth=1.0)  # premultiplied clear colour
+        if background_image is not None:
+            ctx.disable(mgl.BLEND | mgl.DEPTH_TEST)
+            self._upload_background(background_image)
+            self.bg_tex.use(0)
+            self.quad_vao.render(mgl.TRIANGLE_STRIP)
+        flags = mgl.BLEND | (mgl.DEPTH_TEST if self.use_depth else 0)
+        ctx.enable_only(flags)
+        ctx.blend_func = mgl.ONE, mgl.ONE_MINUS_SRC_ALPHA  # premultiplied "over"
+        ctx.depth_func = "<"
+        if self.tex is not None:
+            self.tex.use(0)
+        self.vao.render(mgl.TRIANGLES)
+        src = self.fbo
+        if self.resolve_fbo is not None:
+            ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
+            src = self.resolve_fbo
+        if not readback:
+            ctx.finish()
+            return None
+        out = np.empty((self.size[1], self.size[0], 4), dtype=np.uint8)
+        src.read_into(out, components=4, alignment=1)
+        return out
+
+    def release(self) -> None:
+        for obj in reversed(self._objects):
+            obj.release()
+        self._objects.clear()
+        if self.bg_tex is not None:
+            self.bg_tex.release()
+            self.bg_tex = None
+
+
+# --------------------------------------------------------------------------------------
+# the public renderer
+# --------------------------------------------------------------------------------------
+
+
+class Renderer:
+    """Offscreen top-view renderer of one target model.
+
+    Parameters
+    ----------
+    model : TargetModel
+        Picture model (flat, textured, alpha-blended in triangle order) or 3D model (depth
+        test, two-sided Lambert + ambient, texture / vertex colours / a default colour).
+    size : (W, H) int
+        Output image size in pixels.
+    world_size : (w, h) float
+        The world rectangle (animation units) that fills the output; x right, y down.
+    background : (r, g, b[, a]) or (H, W, 3|4) uint8 image or None, keyword-only
+        Clear colour (floats 0..1, or ints 0..255), a fixed picture stretched over the
+        output (its alpha is ignored), or None for transparent. Default None.
+    backend : {'auto', 'gl', 'cpu'}
+        'gl' needs an EGL context (raises :class:`RenderError` otherwise); 'cpu' is the
+        numba rasteriser of :mod:`fishmocap.render.raster`; 'auto' takes GL when it can and
+        otherwise falls back to the CPU with a one-time warning.
+    samples : int
+        MSAA samples for GL (0 = off; clamped to what the driver offers). The CPU backend
+        does not antialias.
+    shading : bool or None
+        Light the mesh (default: only 3D models).
+
+    Attributes
+    ----------
+    backend : str
+        'gl' or 'cpu', whichever was chosen.
+    """
+
+    def __init__(
+        self,
+        model: TargetModel,
+        *,
+        size: tuple[int, int],
+        world_size: tuple[float, float],
+        background: Sequence[float] | np.ndarray | None = None,
+        backend: Backend = "auto",
+        samples: int = 4,
+        shading: bool | None = None,
+    ) -> None:
+        global _warned_fallback
+        if not isinstance(model, TargetModel):
+            raise RenderError(f"model: expected a TargetModel, got {type(model).__name__}")
+        try:
+            width, height = (int(v) for v in size)
+        except (TypeError, ValueError):
+            raise RenderError(f"size: expected (W, H) integers, got {size!r}") from None
+        if width < 1 or height < 1 or width > 16384 or height > 16384:
+            raise RenderError(f"size: expected 1..16384 pixels each, got {size!r}")
+        try:
+            ww, wh = (float(v) for v in world_size)
+        except (TypeError, ValueError):
+            raise RenderError(f"world_size: expected (w, h) numbers, got {world_size!r}") from None
+        if not (np.isfinite(ww) and np.isfinite(wh) and ww > 0 and wh > 0):
+            raise RenderError(f"world_size: expected positive (w, h), got {world_size!r}")
+        if backend not in ("auto", "gl", "cpu"):
+            raise RenderError(f"backend: expected 'auto', 'gl' or 'cpu', got {backend!r}")
+
+        self.model = model
+        self.size = (width, height)
+        self.world_size = (ww, wh)
+        self.is_3d = model.is_3d
+        self._triangles = np.ascontiguousarray(model.triangles, dtype=np.int32)
+        self._incidence = _incidence(self._triangles, model.n_vertices) if self.is_3d else None
+        self._shading = self.is_3d if shading is None else bool(shading)
+        # depth range: generous, so that a 3D model never hits the near/far planes
+        extent = float(np.ptp(model.vertices, axis=0).max()) if model.n_vertices else 1.0
+        self._z_scale = 4.0 * max(ww, wh, extent)
+
+        self._clear: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._bg_image: np.ndarray | None = None
+        if background is not None:
+            if isinstance(background, np.ndarray) and background.ndim == 3:
+                self._bg_image = _check_image(background, "background")
+                self._clear = (0.0, 0.0, 0.0, 1.0)
+            else:
+                self._clear = _parse_color(background, "background")  # type: ignore[arg-type]
+        self._opaque = self._clear[3] >= 1.0
+
+        n = model.n_vertices
+        texture = None
+        if model.texture is not None and model.uvs is not None:
+            tex = np.asarray(model.texture)
+            if tex.dtype != np.uint8 or tex.ndim != 3 or tex.shape[2] not in (3, 4):
+                raise RenderError(f"model.texture: expected RGBA uint8, got {tex.dtype} {tex.shape}")
+            if tex.shape[2] == 3:
+                tex = np.concatenate([tex, np.full(tex.shape[:2] + (1,), 255, np.uint8)], axis=2)
+            texture = np.ascontiguousarray(premultiply(tex))
+        uvs = (
+            np.asarray(model.uvs, dtype=np.float32)
+            if model.uvs is not None
+            else np.zeros((n, 2), np.float32)
+        )
+        if model.colors is not None:
+            col = np.asarray(model.colors, dtype=np.float32)
+            if col.shape != (n, 4):
+                raise RenderError(f"model.colors: expected ({n}, 4), got {col.shape}")
+            col = col / 255.0
+        else:
+            col = np.tile(np.asarray(DEFAULT_MESH_COLOR, np.float32), (n, 1))
+        col[:, :3] *= col[:, 3:4]  # premultiplied, as the texture
+        self._positions = np.zeros((n, 3), dtype=np.float32)
+        if self.is_3d:
+            self._positions[:, 2] = model.vertices[:, 2]
+        self._rest_z = self._positions[:, 2].copy()
+
+        common = dict(
+            size=self.size,
+            world_size=self.world_size,
+            z_scale=self._z_scale,
+            triangles=self._triangles,
+            uvs=uvs,
+            colors=np.ascontiguousarray(col),
+            texture=texture,
+            use_light=self._shading,
+            use_depth=self.is_3d,
+        )
+        self._impl: Any = None
+        if backend in ("auto", "gl"):
+            try:
+                self._impl = _GLBackend(samples=samples, **common)  # type: ignore[arg-type]
+                self.backend = "gl"
+            except FishmocapError as exc:
+                if backend == "gl":
+                    raise
+                if not _warned_fallback:
+                    _warned_fallback = True
+                    warnings.warn(
+                        f"{exc}; rendering on the CPU instead (slower)",
+                        RuntimeWarning,
+                        stacklevel=2,
+                    )
+        if self._impl is None:
+            from .raster import CpuRasterizer
+
+            self._impl = CpuRasterizer(**common)  # type: ignore[arg-type]
+            self.backend = "cpu"
+
+    # ----------------------------------------------------------------------------------
+
+    def _prepare(self, vertices: Any) -> tuple[np.ndarray, np.ndarray | None]:
+        v = np.asarray(vertices)
+        n = self.model.n_vertices
+        if v.ndim != 2 or v.shape[0] != n or v.shape[1] not in (2, 3):
+            raise RenderError(f"vertices: expected ({n}, 2) or ({n}, 3), got {v.shape}")
+        pos = self._positions
+        if v.shape[1] == 3:
+            pos[:] = v
+        else:
+            pos[:, :2] = v
+            pos[:, 2] = self._rest_z
+        if not np.all(np.isfinite(pos)):
+            raise RenderError("vertices: contain non-finite coordinates")
+        normals = None
+        if self._shading:
+            normals = vertex_normals(pos, self._triangles, incidence=self._incidence)
+        return pos, normals
+
+    def render(
+        self,
+        vertices: Any,
+        *,
+        background_image: np.ndarray | None = None,
+        readback: bool = True,
+    ) -> np.ndarray:
+        """Draw the model with the given vertex positions.
+
+        Parameters
+        ----------
+        vertices : (V, 2) or (V, 3) float array
+            World positions (x right, y down, z toward the viewer); a 3D model given two
+            columns keeps its rest z.
+        background_image : (H', W', 3|4) uint8, optional
+            This frame's background (e.g. the source video frame), stretched over the
+            output; overrides the renderer's background for this frame.
+        readback : bool
+            False skips copying the image back from the GPU (benchmarks); the result is
+            then an empty (0, 0, 4) array.
+
+        Returns
+        -------
+        (H, W, 4) uint8
+            Straight-alpha RGBA, row 0 at the top (world y = 0).
+        """
+        pos, normals = self._prepare(vertices)
+        bg = self._bg_image
+        if background_image is not None:
+            bg = _check_image(background_image, "background_image")
+        if self._impl is None:
+            raise RenderError("renderer: already closed")
+        out = self._impl.draw(pos, normals, self._clear, bg, readback=readback)
+        if out is None:
+            return np.zeros((0, 0, 4), np.uint8)
+        if bg is None and not self._opaque:
+            unpremultiply(out)
+        return out
+
+    def close(self) -> None:
+        """Release the GPU objects (the shared context stays)."""
+        if self._impl is not None:
+            release = getattr(self._impl, "release", None)
+            if release is not None:
+                release()
+            self._impl = None
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
