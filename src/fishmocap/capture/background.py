@@ -1,0 +1,495 @@
+"""Background subtraction behind one interface (paper §III, §IV: "the foreground pixels are
+identified with binary mask from ViBe [23]").
+
+Every method is a :class:`BackgroundModel` with
+
+* ``seed(frames)`` — initialise from grey ``(H, W) uint8`` frames. With one frame it is used
+  as is; with several, their per-pixel temporal median is the initial background, so a fish
+  that is in view from the first frame (but moves somewhere in the file) leaves no ghost;
+* ``apply(gray, *, freeze=None) -> mask`` — classify one grey frame (``(H, W) uint8 {0, 255}``,
+  255 = foreground) and update the model. Pixels where ``freeze`` is non-zero are not updated,
+  so a tracked fish that stops is not absorbed into the background;
+* ``name`` — the registry name.
+
+Methods (see :func:`make_background`, and ``docs/capture.md`` for measured accuracy/speed):
+
+``vibe``
+    ViBe, implemented from the description in ref. [23] (Barnich & Van Droogenbroeck, IEEE TIP
+    20(6), 2011) in numba. **ViBe is covered by patents** (EP2015252, US 8009918 B2,
+    JP 4699564 B2); it is offered as a selectable method because the paper uses it.
+``median``
+    A temporal-median background (patent-free): the seed's per-pixel median, kept up to date by
+    the approximate-median rule (McFarlane & Schofield 1995: move one grey level per frame
+    toward the current frame), foreground where ``|frame - bg| > threshold``.
+``mog2``, ``knn``
+    OpenCV's Gaussian-mixture (Zivkovic 2004) and K-nearest-neighbours (Zivkovic & van der
+    Heijden 2006) subtractors (patent-free), shadow detection off (``segment`` drops shadows).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import cv2
+import numpy as np
+from numba import njit
+
+from ..errors import FishmocapError
+
+__all__ = [
+    "BACKGROUND_METHODS",
+    "DEFAULT_BACKGROUND",
+    "BackgroundError",
+    "BackgroundModel",
+    "KnnBackground",
+    "MedianBackground",
+    "Mog2Background",
+    "ViBeBackground",
+    "make_background",
+    "median_image",
+]
+
+#: The default method (chosen by measured accuracy and speed, see docs/capture.md).
+DEFAULT_BACKGROUND = "median"
+
+
+class BackgroundError(FishmocapError, ValueError):
+    """A background method or one of its options is invalid, or it was used unseeded."""
+
+
+def _check_gray(gray: np.ndarray, shape: tuple[int, int] | None) -> np.ndarray:
+    if not isinstance(gray, np.ndarray) or gray.ndim != 2 or gray.dtype != np.uint8:
+        got = getattr(gray, "shape", type(gray).__name__), getattr(gray, "dtype", "")
+        raise BackgroundError(f"background: expected a grey (H, W) uint8 frame, got {got}")
+    if shape is not None and gray.shape != shape:
+        raise BackgroundError(
+            f"background: expected frames of shape {shape}, got {gray.shape}"
+        )
+    return np.ascontiguousarray(gray)
+
+
+def median_image(frames: Sequence[np.ndarray]) -> np.ndarray:
+    """Per-pixel temporal median of grey frames.
+
+    Parameters
+    ----------
+    frames : sequence of (H, W) uint8
+        Grey frames spread through the video (``FrameSource.sample_frames``).
+
+    Returns
+    -------
+    (H, W) uint8
+        The median image: where the fish is elsewhere in more than half of the frames,
+        the median shows the background.
+    """
+    if len(frames) == 0:
+        raise BackgroundError("background seed: expected at least one frame, got none")
+    first = _check_gray(frames[0], None)
+    if len(frames) == 1:
+        return first.copy()
+    stack = np.stack([_check_gray(f, first.shape) for f in frames])
+    return np.median(stack, axis=0).round().astype(np.uint8)
+
+
+class BackgroundModel(ABC):
+    """Common interface of the background subtractors (see module docstring)."""
+
+    name: str = ""
+
+    def __init__(self) -> None:
+        self._shape: tuple[int, int] | None = None
+
+    @property
+    def seeded(self) -> bool:
+        return self._shape is not None
+
+    def seed(self, frames: Sequence[np.ndarray]) -> None:
+        """Initialise the model from one or more grey ``(H, W) uint8`` frames (their median)."""
+        med = median_image(frames)
+        self._shape = (int(med.shape[0]), int(med.shape[1]))
+        self._seed(med, [np.ascontiguousarray(f) for f in frames])
+
+    def apply(self, gray: np.ndarray, *, freeze: np.ndarray | None = None) -> np.ndarray:
+        """Classify ``gray`` ((H, W) uint8) and update; returns the (H, W) uint8 {0, 255} mask.
+
+        An unseeded model seeds itself from this first frame (live input).
+        """
+        if self._shape is None:
+            self.seed([gray])
+        g = _check_gray(gray, self._shape)
+        fr = None
+        if freeze is not None:
+            fr = np.ascontiguousarray(freeze, dtype=np.uint8)
+            if fr.shape != g.shape:
+                raise BackgroundError(
+                    f"background: freeze mask must have shape {g.shape}, got {fr.shape}"
+                )
+        return self._apply(g, fr)
+
+    @abstractmethod
+    def _seed(self, median: np.ndarray, frames: list[np.ndarray]) -> None: ...
+
+    @abstractmethod
+    def _apply(self, gray: np.ndarray, freeze: np.ndarray | None) -> np.ndarray: ...
+
+    @abstractmethod
+    def background_image(self) -> np.ndarray:
+        """The current background estimate, (H, W) uint8."""
+
+
+# --------------------------------------------------------------------------- ViBe [23]
+
+
+@njit(cache=True, inline="always")
+def _xorshift(state: np.ndarray) -> np.uint32:
+    # Marsaglia's xorshift32: a fast per-call generator, state kept between frames.
+    x = state[0]
+    x ^= (x << np.uint32(13)) & np.uint32(0xFFFFFFFF)
+    x ^= x >> np.uint32(17)
+    x ^= (x << np.uint32(5)) & np.uint32(0xFFFFFFFF)
+    state[0] = x
+    return x
+
+
+@njit(cache=True)
+def _vibe_init(median: np.ndarray, n_samples: int, state: np.ndarray) -> np.ndarray:
+    # [23] §III-B: each sample is the value of a random pixel of the 8-neighbourhood
+    # (here of the median image, the pixel itself included).
+    h, w = median.shape
+    samples = np.empty((h, w, n_samples), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            for k in range(n_samples):
+                r = _xorshift(state)
+                yy = y + np.int64(r % np.uint32(3)) - 1
+                xx = x + np.int64((r >> np.uint32(8)) % np.uint32(3)) - 1
+                yy = min(max(yy, 0), h - 1)
+                xx = min(max(xx, 0), w - 1)
+                samples[y, x, k] = median[yy, xx]
+    return samples
+
+
+@njit(cache=True)
+def _vibe_apply(
+    gray: np.ndarray,
+    samples: np.ndarray,
+    radius: int,
+    min_matches: int,
+    subsampling: int,
+    freeze: np.ndarray,
+    use_freeze: bool,
+    state: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    h, w = gray.shape
+    n = samples.shape[2]
+    phi = np.uint32(subsampling)
+    nn = np.uint32(n)
+    for y in range(h):
+        for x in range(w):
+            v = np.int32(gray[y, x])
+            # [23] §III-A: background if at least #min samples lie within radius R.
+            count = 0
+            k = 0
+            while k < n and count < min_matches:
+                d = v - np.int32(samples[y, x, k])
+                if -radius < d < radius:
+                    count += 1
+                k += 1
+            if count < min_matches:
+                out[y, x] = 255
+                continue
+            out[y, x] = 0
+            if use_freeze and freeze[y, x] != 0:
+                continue
+            # [23] §III-C: conservative, random-subsampled (1/phi) update of the pixel's own
+            # model with random sample replacement, and, independently with probability
+            # 1/phi, spatial propagation into a random 8-neighbour's model (which is what
+            # absorbs ghosts). One 32-bit draw feeds both decisions: bits 0-7 and 8-15 are
+            # the two independent 1/phi trials, the upper bits pick sample and neighbour.
+            r = _xorshift(state)
+            if (r & np.uint32(0xFF)) % phi == 0:
+                samples[y, x, (r >> np.uint32(24)) % nn] = gray[y, x]
+            if ((r >> np.uint32(8)) & np.uint32(0xFF)) % phi == 0:
+                j = (r >> np.uint32(16)) & np.uint32(7)
+                if j >= 4:
+                    j += 1  # skip the centre of the 3x3 window
+                yy = y + np.int64(j // 3) - 1
+                xx = x + np.int64(j % 3) - 1
+                if 0 <= yy < h and 0 <= xx < w:
+                    if not (use_freeze and freeze[yy, xx] != 0):
+                        samples[yy, xx, (r >> np.uint32(19)) % nn] = gray[y, x]
+
+
+class ViBeBackground(BackgroundModel):
+    """ViBe [23] on grey levels (implemented from the paper's description; patented method).
+
+    Parameters
+    ----------
+    n_samples : int
+        N, samples per pixel (20 in [23]).
+    radius : int
+        R, matching radius in grey levels (20).
+    min_matches : int
+        #min, matching samples needed to be background (2).
+    subsampling : int
+        φ, time subsampling factor of both the own-model update and the neighbour
+        propagation (16).
+    random_seed : int
+        Seed of the xorshift generator (results are reproducible).
+    """
+
+    name = "vibe"
+
+    def __init__(
+        self,
+        *,
+        n_samples: int = 20,
+        radius: int = 20,
+        min_matches: int = 2,
+        subsampling: int = 16,
+        random_seed: int = 0x9E3779B9,
+    ) -> None:
+        super().__init__()
+        for nm, val, lo in (
+            ("n_samples", n_samples, 1),
+            ("radius", radius, 1),
+            ("min_matches", min_matches, 1),
+            ("subsampling", subsampling, 1),
+        ):
+            if not isinstance(val, int | np.integer) or val < lo:
+                raise BackgroundError(f"vibe: {nm} must be an integer >= {lo}, got {val!r}")
+        if min_matches > n_samples:
+            raise BackgroundError(
+                f"vibe: min_matches ({min_matches}) cannot exceed n_samples ({n_samples})"
+            )
+        self.n_samples = int(n_samples)
+        self.radius = int(radius)
+        self.min_matches = int(min_matches)
+        self.subsampling = int(subsampling)
+        self._state = np.array([np.uint32(random_seed) or np.uint32(1)], dtype=np.uint32)
+        self._samples: np.ndarray | None = None
+        self._out: np.ndarray | None = None
+        self._nofreeze = np.zeros((1, 1), np.uint8)
+
+    def _seed(self, median: np.ndarray, frames: list[np.ndarray]) -> None:
+        self._samples = _vibe_init(median, self.n_samples, self._state)
+        self._out = np.empty(median.shape, np.uint8)
+
+    def _apply(self, gray: np.ndarray, freeze: np.ndarray | None) -> np.ndarray:
+        assert self._samples is not None and self._out is not None  # set by seed()
+        use = freeze is not None
+        _vibe_apply(
+            gray,
+            self._samples,
+            self.radius,
+            self.min_matches,
+            self.subsampling,
+            freeze if use else self._nofreeze,
+            use,
+            self._state,
+            self._out,
+        )
+        return self._out.copy()
+
+    def background_image(self) -> np.ndarray:
+        if self._samples is None:
+            raise BackgroundError("vibe: the model is not seeded yet")
+        return np.median(self._samples, axis=2).astype(np.uint8)
+
+
+# ----------------------------------------------------------------- temporal median
+
+
+class MedianBackground(BackgroundModel):
+    """Temporal-median background with the approximate-median slow update (patent-free).
+
+    Parameters
+    ----------
+    threshold : int
+        A pixel is foreground where ``|frame - background| > threshold`` (grey levels).
+    rate : int
+        Grey levels the background moves toward the current frame per frame (approximate
+        median); ``0`` keeps the seed's median for ever. Frozen pixels are not updated.
+    """
+
+    name = "median"
+
+    def __init__(self, *, threshold: int = 25, rate: int = 1) -> None:
+        super().__init__()
+        if not isinstance(threshold, int | np.integer) or not 0 < threshold < 255:
+            raise BackgroundError(f"median: threshold must be an integer in 1..254, got {threshold!r}")
+        if not isinstance(rate, int | np.integer) or not 0 <= rate < 255:
+            raise BackgroundError(f"median: rate must be an integer in 0..254, got {rate!r}")
+        self.threshold = int(threshold)
+        self.rate = int(rate)
+        self._bg: np.ndarray | None = None
+
+    def _seed(self, median: np.ndarray, frames: list[np.ndarray]) -> None:
+        self._bg = median.copy()
+
+    def _apply(self, gray: np.ndarray, freeze: np.ndarray | None) -> np.ndarray:
+        assert self._bg is not None  # set by seed()
+        bg = self._bg
+        mask = cv2.absdiff(gray, bg)
+        cv2.threshold(mask, self.threshold, 255, cv2.THRESH_BINARY, dst=mask)
+        if self.rate:
+            # Approximate median: step toward the frame, saturating uint8 arithmetic.
+            up = cv2.compare(gray, bg, cv2.CMP_GT)
+            down = cv2.compare(gray, bg, cv2.CMP_LT)
+            if freeze is not None:
+                keep = cv2.compare(freeze, 0, cv2.CMP_EQ)
+                cv2.bitwise_and(up, keep, dst=up)
+                cv2.bitwise_and(down, keep, dst=down)
+            step = np.full_like(bg, self.rate)
+            # Never overshoot the frame: min(rate, |frame - bg|).
+            diff = cv2.absdiff(gray, bg)
+            cv2.min(step, diff, dst=step)
+            cv2.add(bg, step, dst=bg, mask=up)
+            cv2.subtract(bg, step, dst=bg, mask=down)
+        return mask
+
+    def background_image(self) -> np.ndarray:
+        if self._bg is None:
+            raise BackgroundError("median: the model is not seeded yet")
+        return self._bg.copy()
+
+
+# -------------------------------------------------------------------- OpenCV methods
+
+
+class _OpenCVBackground(BackgroundModel):
+    """Shared seeding of OpenCV subtractors: the median, then the seed frames with their
+    foreground replaced by the median (so the model learns the noise, not the fish)."""
+
+    history: int = 500
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._sub: Any = None
+
+    @abstractmethod
+    def _create(self) -> Any: ...
+
+    def _seed(self, median: np.ndarray, frames: list[np.ndarray]) -> None:
+        self._sub = self._create()
+        self._sub.apply(median, learningRate=1.0)
+        cleaned = []
+        for f in frames:
+            c = f.copy()
+            moving = cv2.absdiff(f, median) > 20
+            c[moving] = median[moving]
+            cleaned.append(c)
+        # KNN needs several samples per pixel before it classifies anything as background.
+        seq = cleaned if len(cleaned) >= 8 else cleaned + [median] * (8 - len(cleaned))
+        for i, c in enumerate(seq):
+            # 1/(i+2): a running mean over the seed, so the variance reflects the real noise.
+            self._sub.apply(c, learningRate=1.0 / (i + 2))
+
+    def _apply(self, gray: np.ndarray, freeze: np.ndarray | None) -> np.ndarray:
+        # OpenCV's subtractors have no update mask; a stopped fish is kept by the tracker's
+        # Otsu segmentation in its last region instead (see track.py).
+        # An explicit rate: OpenCV's own starts at 1/(2 * frames seen), which right after
+        # seeding learns a moving fish into the background within a few frames.
+        return self._sub.apply(gray, learningRate=1.0 / self.history)
+
+    def background_image(self) -> np.ndarray:
+        if self._sub is None:
+            raise BackgroundError(f"{self.name}: the model is not seeded yet")
+        img = self._sub.getBackgroundImage()
+        return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+
+
+class Mog2Background(_OpenCVBackground):
+    """OpenCV MOG2 (Gaussian mixture per pixel), shadows off.
+
+    Parameters
+    ----------
+    history : int
+        Frames of history.
+    var_threshold : float
+        Squared Mahalanobis distance for a match.
+    """
+
+    name = "mog2"
+
+    def __init__(self, *, history: int = 500, var_threshold: float = 16.0) -> None:
+        super().__init__()
+        if not isinstance(history, int | np.integer) or history < 1:
+            raise BackgroundError(f"mog2: history must be an integer >= 1, got {history!r}")
+        if not var_threshold > 0:
+            raise BackgroundError(f"mog2: var_threshold must be > 0, got {var_threshold!r}")
+        self.history = int(history)
+        self.var_threshold = float(var_threshold)
+
+    def _create(self) -> Any:
+        return cv2.createBackgroundSubtractorMOG2(
+            history=self.history, varThreshold=self.var_threshold, detectShadows=False
+        )
+
+
+class KnnBackground(_OpenCVBackground):
+    """OpenCV KNN (K nearest neighbours among per-pixel samples), shadows off.
+
+    Parameters
+    ----------
+    history : int
+        Frames of history.
+    dist2_threshold : float
+        Squared grey distance for a sample to be near.
+    """
+
+    name = "knn"
+
+    def __init__(self, *, history: int = 500, dist2_threshold: float = 400.0) -> None:
+        super().__init__()
+        if not isinstance(history, int | np.integer) or history < 1:
+            raise BackgroundError(f"knn: history must be an integer >= 1, got {history!r}")
+        if not dist2_threshold > 0:
+            raise BackgroundError(f"knn: dist2_threshold must be > 0, got {dist2_threshold!r}")
+        self.history = int(history)
+        self.dist2_threshold = float(dist2_threshold)
+
+    def _create(self) -> Any:
+        return cv2.createBackgroundSubtractorKNN(
+            history=self.history, dist2Threshold=self.dist2_threshold, detectShadows=False
+        )
+
+
+# ------------------------------------------------------------------------ registry
+
+#: Registry: method name → class (one module, no if/elif chain).
+BACKGROUND_METHODS: dict[str, Callable[..., BackgroundModel]] = {
+    "vibe": ViBeBackground,
+    "median": MedianBackground,
+    "mog2": Mog2Background,
+    "knn": KnnBackground,
+}
+
+
+def make_background(name: str = DEFAULT_BACKGROUND, **opts: Any) -> BackgroundModel:
+    """Create a background model by registry name.
+
+    Parameters
+    ----------
+    name : {"vibe", "median", "mog2", "knn"}
+    **opts
+        Keyword options of that method's class (e.g. ``radius=20`` for ``vibe``).
+
+    Raises
+    ------
+    BackgroundError
+        Unknown name or invalid option.
+    """
+    try:
+        cls = BACKGROUND_METHODS[name]
+    except (KeyError, TypeError):
+        raise BackgroundError(
+            f"background: unknown method {name!r}; expected one of {', '.join(BACKGROUND_METHODS)}"
+        ) from None
+    try:
+        return cls(**opts)
+    except TypeError as exc:
+        raise BackgroundError(f"background {name!r}: invalid options {sorted(opts)} ({exc})") from None

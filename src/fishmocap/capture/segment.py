@@ -1,0 +1,321 @@
+"""From a foreground mask to the fish's closed contour (paper §IV, first paragraphs).
+
+"The salt and pepper noise is eliminated through a morphological opening operation on the
+binary mask. Then we identify the connected components and remove the components whose
+areas are too small" (§IV) — :func:`open_mask`, :func:`find_components`. "An adaptive
+threshold image segmentation method [26] is employed to eliminate the noise caused by
+shadow" (§IV) — :func:`otsu_threshold` (Otsu 1979) used by :func:`segment_object`, which
+also recovers the parts of a fish that do not move (a mostly still fish, or one the
+background has begun to absorb). :func:`mask_contour` gives the final closed contour.
+
+All masks are ``(H, W) uint8`` with 0 / 255; coordinates are (x, y) pixels, x right, y down.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from ..errors import FishmocapError
+
+__all__ = [
+    "Component",
+    "SegmentError",
+    "estimate_polarity",
+    "fill_holes",
+    "find_components",
+    "mask_contour",
+    "open_mask",
+    "otsu_threshold",
+    "segment_object",
+]
+
+Polarity = Literal["dark", "bright"]
+
+
+class SegmentError(FishmocapError, ValueError):
+    """A segmentation option or input is invalid."""
+
+
+@dataclass(frozen=True)
+class Component:
+    """One connected component of a foreground mask.
+
+    Attributes
+    ----------
+    label : int
+        Its label in the label image.
+    area : int
+        Pixels.
+    bbox : (x, y, w, h) ints
+        Bounding box in pixels.
+    centroid : (2,) float
+        (x, y) pixels.
+    """
+
+    label: int
+    area: int
+    bbox: tuple[int, int, int, int]
+    centroid: np.ndarray
+
+
+def _kernel(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+
+
+def open_mask(mask: np.ndarray, *, radius: int = 1) -> np.ndarray:
+    """Morphological opening (§IV: removes salt-and-pepper noise).
+
+    Parameters
+    ----------
+    mask : (H, W) uint8 {0, 255}
+    radius : int
+        Radius of the elliptical structuring element, pixels (0: no opening).
+
+    Returns
+    -------
+    (H, W) uint8 {0, 255}
+    """
+    if radius < 0:
+        raise SegmentError(f"opening radius must be >= 0, got {radius}")
+    if radius == 0:
+        return mask.copy()
+    return cv2.morphologyEx(mask, cv2.MORPH_OPEN, _kernel(radius))
+
+
+def find_components(mask: np.ndarray, *, min_area: int = 1) -> tuple[np.ndarray, list[Component]]:
+    """8-connected components of ``mask`` with at least ``min_area`` pixels (§IV).
+
+    Returns
+    -------
+    labels : (H, W) int32
+        Label image (0 = background; small components keep their labels but are not listed).
+    components : list of Component
+        The salient components, largest first.
+    """
+    if min_area < 1:
+        raise SegmentError(f"min_area must be >= 1 pixel, got {min_area}")
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(
+        (mask > 0).astype(np.uint8), connectivity=8, ltype=cv2.CV_32S
+    )
+    comps = [
+        Component(
+            label=i,
+            area=int(stats[i, cv2.CC_STAT_AREA]),
+            bbox=(
+                int(stats[i, cv2.CC_STAT_LEFT]),
+                int(stats[i, cv2.CC_STAT_TOP]),
+                int(stats[i, cv2.CC_STAT_WIDTH]),
+                int(stats[i, cv2.CC_STAT_HEIGHT]),
+            ),
+            centroid=cents[i].astype(np.float64),
+        )
+        for i in range(1, n)
+        if stats[i, cv2.CC_STAT_AREA] >= min_area
+    ]
+    comps.sort(key=lambda c: -c.area)
+    return labels, comps
+
+
+def otsu_threshold(values: np.ndarray) -> tuple[int, float]:
+    """Otsu's threshold [26] of grey levels, and its separability.
+
+    Parameters
+    ----------
+    values : (n,) uint8
+        Grey levels.
+
+    Returns
+    -------
+    t : int
+        Threshold: the lower class is ``values <= t``.
+    eta : float
+        Otsu's separability measure σ_B² / σ_T² in [0, 1] ([26], Eq. 12): near 1 for two
+        well-separated modes, about 0.64 for a single Gaussian.
+    """
+    v = np.asarray(values, dtype=np.uint8).ravel()
+    if v.size == 0:
+        return 0, 0.0
+    hist = np.bincount(v, minlength=256).astype(np.float64)
+    p = hist / v.size
+    levels = np.arange(256, dtype=np.float64)
+    omega = np.cumsum(p)  # [26] Eq. 6: zeroth-order cumulative moment
+    mu = np.cumsum(p * levels)  # Eq. 7: first-order cumulative moment
+    mu_t = mu[-1]
+    sigma_t = float((p * (levels - mu_t) ** 2).sum())
+    denom = omega * (1.0 - omega)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma_b = np.where(denom > 1e-12, (mu_t * omega - mu) ** 2 / denom, 0.0)  # Eq. 18
+    t = int(np.argmax(sigma_b))  # Eq. 19
+    eta = float(sigma_b[t] / sigma_t) if sigma_t > 0 else 0.0
+    return t, eta
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """Fill the holes of a binary mask (regions of 0 not connected to the border)."""
+    m = (mask > 0).astype(np.uint8)
+    h, w = m.shape
+    flood = np.zeros((h + 2, w + 2), np.uint8)
+    flood[1:-1, 1:-1] = m
+    ff_mask = np.zeros((h + 4, w + 4), np.uint8)
+    cv2.floodFill(flood, ff_mask, (0, 0), 1)
+    holes = flood[1:-1, 1:-1] == 0
+    out = m.copy()
+    out[holes] = 1
+    return out * np.uint8(255)
+
+
+def estimate_polarity(gray: np.ndarray, mask: np.ndarray, *, ring: int = 5) -> Polarity:
+    """Whether the object in ``mask`` is darker or brighter than its surroundings.
+
+    Compares the median grey level inside ``mask`` with that of a ``ring`` pixels wide band
+    around it.
+    """
+    m = mask > 0
+    if not m.any():
+        raise SegmentError("estimate_polarity: the mask is empty")
+    around = cv2.dilate(m.astype(np.uint8), _kernel(ring)) > 0
+    band = around & ~m
+    inner = float(np.median(gray[m]))
+    outer = float(np.median(gray[band])) if band.any() else float(np.median(gray))
+    return "dark" if inner <= outer else "bright"
+
+
+def _object_side(gray: np.ndarray, t: int, polarity: Polarity) -> np.ndarray:
+    return (gray <= t) if polarity == "dark" else (gray > t)
+
+
+def _bbox_of(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return None
+    x, y, w, h = cv2.boundingRect(pts)
+    return x, y, w, h
+
+
+def segment_object(
+    gray: np.ndarray,
+    seed: np.ndarray,
+    *,
+    polarity: Polarity,
+    ring: int = 4,
+    max_growth: float = 30.0,
+    shadow: bool | Literal["auto"] = "auto",
+    shadow_eta: float = 0.85,
+) -> tuple[np.ndarray, float]:
+    """Otsu segmentation [26] of the object around ``seed`` (shadow removed, holes filled).
+
+    1. Otsu's threshold over the grey levels of the seed dilated by ``ring`` pixels (the
+       blob and a rim of background) separates object from background; the object is the
+       ``polarity`` side. The object-side components that touch the seed are kept, so parts
+       of a fish that did not move (and so are missing from the foreground mask) are
+       recovered — unless that would grow it more than ``max_growth`` times (a textured
+       background), in which case only the object side inside the dilated seed is kept.
+    2. Shadow (§IV): a second Otsu split inside the object. A cast shadow is a large,
+       lighter-than-the-fish, darker-than-the-background part; when the split is clean
+       (separability ≥ ``shadow_eta``, the lighter part ≥ 20 % of the object and lying at
+       least a third of the way from the fish's grey level to the background's) the lighter
+       part is dropped. ``shadow=True`` always drops it, ``False`` never.
+    3. The largest component, holes filled.
+
+    Parameters
+    ----------
+    gray : (H, W) uint8
+    seed : (H, W) uint8 {0, 255}
+        The tracked blob (foreground components and/or the fish's predicted mask).
+    polarity : {"dark", "bright"}
+        The fish relative to the background.
+
+    Returns
+    -------
+    mask : (H, W) uint8 {0, 255}
+        The object (empty if nothing of the object's polarity touches the seed).
+    contrast : float
+        |object median − background median| of the Otsu classes, grey levels.
+    """
+    if polarity not in ("dark", "bright"):
+        raise SegmentError(f"polarity must be 'dark' or 'bright', got {polarity!r}")
+    if shadow not in (True, False, "auto"):
+        raise SegmentError(f"shadow must be True, False or 'auto', got {shadow!r}")
+    h, w = gray.shape
+    out = np.zeros((h, w), np.uint8)
+    box = _bbox_of(seed)
+    if box is None:
+        return out, 0.0
+    bx, by, bw, bh = box
+    # Work in a crop around the seed (its size again on every side) for speed.
+    pad = max(bw, bh) + ring + 2
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    g = gray[y0:y1, x0:x1]
+    s = (seed[y0:y1, x0:x1] > 0).astype(np.uint8)
+    region = cv2.dilate(s, _kernel(ring)) > 0
+    t, _ = otsu_threshold(g[region])
+    obj = _object_side(g, t, polarity)
+    vals_obj, vals_bg = g[region & obj], g[region & ~obj]
+    if vals_obj.size == 0 or vals_bg.size == 0:
+        return out, 0.0
+    bg_level = float(np.median(vals_bg))
+    contrast = abs(float(np.median(vals_obj)) - bg_level)
+
+    # Step 1: grow along the object side from the seed (only inside the crop).
+    n, labels = cv2.connectedComponents(obj.astype(np.uint8), connectivity=8)
+    touched = np.unique(labels[(s > 0) & obj])
+    touched = touched[touched > 0]
+    if touched.size == 0:
+        return out, contrast
+    grown = np.isin(labels, touched)
+    if grown.sum() > max_growth * max(int(s.sum()), 1):
+        grown = obj & region
+    m = grown.astype(np.uint8) * np.uint8(255)
+
+    # Step 2: the shadow split (§IV, [26]).
+    if shadow is not False:
+        inside = g[m > 0]
+        t2, eta2 = otsu_threshold(inside)
+        fish_side = _object_side(g, t2, polarity) & (m > 0)
+        n_fish = int(fish_side.sum())
+        n_light = int((m > 0).sum()) - n_fish
+        drop = shadow is True
+        if shadow == "auto" and n_fish > 0 and n_light > 0:
+            fish_level = float(np.median(g[fish_side]))
+            light_level = float(np.median(g[(m > 0) & ~fish_side]))
+            drop = (
+                eta2 >= shadow_eta
+                and n_light >= 0.2 * (n_fish + n_light)
+                and abs(light_level - fish_level) >= abs(bg_level - fish_level) / 3.0
+            )
+        if drop and n_fish > 0:
+            m = fish_side.astype(np.uint8) * np.uint8(255)
+
+    # Step 3: the largest component, holes filled.
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 1:
+        return out, contrast
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    m = fill_holes((labels == best).astype(np.uint8))
+    out[y0:y1, x0:x1] = m
+    return out, contrast
+
+
+def mask_contour(mask: np.ndarray) -> np.ndarray | None:
+    """The outer contour of the largest region of ``mask``.
+
+    Returns
+    -------
+    (K, 2) float64 or None
+        Closed contour, (x, y) pixels, every boundary pixel (``CHAIN_APPROX_NONE``), the
+        first point not repeated at the end; None when the mask is empty or too small.
+    """
+    contours, _ = cv2.findContours(
+        (mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+    )
+    if not contours:
+        return None
+    c = max(contours, key=cv2.contourArea)
+    if len(c) < 3:
+        return None
+    return c[:, 0, :].astype(np.float64)

@@ -1,0 +1,318 @@
+"""Keeps the selected fish's identity over time (paper §III: "Once the user selecting one
+object, the system will keep tracking on it and regard it as the swimming fish").
+
+The paper does not say how; this module does it with position/size continuity:
+
+* **Acquisition** — the component under ``select=(x, y)`` in the first processed frame
+  (or, if the fish there is still and not in the foreground, the object segmented around
+  that point); without ``select``, the largest moving object. A region that moved but
+  holds nothing of the fish's polarity (a *ghost* of a live-seeded background) is skipped.
+* **Tracking** — the previous mask, shifted by the smoothed velocity, predicts the fish;
+  foreground components touching the prediction (dilated by a margin that grows with size
+  and speed) form the blob, so a bigger fish moving elsewhere never steals the identity.
+  The blob and the prediction seed :func:`~fishmocap.capture.segment.segment_object`
+  (Otsu [26]), which recovers the still parts and drops the shadow. A result that grew more
+  than ``merge_ratio`` times (touching debris or another fish) is cut back to the dilated
+  prediction (the previous shape). A fish that stops is kept by the same Otsu segmentation
+  in its last region, and the pipeline does not update the background under it.
+* **Loss and re-acquisition** — when nothing of the fish's polarity and size is there
+  (it left the frame), frames are untracked; the fish is re-acquired from the foreground
+  component most like it in size, nearest its last position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from ..errors import NoFishError
+from .segment import (
+    Component,
+    Polarity,
+    SegmentError,
+    estimate_polarity,
+    find_components,
+    segment_object,
+)
+
+__all__ = ["FishTracker", "TrackResult"]
+
+
+@dataclass(frozen=True, eq=False)
+class TrackResult:
+    """The tracker's answer for one frame.
+
+    Attributes
+    ----------
+    mask : (H, W) uint8 {0, 255} or None
+        The fish's mask, None when untracked.
+    freeze : (H, W) uint8 {0, 255} or None
+        Region whose background must not be updated next frame (the fish, dilated).
+    components : int
+        Salient foreground components found in the frame.
+    state : {"acquired", "tracked", "held", "lost", "searching"}
+        ``held``: no motion, kept by Otsu segmentation in the last region.
+    """
+
+    mask: np.ndarray | None
+    freeze: np.ndarray | None
+    components: int
+    state: str
+
+
+def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    h, w = mask.shape
+    out = np.zeros_like(mask)
+    xs0, xs1 = max(0, -dx), min(w, w - dx)
+    ys0, ys1 = max(0, -dy), min(h, h - dy)
+    if xs0 < xs1 and ys0 < ys1:
+        out[ys0 + dy : ys1 + dy, xs0 + dx : xs1 + dx] = mask[ys0:ys1, xs0:xs1]
+    return out
+
+
+def _disc(radius: int) -> np.ndarray:
+    r = max(int(radius), 1)
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+class FishTracker:
+    """Follow one fish through a sequence of foreground masks.
+
+    Parameters
+    ----------
+    min_area : int
+        Smallest component considered, pixels.
+    select : (x, y) or None
+        A point on the fish in the first frame given to :meth:`update`.
+    polarity : {"auto", "dark", "bright"}
+        The fish relative to the background; "auto" decides at acquisition.
+    shadow : bool or "auto"
+        Shadow removal of :func:`segment_object`.
+    min_contrast : float
+        Grey levels between fish and background needed to accept a segmentation.
+    merge_ratio : float
+        A fish that grows by more than this factor from one frame to the next has merged
+        with something and is cut back to its predicted shape.
+    """
+
+    def __init__(
+        self,
+        *,
+        min_area: int,
+        select: tuple[float, float] | None = None,
+        polarity: Literal["auto", "dark", "bright"] = "auto",
+        shadow: bool | Literal["auto"] = "auto",
+        min_contrast: float = 15.0,
+        merge_ratio: float = 1.6,
+    ) -> None:
+        if polarity not in ("auto", "dark", "bright"):
+            raise SegmentError(f"polarity must be 'auto', 'dark' or 'bright', got {polarity!r}")
+        self.min_area = int(min_area)
+        self.select = select
+        self.polarity_opt = polarity
+        self.shadow = shadow
+        self.min_contrast = float(min_contrast)
+        self.merge_ratio = float(merge_ratio)
+        self._polarity: Polarity | None = None if polarity == "auto" else polarity
+        self._first = True
+        self._mask: np.ndarray | None = None  # last tracked mask
+        self._centroid: np.ndarray | None = None
+        self._area = 0
+        self._velocity = np.zeros(2)
+        self._missing = 0
+        self._ever = False
+
+    @property
+    def polarity(self) -> Polarity | None:
+        """The fish's polarity, once decided."""
+        return self._polarity
+
+    # ------------------------------------------------------------------ helpers
+
+    def _segment(
+        self, gray: np.ndarray, seed: np.ndarray, polarity: Polarity
+    ) -> tuple[np.ndarray, float]:
+        m, contrast = segment_object(gray, seed, polarity=polarity, shadow=self.shadow)
+        return m, contrast
+
+    def _accept(self, mask: np.ndarray, contrast: float) -> bool:
+        return contrast >= self.min_contrast and int(np.count_nonzero(mask)) >= self.min_area
+
+    def _margin(self) -> int:
+        size = np.sqrt(max(self._area, 1))
+        return int(np.ceil(max(3.0, 0.25 * size + float(np.hypot(*self._velocity)))))
+
+    def _commit(self, mask: np.ndarray, state: str, n_comp: int) -> TrackResult:
+        m = mask > 0
+        ys, xs = np.nonzero(m)
+        c = np.array([xs.mean(), ys.mean()])
+        if self._centroid is not None and self._missing == 0:
+            self._velocity = 0.5 * self._velocity + 0.5 * (c - self._centroid)
+        else:
+            self._velocity = np.zeros(2)
+        self._centroid = c
+        self._area = int(m.sum())
+        self._mask = mask
+        self._missing = 0
+        self._ever = True
+        freeze = cv2.dilate(mask, _disc(self._margin()))
+        return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state)
+
+    def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
+        self._missing += 1
+        self._mask = None
+        return TrackResult(mask=None, freeze=None, components=n_comp, state=state)
+
+    def _acquire_from(
+        self, gray: np.ndarray, labels: np.ndarray, comp: Component
+    ) -> tuple[np.ndarray, float, Polarity] | None:
+        seed = (labels == comp.label).astype(np.uint8) * np.uint8(255)
+        pol = self._polarity or self._scene_polarity(gray, seed)
+        m, contrast = self._segment(gray, seed, pol)
+        if not self._accept(m, contrast):
+            return None
+        # A still fish is only partly in the foreground: grow once more from the result.
+        m2, c2 = self._segment(gray, m, pol)
+        if self._accept(m2, c2) and np.count_nonzero(m2) <= 3 * np.count_nonzero(m):
+            m, contrast = m2, c2
+        return m, contrast, pol
+
+    @staticmethod
+    def _scene_polarity(gray: np.ndarray, seed: np.ndarray) -> Polarity:
+        # The object is the Otsu class farther from the scene's typical grey level (the
+        # background dominates a frame); a partial motion blob may hold both classes.
+        region = cv2.dilate(seed, _disc(4)) > 0
+        vals = gray[region]
+        from .segment import otsu_threshold
+
+        t, _ = otsu_threshold(vals)
+        low, high = vals[vals <= t], vals[vals > t]
+        if low.size == 0 or high.size == 0:
+            return estimate_polarity(gray, seed)
+        scene = float(np.median(gray[::4, ::4]))
+        return "dark" if abs(float(low.mean()) - scene) >= abs(float(high.mean()) - scene) else "bright"
+
+    # ---------------------------------------------------------------------- API
+
+    def update(self, gray: np.ndarray, foreground: np.ndarray, index: int) -> TrackResult:
+        """Track the fish in one frame.
+
+        Parameters
+        ----------
+        gray : (H, W) uint8
+            The frame, grey levels.
+        foreground : (H, W) uint8 {0, 255}
+            Its foreground mask after the morphological opening.
+        index : int
+            The frame's index (for messages).
+
+        Raises
+        ------
+        NoFishError
+            ``select`` is on empty background in the first frame.
+        """
+        labels, comps = find_components(foreground, min_area=self.min_area)
+        first, self._first = self._first, False
+        if first and self.select is not None:
+            return self._acquire_selected(gray, labels, comps, index)
+        if self._mask is None:
+            return self._reacquire(gray, labels, comps)
+        return self._follow(gray, labels, comps)
+
+    def _acquire_selected(
+        self, gray: np.ndarray, labels: np.ndarray, comps: list[Component], index: int
+    ) -> TrackResult:
+        assert self.select is not None
+        h, w = gray.shape
+        x, y = float(self.select[0]), float(self.select[1])
+        if not (0 <= x < w and 0 <= y < h):
+            raise NoFishError(
+                f"select point ({x:g}, {y:g}) is outside the {w}x{h} frame {index}"
+            )
+        xi, yi = int(x), int(y)
+        # The component under the point, or within 3 pixels of it.
+        win = labels[max(yi - 3, 0) : yi + 4, max(xi - 3, 0) : xi + 4]
+        by_label = {c.label: c for c in comps}
+        hit = [by_label[v] for v in np.unique(win) if v in by_label]
+        result = None
+        if hit:
+            result = self._acquire_from(gray, labels, max(hit, key=lambda c: c.area))
+        if result is None:
+            # A still fish may be missing from the foreground: segment around the point.
+            seed = np.zeros_like(gray)
+            cv2.circle(seed, (xi, yi), 3, 255, -1)
+            pol = self._polarity or estimate_polarity(gray, seed, ring=6)
+            m, contrast = self._segment(gray, seed, pol)
+            if self._accept(m, contrast) and m[yi, xi] > 0:
+                m2, c2 = self._segment(gray, m, pol)
+                if self._accept(m2, c2):
+                    m, contrast = m2, c2
+                result = (m, contrast, pol)
+        if result is None:
+            raise NoFishError(
+                f"select point ({x:g}, {y:g}) in frame {index} is not on a fish: "
+                "no moving or contrasted object there"
+            )
+        mask, _, pol = result
+        self._polarity = pol
+        return self._commit(mask, "acquired", len(comps))
+
+    def _reacquire(
+        self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]
+    ) -> TrackResult:
+        if not comps:
+            return self._lose(0, "searching" if not self._ever else "lost")
+        if self._ever and self._centroid is not None:
+            # Most like the lost fish in size, then nearest its last position.
+            lo, hi = 0.25 * self._area, 4.0 * self._area
+            cands = [c for c in comps if lo <= c.area <= hi] or comps[:1]
+            cands.sort(key=lambda c: float(np.hypot(*(c.centroid - self._centroid))))
+        else:
+            cands = comps  # largest first
+        for comp in cands[:5]:
+            got = self._acquire_from(gray, labels, comp)
+            if got is not None:
+                mask, _, pol = got
+                if self._ever and not (0.2 * self._area <= np.count_nonzero(mask) <= 5 * self._area):
+                    continue
+                self._polarity = pol
+                return self._commit(mask, "acquired", len(comps))
+        return self._lose(len(comps), "searching" if not self._ever else "lost")
+
+    def _follow(
+        self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]
+    ) -> TrackResult:
+        assert self._mask is not None and self._polarity is not None
+        dx, dy = (int(round(v)) for v in self._velocity)
+        pred = _shift(self._mask, dx, dy)
+        gate = cv2.dilate(pred, _disc(self._margin()))
+        near = np.unique(labels[gate > 0])
+        keep = [c.label for c in comps if c.label in set(near.tolist())]
+        blob = np.isin(labels, keep) if keep else np.zeros(gray.shape, bool)
+        if blob.sum() > self.merge_ratio * self._area:
+            blob &= gate > 0  # merged with something: keep the part the fish can be in
+        moved = bool(blob.any())
+        seed = ((blob | (pred > 0)).astype(np.uint8)) * np.uint8(255)
+        mask, contrast = self._segment(gray, seed, self._polarity)
+        area = int(np.count_nonzero(mask))
+        if area > self.merge_ratio * self._area:
+            # Touching debris or another fish: cut back to the previous shape (dilated).
+            cut = cv2.bitwise_and(mask, gate)
+            n, lab, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=8)
+            if n > 1:
+                best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+                mask = (lab == best).astype(np.uint8) * np.uint8(255)
+                area = int(stats[best, cv2.CC_STAT_AREA])
+        ok = (
+            self._accept(mask, contrast)
+            and area >= 0.35 * self._area
+            and np.count_nonzero(cv2.bitwise_and(mask, gate)) >= 0.5 * area
+        )
+        if not ok:
+            # Gone (left the frame, hidden): untracked; look for it again next frame.
+            self._velocity = np.zeros(2)
+            return self._lose(len(comps))
+        return self._commit(mask, "tracked" if moved else "held", len(comps))
