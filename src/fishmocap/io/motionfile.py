@@ -1,0 +1,394 @@
+"""The motion file: the project's documented JSON interchange format (docs/motion-format.md).
+
+::
+
+    {"format": "fishmocap.motion", "version": 1,
+     "source": {"path": ..., "width": ..., "height": ..., "fps": ..., "frame_count": ...},
+     "params": {"u_num": 3, "l_num": 15, "harmonics": 5, "background": "...", ...},
+     "frames": [
+      {"index":0,"time":0.0,"tracked":true,"center":[x,y],"m_dir":[dx,dy],"head":[x,y],...},
+      {"index":1,"time":0.04,"tracked":false},
+      ...
+     ]}
+
+One frame per line: compact, yet a diff or ``grep`` shows frames. A path ending ``.gz``
+is written gzip-compressed; :func:`load_motion` recognises gzip by its magic bytes,
+whatever the name. Writing is atomic (:func:`fishmocap._atomic.atomic_path`), and
+:func:`save_motion` refuses what :func:`load_motion` would refuse, so a file this module
+wrote always loads.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import math
+import os
+import zlib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._atomic import write_bytes_atomic
+from ..errors import FormatError
+from ..motion import POINT_NAMES, FishPose, Motion, MotionFrame, SourceInfo
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "save_motion",
+    "load_motion",
+    "motion_to_dict",
+    "motion_from_dict",
+]
+
+#: Value of the top-level ``"format"`` key.
+FORMAT = "fishmocap.motion"
+#: The format version this module writes and reads.
+VERSION = 1
+
+_TOP_KEYS = ("format", "version", "source", "params", "frames")
+_SOURCE_KEYS = ("path", "width", "height", "fps", "frame_count")
+_POSE_KEYS = ("center", "m_dir", *POINT_NAMES[1:], "up_axis", "low_axis", "contour")
+_OPTIONAL_POSE_KEYS = ("smooth_contour", "medial_axis")
+_UNTRACKED_KEYS = ("index", "time", "tracked")
+_GZIP_MAGIC = b"\x1f\x8b"
+_UNIT_TOL = 1e-3  # m_dir is written with 6 decimals
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "a boolean", str: "a string", list: "a list", dict: "an object", type(None): "null"}.get(
+        type(value), type(value).__name__
+    )
+
+
+class _Where:
+    """Builds one-line FormatError messages: ``<file>: <place>: <field>: expected ..., got ...``."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def error(self, place: str, what: str) -> FormatError:
+        return FormatError(f"{self.path}: {place}: {what}" if place else f"{self.path}: {what}")
+
+    def expect(self, place: str, field: str, expected: str, got: Any) -> FormatError:
+        return self.error(place, f"{field}: expected {expected}, got {_short(got)}")
+
+    def integer(self, place: str, field: str, value: Any, *, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.expect(place, field, f"an integer >= {minimum}", value)
+        return value
+
+    def number(self, place: str, field: str, value: Any, *, positive: bool = False) -> float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok or (positive and value <= 0):
+            raise self.expect(place, field, "a positive finite number" if positive else "a finite number", value)
+        return float(value)
+
+    def points(
+        self, place: str, field: str, value: Any, *, rows: int | None, min_rows: int = 1, rows_from: str = ""
+    ) -> np.ndarray:
+        """``rows=None`` → one (x, y) pair; else a list of ``rows`` pairs (or >= min_rows)."""
+        want = (
+            "an [x, y] pair of numbers"
+            if rows is None
+            else (f"a list of {rows} [x, y] pairs" if rows > 0 else f"a list of at least {min_rows} [x, y] pairs")
+        )
+        if not isinstance(value, list):
+            raise self.expect(place, field, want, value)
+        try:
+            arr = np.asarray(value)
+        except ValueError:  # ragged
+            raise self.expect(place, field, want, value) from None
+        if arr.dtype.kind not in "iuf":
+            raise self.expect(place, field, want + " (numbers)", value)
+        shape_ok = (
+            arr.shape == (2,)
+            if rows is None
+            else (arr.ndim == 2 and arr.shape[1] == 2 and (arr.shape[0] == rows if rows > 0 else arr.shape[0] >= min_rows))
+        )
+        if not shape_ok:
+            got = f"shape {arr.shape}" + (f" (params {rows_from} is {rows})" if rows_from else "")
+            raise self.error(place, f"{field}: expected {want}, got {got}")
+        arr = arr.astype(np.float64)
+        if not np.all(np.isfinite(arr)):
+            raise self.error(place, f"{field}: expected finite numbers, got NaN or infinity")
+        return arr
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _jsonable(value: Any, where: str) -> Any:
+    """Plain JSON types from what a params dict may hold (numpy scalars/arrays, tuples, paths)."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        if not math.isfinite(float(value)):
+            raise FormatError(f"cannot save motion: {where}: expected a finite number, got {value!r}")
+        return float(value)
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist(), where)
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise FormatError(f"cannot save motion: {where}: expected JSON data, got {type(value).__name__}")
+
+
+def motion_to_dict(motion: Motion, *, include_extra: bool = False, ndigits: int = 3) -> dict[str, Any]:
+    """The motion-file layout of ``motion`` as plain Python data (not yet validated).
+
+    Parameters
+    ----------
+    motion : Motion
+    include_extra : bool
+        Also write each pose's ``smooth_contour`` and ``medial_axis`` when present.
+    ndigits : int
+        Decimals kept for pixel coordinates (``m_dir`` keeps 6, ``time`` 6).
+
+    Notes
+    -----
+    ``params`` lacking ``u_num``/``l_num`` get them from the first tracked pose (or the
+    :class:`Motion` defaults), so the file states the axis lengths its frames use.
+    """
+    params = _jsonable(dict(motion.params), "params")
+    first = next((f.pose for f in motion.frames if f.pose is not None), None)
+    params.setdefault("u_num", first.u_num if first is not None else motion.u_num)
+    params.setdefault("l_num", first.l_num if first is not None else motion.l_num)
+    frames: list[dict[str, Any]] = []
+    for k, f in enumerate(motion.frames):
+        t = _jsonable(f.time, f"frames[{k}].time")
+        d: dict[str, Any] = {
+            "index": _jsonable(f.index, f"frames[{k}].index"),
+            "time": round(t, 6) if isinstance(t, float) else t,
+            "tracked": f.pose is not None,
+        }
+        if f.pose is not None:
+            d.update(f.pose.to_dict(include_extra=include_extra, ndigits=ndigits))
+        frames.append(d)
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "source": _jsonable(motion.source.to_dict(), "source"),
+        "params": params,
+        "frames": frames,
+    }
+
+
+def _dumps(doc: dict[str, Any]) -> str:
+    compact: dict[str, Any] = {"separators": (",", ":"), "allow_nan": False, "ensure_ascii": False}
+    loose: dict[str, Any] = {"allow_nan": False, "ensure_ascii": False}
+    head = (
+        f'{{"format": {json.dumps(doc["format"])}, "version": {doc["version"]},\n'
+        f' "source": {json.dumps(doc["source"], **loose)},\n'
+        f' "params": {json.dumps(doc["params"], **loose)},\n'
+        f' "frames": ['
+    )
+    body = ",\n".join("  " + json.dumps(f, **compact) for f in doc["frames"])
+    return head + ("\n" + body + "\n ]}\n" if body else "]}\n")
+
+
+def save_motion(
+    motion: Motion, path: str | os.PathLike[str], *, include_extra: bool = False, ndigits: int = 3
+) -> None:
+    """Write ``motion`` to ``path`` atomically; gzip-compressed when ``path`` ends ``.gz``.
+
+    Parameters
+    ----------
+    motion : Motion
+    path : str or PathLike
+        Target file; its folder must exist.
+    include_extra, ndigits
+        See :func:`motion_to_dict`.
+
+    Raises
+    ------
+    FormatError
+        The motion would not make a valid file (checked exactly as :func:`load_motion`
+        checks, so nothing is written that cannot be read back): e.g. a pose whose
+        ``up_axis`` length differs from ``params["u_num"]``, indices not increasing,
+        times going back, params that are not JSON data.
+    """
+    doc = motion_to_dict(motion, include_extra=include_extra, ndigits=ndigits)
+    motion_from_dict(doc, path=f"cannot save motion to {os.fspath(path)}")
+    data = _dumps(doc).encode("utf-8")
+    if str(path).lower().endswith(".gz"):
+        data = gzip.compress(data, compresslevel=6, mtime=0)
+    try:
+        write_bytes_atomic(path, data)
+    except FileNotFoundError as exc:
+        raise FormatError(f"cannot save motion to {path}: {exc}") from None
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def _read_text(path: str) -> str:
+    try:
+        raw = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise FormatError(f"{path}: no such motion file") from None
+    except IsADirectoryError:
+        raise FormatError(f"{path}: expected a motion file, got a folder") from None
+    except OSError as exc:
+        raise FormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if raw.startswith(_GZIP_MAGIC):
+        try:
+            raw = gzip.decompress(raw)
+        except (OSError, EOFError, zlib.error):
+            raise FormatError(f"{path}: corrupt or truncated gzip data") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not a motion file (not UTF-8 text at byte {exc.start})") from None
+
+
+def _pose(w: _Where, place: str, d: dict[str, Any], u_num: int, l_num: int) -> FishPose:
+    missing = [k for k in _POSE_KEYS if k not in d]
+    if missing:
+        raise w.error(place, f"tracked frame is missing {', '.join(missing)}")
+    extra = sorted(set(d) - set(_POSE_KEYS) - set(_OPTIONAL_POSE_KEYS) - set(_UNTRACKED_KEYS))
+    if extra:
+        raise w.error(place, f"unknown field {', '.join(extra)}")
+    kw: dict[str, Any] = {name: w.points(place, name, d[name], rows=None) for name in POINT_NAMES}
+    m = w.points(place, "m_dir", d["m_dir"], rows=None)
+    norm = float(np.hypot(*m))
+    if abs(norm - 1.0) > _UNIT_TOL:
+        raise w.error(place, f"m_dir: expected a unit vector, got length {norm:.6g}")
+    kw["m_dir"] = m
+    kw["up_axis"] = w.points(place, "up_axis", d["up_axis"], rows=u_num, rows_from="u_num")
+    kw["low_axis"] = w.points(place, "low_axis", d["low_axis"], rows=l_num, rows_from="l_num")
+    kw["contour"] = w.points(place, "contour", d["contour"], rows=0, min_rows=3)
+    for name in _OPTIONAL_POSE_KEYS:
+        if name in d:
+            kw[name] = w.points(place, name, d[name], rows=0, min_rows=2)
+    try:
+        return FishPose(**kw)
+    except ValueError as exc:  # FishPose's own checks; should not trigger after ours
+        raise w.error(place, " ".join(str(exc).split())) from None
+
+
+def motion_from_dict(doc: Any, *, path: str = "<motion>") -> Motion:
+    """Validate the motion-file layout (already parsed JSON) and build a :class:`Motion`.
+
+    ``path`` only names the input in error messages.
+
+    Raises
+    ------
+    FormatError
+        One line: the path, the frame (``frames[k] (index i)``), the field, what was
+        expected and what was found.
+    """
+    w = _Where(path)
+    if not isinstance(doc, dict):
+        raise w.error("", f"expected a JSON object at the top, got {_type_name(doc)}")
+    if doc.get("format") != FORMAT:
+        raise w.error("", f"not a fishmocap motion file: format: expected {FORMAT!r}, got {_short(doc.get('format'))}")
+    version = doc.get("version")
+    if isinstance(version, int) and not isinstance(version, bool) and version > VERSION:
+        raise w.error("", f"version {version} is newer than this fishmocap reads (up to {VERSION})")
+    if version != VERSION or isinstance(version, bool):
+        raise w.expect("", "version", str(VERSION), version)
+    missing = [k for k in _TOP_KEYS if k not in doc]
+    if missing:
+        raise w.error("", f"missing {', '.join(missing)}")
+    extra = sorted(set(doc) - set(_TOP_KEYS))
+    if extra:
+        raise w.error("", f"unknown top-level field {', '.join(extra)}")
+
+    src = doc["source"]
+    if not isinstance(src, dict):
+        raise w.expect("source", "source", "an object", src)
+    missing = [k for k in _SOURCE_KEYS if k not in src]
+    if missing:
+        raise w.error("source", f"missing {', '.join(missing)}")
+    if not isinstance(src["path"], str):
+        raise w.expect("source", "path", "a string", src["path"])
+    source = SourceInfo(
+        path=src["path"],
+        width=w.integer("source", "width", src["width"], minimum=1),
+        height=w.integer("source", "height", src["height"], minimum=1),
+        fps=w.number("source", "fps", src["fps"], positive=True),
+        frame_count=w.integer("source", "frame_count", src["frame_count"], minimum=0),
+    )
+
+    params = doc["params"]
+    if not isinstance(params, dict):
+        raise w.expect("params", "params", "an object", params)
+    for key in ("u_num", "l_num"):
+        if key not in params:
+            raise w.error("params", f"missing {key}")
+        w.integer("params", key, params[key], minimum=1)
+    if "harmonics" in params:
+        w.integer("params", "harmonics", params["harmonics"], minimum=1)
+    if "background" in params and not isinstance(params["background"], str):
+        raise w.expect("params", "background", "a string", params["background"])
+    u_num, l_num = int(params["u_num"]), int(params["l_num"])
+
+    raw_frames = doc["frames"]
+    if not isinstance(raw_frames, list):
+        raise w.expect("", "frames", "a list", raw_frames)
+    frames: list[MotionFrame] = []
+    prev_index, prev_time = -1, -math.inf
+    for k, d in enumerate(raw_frames):
+        place = f"frames[{k}]"
+        if not isinstance(d, dict):
+            raise w.expect(place, "frame", "an object", d)
+        for key in _UNTRACKED_KEYS:
+            if key not in d:
+                raise w.error(place, f"missing {key}")
+        index = w.integer(place, "index", d["index"], minimum=0)
+        place = f"frames[{k}] (index {index})"
+        if index <= prev_index:
+            raise w.error(place, f"index: expected increasing indices (> {prev_index}), got {index}")
+        t = w.number(place, "time", d["time"])
+        if t < prev_time:
+            raise w.error(place, f"time: expected >= the previous frame's {prev_time:g}, got {t:g}")
+        tracked = d["tracked"]
+        if not isinstance(tracked, bool):
+            raise w.expect(place, "tracked", "true or false", tracked)
+        if tracked:
+            pose: FishPose | None = _pose(w, place, d, u_num, l_num)
+        else:
+            extra = sorted(set(d) - set(_UNTRACKED_KEYS))
+            if extra:
+                raise w.error(place, f"untracked frame has pose fields ({', '.join(extra)})")
+            pose = None
+        frames.append(MotionFrame(index=index, time=t, pose=pose))
+        prev_index, prev_time = index, t
+    return Motion(source=source, params=dict(params), frames=frames)
+
+
+def load_motion(path: str | os.PathLike[str]) -> Motion:
+    """Read and validate a motion file (plain or gzip-compressed JSON).
+
+    Raises
+    ------
+    FormatError
+        Missing/unreadable file, truncated or invalid JSON, wrong format or version,
+        or any field of the wrong type, shape (e.g. ``up_axis`` length != ``u_num``)
+        or value (non-finite numbers, indices not increasing). One line naming the
+        path, the frame and the field.
+    """
+    p = os.fspath(path)
+    text = _read_text(p)
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        hint = "" if text.rstrip().endswith("}") else "; the file is truncated (it does not end with '}')"
+        raise FormatError(f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg}){hint}") from None
+    except RecursionError:
+        raise FormatError(f"{p}: not a motion file (JSON nested too deeply)") from None
+    return motion_from_dict(doc, path=p)
