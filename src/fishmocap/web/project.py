@@ -234,27 +234,27 @@ def _edits_module() -> Any:
 
 
 def validate_edit(raw: Any) -> dict[str, Any]:
-    """One edit from JSON → the normalised JSON dict of :mod:`fishmocap.retarget.edits`."""
+    """One edit from JSON → the normalised JSON dict of :class:`~fishmocap.retarget.edits.PoseEdit`."""
     mod = _edits_module()
     if not isinstance(raw, dict):
         raise ValueError(f"expected an edit object, got {type(raw).__name__}")
     clean = {k: v for k, v in raw.items() if k != "id"}
-    return mod.edit_from_dict(clean).to_dict()
+    return mod.PoseEdit.from_dict(clean).to_dict()
 
 
 def dump_edits(edits: list[dict[str, Any]]) -> Any:
+    """The edit list → the ``fishmocap.edits`` JSON document (what ``--edits`` reads)."""
     mod = _edits_module()
-    return mod.edits_to_json([mod.edit_from_dict(e) for e in edits])
+    return mod.edits_to_dict(mod.coerce_edits(edits))
 
 
 def load_edits_doc(doc: Any) -> list[Any]:
     mod = _edits_module()
-    return [e.to_dict() for e in mod.edits_from_json(doc)]
+    return [e.to_dict() for e in mod.edits_from_dict(doc)]
 
 
 def edit_objects(edits: list[dict[str, Any]]) -> list[Any]:
-    mod = _edits_module()
-    return [mod.edit_from_dict(e) for e in edits]
+    return list(_edits_module().coerce_edits(edits))
 
 
 # -- the frames of the source video ------------------------------------------------------
@@ -442,7 +442,7 @@ class Project:
         self._lock = threading.RLock()
         self._anims: dict[str, tuple[int, Any]] = {}
         self._anim_locks: dict[str, threading.Lock] = {n: threading.Lock() for n in self.models}
-        self._retargeters: dict[str, Any] = {}
+        self._retargeters: dict[str, tuple[float, Any]] = {}
         self._edited_motion: tuple[int, Motion] | None = None
         self._overlay_cache: OrderedDict[tuple[int, int], bytes] = OrderedDict()
         self._curves: tuple[int, dict[str, Any]] | None = None
@@ -502,7 +502,7 @@ class Project:
             v = self.edits.version
             if self._edited_motion is None or self._edited_motion[0] != v:
                 mod = _edits_module()
-                m = mod.apply_source_edits(self.motion, edit_objects(self.edits.list()))
+                m = mod.apply_capture_edits(self.motion, edit_objects(self.edits.list()))
                 self._edited_motion = (v, m)
             return self._edited_motion[1]
 
@@ -614,50 +614,73 @@ class Project:
         }
 
     def _retargeter(self, name: str, anim: Any) -> Any:
+        """A Retargeter with the animation's Eq. 11 ``init_len`` (so the same ``scale_k``)."""
         from ..retarget.twolevel import Retargeter
 
+        init_len = float(anim.meta["init_len"])
         with self._lock:
-            r = self._retargeters.get(name)
-            if r is None:
-                init_len = float(anim.meta["init_len"]) if hasattr(anim, "meta") and "init_len" in getattr(anim, "meta", {}) else None
-                if init_len is None:
-                    init_len = self.model(name).skeleton.body_len / float(anim.scale_k)
-                r = Retargeter(self.model(name), deform=self.layout.retarget["deform"], init_len=init_len)
-                self._retargeters[name] = r
-            return r
+            cached = self._retargeters.get(name)
+            if cached is None or cached[0] != init_len:
+                rt = Retargeter(self.model(name), deform=self.layout.retarget["deform"],
+                                init_len=init_len)
+                cached = (init_len, rt)
+                self._retargeters[name] = cached
+            return cached[1]
+
+    def check_edit(self, raw: Any) -> None:
+        """Check an edit against this project (frame range, tracked key, point names)."""
+        if not isinstance(raw, dict):
+            return  # the store's validation says what is wrong
+        frame = raw.get("frame")
+        if isinstance(frame, int | float) and not isinstance(frame, bool):
+            if not 0 <= frame <= self.n_frames - 1:
+                raise ValueError(f"edit frame {frame}: out of range 0..{self.n_frames - 1}")
+            if raw.get("space", "capture") == "capture":
+                if frame != int(frame) or self.motion.frames[int(frame)].pose is None:
+                    raise ValueError(
+                        f"edit frame {frame}: the fish is not tracked there, so no captured point "
+                        "can be moved; edit the model instead"
+                    )
+        point = raw.get("point")
+        names = _control_names(self.motion.tracked_frames[0].pose)
+        if isinstance(point, str) and point not in names:
+            raise ValueError(f"edit point {point!r}: not a control point of this motion ({', '.join(names)})")
 
     def preview(self, name: str, frame: int, point: str, position: Any, space: str) -> dict[str, Any]:
         """The model at ``frame`` with one control point dragged to ``position``.
 
-        ``space='model'``: the explicit model's control point (world units) is overridden
-        on top of this frame's retargeted control points, so the preview equals the key
-        frame of the edit once it is saved. ``space='source'``: the captured point (source
-        pixels) is moved and the frame retargeted again.
+        ``space='model'``: every control point of this frame's retargeted model is kept
+        and the dragged one overridden (world units) — exactly the key frame the edit
+        gives once saved (model edits act after smoothing). ``space='capture'``: the
+        captured point (source px) moves; the frame's retargeted vertices change by
+        the difference the move makes to the unsmoothed retargeting (the saved edit then
+        goes through the smoothing filter with the rest of the motion).
         """
         self.check_frame(frame)
         pos = np.asarray(position, dtype=np.float64)
         if pos.shape != (2,) or not np.all(np.isfinite(pos)):
             raise ValueError(f"position: expected a finite [x, y], got {position!r}")
-        if space not in ("model", "source"):
-            raise ValueError(f"space: expected 'model' or 'source', got {space!r}")
+        if space not in ("model", "capture"):
+            raise ValueError(f"space: expected 'model' or 'capture', got {space!r}")
         anim = self.animation(name)
+        rt = self._retargeter(name, anim)
         j = self._output_index(anim, frame)
         controls = {k: np.asarray(v[j], np.float64) for k, v in anim.controls.items()}
+        if point not in controls:
+            raise ValueError(f"point {point!r}: not a control point; expected one of {sorted(controls)}")
+        pose = self.edited_motion().frames[frame].pose
         if space == "model":
-            if point not in controls:
-                raise ValueError(f"point {point!r}: not a control point; expected one of {sorted(controls)}")
-            pose = self.edited_motion().frames[frame].pose
-            if pose is None:
-                pose = self.motion.tracked_frames[0].pose
             overrides = dict(controls)
             overrides[point] = pos
-            verts, ctrl = self._retargeter(name, anim).retarget_pose(pose, overrides=overrides)
+            verts, ctrl = rt.retarget_pose(pose or self.motion.tracked_frames[0].pose,
+                                           overrides=overrides)
         else:
-            pose = self.edited_motion().frames[frame].pose
             if pose is None:
                 raise ValueError(f"frame {frame}: the fish is not tracked here, no captured point to move")
-            moved = _move_pose_point(pose, point, pos)
-            verts, ctrl = self._retargeter(name, anim).retarget_pose(moved)
+            v0, c0 = rt.retarget_pose(pose)
+            v1, c1 = rt.retarget_pose(_move_pose_point(pose, point, pos))
+            verts = anim.vertices[j].astype(np.float64) + (v1 - v0)
+            ctrl = {k: controls[k] + (c1[k] - c0[k]) for k in controls}
         return self._pack(np.asarray(verts), ctrl, frame=frame, tracked=True, anim=anim)
 
     # -- export --------------------------------------------------------------------------
@@ -678,7 +701,8 @@ class Project:
                 self.layout.motion, self.layout.models[name], out,
                 interp=r["interp"], smooth=r["smooth"], deform=r["deform"],
                 first_frame=r["first_frame"], background=r["background"],
-                source=self.video_spec, edits=edits or None, progress=progress,
+                source=self.video_spec if r["background"] == "video" else None,
+                edits=edits or None, progress=progress,
             )
         return out
 

@@ -270,8 +270,7 @@ class EditorHandler(BaseHTTPRequestHandler):
         self._json(self.project.edits.state())
 
     def _check_edit_frame(self, body: Any) -> None:
-        if isinstance(body, dict) and isinstance(body.get("frame"), int):
-            self.project.check_frame(body["frame"])
+        self.project.check_edit(body)
 
     def h_edits_add(self) -> None:
         b = self._body()
@@ -281,7 +280,9 @@ class EditorHandler(BaseHTTPRequestHandler):
 
     def h_edits_update(self, id: str) -> None:  # noqa: A002
         b = self._body()
-        self._check_edit_frame(b)
+        edits = self.project.edits.list()
+        if isinstance(b, dict) and 0 <= int(id) < len(edits):
+            self.project.check_edit(dict(edits[int(id)], **b))
         self.project.edits.update(int(id), b)
         self._json(self.project.edits.state())
 

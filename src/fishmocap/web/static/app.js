@@ -92,7 +92,6 @@ function drawHandles(group, svg, points, space) {
   if (!points) return;
   const r = handleRadius(svg), keyed = keyedPoints(space);
   for (const [name, p] of Object.entries(points)) {
-    if (name === "center" && space === "source") continue;
     const c = el("circle", { cx: p[0], cy: p[1], r: name.includes("axis") ? r * 0.75 : r,
       class: `handle g-${groupOf(name)}${keyed.has(name) ? " keyed" : ""}`, "data-name": name }, group);
     el("title", {}, c).textContent = `${name} (${space === "model" ? "model" : "captured"})`;
@@ -104,7 +103,7 @@ function drawModelHandles() {
 }
 function drawSourceHandles() {
   const fr = S.motion && S.motion.frames[S.frame];
-  drawHandles($("#source-handles"), $("#source-svg"), fr && fr.tracked ? fr.points : null, "source");
+  drawHandles($("#source-handles"), $("#source-svg"), fr && fr.tracked ? fr.points : null, "capture");
 }
 
 // -- loading frames ------------------------------------------------------------------------
@@ -189,13 +188,13 @@ async function endDrag() {
   try {
     setStatus(`saving edit of ${d.point}…`, "busy");
     const st = await api("POST", "/api/edits", { frame: d.frame, point: d.point, space: d.space,
-      position: d.pos, span: S.span });
+      target: d.pos, span: S.span });
     S.drag = null;
     applyEdits(st);
     setStatus(`edit saved: ${d.point} at frame ${d.frame}`);
   } catch (e) { S.drag = null; fail(e); goto(S.frame, { save: false }); }
 }
-for (const [svgSel, space] of [["#model-svg", "model"], ["#source-svg", "source"]]) {
+for (const [svgSel, space] of [["#model-svg", "model"], ["#source-svg", "capture"]]) {
   const svg = $(svgSel);
   svg.addEventListener("pointerdown", (ev) => startDrag(svg, space, ev));
   svg.addEventListener("pointermove", moveDrag);
@@ -228,7 +227,7 @@ function renderEditList() {
     const td = (text, cls) => { const c = document.createElement("td"); c.textContent = text; if (cls) c.className = cls; tr.appendChild(c); return c; };
     td(e.id + 1);
     td(e.frame, "go").onclick = () => goto(e.frame);
-    td(e.point); td(e.space === "source" ? "captured" : "model");
+    td(e.point); td(e.space === "capture" ? "captured" : "model");
     const inp = document.createElement("input"); inp.type = "number"; inp.min = 0; inp.value = e.span;
     inp.onchange = () => api("PUT", `/api/edits/${e.id}`, { span: Math.max(0, inp.value | 0) }).then(applyEdits).catch(fail);
     td("").appendChild(inp);
