@@ -201,6 +201,7 @@ def segment_object(
     seed: np.ndarray,
     *,
     polarity: Polarity,
+    support: np.ndarray | None = None,
     ring: int = 4,
     max_growth: float = 30.0,
     shadow: bool | Literal["auto"] = "auto",
@@ -214,6 +215,9 @@ def segment_object(
        of a fish that did not move (and so are missing from the foreground mask) are
        recovered — unless that would grow it more than ``max_growth`` times (a textured
        background), in which case only the object side inside the dilated seed is kept.
+       Foreground pixels of ``support`` on the object's side of the background level are
+       added: faint parts (a larva's tail) that the background subtraction found but that
+       fall on the background side of Otsu's threshold.
     2. Shadow (§IV): a second Otsu split inside the object. A cast shadow is a large,
        lighter-than-the-fish, darker-than-the-background part; when the split is clean
        (separability ≥ ``shadow_eta``, the lighter part ≥ 20 % of the object and lying at
@@ -228,6 +232,8 @@ def segment_object(
         The tracked blob (foreground components and/or the fish's predicted mask).
     polarity : {"dark", "bright"}
         The fish relative to the background.
+    support : (H, W) uint8 {0, 255}, optional
+        The foreground pixels of the tracked blob (see step 1).
 
     Returns
     -------
@@ -270,6 +276,12 @@ def segment_object(
     grown = np.isin(labels, touched)
     if grown.sum() > max_growth * max(int(s.sum()), 1):
         grown = obj & region
+    if support is not None:
+        # Faint moving parts: darker (brighter) than the background level by a few levels.
+        delta = max(3.0, 0.1 * contrast)
+        sup = support[y0:y1, x0:x1] > 0
+        side = (g < bg_level - delta) if polarity == "dark" else (g > bg_level + delta)
+        grown |= sup & side
     m = grown.astype(np.uint8) * np.uint8(255)
 
     # Step 2: the shadow split (§IV, [26]).

@@ -133,10 +133,15 @@ class FishTracker:
     # ------------------------------------------------------------------ helpers
 
     def _segment(
-        self, gray: np.ndarray, seed: np.ndarray, polarity: Polarity
+        self,
+        gray: np.ndarray,
+        seed: np.ndarray,
+        polarity: Polarity,
+        support: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
-        m, contrast = segment_object(gray, seed, polarity=polarity, shadow=self.shadow)
-        return m, contrast
+        return segment_object(
+            gray, seed, polarity=polarity, support=support, shadow=self.shadow
+        )
 
     def _accept(self, mask: np.ndarray, contrast: float) -> bool:
         return contrast >= self.min_contrast and int(np.count_nonzero(mask)) >= self.min_area
@@ -171,11 +176,11 @@ class FishTracker:
     ) -> tuple[np.ndarray, float, Polarity] | None:
         seed = (labels == comp.label).astype(np.uint8) * np.uint8(255)
         pol = self._polarity or self._scene_polarity(gray, seed)
-        m, contrast = self._segment(gray, seed, pol)
+        m, contrast = self._segment(gray, seed, pol, seed)
         if not self._accept(m, contrast):
             return None
         # A still fish is only partly in the foreground: grow once more from the result.
-        m2, c2 = self._segment(gray, m, pol)
+        m2, c2 = self._segment(gray, m, pol, seed)
         if self._accept(m2, c2) and np.count_nonzero(m2) <= 3 * np.count_nonzero(m):
             m, contrast = m2, c2
         return m, contrast, pol
@@ -296,7 +301,8 @@ class FishTracker:
             blob &= gate > 0  # merged with something: keep the part the fish can be in
         moved = bool(blob.any())
         seed = ((blob | (pred > 0)).astype(np.uint8)) * np.uint8(255)
-        mask, contrast = self._segment(gray, seed, self._polarity)
+        support = blob.astype(np.uint8) * np.uint8(255)
+        mask, contrast = self._segment(gray, seed, self._polarity, support)
         area = int(np.count_nonzero(mask))
         if area > self.merge_ratio * self._area:
             # Touching debris or another fish: cut back to the previous shape (dilated).

@@ -1,0 +1,424 @@
+"""The capture pipeline: frame → pose (:class:`CaptureSession`), video → motion
+(:func:`capture_video`). Paper §III "Motion Capture" and the opening of §IV:
+
+background subtraction (ViBe [23] or another method) → morphological opening → salient
+connected components → the selected fish, tracked → Otsu [26] shadow removal → contour →
+contour-based feature extraction (§IV A–D, :mod:`fishmocap.capture.features`).
+
+Per-frame timings carry the stages of the paper's Table II: ``background`` (grey conversion,
+processing-scale resize, subtraction), ``filter`` (opening, components, tracking, Otsu,
+contour) and ``features``, plus ``total``, in milliseconds.
+
+Seeding (so a fish in view from the first frame leaves no ghost): from a file, the temporal
+median of ``seed_count`` frames spread through it initialises the background; live, the
+model starts from the first frame and is re-seeded with the running median of the frames
+seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs ghosts).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+from ..errors import FeatureError, FishmocapError, NoFishError
+from ..motion import FishPose, Motion, MotionFrame, SourceInfo
+from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background
+from .segment import mask_contour, open_mask
+from .track import FishTracker
+
+__all__ = ["CaptureParams", "CaptureResult", "CaptureSession", "capture_video"]
+
+#: Frames after which a live (unseeded) session re-seeds its background with the median.
+LIVE_RESEED_AT: tuple[int, ...] = (8, 16, 32)
+
+
+@dataclass(frozen=True)
+class CaptureParams:
+    """Every option of a capture (recorded in ``Motion.params``).
+
+    Attributes
+    ----------
+    u_num, l_num : int
+        Medial-axis samples centre→head and centre→tail (Table I; 3 and 15 in Table II).
+    harmonics : int
+        Elliptic Fourier harmonics S (Eqs. 2–6; 5 in Table II).
+    background : str
+        Background method: ``"vibe"`` (ref. [23], patented), ``"median"``, ``"mog2"``,
+        ``"knn"``; see docs/capture.md for the measured choice of the default.
+    background_options : mapping
+        Keyword options of that method (e.g. ``{"radius": 20}`` for ViBe).
+    scale : float
+        Processing scale in (0, 4]: the paper processes 1920x1088 video at 960x544
+        (``scale=0.5``). Poses are always given back in source pixels.
+    select : (x, y) or None
+        A point on the fish in frame ``start``, source pixels; None: the largest moving object.
+    start : int
+        First frame index processed (earlier frames are skipped).
+    min_area : float
+        Smallest salient component, as a fraction of the frame area (§IV "components whose
+        areas are too small"); at least 4 processing pixels.
+    opening : int
+        Radius of the opening's structuring element at processing scale, pixels (§IV).
+    polarity : {"auto", "dark", "bright"}
+        The fish relative to the background (Otsu keeps this class).
+    shadow : bool or "auto"
+        Shadow removal by a second Otsu split inside the fish ([26]).
+    seed_count : int
+        Frames sampled through a file to seed the background (temporal median).
+    """
+
+    u_num: int = 3
+    l_num: int = 15
+    harmonics: int = 5
+    background: str = DEFAULT_BACKGROUND
+    background_options: Mapping[str, Any] = field(default_factory=dict)
+    scale: float = 1.0
+    select: tuple[float, float] | None = None
+    start: int = 0
+    min_area: float = 1e-4
+    opening: int = 1
+    polarity: Literal["auto", "dark", "bright"] = "auto"
+    shadow: bool | Literal["auto"] = "auto"
+    seed_count: int = 15
+
+    def __post_init__(self) -> None:
+        def integer(name: str, lo: int, hi: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not lo <= v <= hi:
+                raise ValueError(f"{name}: expected an integer in {lo}..{hi}, got {v!r}")
+
+        integer("u_num", 1, 1000)
+        integer("l_num", 1, 1000)
+        integer("harmonics", 1, 1000)
+        integer("start", 0, 10**12)
+        integer("opening", 0, 50)
+        integer("seed_count", 1, 1000)
+        if self.background not in BACKGROUND_METHODS:
+            raise ValueError(
+                f"background: expected one of {', '.join(BACKGROUND_METHODS)}, got {self.background!r}"
+            )
+        if not isinstance(self.background_options, Mapping):
+            raise ValueError(
+                f"background_options: expected a mapping, got {type(self.background_options).__name__}"
+            )
+        object.__setattr__(self, "background_options", dict(self.background_options))
+        s = self.scale
+        if isinstance(s, bool) or not isinstance(s, int | float) or not (0 < s <= 4) or math.isnan(s):
+            raise ValueError(f"scale: expected a number in (0, 4], got {s!r}")
+        object.__setattr__(self, "scale", float(s))
+        a = self.min_area
+        if isinstance(a, bool) or not isinstance(a, int | float) or not (0 < a < 1):
+            raise ValueError(f"min_area: expected a fraction of the frame area in (0, 1), got {a!r}")
+        if self.select is not None:
+            try:
+                x, y = (float(v) for v in self.select)
+            except (TypeError, ValueError):
+                raise ValueError(f"select: expected an (x, y) pair, got {self.select!r}") from None
+            if not (math.isfinite(x) and math.isfinite(y) and x >= 0 and y >= 0):
+                raise ValueError(f"select: expected non-negative finite (x, y), got {self.select!r}")
+            object.__setattr__(self, "select", (x, y))
+        if self.polarity not in ("auto", "dark", "bright"):
+            raise ValueError(f"polarity: expected 'auto', 'dark' or 'bright', got {self.polarity!r}")
+        if not (isinstance(self.shadow, bool) or self.shadow == "auto"):
+            raise ValueError(f"shadow: expected True, False or 'auto', got {self.shadow!r}")
+        # Fail early on bad background options.
+        make_background(self.background, **self.background_options)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict of every parameter (for ``Motion.params``)."""
+        d = asdict(self)
+        d["background_options"] = dict(self.background_options)
+        d["select"] = list(self.select) if self.select is not None else None
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class CaptureResult:
+    """One processed frame.
+
+    Attributes
+    ----------
+    pose : FishPose or None
+        Source pixels; None when the fish is not tracked in this frame.
+    mask : (h, w) uint8 {0, 255}
+        The opened foreground mask at processing scale (what the background method found).
+    contour : (K, 2) float64 or None
+        The fish's closed contour, source pixels (also when feature extraction failed).
+    timings : dict of str to float
+        Milliseconds: ``background``, ``filter``, ``features``, ``total`` (Table II).
+    fish_mask : (h, w) uint8 {0, 255} or None
+        The tracked fish at processing scale.
+    state : str
+        The tracker's state (``acquired``, ``tracked``, ``held``, ``lost``, ``searching``).
+    error : str or None
+        Why features failed on a tracked contour (the frame is then untracked).
+    """
+
+    pose: FishPose | None
+    mask: np.ndarray
+    contour: np.ndarray | None
+    timings: dict[str, float]
+    fish_mask: np.ndarray | None = None
+    state: str = ""
+    error: str | None = None
+
+
+def _to_gray(image: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
+    if image.ndim == 2:
+        g = image
+    elif image.shape[2] == 4:
+        g = cv2.cvtColor(image, cv2.COLOR_RGBA2GRAY)
+    else:
+        g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    if size is not None and (g.shape[1], g.shape[0]) != size:
+        g = cv2.resize(g, size, interpolation=cv2.INTER_AREA)
+    return g
+
+
+class CaptureSession:
+    """Frame-by-frame capture of one fish (one session per video; also used by ``live``).
+
+    Parameters
+    ----------
+    width, height : int
+        Source frame size, pixels.
+    params : CaptureParams
+    seed_frames : list of (H, W, 3) uint8 RGB, optional
+        Frames spread through the file (``FrameSource.sample_frames``): their temporal
+        median seeds the background. None for live input (see the module docstring).
+    """
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        params: CaptureParams,
+        *,
+        seed_frames: list[np.ndarray] | None = None,
+    ) -> None:
+        from .features import extract_features
+
+        if not isinstance(params, CaptureParams):
+            raise TypeError(f"params: expected CaptureParams, got {type(params).__name__}")
+        if int(width) < 8 or int(height) < 8:
+            raise FishmocapError(f"capture: frame size must be at least 8x8, got {width}x{height}")
+        self.params = params
+        self.width, self.height = int(width), int(height)
+        s = params.scale
+        self.proc_size = (max(8, round(self.width * s)), max(8, round(self.height * s)))
+        # Exact factors back to source pixels (rounding of the processing size included).
+        self._back = np.array([self.width / self.proc_size[0], self.height / self.proc_size[1]])
+        self._extract = extract_features
+        self._bg = make_background(params.background, **params.background_options)
+        pw, ph = self.proc_size
+        self.min_area_px = max(4, int(round(params.min_area * pw * ph)))
+        self._live = not seed_frames
+        self._buffer: list[np.ndarray] = []
+        if seed_frames:
+            self._bg.seed([self._gray(f) for f in seed_frames])
+        self._tracker = self._new_tracker(params.select)
+        self._freeze: np.ndarray | None = None
+        self._prev_m_dir: np.ndarray | None = None
+        self._n = 0
+
+    # ----------------------------------------------------------------- helpers
+
+    def _gray(self, image: np.ndarray) -> np.ndarray:
+        if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim not in (2, 3):
+            raise FishmocapError(
+                f"capture: expected an RGB uint8 (H, W, 3) frame, got "
+                f"{getattr(image, 'shape', type(image).__name__)} {getattr(image, 'dtype', '')}"
+            )
+        if image.shape[:2] != (self.height, self.width):
+            raise FishmocapError(
+                f"capture: expected {self.width}x{self.height} frames, got "
+                f"{image.shape[1]}x{image.shape[0]}"
+            )
+        return _to_gray(image, self.proc_size)
+
+    def _new_tracker(self, select: tuple[float, float] | None) -> FishTracker:
+        sel = None
+        if select is not None:
+            sel = (select[0] / self._back[0], select[1] / self._back[1])
+        return FishTracker(
+            min_area=self.min_area_px,
+            select=sel,
+            polarity=self.params.polarity,
+            shadow=self.params.shadow,
+        )
+
+    def reselect(self, point: tuple[float, float] | None) -> None:
+        """Track the fish under ``point`` (source pixels) from the next frame on; None: the
+        largest moving object."""
+        self._tracker = self._new_tracker(point)
+        self._freeze = None
+        self._prev_m_dir = None
+
+    # --------------------------------------------------------------------- API
+
+    def process(self, image: np.ndarray, index: int, time: float) -> CaptureResult:
+        """Capture the fish in one frame.
+
+        Parameters
+        ----------
+        image : (H, W, 3) uint8
+            RGB frame of the source's size.
+        index : int
+            Frame index (for messages).
+        time : float
+            Seconds (kept for symmetry with ``Frame``; not used by the capture itself).
+
+        Raises
+        ------
+        NoFishError
+            ``select`` points at empty background in the first processed frame.
+        """
+        t0 = _time.perf_counter()
+        gray = self._gray(image)
+        if self._live:
+            self._live_seed(gray)
+        fg = self._bg.apply(gray, freeze=self._freeze)
+        t1 = _time.perf_counter()
+        fg = open_mask(fg, radius=self.params.opening)  # §IV: opening against salt and pepper
+        tr = self._tracker.update(gray, fg, index)
+        self._freeze = tr.freeze  # do not learn the tracked fish into the background
+        contour = mask_contour(tr.mask) if tr.mask is not None else None
+        t2 = _time.perf_counter()
+        pose: FishPose | None = None
+        error: str | None = None
+        if contour is not None:
+            try:
+                pose = self._extract(
+                    contour,
+                    u_num=self.params.u_num,
+                    l_num=self.params.l_num,
+                    harmonics=self.params.harmonics,
+                    prev_m_dir=self._prev_m_dir,
+                )
+            except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
+                # A bad contour is an untracked frame, never a crash.
+                error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                pose = None
+        t3 = _time.perf_counter()
+        if pose is not None:
+            self._prev_m_dir = pose.m_dir.copy()
+            if not np.allclose(self._back, 1.0):
+                sx, sy = self._back
+                pose = pose.transformed(np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]]))
+        elif tr.mask is None:
+            self._prev_m_dir = None
+        src_contour = contour * self._back if contour is not None else None
+        self._n += 1
+        timings = {
+            "background": (t1 - t0) * 1e3,
+            "filter": (t2 - t1) * 1e3,
+            "features": (t3 - t2) * 1e3,
+            "total": (_time.perf_counter() - t0) * 1e3,
+        }
+        return CaptureResult(
+            pose=pose,
+            mask=fg,
+            contour=src_contour,
+            timings=timings,
+            fish_mask=tr.mask,
+            state=tr.state,
+            error=error,
+        )
+
+    def _live_seed(self, gray: np.ndarray) -> None:
+        n = self._n
+        if n == 0:
+            self._bg.seed([gray])
+        if n < LIVE_RESEED_AT[-1]:
+            self._buffer.append(gray)
+        if n in LIVE_RESEED_AT:
+            self._bg.seed(self._buffer)
+        if n >= LIVE_RESEED_AT[-1]:
+            self._buffer.clear()
+            self._live = False
+
+
+def capture_video(
+    source: Any,
+    params: CaptureParams,
+    *,
+    progress: bool = True,
+    on_frame: Callable[[Any, CaptureResult], None] | None = None,
+) -> Motion:
+    """Capture the fish's motion from a video, image sequence or camera.
+
+    Parameters
+    ----------
+    source : str, PathLike or FrameSource
+        Anything :func:`fishmocap.io.sources.open_source` opens, or an open source (left open).
+    params : CaptureParams
+    progress : bool
+        Show a tqdm progress bar.
+    on_frame : callable(frame, result), optional
+        Called for every processed frame (e.g. to draw the overlay).
+
+    Returns
+    -------
+    Motion
+        One MotionFrame per processed frame (from ``params.start``), ``pose=None`` where
+        untracked; ``params`` records every parameter.
+
+    Raises
+    ------
+    NoFishError
+        No fish in any frame, or ``select`` on empty background.
+    """
+    from tqdm import tqdm
+
+    from ..io.sources import FrameSource, open_source
+
+    if not isinstance(params, CaptureParams):
+        raise TypeError(f"params: expected CaptureParams, got {type(params).__name__}")
+    own = not isinstance(source, FrameSource)
+    src: FrameSource = open_source(source) if own else source
+    try:
+        seed = [] if src.is_live else src.sample_frames(params.seed_count)
+        session = CaptureSession(src.width, src.height, params, seed_frames=seed or None)
+        total = None if src.frame_count is None else max(src.frame_count - params.start, 0)
+        frames: list[MotionFrame] = []
+        seen = 0
+        bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
+        try:
+            for fr in src:
+                seen = max(seen, fr.index + 1)
+                if fr.index < params.start:
+                    continue
+                res = session.process(fr.image, fr.index, fr.time)
+                frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
+                if on_frame is not None:
+                    on_frame(fr, res)
+                bar.update(1)
+                if res.pose is not None:
+                    bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
+        finally:
+            bar.close()
+    finally:
+        if own:
+            src.close()
+    if not frames:
+        raise NoFishError(f"video {src.path}: no frames at or after start frame {params.start}")
+    if not any(f.pose is not None for f in frames):
+        raise NoFishError(
+            f"video {src.path}: no fish found in {len(frames)} frames from frame {params.start}"
+        )
+    info = SourceInfo(
+        path=str(src.path),
+        width=int(src.width),
+        height=int(src.height),
+        fps=float(src.fps),
+        frame_count=int(src.frame_count if src.frame_count is not None else seen),
+    )
+    p = params.to_dict()
+    p["processing_size"] = list(session.proc_size)
+    return Motion(source=info, params=p, frames=frames)
