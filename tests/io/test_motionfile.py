@@ -257,3 +257,20 @@ def test_gzip_of_a_broken_document_is_validated_too(tmp_path: Path) -> None:
     path.write_bytes(gzip.compress(json.dumps(doc).encode()))
     with pytest.raises(FormatError, match="not a fishmocap motion file"):
         load_motion(path)
+
+
+def test_the_documented_example_is_a_valid_file(tmp_path: Path) -> None:
+    doc_path = Path(__file__).resolve().parents[2] / "docs" / "motion-format.md"
+    text = doc_path.read_text(encoding="utf-8")
+    example = text.split("```json\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "example.json"
+    path.write_text(example)
+    m = load_motion(path)
+    assert [f.tracked for f in m.frames] == [True, False, True]
+    pose = m.frames[0].pose
+    assert pose is not None and pose.u_num == 3 and pose.l_num == 4
+    left = np.array([pose.m_dir[1], -pose.m_dir[0]])  # the documented left
+    assert np.dot(pose.l_fin - pose.center, left) > 0 > np.dot(pose.r_fin - pose.center, left)
+    assert np.dot(pose.jun_tl - pose.jun_bl, pose.m_dir) > 0  # t nearer the head than b
+    assert np.linalg.norm(pose.up_axis[-1] - pose.head) < np.linalg.norm(pose.up_axis[0] - pose.head)
+    assert np.linalg.norm(pose.low_axis[-1] - pose.tail) < np.linalg.norm(pose.low_axis[0] - pose.tail)
