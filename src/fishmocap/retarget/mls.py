@@ -146,24 +146,27 @@ class MLSDeformer:
             if kind == "similarity":
                 mu_s = (w * (pc.real**2 + pc.imag**2)).sum(axis=1, keepdims=True)  # μ_s
                 c = c / mu_s
-                # f_s(v) = sum_i q̂_i A_i / μ_s + q*, again folded into one matrix.
-                self._matrix = c + (1.0 - c.sum(axis=1, keepdims=True)) * wn
+                # f_s(v) = sum_i q̂_i A_i / μ_s + q*, with q* folded in: one linear map.
+                c = c + (1.0 - c.sum(axis=1, keepdims=True)) * wn
             else:
-                # f_vec(v) = sum_i q̂_i A_i = c @ q - (sum_i c_i) q*  (the last term is 0 in
-                # exact arithmetic; kept so that round-off cannot bias the direction).
-                self._matrix = c
-                self._csum = c.sum(axis=1)
+                # f_vec(v) = sum_i q̂_i A_i = sum_i (c_i - (sum_k c_k) wn_i) q_i; the
+                # correction vanishes in exact arithmetic but keeps round-off unbiased.
+                c = c - c.sum(axis=1, keepdims=True) * wn
                 self._wn = wn
                 self._len = np.abs(vc)  # |v - p*|
+            # Complex products as one real product: z q = [Re z, Im z] @ [q; q_perp],
+            # q_perp = (-q_y, q_x) (a complex matvec is far slower in numpy's BLAS path).
+            self._matrix = np.ascontiguousarray(np.hstack([c.real, c.imag]))
         if snapped.any():
             rows = np.nonzero(snapped)[0]
             one_hot = np.zeros((len(rows), self.n_controls))
             one_hot[np.arange(len(rows)), nearest[rows]] = 1.0
             if kind == "rigid":
                 self._matrix[rows] = 0.0
-                self._csum[rows] = 0.0
                 self._wn[rows] = one_hot
                 self._len[rows] = 0.0
+            elif kind == "similarity":
+                self._matrix[rows] = np.hstack([one_hot, np.zeros_like(one_hot)])
             else:
                 self._matrix[rows] = one_hot
         self.snapped = snapped
@@ -187,17 +190,14 @@ class MLSDeformer:
             )
         if self.kind == "affine":
             return self._matrix @ q
-        qc = q[:, 0] + 1j * q[:, 1]
+        qq = np.vstack([q, np.column_stack([-q[:, 1], q[:, 0]])])  # [q; q_perp], (2C, 2)
+        z = self._matrix @ qq
         if self.kind == "similarity":
-            z = self._matrix @ qc
-            return np.stack([z.real, z.imag], axis=1)
-        q_star = self._wn @ qc
-        f_vec = self._matrix @ qc - self._csum * q_star
-        norm = np.abs(f_vec)
+            return z
         # f_r(v) = |v - p*| f_vec / |f_vec| + q*   (Schaefer et al. §2.3)
-        z = np.where(norm > 0.0, self._len / np.where(norm > 0.0, norm, 1.0), 0.0) * f_vec
-        z = z + q_star
-        return np.stack([z.real, z.imag], axis=1)
+        norm = np.sqrt((z**2).sum(axis=1))
+        scale = np.divide(self._len, norm, out=np.zeros_like(norm), where=norm > 0.0)
+        return scale[:, None] * z + self._wn @ q
 
 
 def mls_deform(

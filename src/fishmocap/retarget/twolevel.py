@@ -1,0 +1,551 @@
+"""Two-level motion retargeting (paper §V A–C): Alg. 2, Alg. 3, global motion, Eq. 11.
+
+A captured pose M is reduced to its *motion parameters* (:func:`pose_parameters`): the
+centre, the heading (angle of ``M.m_dir``) and the angle of every segment the
+retargeting uses, measured relative to the heading (local motion, §I). The model is
+rebuilt from those angles with its own bone lengths L (Alg. 1), so bone lengths are kept
+exactly and every captured segment angle is reproduced exactly, whatever is done to the
+parameters in between (interpolation, Kalman filtering, bridging untracked frames).
+
+Local frame of the model: origin at the rest centre, the rest ``m_dir`` along +x; image
+orientation (x right, y down), so the fish's left is -y. 3D models (PCA-aligned, y up,
+§V) are mirrored into image orientation first (``y_img = -y_model``); their z is kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..animation import Animation
+from ..errors import FishmocapError, NoFishError
+from ..model import TargetModel, compute_skeleton
+from ..motion import FishPose, Motion
+from . import edits as edits_mod
+from . import smoothing
+from .mls import DEFORM_KINDS, DeformKind, MLSDeformer
+
+__all__ = [
+    "MotionModelMismatchError",
+    "RetargetError",
+    "Retargeter",
+    "control_names",
+    "param_size",
+    "pose_parameters",
+    "retarget_motion",
+]
+
+
+class RetargetError(FishmocapError, ValueError):
+    """Retargeting inputs that do not fit together (bad option, bad override, bad frame)."""
+
+
+class MotionModelMismatchError(RetargetError):
+    """The motion's medial-axis sampling (u_num, l_num) differs from the model's rest pose."""
+
+
+# Reference directions (relative to the heading) the segment angles are measured from, so
+# that a straight fish has all-zero parameters and no angle sits on the ±π seam:
+# toward the head 0, toward the tail π, the left fin -π/2 (left = (m.y, -m.x)), right +π/2.
+_REF_UP, _REF_LOW, _REF_L, _REF_R = 0.0, np.pi, -np.pi / 2, np.pi / 2
+
+
+def control_names(u_num: int, l_num: int) -> tuple[str, ...]:
+    """Names of E.C (Eq. 8) in the order the retargeter stores them (motion-file names)."""
+    return (
+        "center",
+        *(f"up_axis[{i}]" for i in range(u_num)),
+        *(f"low_axis[{i}]" for i in range(l_num)),
+        "head",
+        "tail",
+        "jun_tl",
+        "jun_tr",
+        "jun_bl",
+        "jun_br",
+        "l_fin",
+        "r_fin",
+    )
+
+
+def param_size(u_num: int, l_num: int) -> int:
+    """Length of a motion-parameter vector: centre (2), heading, u + l + 4 segment angles."""
+    return 3 + u_num + l_num + 4
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _angle(d: np.ndarray) -> np.ndarray:
+    return np.arctan2(d[..., 1], d[..., 0])
+
+
+def _rot(theta: float) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def pose_parameters(pose: FishPose) -> np.ndarray:
+    """The motion parameters of a captured pose M (Alg. 2 lines 1–6, Alg. 3 lines 3–4).
+
+    Parameters
+    ----------
+    pose : FishPose
+        Captured pose, source pixels.
+
+    Returns
+    -------
+    (3 + u_num + l_num + 4,) float64
+        ``[center_x, center_y, heading, up_angle[0..u-1], low_angle[0..l-1], head_angle,
+        tail_angle, l_fin_angle, r_fin_angle]``: the centre in source px, the heading
+        ``angle(M.m_dir)`` and each segment's angle in radians *relative to the heading*
+        and to its reference direction (toward head 0, toward tail π, left fin -π/2,
+        right fin +π/2), wrapped to [-π, π).
+    """
+    th = float(np.arctan2(pose.m_dir[1], pose.m_dir[0]))
+    up_prev = np.vstack([pose.center, pose.up_axis[:-1]])  # Alg. 2, line 3
+    low_prev = np.vstack([pose.center, pose.low_axis[:-1]])  # line 4
+    up = _angle(pose.up_axis - up_prev) - _REF_UP  # line 5
+    low = _angle(pose.low_axis - low_prev) - _REF_LOW  # line 6
+    head = _angle(pose.head - pose.up_axis[-1]) - _REF_UP  # line 1
+    tail = _angle(pose.tail - pose.low_axis[-1]) - _REF_LOW  # line 2
+    lf = _angle(pose.l_fin - pose.jun_tl) - _REF_L  # Alg. 3, line 3
+    rf = _angle(pose.r_fin - pose.jun_tr) - _REF_R  # line 4
+    rel = np.concatenate([up, low, [head, tail, lf, rf]]) - th  # local motion (§I)
+    return np.concatenate([pose.center, [th], _wrap(rel)])
+
+
+class Retargeter:
+    """Retarget captured poses onto one target model (paper §V A–C).
+
+    Parameters
+    ----------
+    model : TargetModel
+        The explicit model E with rest control points and skeleton L (model units).
+    deform : {"rigid", "similarity", "affine"}
+        The MLS variant (ref. [25]) used for both levels. With ``"affine"`` the implicit
+        level falls back to ``"similarity"`` when the body control points are (nearly)
+        collinear, as for any straight fish (see :attr:`implicit_kind`).
+    init_len : float
+        The captured fish's medial-axis length in the first tracking frame, source px
+        (Eq. 11); ``compute_skeleton(pose).body_len`` of that frame's pose.
+    alpha : float
+        MLS weight exponent.
+
+    Attributes
+    ----------
+    scale_k : float
+        ``L.body_len / init_len`` of Eq. 11 (model units per source pixel).
+    names : tuple of str
+        Control-point names, see :func:`control_names`.
+    implicit_kind : str
+        The MLS variant actually used for the implicit model I.
+
+    Raises
+    ------
+    RetargetError
+        Bad ``deform`` or ``init_len``, or a model whose skeleton does not match its rest pose.
+    """
+
+    def __init__(
+        self,
+        model: TargetModel,
+        *,
+        deform: DeformKind = "rigid",
+        init_len: float,
+        alpha: float = 1.0,
+    ) -> None:
+        if deform not in DEFORM_KINDS:
+            raise RetargetError(f"deform: expected one of {DEFORM_KINDS}, got {deform!r}")
+        if not (isinstance(init_len, int | float) and np.isfinite(init_len) and init_len > 0):
+            raise RetargetError(f"init_len: expected a positive length in pixels, got {init_len!r}")
+        rest, sk = model.rest, model.skeleton
+        self.u_num, self.l_num = rest.u_num, rest.l_num
+        if len(sk.up_len) != self.u_num or len(sk.low_len) != self.l_num:
+            raise RetargetError(
+                f"model: skeleton has {len(sk.up_len)}/{len(sk.low_len)} up/low bones but the "
+                f"rest pose has u_num={self.u_num}, l_num={self.l_num}"
+            )
+        self.model = model
+        self.deform_kind: DeformKind = deform
+        self.init_len = float(init_len)
+        self.scale_k = float(sk.body_len) / self.init_len  # Eq. 11
+        self.names = control_names(self.u_num, self.l_num)
+        self._index = {n: i for i, n in enumerate(self.names)}
+        self._skeleton = sk
+        self._up_len = np.asarray(sk.up_len, dtype=np.float64)
+        self._low_len = np.asarray(sk.low_len, dtype=np.float64)
+
+        # Model → image orientation → local frame (rest centre at 0, rest m_dir = +x).
+        flip = np.array([1.0, -1.0]) if model.kind == "mesh3d" else np.array([1.0, 1.0])
+        self._flip = flip
+        m_dir = rest.m_dir * flip
+        centre = rest.center * flip
+        r0 = _rot(-float(np.arctan2(m_dir[1], m_dir[0])))
+
+        def local(p: np.ndarray) -> np.ndarray:
+            return (np.atleast_2d(p) * flip - centre) @ r0.T
+
+        pts = {n: local(rest.point(n))[0] for n in ("center", "head", "tail", "jun_tl",
+                                                    "jun_tr", "jun_bl", "jun_br", "l_fin",
+                                                    "r_fin")}
+        rest_c = np.vstack([
+            pts["center"],
+            local(rest.up_axis),
+            local(rest.low_axis),
+            pts["head"],
+            pts["tail"],
+            *(pts[n] for n in ("jun_tl", "jun_tr", "jun_bl", "jun_br", "l_fin", "r_fin")),
+        ])
+        self.rest_controls_local = rest_c  # (C, 2) E.C at rest, local frame
+        self.rest_vertices_local = local(model.vertices[:, :2])  # (V, 2) E.V
+        self._z = model.vertices[:, 2].copy() if model.is_3d else None
+        n_body = 1 + self.u_num + self.l_num + 2
+        self._n_body = n_body
+        body, junctions = rest_c[:n_body], rest_c[n_body : n_body + 4]
+
+        # Implicit model I (Eq. 7): the junctions are ordinary vertices of I; only they are
+        # needed by Alg. 3, so the fast path deforms just them (Alg. 2, line 12).
+        self.implicit_kind: DeformKind = deform
+        if deform == "affine":
+            try:
+                jd = MLSDeformer(junctions, body, kind="affine", alpha=alpha)
+                if jd.affine_conditioning < 1e-3:
+                    raise ValueError
+            except (ValueError, FishmocapError):
+                self.implicit_kind = "similarity"
+        self._alpha = alpha
+        self._junction_mls = MLSDeformer(junctions, body, kind=self.implicit_kind, alpha=alpha)
+        self._implicit_mls: MLSDeformer | None = None  # built on demand (previews, Fig. 5c)
+        self._explicit_mls = MLSDeformer(  # Alg. 3, line 7
+            self.rest_vertices_local, rest_c, kind=deform, alpha=alpha
+        )
+
+    # -- parameters → local control points ------------------------------------------------
+
+    def check_pose(self, pose: FishPose, *, where: str = "pose") -> None:
+        """Raise :class:`MotionModelMismatchError` if ``pose`` is sampled unlike the model."""
+        if pose.u_num != self.u_num or pose.l_num != self.l_num:
+            raise MotionModelMismatchError(
+                f"{where}: captured with u_num={pose.u_num}, l_num={pose.l_num} but the model's "
+                f"rest pose has u_num={self.u_num}, l_num={self.l_num}; capture again or rebuild "
+                "the model with the same numbers"
+            )
+
+    def _body_local(self, params: np.ndarray) -> np.ndarray:
+        """Alg. 2 lines 7–11: I.C in the local frame from bone lengths L and the angles."""
+        u, lo = self.u_num, self.l_num
+        a = params[3:]
+        up_dir = a[:u] + _REF_UP
+        low_dir = a[u : u + lo] + _REF_LOW
+        up = np.cumsum(self._up_len[:, None] * np.stack([np.cos(up_dir), np.sin(up_dir)], 1), 0)
+        low = np.cumsum(
+            self._low_len[:, None] * np.stack([np.cos(low_dir), np.sin(low_dir)], 1), 0
+        )  # lines 8–9: sequential construction from I.C.center = 0 (line 7)
+        hd, td = a[u + lo] + _REF_UP, a[u + lo + 1] + _REF_LOW
+        head = up[-1] + self._skeleton.head_len * np.array([np.cos(hd), np.sin(hd)])  # line 10
+        tail = low[-1] + self._skeleton.tail_len * np.array([np.cos(td), np.sin(td)])  # line 11
+        return np.vstack([np.zeros((1, 2)), up, low, head, tail])
+
+    def local_controls(self, params: np.ndarray) -> np.ndarray:
+        """E.C in the local frame (Alg. 2, then Alg. 3 lines 1–6), ``(C, 2)`` model units."""
+        body = self._body_local(params)
+        jun = self._junction_mls.deform(body)  # Alg. 2, line 12: deformed junctions of I.V
+        u, lo = self.u_num, self.l_num
+        lf, rf = params[3 + u + lo + 2] + _REF_L, params[3 + u + lo + 3] + _REF_R
+        sk = self._skeleton
+        l_fin = jun[0] + sk.l_fin_len * np.array([np.cos(lf), np.sin(lf)])  # Alg. 3, line 5
+        r_fin = jun[1] + sk.r_fin_len * np.array([np.cos(rf), np.sin(rf)])  # line 6
+        return np.vstack([body, jun, l_fin, r_fin])  # lines 1–2: body from I.C, jun from I.V
+
+    def world_transform(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """§V C: rotation (rest forward → M.m_dir) and translation k·M.center (Eq. 11).
+
+        Returns ``(R (2, 2), t (2,))`` with ``world = local @ R.T + t``.
+        """
+        return _rot(float(params[2])), self.scale_k * params[:2]  # Eq. 11
+
+    def world_controls(self, params: np.ndarray) -> np.ndarray:
+        """E.C in world units, ``(C, 2)``: source px × ``scale_k``, x right, y down."""
+        r, t = self.world_transform(params)
+        return self.local_controls(params) @ r.T + t
+
+    def _override_index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise RetargetError(
+                f"overrides: unknown control point {name!r}; expected one of "
+                f"center, head, tail, l_fin, r_fin, jun_*, up_axis[0..{self.u_num - 1}], "
+                f"low_axis[0..{self.l_num - 1}]"
+            ) from None
+
+    def solve(
+        self, params: np.ndarray, *, overrides: Mapping[str, Any] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Deform E from motion parameters; ``(vertices (V, 2|3), controls (C, 2))``, world."""
+        targets = self.world_controls(params)
+        if overrides:
+            for name, value in overrides.items():
+                p = np.asarray(value, dtype=np.float64)
+                if p.shape != (2,) or not np.all(np.isfinite(p)):
+                    raise RetargetError(
+                        f"overrides[{name!r}]: expected a finite (x, y) pair, got {value!r}"
+                    )
+                targets[self._override_index(name)] = p
+        # MLS commutes with rigid motions of the targets, so deforming the local rest pose
+        # straight onto world targets is Alg. 3 line 7 followed by §V C in one product.
+        xy = self._explicit_mls.deform(targets)
+        if self._z is not None:
+            return np.column_stack([xy, self._z]), targets
+        return xy, targets
+
+    def controls_dict(self, controls: np.ndarray) -> dict[str, np.ndarray]:
+        """``(C, 2)`` control array → ``{name: (2,)}`` in motion-file names."""
+        return {n: controls[i].copy() for i, n in enumerate(self.names)}
+
+    def retarget_pose(
+        self, pose: FishPose, *, overrides: Mapping[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Retarget one captured pose (Alg. 2, Alg. 3, §V C).
+
+        Parameters
+        ----------
+        pose : FishPose
+            Captured pose in source pixels; its u_num/l_num must match the model's.
+        overrides : dict of str to (2,) float, optional
+            World-space targets for named control points (``'l_fin'``, ``'up_axis[2]'`` …),
+            applied to E.C before the final MLS (interactive editing).
+
+        Returns
+        -------
+        vertices : (V, 2) or (V, 3) float64
+            World positions of E.V (3D models keep their z, toward the viewer).
+        controls : dict of str to (2,) float64
+            World positions of E.C, motion-file names (see :func:`control_names`).
+        """
+        self.check_pose(pose)
+        verts, ctrl = self.solve(pose_parameters(pose), overrides=overrides)
+        return verts, self.controls_dict(ctrl)
+
+    def implicit_vertices(self, pose: FishPose) -> np.ndarray:
+        """The deformed implicit model I.V in world units (Fig. 5c), ``(V + 4, 2)``.
+
+        The mesh vertices deformed with the body control points only, followed by the four
+        junctions; the fins keep their rest shape relative to the body. For previews only:
+        :meth:`retarget_pose` deforms just the junctions at this level.
+        """
+        self.check_pose(pose)
+        params = pose_parameters(pose)
+        if self._implicit_mls is None:
+            n = self._n_body
+            pts = np.vstack([self.rest_vertices_local, self.rest_controls_local[n : n + 4]])
+            self._implicit_mls = MLSDeformer(
+                pts, self.rest_controls_local[:n], kind=self.implicit_kind, alpha=self._alpha
+            )
+        r, t = self.world_transform(params)
+        return self._implicit_mls.deform(self._body_local(params) @ r.T + t)
+
+
+def _first_tracked(motion: Motion, first_frame: int | None) -> FishPose:
+    if first_frame is None:
+        return motion.tracked_frames[0].pose  # type: ignore[return-value]
+    for f in motion.frames:
+        if f.index == first_frame:
+            if f.pose is None:
+                raise RetargetError(
+                    f"first_frame: frame {first_frame} has no tracked fish; pick a tracked frame"
+                )
+            return f.pose
+    lo, hi = motion.frames[0].index, motion.frames[-1].index
+    raise RetargetError(f"first_frame: expected a frame index in {lo}..{hi}, got {first_frame}")
+
+
+def retarget_motion(
+    motion: Motion,
+    model: TargetModel,
+    *,
+    interp: int = 5,
+    smooth: str = "kalman",
+    deform: DeformKind = "rigid",
+    first_frame: int | None = None,
+    edits: Sequence[Any] | None = None,
+    progress: bool = True,
+    max_gap: int = 15,
+    kalman: smoothing.KalmanParams | None = None,
+    alpha: float = 1.0,
+) -> Animation:
+    """Retarget a whole captured motion onto a model (paper §V, Alg. 2–3, Eq. 11).
+
+    Parameters
+    ----------
+    motion : Motion
+        Captured motion (source px); untracked frames are allowed.
+    model : TargetModel
+        The target; its rest pose must have the motion's u_num and l_num.
+    interp : int
+        Linearly interpolated frames between consecutive source frames (paper: 5); 0 = off.
+    smooth : {"kalman", "rts", "none"}
+        ``"kalman"``: causal constant-velocity Kalman filter per motion parameter (§V C);
+        ``"rts"``: the same filter followed by a Rauch–Tung–Striebel backward pass (no lag,
+        offline only); ``"none"``.
+    deform : {"rigid", "similarity", "affine"}
+        MLS variant (ref. [25]).
+    first_frame : int, optional
+        ``MotionFrame.index`` of the user-selected first tracking frame whose medial-axis
+        length is Eq. 11's ``init_len``; default the first tracked frame. It must be tracked.
+        All frames are retargeted either way.
+    edits : sequence of :class:`~fishmocap.retarget.edits.PoseEdit` (or their dicts), optional
+        User edits, applied as described in :mod:`fishmocap.retarget.edits`.
+    progress : bool
+        Show a tqdm progress bar.
+    max_gap : int
+        Untracked runs of at most this many source frames are bridged by interpolation;
+        longer runs hold the last tracked pose.
+    kalman : KalmanParams, optional
+        Filter noise settings; default :class:`~fishmocap.retarget.smoothing.KalmanParams`.
+    alpha : float
+        MLS weight exponent.
+
+    Returns
+    -------
+    Animation
+        ``(len(frames) - 1) * (interp + 1) + 1`` output frames at ``fps * (interp + 1)``.
+
+    Raises
+    ------
+    NoFishError
+        The motion has no tracked frame.
+    MotionModelMismatchError
+        A pose's u_num/l_num differ from the model's rest pose.
+    RetargetError
+        A bad option, ``first_frame`` or edit.
+    """
+    from tqdm import tqdm
+
+    if not isinstance(interp, int | np.integer) or isinstance(interp, bool) or interp < 0:
+        raise RetargetError(f"interp: expected a whole number >= 0, got {interp!r}")
+    if smooth not in ("kalman", "rts", "none"):
+        raise RetargetError(f"smooth: expected 'kalman', 'rts' or 'none', got {smooth!r}")
+    if not isinstance(max_gap, int | np.integer) or max_gap < 0:
+        raise RetargetError(f"max_gap: expected a whole number >= 0, got {max_gap!r}")
+    if not motion.frames or not motion.tracked_frames:
+        raise NoFishError(
+            f"motion: no tracked frame ({len(motion.tracked_frames)} of {len(motion.frames)} "
+            "frames has a pose); nothing to retarget"
+        )
+    edit_list = edits_mod.coerce_edits(edits or [])
+    motion = edits_mod.apply_capture_edits(motion, edit_list)
+    init_len = compute_skeleton(_first_tracked(motion, first_frame)).body_len  # Eq. 11
+    rt = Retargeter(model, deform=deform, init_len=init_len, alpha=alpha)
+    for f in motion.tracked_frames:
+        rt.check_pose(f.pose, where=f"motion frame {f.index}")  # type: ignore[arg-type]
+
+    # Motion parameters per source frame; angles unwrapped through time so that
+    # interpolation and filtering never cross the ±π seam.
+    n_src = len(motion.frames)
+    tracked = np.array([f.pose is not None for f in motion.frames])
+    params = np.zeros((n_src, param_size(rt.u_num, rt.l_num)))
+    for i, f in enumerate(motion.frames):
+        if f.pose is not None:
+            params[i] = pose_parameters(f.pose)
+    params[tracked, 2:] = np.unwrap(params[tracked, 2:], axis=0)
+    params = smoothing.bridge_untracked(params, tracked, max_gap=max_gap)
+    fps = float(motion.source.fps)
+    if smooth != "none":
+        kp = kalman or smoothing.KalmanParams()
+        n_pos = 2
+        meas = np.r_[np.full(n_pos, kp.position_noise * init_len),
+                     np.full(params.shape[1] - n_pos, kp.angle_noise)]
+        proc = np.r_[np.full(n_pos, kp.position_accel * init_len),
+                     np.full(params.shape[1] - n_pos, kp.angle_accel)]
+        params = smoothing.kalman_smooth(
+            params, dt=1.0 / fps, process_noise=proc, measurement_noise=meas,
+            backward=(smooth == "rts"),
+        )
+
+    # §V C: interpolated frames between consecutive video frames. Interpolating the motion
+    # parameters (not the retargeted points) keeps every bone length exact.
+    out_params, pos = smoothing.interpolate_frames(params, interp)
+    src_index = np.array([f.index for f in motion.frames], dtype=np.float64)
+    src_time = np.array([f.time for f in motion.frames], dtype=np.float64)
+    seg = np.arange(n_src, dtype=np.float64)
+    out_index = np.interp(pos, seg, src_index)
+    out_time = np.interp(pos, seg, src_time)
+    lo = np.floor(pos + 1e-9).astype(np.int64)
+    hi = np.minimum(np.ceil(pos - 1e-9).astype(np.int64), n_src - 1)
+    out_tracked = tracked[lo] & tracked[hi]
+
+    model_edits = [e for e in edit_list if e.space == "model"]
+    keys = _model_edit_keys(rt, model_edits, params, src_index)
+
+    n_out = len(out_params)
+    n_cols = 3 if model.is_3d else 2
+    verts = np.empty((n_out, model.n_vertices, n_cols), dtype=np.float32)
+    ctrls = np.empty((n_out, len(rt.names), 2))
+    for j in tqdm(range(n_out), desc="retarget", unit="frame", disable=not progress):
+        overrides = None
+        if keys:
+            overrides = _model_overrides(rt, keys, out_params[j], out_index[j])
+        v, c = rt.solve(out_params[j], overrides=overrides)
+        verts[j] = v
+        ctrls[j] = c
+    return Animation(
+        fps=fps * (interp + 1),
+        times=out_time,
+        source_index=out_index,
+        vertices=verts,
+        controls={n: ctrls[:, i].copy() for i, n in enumerate(rt.names)},
+        tracked=out_tracked,
+        world_size=(motion.source.width * rt.scale_k, motion.source.height * rt.scale_k),
+        scale_k=rt.scale_k,
+        meta={
+            "deform": deform,
+            "implicit_deform": rt.implicit_kind,
+            "interp": int(interp),
+            "smooth": smooth,
+            "init_len": init_len,
+            "first_frame": first_frame,
+            "max_gap": int(max_gap),
+            "n_edits": len(edit_list),
+        },
+    )
+
+
+def _model_edit_keys(
+    rt: Retargeter, model_edits: list[Any], params: np.ndarray, src_index: np.ndarray
+) -> list[tuple[Any, np.ndarray]]:
+    """Each model-space edit with its offset in the fish's local frame at its key frame."""
+    keys = []
+    seg = np.arange(len(src_index), dtype=np.float64)
+    for e in model_edits:
+        if not src_index[0] <= e.frame <= src_index[-1]:
+            raise RetargetError(
+                f"edits: key frame {e.frame} is outside the motion's frames "
+                f"{int(src_index[0])}..{int(src_index[-1])}"
+            )
+        rt._override_index(e.point)
+        x = np.interp(e.frame, src_index, seg)
+        p = np.array([np.interp(x, seg, params[:, k]) for k in range(params.shape[1])])
+        r, _ = rt.world_transform(p)
+        base = rt.world_controls(p)[rt._override_index(e.point)]
+        keys.append((e, (np.asarray(e.target) - base) @ r))  # world offset → local frame
+    return keys
+
+
+def _model_overrides(
+    rt: Retargeter, keys: list[tuple[Any, np.ndarray]], params: np.ndarray, index: float
+) -> dict[str, np.ndarray] | None:
+    """World-space overrides at one output frame: base point + blended, rotated offsets."""
+    offsets: dict[str, np.ndarray] = {}
+    for e, d_local in keys:
+        w = edits_mod.edit_weight(e, index)
+        if w > 0.0:
+            offsets[e.point] = offsets.get(e.point, 0.0) + w * d_local
+    if not offsets:
+        return None
+    r, _ = rt.world_transform(params)
+    base = rt.world_controls(params)
+    return {n: base[rt._override_index(n)] + d @ r.T for n, d in offsets.items()}
