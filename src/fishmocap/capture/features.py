@@ -1,0 +1,486 @@
+"""Contour → :class:`~fishmocap.motion.FishPose`: the feature extraction of paper §IV A–D.
+
+The one feature extractor of the project: video frames (``capture.pipeline``) and target
+pictures / 3D snapshots (``target.build``) both call :func:`extract_features`.
+
+Steps (each cited next to its code):
+
+A. global motion: PCA of the region inside the contour → barycentre, major axis ``m_dir``;
+B. head and tail: farthest point from the barycentre, head in the opposite half, forked
+   caudal fin → tail = midpoint of the two tips; orientation from ``prev_m_dir`` or shape;
+C. medial axis: Eq. 1 on the elliptic-Fourier smoothed contour (Eqs. 2–6), centre moved
+   onto it, ``up_axis`` / ``low_axis`` sampled uniformly by arc length;
+D. fins: on each side, the contour point farthest from the medial axis; junctions by Fig. 4.
+
+Where the paper leaves a choice open, the choice made here is documented at its code:
+polygon area moments instead of pixel counts (A), the shape cue for head vs tail (B),
+arc-length matching in Eq. 1 (C), and the fin search zone and junction tie-break (D).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+from scipy.ndimage import maximum_filter1d
+
+from ..errors import FeatureError
+from ..motion import FishPose
+from .efd import efd_smooth
+
+__all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
+
+#: Fewer contour points than this cannot describe a fish with fins.
+MIN_CONTOUR_POINTS = 20
+
+# §IV B — where the paper is silent. Fractions of the medial-axis length L or perimeter T.
+_LOCAL_CENTRE = 0.15  # the end's local centre sits this far (×L) along the axis
+_REFINE_PASSES = 2
+_END_WINDOW = 0.5  # an end is refined within ±this× that distance of contour arc length
+_FORK_WINDOW = 0.12  # the second caudal tip lies within ±this×T of the first
+_FORK_TIP_RATIO = 0.6  # ... reaches at least this fraction of the first tip's distance
+_FORK_NOTCH = 0.04  # ... and a notch at least this×L deep separates the two tips
+_WIDTH_ZONES = ((0.1, 0.4), (0.6, 0.9))  # body zones compared for head vs tail
+_SHAPE_MIN = 0.08  # |shape score| below this is no evidence: the paper's far-point rule
+_SHAPE_STRONG = 0.5  # |shape score| above this overrules a confident prev_m_dir
+_FORK_WEIGHT = 0.3  # a fork at one end only adds this to the score toward "that is the tail"
+_PREV_CONF = 0.3  # |cos| between prev_m_dir and the head-tail heading needed to trust it
+_HEADING_BACK = 0.3  # heading at an end: from the axis point this×L back to the end
+# §IV D
+_FIN_ZONE = 0.6  # pectoral fin tips are searched in the front 60 % of the axis
+_AXIS_QUERY_POINTS = 64  # the axis is resampled to this many points for distance queries
+_ANGLE_TOL_PX = 0.75  # Fig. 4: angles within this many pixels (at the distance) are ties
+
+
+# ----------------------------------------------------------------------------- helpers
+def _validate(contour: Any) -> np.ndarray:
+    try:
+        c = np.array(contour, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise FeatureError(f"contour: expected a (K, 2) float array, got {type(contour).__name__}") from exc
+    if c.ndim != 2 or c.shape[1] != 2:
+        raise FeatureError(f"contour: expected a (K, 2) array, got shape {c.shape}")
+    if c.shape[0] < MIN_CONTOUR_POINTS:
+        raise FeatureError(
+            f"contour: expected at least {MIN_CONTOUR_POINTS} points, got {c.shape[0]}"
+        )
+    if not np.all(np.isfinite(c)):
+        raise FeatureError("contour: contains non-finite coordinates")
+    return c
+
+
+def _polygon_pca(c: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """§IV A with exact area moments of the polygon (Green's theorem).
+
+    The paper takes PCA of the pixels inside the contour; the polygon's area moments are
+    the same quantities without the pixel discretisation (they differ from pixel sums by
+    O(1 px) on the mean and by the 1/12 px² variance of a unit pixel).
+
+    Returns the signed area (image coords, negative for head→left→tail→right), the
+    barycentre (2,) and the unit major eigenvector (2,).
+    """
+    ref = c.mean(axis=0)
+    x, y = (c - ref).T
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cr = x * yn - xn * y
+    a2 = cr.sum()  # twice the signed area
+    if not abs(a2) > 0.0:
+        return 0.0, ref, np.array([1.0, 0.0])
+    cx = ((x + xn) * cr).sum() / (3.0 * a2)
+    cy = ((y + yn) * cr).sum() / (3.0 * a2)
+    sxx = ((x * x + x * xn + xn * xn) * cr).sum() / (6.0 * a2) - cx * cx
+    syy = ((y * y + y * yn + yn * yn) * cr).sum() / (6.0 * a2) - cy * cy
+    sxy = ((x * yn + 2.0 * x * y + 2.0 * xn * yn + xn * y) * cr).sum() / (12.0 * a2) - cx * cy
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # major eigenvector of the covariance
+    return 0.5 * float(a2), ref + np.array([cx, cy]), np.array([np.cos(theta), np.sin(theta)])
+
+
+def _chain(i: int, j: int, k: int) -> np.ndarray:
+    """Contour indices from ``i`` forward to ``j`` inclusive (cyclic)."""
+    return np.arange(i, i + (j - i) % k + 1) % k
+
+
+def _cumlen(p: np.ndarray) -> np.ndarray:
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def _circ_dist(s: np.ndarray, s0: float, total: float) -> np.ndarray:
+    d = np.abs(s - s0)
+    return np.minimum(d, total - d)
+
+
+def _at_length(poly: np.ndarray, cum: np.ndarray, where: np.ndarray | float) -> np.ndarray:
+    w = np.asarray(where, dtype=np.float64)
+    return np.stack([np.interp(w, cum, poly[:, 0]), np.interp(w, cum, poly[:, 1])], axis=-1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _project_kernel(
+    pts: np.ndarray, poly: np.ndarray, cum: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    n, m = pts.shape[0], poly.shape[0] - 1
+    closest = np.empty((n, 2))
+    dist = np.empty(n)
+    along = np.empty(n)
+    for i in range(n):
+        px, py = pts[i, 0], pts[i, 1]
+        best, bx, by, ba = np.inf, poly[0, 0], poly[0, 1], 0.0
+        for j in range(m):
+            ax, ay = poly[j, 0], poly[j, 1]
+            dx, dy = poly[j + 1, 0] - ax, poly[j + 1, 1] - ay
+            ll = dx * dx + dy * dy
+            t = ((px - ax) * dx + (py - ay) * dy) / ll if ll > 0.0 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            cx, cy = ax + t * dx, ay + t * dy
+            d2 = (px - cx) ** 2 + (py - cy) ** 2
+            if d2 < best:
+                best, bx, by, ba = d2, cx, cy, cum[j] + t * (cum[j + 1] - cum[j])
+        closest[i, 0], closest[i, 1] = bx, by
+        dist[i] = np.sqrt(best)
+        along[i] = ba
+    return closest, dist, along
+
+
+def _project(
+    pts: np.ndarray, poly: np.ndarray, cum: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest points of ``pts`` (N, 2) on the polyline ``poly`` (M, 2), M >= 2.
+
+    Returns (closest (N, 2), distance (N,), arc length along the polyline (N,)).
+    """
+    return _project_kernel(
+        np.ascontiguousarray(pts, dtype=np.float64),
+        np.ascontiguousarray(poly, dtype=np.float64),
+        np.ascontiguousarray(cum, dtype=np.float64),
+    )
+
+
+def _resample(poly: np.ndarray, cum: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    if len(poly) <= n:
+        return poly, cum
+    w = np.linspace(0.0, cum[-1], n)
+    return _at_length(poly, cum, w), w
+
+
+class _Axis:
+    """Eq. 1 between contour indices ``h`` (head end) and ``t`` (tail end)."""
+
+    def __init__(
+        self,
+        smooth: np.ndarray,
+        h: int,
+        t: int,
+        head_pt: np.ndarray,
+        tail_pt: np.ndarray,
+        *,
+        rematch: bool = False,
+    ) -> None:
+        k = len(smooth)
+        fwd = smooth[_chain(h, t, k)]
+        bwd = smooth[_chain(t, h, k)[::-1]]
+        p, q = (fwd, bwd) if len(fwd) <= len(bwd) else (bwd, fwd)  # Eq. 1: l1 <= l2
+        lp, lq = _cumlen(p), _cumlen(q)
+        if not (lp[-1] > 0.0 and lq[-1] > 0.0):
+            raise FeatureError("contour: head and tail coincide")
+        # Eq. 1 pairs p_i with q_⌊l2/l1·i⌋, i.e. at the same fraction of the point count;
+        # for the evenly spaced pixel contours of the paper that is the same fraction of
+        # arc length, which is what we match here (also right for unevenly spaced input).
+        f = lp / lp[-1]
+        qi = _at_length(q, lq / lq[-1], f)
+        m = 0.5 * (p + qi)  # Eq. 1
+        if rematch:
+            # Equal arc fractions pair the sides of a bent fish wrongly where its width
+            # changes (the inner side is the shorter one only where the body is wide), so
+            # the axis drifts toward one side. Pair instead the points that project to the
+            # same place on this first axis: one fixed-point step toward the true midline.
+            first = np.vstack([head_pt, m, tail_pt])
+            aq_poly, aq_cum = _resample(first, _cumlen(first), _AXIS_QUERY_POINTS)
+            ap = np.maximum.accumulate(_project(p, aq_poly, aq_cum)[2])
+            aq = np.maximum.accumulate(_project(q, aq_poly, aq_cum)[2])
+            qi = np.stack([np.interp(ap, aq, q[:, 0]), np.interp(ap, aq, q[:, 1])], axis=-1)
+            m = 0.5 * (p + qi)
+        self.width = np.hypot(*(p - qi).T)  # (l1,) body width at fraction f from the head
+        self.frac = f
+        # The smoothed contour's ends are retracted by the low-pass filter; the axis runs
+        # on to the actual head and tail points.
+        self.poly = np.vstack([head_pt, m, tail_pt])
+        self.cum = _cumlen(self.poly)
+        self.length = float(self.cum[-1])
+        if not self.length > 0.0:
+            raise FeatureError("contour: head and tail coincide")
+
+    def point_from_head(self, dist: float) -> np.ndarray:
+        return _at_length(self.poly, self.cum, dist)
+
+    def point_from_tail(self, dist: float) -> np.ndarray:
+        return _at_length(self.poly, self.cum, self.length - dist)
+
+    def shape_score(self) -> float:
+        """> 0 when the head end is the wider (blunt) one: a fish tapers to its tail."""
+        (a0, a1), (b0, b1) = _WIDTH_ZONES
+        za = self.width[(self.frac >= a0) & (self.frac <= a1)]
+        zb = self.width[(self.frac >= b0) & (self.frac <= b1)]
+        if len(za) == 0 or len(zb) == 0:
+            return 0.0
+        wa, wb = float(za.mean()), float(zb.mean())
+        top = max(wa, wb)
+        return (wa - wb) / top if top > 0.0 else 0.0
+
+
+def _local_centre(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float) -> np.ndarray:
+    """Eq. 1 locally on the original contour: midpoint of the two points ``reach`` of arc
+    length either side of ``e`` (on the body's sides, a point of the local midline)."""
+    w = (np.array([s[e] - reach, s[e] + reach]) % total)
+    ext = np.append(s, total)
+    cc = np.vstack([c, c[:1]])
+    return _at_length(cc, ext, w).mean(axis=0)
+
+
+def _refine_end(
+    c: np.ndarray, s: np.ndarray, total: float, e: int, centre: np.ndarray, reach: float
+) -> tuple[int, np.ndarray]:
+    """Re-pick an end as the point farthest from a local centre on the axis near it.
+
+    For a bent fish the global barycentre sits off the axis and its farthest point slides
+    round a blunt end; a centre on the axis itself, ``reach`` pixels from the end, picks
+    the tip along the axis. The search stays within ±reach/2 of contour arc length, where
+    the sides are still nearer to the centre than the tip.
+    """
+    dl = np.hypot(*(c - centre).T)
+    near = _circ_dist(s, s[e], total) <= _END_WINDOW * reach
+    return int(np.argmax(np.where(near, dl, -1.0))), dl
+
+
+def _find_fork(
+    s: np.ndarray, total: float, e: int, dl: np.ndarray, axis_len: float
+) -> tuple[int, int] | None:
+    """§IV B forked caudal fin: another local max of ``dl`` near tip ``e``, past a notch.
+
+    Returns (other tip index, notch index) or None.
+    """
+    k = len(dl)
+    n = max(2, k // 60)
+    peak = dl >= maximum_filter1d(dl, size=2 * n + 1, mode="wrap")
+    cand = np.flatnonzero(
+        peak
+        & (_circ_dist(s, s[e], total) <= _FORK_WINDOW * total)
+        & (dl >= _FORK_TIP_RATIO * dl[e])
+    )
+    best: tuple[int, int] | None = None
+    best_d = -1.0
+    for j in cand:  # a handful of peaks at most, not a loop over points
+        if j == e:
+            continue
+        fwd = (j - e) % k
+        seg = _chain(e, j, k) if fwd <= k - fwd else _chain(j, e, k)
+        notch = int(seg[np.argmin(dl[seg])])
+        if min(dl[e], dl[j]) - dl[notch] >= _FORK_NOTCH * axis_len and dl[j] > best_d:
+            best, best_d = (int(j), notch), float(dl[j])
+    return best
+
+
+def _junction(q: np.ndarray, p: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Fig. 4: ``path`` runs from next to Q (fin tip) to P (head or tail), (n, 2).
+
+    R maximises ∠PQR; the junction is the point between Q and R farthest from line QR.
+    Angles within ``_ANGLE_TOL_PX`` pixels of the maximum (at R's distance) count as ties
+    and the last such R along the path wins, so a straight fin edge (all its points at
+    one angle) leads R to the fin base rather than to an arbitrary edge pixel.
+    """
+    if len(path) == 0:
+        return q.copy()
+    qp = p - q
+    qr = path - q
+    ang = np.arctan2(np.abs(qp[0] * qr[:, 1] - qp[1] * qr[:, 0]), qr @ qp)
+    dist = np.hypot(qr[:, 0], qr[:, 1])
+    amax = float(ang.max())
+    tie = ang >= amax - _ANGLE_TOL_PX / np.maximum(dist, _ANGLE_TOL_PX)
+    r = int(np.flatnonzero(tie)[-1])
+    if r == 0:
+        return path[0].copy()
+    between = qr[:r]
+    rr = qr[r]
+    off = np.abs(rr[0] * between[:, 1] - rr[1] * between[:, 0]) / max(dist[r], 1e-12)
+    j = int(np.argmax(off))
+    # No notch between Q and R (a straight fin edge ending at R): the base is R itself.
+    return path[r].copy() if off[j] < _ANGLE_TOL_PX else path[j].copy()
+
+
+def _fin(
+    c: np.ndarray, side: np.ndarray, axis_q: np.ndarray, cum_q: np.ndarray, length: float
+) -> int:
+    """§IV D: position in ``side`` of the point farthest from the medial axis.
+
+    Only the front ``_FIN_ZONE`` of the axis is searched: pectoral fins sit behind the
+    head, and a wide caudal fin would otherwise win.
+    """
+    pts = c[side]
+    _, dist, along = _project(pts, axis_q, cum_q)
+    zone = along <= _FIN_ZONE * length
+    if not np.any(zone):
+        zone[:] = True
+    return int(np.argmax(np.where(zone, dist, -1.0)))
+
+
+# ----------------------------------------------------------------------------- public
+def extract_features(
+    contour: np.ndarray,
+    *,
+    u_num: int = 3,
+    l_num: int = 15,
+    harmonics: int = 5,
+    prev_m_dir: np.ndarray | None = None,
+) -> FishPose:
+    """Every Table I attribute of a fish from its closed contour (§IV A–D).
+
+    Parameters
+    ----------
+    contour : (K, 2) float array
+        Closed outline, (x, y) pixels (x right, y down), the last point not repeated,
+        either orientation (clockwise or counter-clockwise), K >= 20.
+    u_num, l_num : int
+        Number of medial-axis samples from the centre toward the head / the tail (>= 1).
+    harmonics : int
+        ``S``, the elliptic Fourier harmonics of the smooth contour (Eqs. 2–6).
+    prev_m_dir : (2,) float array, optional
+        The previous frame's ``m_dir``. When given, it decides which end is the head
+        (§IV A: orientations of consecutive frames stay within π/2) unless the shape says
+        otherwise with strong evidence; when absent, the shape decides.
+
+    Returns
+    -------
+    FishPose
+        With ``contour`` (the input), ``smooth_contour`` (K, 2) and ``medial_axis``
+        (M, 2, dense, head → tail).
+
+    Raises
+    ------
+    FeatureError
+        For fewer than 20 points, non-finite coordinates, zero area, or a contour whose
+        head and tail cannot be told apart.
+    """
+    u_num, l_num, harmonics = int(u_num), int(l_num), int(harmonics)
+    if u_num < 1 or l_num < 1 or harmonics < 1:
+        raise ValueError(
+            f"u_num, l_num, harmonics: expected integers >= 1, got {u_num}, {l_num}, {harmonics}"
+        )
+    c = _validate(contour)
+    k = len(c)
+    s = _cumlen(np.vstack([c, c[:1]]))
+    total = float(s[-1])
+    s = s[:-1]
+    area, bary, v = _polygon_pca(c)  # §IV A
+    if not abs(area) > 1e-6 * total * total:
+        raise FeatureError(f"contour: encloses (almost) zero area ({abs(area):.3g} px²)")
+    prev: np.ndarray | None = None
+    if prev_m_dir is not None:
+        prev = np.asarray(prev_m_dir, dtype=np.float64).reshape(-1)
+        if prev.shape != (2,) or not np.all(np.isfinite(prev)) or not np.hypot(*prev) > 0.0:
+            raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
+
+    smooth = efd_smooth(c, harmonics=harmonics)  # §IV C, Eqs. 2–6
+
+    # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
+    # half (the half of equal arc length not centred on the tail).
+    d0 = np.hypot(*(c - bary).T)
+    ia = int(np.argmax(d0))
+    other = _circ_dist(s, s[ia], total) > 0.25 * total
+    ib = int(np.argmax(np.where(other, d0, -1.0)))
+    if ia == ib:
+        raise FeatureError("contour: head and tail cannot be told apart")
+
+    # Refine both ends from local centres on the axis (twice: the first far points can be
+    # well off a bent fish's tips), then look for caudal forks.
+    ax = _Axis(smooth, ia, ib, c[ia], c[ib])
+    reach = _LOCAL_CENTRE * ax.length
+    for _ in range(_REFINE_PASSES):
+        ia, dla = _refine_end(c, s, total, ia, _local_centre(c, s, total, ia, reach), reach)
+        ib, dlb = _refine_end(c, s, total, ib, _local_centre(c, s, total, ib, reach), reach)
+        if ia == ib:
+            raise FeatureError("contour: head and tail cannot be told apart")
+    ax = _Axis(smooth, ia, ib, c[ia], c[ib])
+    fork_a = _find_fork(s, total, ia, dla, ax.length)
+    fork_b = _find_fork(s, total, ib, dlb, ax.length)
+
+    # Head or tail? A fish is blunt at the head and tapers (often forks) to the tail;
+    # prev_m_dir, when given and clearly aligned, decides (the paper's calibration).
+    score = ax.shape_score()
+    if fork_a is not None and fork_b is None:
+        score -= _FORK_WEIGHT
+    elif fork_b is not None and fork_a is None:
+        score += _FORK_WEIGHT
+    back = _HEADING_BACK * ax.length
+    head_dir_a = c[ia] - ax.point_from_head(back)
+    head_dir_b = ax.point_from_tail(back) - c[ib]
+    heading = head_dir_a / max(np.hypot(*head_dir_a), 1e-12) + head_dir_b / max(
+        np.hypot(*head_dir_b), 1e-12
+    )
+    heading /= max(float(np.hypot(*heading)), 1e-12)  # unit, toward end a if a is the head
+    a_is_head: bool
+    if prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
+        a_is_head = bool(heading @ prev > 0.0)
+        if (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head):
+            a_is_head = not a_is_head
+    elif abs(score) >= _SHAPE_MIN:
+        a_is_head = score > 0.0
+    else:
+        a_is_head = False  # the paper's rule: the farthest point is the tail
+    if a_is_head:
+        h, t, fork = ia, ib, fork_b
+    else:
+        h, t, fork, heading = ib, ia, fork_a, -heading
+    head = c[h].copy()
+    if fork is not None:  # §IV B: tail = midpoint of the two caudal tips
+        tail = 0.5 * (c[t] + c[fork[0]])
+        t = fork[1]  # the contour splits at the notch between the tips
+    else:
+        tail = c[t].copy()
+
+    # §IV A: m_dir is the major eigenvector, signed toward the head (by prev_m_dir when the
+    # heading cannot say, e.g. a U-bend whose major axis is across the head-tail chord).
+    vh = float(v @ heading)
+    if abs(vh) < 0.2 and prev is not None:
+        m_dir = v if v @ prev >= 0.0 else -v
+    else:
+        m_dir = v if vh >= 0.0 else -v
+
+    # §IV C: Eq. 1 on the smooth contour split at head and tail.
+    ax = _Axis(smooth, h, t, head, tail)
+    _, _, along = _project(bary[None, :], ax.poly, ax.cum)
+    s_c = float(along[0])
+    if not 0.0 < s_c < ax.length:
+        raise FeatureError("contour: barycentre does not project inside the medial axis")
+    centre = ax.point_from_head(s_c)
+    up = ax.point_from_head(s_c * (1.0 - np.arange(1, u_num + 1) / (u_num + 1)))
+    low = ax.point_from_head(s_c + (ax.length - s_c) * np.arange(1, l_num + 1) / (l_num + 1))
+
+    # §IV D: the two sides from head to tail; farthest from the axis = pectoral fin tip.
+    fwd = _chain(h, t, k)
+    bwd = _chain(t, h, k)[::-1]
+    if len(fwd) < 3 or len(bwd) < 3:
+        raise FeatureError("contour: a side between head and tail has fewer than 3 points")
+    # Image coords (y down): a contour going head → left side → tail has negative area.
+    left, right = (fwd, bwd) if area < 0.0 else (bwd, fwd)
+    axis_q, cum_q = _resample(ax.poly, ax.cum, _AXIS_QUERY_POINTS)
+    out: dict[str, np.ndarray] = {}
+    for name, side in (("l", left), ("r", right)):
+        j = _fin(c, side, axis_q, cum_q, ax.length)
+        tip = c[side[j]]
+        out[f"{name}_fin"] = tip.copy()
+        out[f"jun_t{name}"] = _junction(tip, head, c[side[:j][::-1]])  # Fig. 4, P = head
+        out[f"jun_b{name}"] = _junction(tip, tail, c[side[j + 1 :]])  # P = tail
+
+    return FishPose(
+        center=centre,
+        m_dir=m_dir,
+        head=head,
+        tail=tail,
+        up_axis=up,
+        low_axis=low,
+        contour=c,
+        smooth_contour=smooth,
+        medial_axis=ax.poly,
+        **out,
+    )
