@@ -80,6 +80,67 @@ def _default_body_length(width: int, height: int, body_length: float | None) -> 
     return bl
 
 
+def _render(
+    *,
+    width: int = 960,
+    height: int = 544,
+    fps: float = 30.0,
+    seconds: float = 10.0,
+    seed: int = 0,
+    body_length: float | None = None,
+    u_num: int = 3,
+    l_num: int = 15,
+    swim_params: SwimParams | None = None,
+    noise_sigma: float = 2.0,
+    shadow: bool = True,
+    supersample: int = 3,
+) -> Iterator[tuple[np.ndarray, FishPose, np.ndarray, FishBody]]:
+    """As :func:`render_fish_frames`; also yields the fish's coverage and body.
+
+    The coverage is the anti-aliased silhouette as rendered, ``(height, width)`` float32
+    in ``[0, 1]``.
+    """
+    _check_options(width, height, fps, seconds, u_num, l_num)
+    if supersample < 1:
+        raise ValueError(f"supersample: expected an integer >= 1, got {supersample!r}")
+    if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
+        raise ValueError(f"noise_sigma: expected a non-negative number, got {noise_sigma!r}")
+    bl = _default_body_length(width, height, body_length)
+    n_frames = max(1, int(round(seconds * fps)))
+    # Independent streams, so e.g. changing the noise never changes the motion.
+    ss = np.random.SeedSequence(int(seed))
+    r_shape, r_look, r_floor, r_swim, r_noise, r_scene = (
+        np.random.default_rng(c) for c in ss.spawn(6)
+    )
+    shape = FishShape.random(r_shape)
+    look = FishLook.random(r_look)
+    floor = make_floor(r_floor, width, height)
+    light = r_scene.uniform(0.0, 2.0 * np.pi)
+    style = FrameStyle(
+        shadow_offset=0.05 * bl * np.array([np.cos(light), np.sin(light)]),
+        shadow_blur=max(0.8, 0.025 * bl),
+        shadow_strength=0.32 if shadow else 0.0,
+        noise_sigma=float(noise_sigma),
+        supersample=int(supersample),
+    )
+    flick_f = r_scene.uniform(0.2, 0.6)
+    flick_p = r_scene.uniform(0.0, 2.0 * np.pi)
+    bodies = swim(
+        r_swim,
+        width=width,
+        height=height,
+        fps=float(fps),
+        frames=n_frames,
+        body_length=bl,
+        shape=shape,
+        params=swim_params or SwimParams(),
+    )
+    for i, body in enumerate(bodies):
+        gain = 1.0 + style.flicker * np.sin(2.0 * np.pi * flick_f * i / fps + flick_p)
+        image, alpha = compose_frame(floor, body, look, style, gain=float(gain), rng=r_noise)
+        yield image, truth_pose(body, u_num=u_num, l_num=l_num), alpha, body
+
+
 def render_fish_frames(
     *,
     width: int = 960,
@@ -127,45 +188,21 @@ def render_fish_frames(
     pose : FishPose
         The exact truth of that frame, frame pixels.
     """
-    _check_options(width, height, fps, seconds, u_num, l_num)
-    if supersample < 1:
-        raise ValueError(f"supersample: expected an integer >= 1, got {supersample!r}")
-    if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
-        raise ValueError(f"noise_sigma: expected a non-negative number, got {noise_sigma!r}")
-    bl = _default_body_length(width, height, body_length)
-    n_frames = max(1, int(round(seconds * fps)))
-    # Independent streams, so e.g. changing the noise never changes the motion.
-    ss = np.random.SeedSequence(int(seed))
-    r_shape, r_look, r_floor, r_swim, r_noise, r_scene = (
-        np.random.default_rng(c) for c in ss.spawn(6)
-    )
-    shape = FishShape.random(r_shape)
-    look = FishLook.random(r_look)
-    floor = make_floor(r_floor, width, height)
-    light = r_scene.uniform(0.0, 2.0 * np.pi)
-    style = FrameStyle(
-        shadow_offset=0.05 * bl * np.array([np.cos(light), np.sin(light)]),
-        shadow_blur=max(0.8, 0.025 * bl),
-        shadow_strength=0.32 if shadow else 0.0,
-        noise_sigma=float(noise_sigma),
-        supersample=int(supersample),
-    )
-    flick_f = r_scene.uniform(0.2, 0.6)
-    flick_p = r_scene.uniform(0.0, 2.0 * np.pi)
-    bodies = swim(
-        r_swim,
+    for image, pose, _, _ in _render(
         width=width,
         height=height,
-        fps=float(fps),
-        frames=n_frames,
-        body_length=bl,
-        shape=shape,
-        params=swim_params or SwimParams(),
-    )
-    for i, body in enumerate(bodies):
-        gain = 1.0 + style.flicker * np.sin(2.0 * np.pi * flick_f * i / fps + flick_p)
-        image = compose_frame(floor, body, look, style, gain=float(gain), rng=r_noise)
-        yield image, truth_pose(body, u_num=u_num, l_num=l_num)
+        fps=fps,
+        seconds=seconds,
+        seed=seed,
+        body_length=body_length,
+        u_num=u_num,
+        l_num=l_num,
+        swim_params=swim_params,
+        noise_sigma=noise_sigma,
+        shadow=shadow,
+        supersample=supersample,
+    ):
+        yield image, pose
 
 
 def generate_fish_video(
@@ -252,7 +289,10 @@ def generate_fish_video(
                 bar.close()
     truth = Motion(
         source=SourceInfo(
-            path=str(target), width=int(width), height=int(height), fps=float(fps),
+            path=str(target),
+            width=int(width),
+            height=int(height),
+            fps=float(fps),
             frame_count=len(frames),
         ),
         params={

@@ -252,11 +252,21 @@ def render_fish_layer(
         edge = body.fins[key][2:24:3]
         rays += [(base, e) for e in edge]
     cbase = body.midline.point(np.array([sh.peduncle_at * bl]))[0]
-    rays += [(cbase, e) for e in body.caudal[len(body.caudal) // 2 - 40 : len(body.caudal) // 2 + 40 : 6]]
+    rays += [
+        (cbase, e) for e in body.caudal[len(body.caudal) // 2 - 40 : len(body.caudal) // 2 + 40 : 6]
+    ]
     ray_img = colour.copy()
     for a, b in rays:
         pa, pb = _fixed(a[None], org, ss)[0], _fixed(b[None], org, ss)[0]
-        cv2.line(ray_img, tuple(int(v) for v in pa), tuple(int(v) for v in pb), ray_col, thick, cv2.LINE_AA, _SHIFT)
+        cv2.line(
+            ray_img,
+            tuple(int(v) for v in pa),
+            tuple(int(v) for v in pb),
+            ray_col,
+            thick,
+            cv2.LINE_AA,
+            _SHIFT,
+        )
     colour = np.where(is_body[..., None], colour, ray_img)
     # Eyes: dark discs near the snout, on the body.
     for side in (1.0, -1.0):
@@ -264,7 +274,9 @@ def render_fish_layer(
         n = side * 0.62 * sh.body_half_width(np.array([u]))[0]
         e = _fixed(body.to_local(np.array([u]), np.array([n])), org, ss)[0]
         rad_e = max(1, int(0.015 * bl * ss * _ONE))
-        cv2.circle(colour, (int(e[0]), int(e[1])), rad_e, (0.05, 0.05, 0.06), -1, cv2.LINE_AA, _SHIFT)
+        cv2.circle(
+            colour, (int(e[0]), int(e[1])), rad_e, (0.05, 0.05, 0.06), -1, cv2.LINE_AA, _SHIFT
+        )
 
     alpha = np.where(is_body, 1.0, (fins > 0) * np.float32(look.fin_alpha)).astype(np.float32)
     colour *= alpha[..., None]
@@ -273,7 +285,9 @@ def render_fish_layer(
     return colour_1, alpha_1
 
 
-def _crop(lo: np.ndarray, hi: np.ndarray, pad: float, width: int, height: int) -> tuple[int, int, int, int]:
+def _crop(
+    lo: np.ndarray, hi: np.ndarray, pad: float, width: int, height: int
+) -> tuple[int, int, int, int]:
     x0 = max(0, int(np.floor(lo[0] - pad)))
     y0 = max(0, int(np.floor(lo[1] - pad)))
     x1 = min(width, int(np.ceil(hi[0] + pad)) + 1)
@@ -289,7 +303,7 @@ def compose_frame(
     *,
     gain: float,
     rng: np.random.Generator,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """One video frame: floor × shadow, the fish over it, sensor noise.
 
     Parameters
@@ -305,8 +319,10 @@ def compose_frame(
 
     Returns
     -------
-    (H, W, 3) uint8
+    image : (H, W, 3) uint8
         RGB frame.
+    coverage : (H, W) float32
+        The fish's anti-aliased silhouette (body and fins, not the shadow), ``[0, 1]``.
     """
     height, width = floor.shape[:2]
     img = floor * np.float32(gain)
@@ -327,7 +343,9 @@ def compose_frame(
     )
     region = img[y0:y1, x0:x1]
     img[y0:y1, x0:x1] = region * (1.0 - alpha[..., None]) + col
+    coverage = np.zeros((height, width), np.float32)
+    coverage[y0:y1, x0:x1] = alpha
     img *= 255.0
     if style.noise_sigma > 0:
         img += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(style.noise_sigma)
-    return np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    return np.clip(img + 0.5, 0, 255).astype(np.uint8), coverage

@@ -199,13 +199,17 @@ def swim(
             a = 0.5 * (fa0 + fa1) + 0.5 * (fa1 - fa0) * np.sin(
                 2.0 * np.pi * fin_f[j] * t + fin_ph[j]
             )
-            length = shape.fin_length * (0.92 + 0.08 * np.cos(2.0 * np.pi * fin_f[j] * t + fin_len_ph[j]))
+            length = shape.fin_length * (
+                0.92 + 0.08 * np.cos(2.0 * np.pi * fin_f[j] * t + fin_len_ph[j])
+            )
             fins.append(FinState(angle=float(a), length=float(length)))
         body = FishBody.build(midline, shape, left_fin=fins[0], right_fin=fins[1])
         # Last resort: shift the fish back inside the frame if it still pokes out.
         lo = body.contour.min(axis=0)
         hi = body.contour.max(axis=0)
-        shift = np.maximum(margin - lo, 0.0) - np.maximum(hi - np.array([width - 1 - margin, height - 1 - margin]), 0.0)
+        shift = np.maximum(margin - lo, 0.0) - np.maximum(
+            hi - np.array([width - 1 - margin, height - 1 - margin]), 0.0
+        )
         if np.any(shift != 0.0):
             pos = pos + shift
             midline = midline.transformed(0.0, shift)
