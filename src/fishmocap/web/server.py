@@ -78,6 +78,7 @@ ROUTES: list[Route] = [
     (m, re.compile(p), h)
     for m, p, h in [
         ("GET", r"^/$", "index"),
+        ("GET", r"^/favicon\.ico$", "favicon"),
         ("GET", r"^/static/(?P<file>[^/]+)$", "static"),
         ("GET", r"^/api/project$", "project"),
         ("GET", r"^/api/motion$", "motion"),
@@ -228,6 +229,9 @@ class EditorHandler(BaseHTTPRequestHandler):
     # -- static --------------------------------------------------------------------------
     def h_index(self) -> None:
         self.h_static("index.html")
+
+    def h_favicon(self) -> None:
+        self._send(204, b"", "image/x-icon")
 
     def h_static(self, file: str) -> None:
         if file not in STATIC_FILES:
