@@ -210,14 +210,11 @@ def _insert_points(
         i = int(np.argmin(np.linalg.norm(proj - p, axis=1)))
         q = proj[i]
         seg_len = float(np.linalg.norm(ab[i]))
-        if t[i] * seg_len < 0.25 * spacing and i not in taken.values():
-            poly[i] = q  # move the nearby vertex onto the projection
-            taken[name] = i
-        elif (1 - t[i]) * seg_len < 0.25 * spacing and (i + 1) % len(poly) not in taken.values():
-            j = (i + 1) % len(poly)
-            poly[j] = q
-            taken[name] = j
-        else:
+        if t[i] * seg_len < 0.25 * spacing:
+            taken[name] = i  # an existing vertex is close enough: it becomes the point
+        elif (1 - t[i]) * seg_len < 0.25 * spacing:
+            taken[name] = (i + 1) % len(poly)
+        else:  # split the segment at the projection (both parts ≥ spacing / 4)
             poly = np.insert(poly, i + 1, q, axis=0)
             taken = {k: (v + 1 if v > i else v) for k, v in taken.items()}
             taken[name] = i + 1
@@ -272,8 +269,10 @@ def triangulate_silhouette(
         Mesh resolution: about ``3000 × density`` vertices whatever the picture's size
         (2–6 k for 0.7–2).
     points : mapping of name → (2,), keyword-only
-        Points to make mesh vertices (the junctions of §V). Points on or near the
-        outline are inserted into it; points well inside become interior vertices.
+        Points to make mesh vertices (the junctions of §V). A point on or near the
+        outline is projected onto it and inserted (or, when within a quarter spacing of
+        an outline vertex, that vertex stands for it); points well inside become
+        interior vertices. :attr:`Mesh2D.inserted` gives each one's vertex.
     min_angle : float, keyword-only
         Minimum triangle angle in degrees (Triangle's ``q``; ≤ 20.7 always terminates).
     offset : float, keyword-only
@@ -316,7 +315,11 @@ def triangulate_silhouette(
         poly, named, interior, interior_idx = _insert_points(poly, points, spacing)
     nb = len(poly)
     seg = np.stack([np.arange(nb), (np.arange(nb) + 1) % nb], axis=1)
-    pslg = {"vertices": np.vstack([poly, interior]), "segments": seg}
+    all_v = np.vstack([poly, interior])
+    if len(np.unique(np.round(all_v, 9), axis=0)) < len(all_v):
+        # Triangle can crash on repeated vertices joined by segments; never call it so
+        raise MeshingError("the silhouette's boundary has repeated vertices")
+    pslg = {"vertices": all_v, "segments": seg}
     try:
         out = tr.triangulate(pslg, f"pq{min_angle:g}a{max_area:.6g}Q")
     except Exception as exc:  # Triangle reports failures as generic errors
