@@ -68,7 +68,10 @@ class CaptureParams:
     polarity : {"auto", "dark", "bright"}
         The fish relative to the background (Otsu keeps this class).
     shadow : bool or "auto"
-        Shadow removal by a second Otsu split inside the fish ([26]).
+        A second Otsu split inside the fish that drops its lighter part as a shadow ([26]);
+        off by default: on the synthetic videos it also drops translucent fins and costs
+        more accuracy than the shadow does (docs/capture.md). The first Otsu split (object
+        vs background in the blob's dilated region) always runs.
     seed_count : int
         Frames sampled through a file to seed the background (temporal median).
     """
@@ -84,7 +87,7 @@ class CaptureParams:
     min_area: float = 1e-4
     opening: int = 1
     polarity: Literal["auto", "dark", "bright"] = "auto"
-    shadow: bool | Literal["auto"] = "auto"
+    shadow: bool | Literal["auto"] = False
     seed_count: int = 15
 
     def __post_init__(self) -> None:
