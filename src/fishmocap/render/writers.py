@@ -117,6 +117,7 @@ class FrameWriter(ABC):
         try:
             self._open()
         except BaseException:
+            self._closed = True
             self._stack.__exit__(_Abort, _Abort(), None)
             raise
 
@@ -202,6 +203,12 @@ class FrameWriter(ABC):
             self.close()
         else:
             self.abort()
+
+    def __del__(self) -> None:
+        # a writer dropped without close() discards its temporary output
+        if not getattr(self, "_closed", True):
+            with contextlib.suppress(Exception):
+                self.abort()
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({str(self.path)!r}, fps={self.fps:g}, size={self.size})"
