@@ -35,20 +35,24 @@ class KalmanParams:
     Attributes
     ----------
     position_noise : float
-        Measurement noise std of the centre, in units of the fish's body length (init_len).
+        Measurement noise std of a captured point, in units of the fish's body length
+        (init_len); used for the centre and, through each segment's length, for its angle.
     position_accel : float
         Process noise: std of the centre's acceleration, body lengths / s².
     angle_noise : float
-        Measurement noise std of the heading and segment angles, radians.
+        Measurement noise std of the heading, and the floor of every segment angle's
+        (radians). A segment of captured length ``s`` gets
+        ``max(angle_noise, sqrt(2) * position_noise * init_len / s)``: short medial-axis
+        segments have noisier angles.
     angle_accel : float
         Process noise: std of the angular acceleration, radians / s². A tail beating at
-        f Hz with amplitude A reaches (2 π f)² A, e.g. ≈ 120 rad/s² at 3 Hz and 0.35 rad.
+        f Hz with amplitude A reaches (2 π f)² A, e.g. ≈ 140 rad/s² at 3 Hz and 0.4 rad.
     """
 
     position_noise: float = 0.004
-    position_accel: float = 20.0
-    angle_noise: float = 0.03
-    angle_accel: float = 400.0
+    position_accel: float = 10.0
+    angle_noise: float = 0.01
+    angle_accel: float = 200.0
 
     def __post_init__(self) -> None:
         for name in ("position_noise", "position_accel", "angle_noise", "angle_accel"):

@@ -456,12 +456,15 @@ def retarget_motion(
     fps = float(motion.source.fps)
     if smooth != "none":
         kp = kalman or smoothing.KalmanParams()
-        n_pos = 2
-        meas = np.r_[np.full(n_pos, kp.position_noise * init_len),
-                     np.full(params.shape[1] - n_pos, kp.angle_noise)]
-        proc = np.r_[np.full(n_pos, kp.position_accel * init_len),
-                     np.full(params.shape[1] - n_pos, kp.angle_accel)]
-        params = smoothing.kalman_smooth(
+        sk0 = compute_skeleton(_first_tracked(motion, first_frame))
+        seg = np.r_[sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len,
+                    sk0.r_fin_len]  # captured segment lengths, in parameter order
+        pos_sd = kp.position_noise * init_len
+        meas = np.r_[pos_sd, pos_sd, kp.angle_noise,
+                     np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9))]
+        proc = np.r_[np.full(2, kp.position_accel * init_len),
+                     np.full(params.shape[1] - 2, kp.angle_accel)]
+        params = smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
             params, dt=1.0 / fps, process_noise=proc, measurement_noise=meas,
             backward=(smooth == "rts"),
         )
@@ -471,9 +474,9 @@ def retarget_motion(
     out_params, pos = smoothing.interpolate_frames(params, interp)
     src_index = np.array([f.index for f in motion.frames], dtype=np.float64)
     src_time = np.array([f.time for f in motion.frames], dtype=np.float64)
-    seg = np.arange(n_src, dtype=np.float64)
-    out_index = np.interp(pos, seg, src_index)
-    out_time = np.interp(pos, seg, src_time)
+    rows = np.arange(n_src, dtype=np.float64)
+    out_index = np.interp(pos, rows, src_index)
+    out_time = np.interp(pos, rows, src_time)
     lo = np.floor(pos + 1e-9).astype(np.int64)
     hi = np.minimum(np.ceil(pos - 1e-9).astype(np.int64), n_src - 1)
     out_tracked = tracked[lo] & tracked[hi]
