@@ -76,7 +76,7 @@ def fish_model(
     # Outline: evenly spread angles plus the fin tips and junction angles exactly.
     k = int(np.clip(4 * np.sqrt(n_vertices), 48, 400))
     phi = np.linspace(-np.pi, np.pi, k, endpoint=False)
-    special = [s * (FIN_PHI + d) for s in (1, -1) for d in (0.0, FIN_HALF, -FIN_HALF)]
+    special = [0.0] + [s * (FIN_PHI + d) for s in (1, -1) for d in (0.0, FIN_HALF, -FIN_HALF)]
     phi = phi[np.min(np.abs(phi[:, None] - np.array(special)[None]), axis=1) > 0.3 * np.pi / k]
     phi = np.sort(np.r_[phi, special])
     outline = _radius(phi, a, b, fin)[:, None] * np.stack([np.cos(phi), np.sin(phi)], 1)
