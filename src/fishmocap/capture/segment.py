@@ -149,7 +149,12 @@ def otsu_threshold(values: np.ndarray) -> tuple[int, float]:
     denom = omega * (1.0 - omega)
     with np.errstate(divide="ignore", invalid="ignore"):
         sigma_b = np.where(denom > 1e-12, (mu_t * omega - mu) ** 2 / denom, 0.0)  # Eq. 18
-    t = int(np.argmax(sigma_b))  # Eq. 19
+    best = float(sigma_b.max())
+    # Eq. 19; with an empty gap between the modes the maximum is a plateau: take its middle.
+    top = np.flatnonzero(sigma_b >= best * (1.0 - 1e-9))
+    gaps = np.flatnonzero(np.diff(top) > 1)
+    run = top[: gaps[0] + 1] if gaps.size else top
+    t = int((run[0] + run[-1]) // 2)
     eta = float(sigma_b[t] / sigma_t) if sigma_t > 0 else 0.0
     return t, eta
 
