@@ -237,7 +237,9 @@ def silhouette_mask(
     if np.mean(bdist <= tol) >= 0.9:
         dist = np.linalg.norm(rgb.astype(np.float64) - bg, axis=2)
         colour_mask = (dist > tol).astype(np.uint8) * 255
-        edge_mask = cv2.bitwise_or(edge_mask, colour_mask)
+        # the filled Canny outline reaches about a pixel past the object's edge; where
+        # the colour test is reliable it draws the rim, Canny adds faint inner parts
+        edge_mask = cv2.bitwise_or(cv2.erode(edge_mask, np.ones((3, 3), np.uint8)), colour_mask)
         method = "edges+colour"
     # a closing seals notches where faint rims match the background; a 3x3 opening then
     # removes one-pixel bridges and specks (they break the contour)
