@@ -117,14 +117,14 @@ def test_fish_stays_inside_the_frame_and_travels() -> None:
 
 def test_contour_is_a_simple_polygon_matching_its_parts() -> None:
     """The union outline's shoelace area equals the rasterised union of the parts."""
+    ss = 4
     for b in _swim(11, 60)[::6]:
         lo = np.floor(b.contour.min(axis=0)) - 4
         size = (np.ceil(b.contour.max(axis=0) - lo) + 8).astype(int)
-        ss = 4
         m_union = np.zeros((size[1] * ss, size[0] * ss), np.uint8)
         m_parts = np.zeros_like(m_union)
 
-        def fx(p: np.ndarray) -> np.ndarray:
+        def fx(p: np.ndarray, lo: np.ndarray = lo) -> np.ndarray:
             return np.round(((p - lo) * ss) * 16).astype(np.int32)
 
         cv2.fillPoly(m_union, [fx(b.contour)], 1, cv2.LINE_8, 4)
@@ -143,7 +143,6 @@ def test_contour_is_a_simple_polygon_matching_its_parts() -> None:
 def test_truth_points_lie_in_the_rendered_silhouette(clip) -> None:
     for image, pose, alpha, body in clip[::5]:
         sil = alpha > 0.3
-        grown = cv2.dilate(sil.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         # Midline samples before the caudal notch are inside; those behind it lie in the
         # notch (the midline ends at the fork tips' midpoint, outside the fin).
         before_notch = (1.0 - body.shape.notch_depth - 0.01) * body.body_length
