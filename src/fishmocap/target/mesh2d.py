@@ -160,6 +160,11 @@ def boundary_polygon(
         c = _dedupe(s[:, 0, :].astype(np.float64))
     if offset:
         c = _offset_outward(c, offset)
+    # split long edges into equal parts no longer than spacing
+    e = np.roll(c, -1, axis=0) - c
+    n_parts = np.maximum(1, np.ceil(np.linalg.norm(e, axis=1) / spacing).astype(int))
+    pieces = [c[i] + e[i] * (np.arange(n_parts[i])[:, None] / n_parts[i]) for i in range(len(c))]
+    c = np.vstack(pieces)
     # blunt tips sharper than min_angle (iterate: neighbours may become the new tip)
     for _ in range(len(c)):
         if len(c) <= 3:
@@ -173,11 +178,7 @@ def boundary_polygon(
         c = _dedupe(c[keep])
     if len(c) < 3 or abs(_signed_area(c)) < 1.0:
         raise MeshingError("contour collapsed while blunting sharp tips")
-    # split long edges into equal parts no longer than spacing
-    e = np.roll(c, -1, axis=0) - c
-    n_parts = np.maximum(1, np.ceil(np.linalg.norm(e, axis=1) / spacing).astype(int))
-    pieces = [c[i] + e[i] * (np.arange(n_parts[i])[:, None] / n_parts[i]) for i in range(len(c))]
-    return np.vstack(pieces)
+    return c
 
 
 def _insert_points(
@@ -256,6 +257,7 @@ def triangulate_silhouette(
     points: Mapping[str, np.ndarray] | None = None,
     min_angle: float = 20.0,
     offset: float = 0.5,
+    simplify: float = 0.5,
     spacing: float | None = None,
     max_area: float | None = None,
 ) -> Mesh2D:
@@ -275,8 +277,9 @@ def triangulate_silhouette(
         interior vertices. :attr:`Mesh2D.inserted` gives each one's vertex.
     min_angle : float, keyword-only
         Minimum triangle angle in degrees (Triangle's ``q``; ≤ 20.7 always terminates).
-    offset : float, keyword-only
-        Outward move of the contour (see :func:`boundary_polygon`).
+    offset, simplify : float, keyword-only
+        Outward move and Douglas–Peucker tolerance of the contour, pixels (see
+        :func:`boundary_polygon`; ½ px suits pixel contours, smooth curves want less).
     spacing, max_area : float, keyword-only
         Override the boundary segment length (pixels) and triangle area bound (pixels²)
         that ``density`` implies.
@@ -307,7 +310,7 @@ def triangulate_silhouette(
     spacing = float(min(spacing, np.sqrt(4.0 * max_area / np.sqrt(3.0))))
     if spacing <= 0 or max_area <= 0:
         raise MeshingError("spacing and max_area must be positive")
-    poly = boundary_polygon(c, spacing=spacing, offset=offset, min_angle=min_angle)
+    poly = boundary_polygon(c, spacing=spacing, offset=offset, simplify=simplify, min_angle=min_angle)
     named: dict[str, int] = {}
     interior = np.empty((0, 2))
     interior_idx: dict[str, int] = {}
