@@ -39,14 +39,18 @@ CODECS: dict[str, tuple[str, str, dict[str, str]]] = {
 }
 
 
-def make_video(path: Path, *, n: int = 20, fps: float = 25, width: int = W, height: int = H) -> Path:
+def make_video(
+    path: Path, *, n: int = 20, fps: float = 25, width: int = W, height: int = H
+) -> Path:
     codec, pix, opts = CODECS[path.suffix]
     with av.open(str(path), "w") as out:
         s = out.add_stream(codec, rate=fractions.Fraction(fps).limit_denominator(1000))
         s.width, s.height, s.pix_fmt = width, height, pix
         s.options = opts
         for i in range(n):
-            frame = av.VideoFrame.from_ndarray(index_image(i, width=width, height=height), format="rgb24")
+            frame = av.VideoFrame.from_ndarray(
+                index_image(i, width=width, height=height), format="rgb24"
+            )
             for p in s.encode(frame):
                 out.mux(p)
         for p in s.encode():

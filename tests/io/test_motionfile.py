@@ -14,11 +14,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fishmocap.errors import FormatError
-from fishmocap.io.motionfile import FORMAT, load_motion, motion_from_dict, motion_to_dict, save_motion
+from fishmocap.io.motionfile import (
+    FORMAT,
+    load_motion,
+    motion_from_dict,
+    motion_to_dict,
+    save_motion,
+)
 from fishmocap.motion import POINT_NAMES, FishPose, Motion, MotionFrame, SourceInfo
 
 
-def make_pose(cx: float, cy: float, angle: float, *, length: float = 80.0, u_num: int = 3, l_num: int = 15) -> FishPose:
+def make_pose(
+    cx: float, cy: float, angle: float, *, length: float = 80.0, u_num: int = 3, l_num: int = 15
+) -> FishPose:
     """A straight fish: centre (cx, cy), heading ``angle`` (radians, image coordinates)."""
     m = np.array([np.cos(angle), np.sin(angle)])
     left = np.array([m[1], -m[0]])  # ARCHITECTURE.md: the fish's left seen from above
@@ -47,12 +55,20 @@ def make_pose(cx: float, cy: float, angle: float, *, length: float = 80.0, u_num
 
 def make_motion(n: int = 6, *, untracked: tuple[int, ...] = (1, 4)) -> Motion:
     frames = [
-        MotionFrame(i, i / 25, None if i in untracked else make_pose(100 + 3.1234567 * i, 50 - i, 0.3 * i))
+        MotionFrame(
+            i, i / 25, None if i in untracked else make_pose(100 + 3.1234567 * i, 50 - i, 0.3 * i)
+        )
         for i in range(n)
     ]
     return Motion(
         source=SourceInfo("clips/fish.mp4", 320, 240, 25.0, n),
-        params={"u_num": 3, "l_num": 15, "harmonics": 5, "background": "vibe", "select": (10.5, 20.0)},
+        params={
+            "u_num": 3,
+            "l_num": 15,
+            "harmonics": 5,
+            "background": "vibe",
+            "select": (10.5, 20.0),
+        },
         frames=frames,
     )
 
@@ -63,7 +79,9 @@ def assert_same_pose(a: FishPose, b: FishPose, *, extra: bool = False) -> None:
     np.testing.assert_allclose(b.m_dir, a.m_dir, atol=1e-6)
     if extra:
         for name in ("smooth_contour", "medial_axis"):
-            np.testing.assert_allclose(getattr(b, name), getattr(a, name), atol=5.1e-4, err_msg=name)
+            np.testing.assert_allclose(
+                getattr(b, name), getattr(a, name), atol=5.1e-4, err_msg=name
+            )
 
 
 @pytest.mark.parametrize("name", ["m.json", "m.json.gz"])
@@ -73,10 +91,20 @@ def test_round_trip(tmp_path: Path, name: str) -> None:
     save_motion(motion, path)
     back = load_motion(path)
     assert back.source == motion.source
-    assert back.params == {"u_num": 3, "l_num": 15, "harmonics": 5, "background": "vibe", "select": [10.5, 20.0]}
-    assert [(f.index, f.tracked) for f in back.frames] == [(f.index, f.tracked) for f in motion.frames]
-    np.testing.assert_allclose([f.time for f in back.frames], [f.time for f in motion.frames], atol=1e-6)
-    for a, b in zip(motion.frames, back.frames):
+    assert back.params == {
+        "u_num": 3,
+        "l_num": 15,
+        "harmonics": 5,
+        "background": "vibe",
+        "select": [10.5, 20.0],
+    }
+    assert [(f.index, f.tracked) for f in back.frames] == [
+        (f.index, f.tracked) for f in motion.frames
+    ]
+    np.testing.assert_allclose(
+        [f.time for f in back.frames], [f.time for f in motion.frames], atol=1e-6
+    )
+    for a, b in zip(motion.frames, back.frames, strict=True):
         if a.pose is not None:
             assert b.pose is not None
             assert_same_pose(a.pose, b.pose)
@@ -90,7 +118,7 @@ def test_round_trip_with_extras_and_gzip_detected_by_content(tmp_path: Path) -> 
     save_motion(motion, tmp_path / "m.gz", include_extra=True)
     (tmp_path / "m.gz").rename(tmp_path / "renamed.json")
     back = load_motion(tmp_path / "renamed.json")
-    for a, b in zip(motion.tracked_frames, back.tracked_frames):
+    for a, b in zip(motion.tracked_frames, back.tracked_frames, strict=True):
         assert a.pose is not None and b.pose is not None
         assert_same_pose(a.pose, b.pose, extra=True)
 
@@ -135,7 +163,11 @@ def test_any_pose_round_trips_within_rounding(
     cx: float, cy: float, angle: float, length: float, u_num: int, l_num: int
 ) -> None:
     pose = make_pose(cx, cy, angle, length=length, u_num=u_num, l_num=l_num)
-    m = Motion(SourceInfo("v.mp4", 64, 64, 30.0, 1), {"u_num": u_num, "l_num": l_num}, [MotionFrame(0, 0.0, pose)])
+    m = Motion(
+        SourceInfo("v.mp4", 64, 64, 30.0, 1),
+        {"u_num": u_num, "l_num": l_num},
+        [MotionFrame(0, 0.0, pose)],
+    )
     back = motion_from_dict(json.loads(json.dumps(motion_to_dict(m))))
     assert back.frames[0].pose is not None
     assert_same_pose(pose, back.frames[0].pose)
@@ -150,7 +182,9 @@ def test_save_refuses_what_load_would_refuse(tmp_path: Path) -> None:
     before = path.read_bytes()
     bad = make_motion()
     bad.params["u_num"] = 4  # the poses have 3 up_axis samples
-    with pytest.raises(FormatError, match=r"cannot save motion to .*m\.json: frames\[0\] \(index 0\): up_axis"):
+    with pytest.raises(
+        FormatError, match=r"cannot save motion to .*m\.json: frames\[0\] \(index 0\): up_axis"
+    ):
         save_motion(bad, path)
     backwards = make_motion()
     backwards.frames[3] = MotionFrame(1, 0.5, None)
@@ -169,7 +203,10 @@ def test_missing_truncated_and_garbage_files(tmp_path: Path) -> None:
     save_motion(make_motion(), path)
     text = path.read_text()
     path.write_text(text[: len(text) // 2])
-    with pytest.raises(FormatError, match=r"m\.json: not valid JSON \(line \d+, column \d+: .*\); the file is truncated"):
+    with pytest.raises(
+        FormatError,
+        match=r"m\.json: not valid JSON \(line \d+, column \d+: .*\); the file is truncated",
+    ):
         load_motion(path)
     gz = tmp_path / "m.json.gz"
     save_motion(make_motion(), gz)
@@ -184,7 +221,11 @@ def test_missing_truncated_and_garbage_files(tmp_path: Path) -> None:
 def test_wrong_format_and_version(tmp_path: Path) -> None:
     path = tmp_path / "x.json"
     path.write_text(json.dumps({"format": "fishmocap.model", "version": 1}))
-    with pytest.raises(FormatError, match="not a fishmocap motion file: format: expected 'fishmocap.motion', got 'fishmocap.model'"):
+    with pytest.raises(
+        FormatError,
+        match="not a fishmocap motion file: format: expected 'fishmocap.motion', "
+        "got 'fishmocap.model'",
+    ):
         load_motion(path)
     path.write_text("[1, 2, 3]")
     with pytest.raises(FormatError, match="expected a JSON object at the top, got a list"):
@@ -208,22 +249,58 @@ def _set(doc: dict[str, Any], keys: tuple[Any, ...], value: Any) -> None:
 _DELETE = object()
 _F2 = r"frames\[2\] \(index 2\)"
 BROKEN = [  # (where, new value, expected message fragment)
-    (("frames", 2, "up_axis"), [[1, 2]] * 4, _F2 + r": up_axis: expected a list of 3 \[x, y\] pairs, got shape \(4, 2\)"),
+    (
+        ("frames", 2, "up_axis"),
+        [[1, 2]] * 4,
+        _F2 + r": up_axis: expected a list of 3 \[x, y\] pairs, got shape \(4, 2\)",
+    ),
     (("frames", 2, "low_axis"), [[1, 2]] * 14, _F2 + r": low_axis: expected a list of 15"),
-    (("frames", 2, "center"), "12,3", _F2 + r": center: expected an \[x, y\] pair of numbers, got '12,3'"),
+    (
+        ("frames", 2, "center"),
+        "12,3",
+        _F2 + r": center: expected an \[x, y\] pair of numbers, got '12,3'",
+    ),
     (("frames", 2, "head"), [1.0, float("nan")], _F2 + r": head: expected finite numbers, got NaN"),
-    (("frames", 2, "l_fin"), [1, 2, 3], _F2 + r": l_fin: expected an \[x, y\] pair of numbers, got shape \(3,\)"),
-    (("frames", 2, "jun_br"), [["1", 2]], _F2 + r": jun_br: expected an \[x, y\] pair of numbers \(numbers\)"),
+    (
+        ("frames", 2, "l_fin"),
+        [1, 2, 3],
+        _F2 + r": l_fin: expected an \[x, y\] pair of numbers, got shape \(3,\)",
+    ),
+    (
+        ("frames", 2, "jun_br"),
+        [["1", 2]],
+        _F2 + r": jun_br: expected an \[x, y\] pair of numbers \(numbers\)",
+    ),
     (("frames", 2, "contour"), [[0, 0], [1, 1]], _F2 + r": contour: expected a list of at least 3"),
-    (("frames", 2, "m_dir"), [0.5, 0.5], _F2 + r": m_dir: expected a unit vector, got length 0.707"),
+    (
+        ("frames", 2, "m_dir"),
+        [0.5, 0.5],
+        _F2 + r": m_dir: expected a unit vector, got length 0.707",
+    ),
     (("frames", 2, "tail"), _DELETE, _F2 + r": tracked frame is missing tail"),
     (("frames", 2, "color"), "red", _F2 + r": unknown field color"),
     (("frames", 2, "tracked"), "yes", _F2 + r": tracked: expected true or false, got 'yes'"),
-    (("frames", 1, "center"), [1, 2], r"frames\[1\] \(index 1\): untracked frame has pose fields \(center\)"),
-    (("frames", 3, "index"), 2, r"frames\[3\] \(index 2\): index: expected increasing indices \(> 2\), got 2"),
+    (
+        ("frames", 1, "center"),
+        [1, 2],
+        r"frames\[1\] \(index 1\): untracked frame has pose fields \(center\)",
+    ),
+    (
+        ("frames", 3, "index"),
+        2,
+        r"frames\[3\] \(index 2\): index: expected increasing indices \(> 2\), got 2",
+    ),
     (("frames", 3, "index"), -1, r"frames\[3\]: index: expected an integer >= 0, got -1"),
-    (("frames", 3, "time"), 0.01, r"frames\[3\] \(index 3\): time: expected >= the previous frame's 0.08, got 0.01"),
-    (("frames", 3, "time"), None, r"frames\[3\] \(index 3\): time: expected a finite number, got None"),
+    (
+        ("frames", 3, "time"),
+        0.01,
+        r"frames\[3\] \(index 3\): time: expected >= the previous frame's 0.08, got 0.01",
+    ),
+    (
+        ("frames", 3, "time"),
+        None,
+        r"frames\[3\] \(index 3\): time: expected a finite number, got None",
+    ),
     (("frames", 3), [1, 2], r"frames\[3\]: frame: expected an object, got \[1, 2\]"),
     (("source", "width"), 0, r"source: width: expected an integer >= 1, got 0"),
     (("source", "fps"), -25, r"source: fps: expected a positive finite number, got -25"),
@@ -236,8 +313,12 @@ BROKEN = [  # (where, new value, expected message fragment)
 ]
 
 
-@pytest.mark.parametrize(("keys", "value", "message"), BROKEN, ids=[".".join(map(str, b[0])) for b in BROKEN])
-def test_broken_fields_are_named(tmp_path: Path, keys: tuple[Any, ...], value: Any, message: str) -> None:
+@pytest.mark.parametrize(
+    ("keys", "value", "message"), BROKEN, ids=[".".join(map(str, b[0])) for b in BROKEN]
+)
+def test_broken_fields_are_named(
+    tmp_path: Path, keys: tuple[Any, ...], value: Any, message: str
+) -> None:
     good = motion_to_dict(make_motion())
     doc = copy.deepcopy(good)
     _set(doc, keys, value)
@@ -272,5 +353,9 @@ def test_the_documented_example_is_a_valid_file(tmp_path: Path) -> None:
     left = np.array([pose.m_dir[1], -pose.m_dir[0]])  # the documented left
     assert np.dot(pose.l_fin - pose.center, left) > 0 > np.dot(pose.r_fin - pose.center, left)
     assert np.dot(pose.jun_tl - pose.jun_bl, pose.m_dir) > 0  # t nearer the head than b
-    assert np.linalg.norm(pose.up_axis[-1] - pose.head) < np.linalg.norm(pose.up_axis[0] - pose.head)
-    assert np.linalg.norm(pose.low_axis[-1] - pose.tail) < np.linalg.norm(pose.low_axis[0] - pose.tail)
+    assert np.linalg.norm(pose.up_axis[-1] - pose.head) < np.linalg.norm(
+        pose.up_axis[0] - pose.head
+    )
+    assert np.linalg.norm(pose.low_axis[-1] - pose.tail) < np.linalg.norm(
+        pose.low_axis[0] - pose.tail
+    )

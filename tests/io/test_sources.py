@@ -123,7 +123,13 @@ def test_image_folder_in_natural_order(tmp_path: Path) -> None:
     (seq / "readme.txt").write_text("not an image")
     with open_source(seq) as src:
         assert isinstance(src, ImageSequenceSource)
-        assert [Path(f).name for f in src.files] == ["img1.png", "img2.png", "img3.png", "img10.png", "img11.png"]
+        assert [Path(f).name for f in src.files] == [
+            "img1.png",
+            "img2.png",
+            "img3.png",
+            "img10.png",
+            "img11.png",
+        ]
         assert (src.width, src.height, src.fps, src.frame_count) == (W, H, 30.0, 5)
         frames = list(src)
     assert [round(read_index(f.image)) for f in frames] == [1, 2, 3, 10, 11]
@@ -213,7 +219,7 @@ def test_camera_disconnect_raises_after_the_delivered_frames() -> None:
     assert src.disconnected
     assert [f.index for f in got] == [0, 1, 2, 3]
     assert [round(read_index(f.image)) for f in got] == [0, 1, 2, 3]  # converted to RGB
-    assert all(b.time >= a.time for a, b in zip(got, got[1:]))
+    assert all(b.time >= a.time for a, b in zip(got[:-1], got[1:], strict=True))
     src.close()
     assert cap.released
 
@@ -275,7 +281,9 @@ def test_real_clips_open_with_their_sizes(shared_data: Path, name: str) -> None:
     with open_source(shared_data / "video" / name) as src:
         assert (src.width, src.height, src.fps, src.frame_count) == (w, h, fps, n)
         samples = src.sample_frames(3)
-        assert len(samples) == 3 and all(s.shape == (h, w, 3) and s.dtype == np.uint8 for s in samples)
+        assert len(samples) == 3 and all(
+            s.shape == (h, w, 3) and s.dtype == np.uint8 for s in samples
+        )
         if n * w * h <= 640 * 512 * 60:  # decode the small ones fully
             frames = list(src)
             assert len(frames) == n and frames[-1].index == n - 1
@@ -290,3 +298,9 @@ def test_real_image_sequence(shared_data: Path) -> None:
         assert names == sorted(names)  # zero-padded names: natural = lexical here
         img = src.sample_frames(1)[0]
         assert img.shape == (320, 320, 3)
+
+
+def test_frame_unpacks(clip: Path) -> None:
+    with open_source(clip) as src:
+        index, t, image = next(iter(src))
+    assert (index, t, image.shape) == (0, 0.0, (H, W, 3))

@@ -82,7 +82,13 @@ def test_every_table_point_in_its_own_colour(frame: np.ndarray) -> None:
 def test_layers_can_be_switched_off(frame: np.ndarray) -> None:
     pose = fish()
     out = draw_overlay(
-        frame, pose, label=False, contour=False, smooth_contour=False, medial_axis=False, axis_samples=False
+        frame,
+        pose,
+        label=False,
+        contour=False,
+        smooth_contour=False,
+        medial_axis=False,
+        axis_samples=False,
     )
     assert close(px(out, pose.smooth_contour[50]), (BG, BG, BG), tol=0)
     assert close(px(out, pose.contour[50]), (BG, BG, BG), tol=0)

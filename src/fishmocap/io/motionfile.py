@@ -64,9 +64,13 @@ def _short(value: Any, limit: int = 60) -> str:
 
 
 def _type_name(value: Any) -> str:
-    return {bool: "a boolean", str: "a string", list: "a list", dict: "an object", type(None): "null"}.get(
-        type(value), type(value).__name__
-    )
+    return {
+        bool: "a boolean",
+        str: "a string",
+        list: "a list",
+        dict: "an object",
+        type(None): "null",
+    }.get(type(value), type(value).__name__)
 
 
 class _Where:
@@ -87,19 +91,34 @@ class _Where:
         return value
 
     def number(self, place: str, field: str, value: Any, *, positive: bool = False) -> float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        ok = (
+            isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        )
         if not ok or (positive and value <= 0):
-            raise self.expect(place, field, "a positive finite number" if positive else "a finite number", value)
+            raise self.expect(
+                place, field, "a positive finite number" if positive else "a finite number", value
+            )
         return float(value)
 
     def points(
-        self, place: str, field: str, value: Any, *, rows: int | None, min_rows: int = 1, rows_from: str = ""
+        self,
+        place: str,
+        field: str,
+        value: Any,
+        *,
+        rows: int | None,
+        min_rows: int = 1,
+        rows_from: str = "",
     ) -> np.ndarray:
         """``rows=None`` → one (x, y) pair; else a list of ``rows`` pairs (or >= min_rows)."""
         want = (
             "an [x, y] pair of numbers"
             if rows is None
-            else (f"a list of {rows} [x, y] pairs" if rows > 0 else f"a list of at least {min_rows} [x, y] pairs")
+            else (
+                f"a list of {rows} [x, y] pairs"
+                if rows > 0
+                else f"a list of at least {min_rows} [x, y] pairs"
+            )
         )
         if not isinstance(value, list):
             raise self.expect(place, field, want, value)
@@ -112,7 +131,11 @@ class _Where:
         shape_ok = (
             arr.shape == (2,)
             if rows is None
-            else (arr.ndim == 2 and arr.shape[1] == 2 and (arr.shape[0] == rows if rows > 0 else arr.shape[0] >= min_rows))
+            else (
+                arr.ndim == 2
+                and arr.shape[1] == 2
+                and (arr.shape[0] == rows if rows > 0 else arr.shape[0] >= min_rows)
+            )
         )
         if not shape_ok:
             got = f"shape {arr.shape}" + (f" (params {rows_from} is {rows})" if rows_from else "")
@@ -134,7 +157,9 @@ def _jsonable(value: Any, where: str) -> Any:
         return int(value)
     if isinstance(value, (float, np.floating)):
         if not math.isfinite(float(value)):
-            raise FormatError(f"cannot save motion: {where}: expected a finite number, got {value!r}")
+            raise FormatError(
+                f"cannot save motion: {where}: expected a finite number, got {value!r}"
+            )
         return float(value)
     if isinstance(value, np.ndarray):
         return _jsonable(value.tolist(), where)
@@ -144,10 +169,14 @@ def _jsonable(value: Any, where: str) -> Any:
         return {str(k): _jsonable(v, f"{where}.{k}") for k, v in value.items()}
     if isinstance(value, os.PathLike):
         return os.fspath(value)
-    raise FormatError(f"cannot save motion: {where}: expected JSON data, got {type(value).__name__}")
+    raise FormatError(
+        f"cannot save motion: {where}: expected JSON data, got {type(value).__name__}"
+    )
 
 
-def motion_to_dict(motion: Motion, *, include_extra: bool = False, ndigits: int = 3) -> dict[str, Any]:
+def motion_to_dict(
+    motion: Motion, *, include_extra: bool = False, ndigits: int = 3
+) -> dict[str, Any]:
     """The motion-file layout of ``motion`` as plain Python data (not yet validated).
 
     Parameters
@@ -252,7 +281,9 @@ def _read_text(path: str) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise FormatError(f"{path}: not a motion file (not UTF-8 text at byte {exc.start})") from None
+        raise FormatError(
+            f"{path}: not a motion file (not UTF-8 text at byte {exc.start})"
+        ) from None
 
 
 def _pose(w: _Where, place: str, d: dict[str, Any], u_num: int, l_num: int) -> FishPose:
@@ -295,7 +326,8 @@ def motion_from_dict(doc: Any, *, path: str = "<motion>") -> Motion:
     if not isinstance(doc, dict):
         raise w.error("", f"expected a JSON object at the top, got {_type_name(doc)}")
     if doc.get("format") != FORMAT:
-        raise w.error("", f"not a fishmocap motion file: format: expected {FORMAT!r}, got {_short(doc.get('format'))}")
+        got = _short(doc.get("format"))
+        raise w.error("", f"not a fishmocap motion file: format: expected {FORMAT!r}, got {got}")
     version = doc.get("version")
     if isinstance(version, int) and not isinstance(version, bool) and version > VERSION:
         raise w.error("", f"version {version} is newer than this fishmocap reads (up to {VERSION})")
@@ -352,7 +384,9 @@ def motion_from_dict(doc: Any, *, path: str = "<motion>") -> Motion:
         index = w.integer(place, "index", d["index"], minimum=0)
         place = f"frames[{k}] (index {index})"
         if index <= prev_index:
-            raise w.error(place, f"index: expected increasing indices (> {prev_index}), got {index}")
+            raise w.error(
+                place, f"index: expected increasing indices (> {prev_index}), got {index}"
+            )
         t = w.number(place, "time", d["time"])
         if t < prev_time:
             raise w.error(place, f"time: expected >= the previous frame's {prev_time:g}, got {t:g}")
@@ -387,8 +421,14 @@ def load_motion(path: str | os.PathLike[str]) -> Motion:
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
-        hint = "" if text.rstrip().endswith("}") else "; the file is truncated (it does not end with '}')"
-        raise FormatError(f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg}){hint}") from None
+        hint = (
+            ""
+            if text.rstrip().endswith("}")
+            else "; the file is truncated (it does not end with '}')"
+        )
+        raise FormatError(
+            f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg}){hint}"
+        ) from None
     except RecursionError:
         raise FormatError(f"{p}: not a motion file (JSON nested too deeply)") from None
     return motion_from_dict(doc, path=p)

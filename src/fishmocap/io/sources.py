@@ -32,9 +32,10 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, NamedTuple
+from typing import Any
 
 import av
 import cv2
@@ -64,8 +65,9 @@ _GLOB_CHARS = re.compile(r"[*?\[]")
 _TRUNCATION_SLACK = 1
 
 
-class Frame(NamedTuple):
-    """One frame of a source.
+@dataclass(frozen=True, slots=True, eq=False)
+class Frame:
+    """One frame of a source; unpacks as ``index, time, image = frame``.
 
     Attributes
     ----------
@@ -80,6 +82,9 @@ class Frame(NamedTuple):
     index: int
     time: float
     image: np.ndarray
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.index, self.time, self.image))
 
 
 class FrameSource(ABC):
@@ -118,7 +123,7 @@ class FrameSource(ABC):
         """
         return []
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook, a no-op for sources holding nothing
         """Release files, decoders and devices (idempotent)."""
 
     def __enter__(self) -> FrameSource:
@@ -170,7 +175,9 @@ class VideoFileSource(FrameSource):
         Let FFmpeg decode with frame/slice threads (faster; default).
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, fps: float | None = None, threads: bool = True) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], *, fps: float | None = None, threads: bool = True
+    ) -> None:
         self.path = str(path)
         self._threads = threads
         self._open: set[Any] = set()
@@ -179,7 +186,9 @@ class VideoFileSource(FrameSource):
         try:
             container = av.open(self.path)
         except (av.FFmpegError, OSError, UnicodeDecodeError) as exc:
-            raise SourceError(f"video {self.path}: not a video or unreadable ({_one_line(exc)})") from None
+            raise SourceError(
+                f"video {self.path}: not a video or unreadable ({_one_line(exc)})"
+            ) from None
         try:
             if not container.streams.video:
                 raise SourceError(f"video {self.path}: the file has no video stream")
@@ -187,7 +196,9 @@ class VideoFileSource(FrameSource):
             self.width = int(s.codec_context.width)
             self.height = int(s.codec_context.height)
             if self.width <= 0 or self.height <= 0:
-                raise SourceError(f"video {self.path}: frame size unknown ({self.width}x{self.height})")
+                raise SourceError(
+                    f"video {self.path}: frame size unknown ({self.width}x{self.height})"
+                )
             rate = s.average_rate or s.guessed_rate or s.base_rate
             self._stream_fps = float(rate) if rate else DEFAULT_SEQUENCE_FPS
             self._time_base = float(s.time_base) if s.time_base else None
@@ -202,7 +213,9 @@ class VideoFileSource(FrameSource):
         finally:
             container.close()
         if fps is not None and not (np.isfinite(fps) and fps > 0):
-            raise SourceError(f"video {self.path}: fps override must be a positive number, got {fps!r}")
+            raise SourceError(
+                f"video {self.path}: fps override must be a positive number, got {fps!r}"
+            )
         self._fps_override = float(fps) if fps is not None else None
         self.fps = self._fps_override or self._stream_fps
 
@@ -233,7 +246,9 @@ class VideoFileSource(FrameSource):
             try:
                 for packet in c.demux(stream):
                     for frame in packet.decode():
-                        yield Frame(index, self._time(frame, index), frame.to_ndarray(format="rgb24"))
+                        yield Frame(
+                            index, self._time(frame, index), frame.to_ndarray(format="rgb24")
+                        )
                         index += 1
             except av.FFmpegError as exc:
                 raise SourceError(
@@ -335,7 +350,8 @@ class ImageSequenceSource(FrameSource):
             where = f"pattern {self.path}"
         files = sorted((p for p in names if p.lower().endswith(IMAGE_EXTENSIONS)), key=_natural_key)
         if not files:
-            raise SourceError(f"image sequence {where}: no {'/'.join(e[1:] for e in IMAGE_EXTENSIONS)} images found")
+            kinds = "/".join(e[1:] for e in IMAGE_EXTENSIONS)
+            raise SourceError(f"image sequence {where}: no {kinds} images found")
         if fps is not None and not (np.isfinite(fps) and fps > 0):
             raise SourceError(f"image sequence {where}: fps must be a positive number, got {fps!r}")
         self.files: list[str] = files
@@ -347,7 +363,9 @@ class ImageSequenceSource(FrameSource):
                 with Image.open(f) as im:
                     size = (int(im.width), int(im.height))
             except (OSError, SyntaxError, ValueError) as exc:
-                raise SourceError(f"image sequence {where}: {f} is not a readable image ({_one_line(exc)})") from None
+                raise SourceError(
+                    f"image sequence {where}: {f} is not a readable image ({_one_line(exc)})"
+                ) from None
             if size0 is None:
                 size0 = size
             elif size != size0:
@@ -422,7 +440,9 @@ class CameraSource(FrameSource):
         self._cap = capture_factory(self.device)
         if self._cap is None or not self._cap.isOpened():
             self._cap = None
-            raise SourceError(f"camera {self.device}: cannot be opened (no such device, or it is in use)")
+            raise SourceError(
+                f"camera {self.device}: cannot be opened (no such device, or it is in use)"
+            )
         ok, bgr = self._cap.read()
         if not ok or bgr is None:
             self.close()
@@ -533,7 +553,10 @@ class RealtimeSource(FrameSource):
     def __iter__(self) -> Iterator[Frame]:
         if self._thread is None:
             self._thread = threading.Thread(
-                target=self._produce, args=(time.monotonic(),), name="fishmocap-realtime", daemon=True
+                target=self._produce,
+                args=(time.monotonic(),),
+                name="fishmocap-realtime",
+                daemon=True,
             )
             self._thread.start()
         while True:

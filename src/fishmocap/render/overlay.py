@@ -77,7 +77,9 @@ def _as_rgb(image: np.ndarray) -> np.ndarray:
         return image.copy()
     if image.ndim == 3 and image.shape[2] == 4:
         return np.ascontiguousarray(image[:, :, :3])
-    raise ValueError(f"draw_overlay: image: expected (H, W), (H, W, 3) or (H, W, 4), got {image.shape}")
+    raise ValueError(
+        f"draw_overlay: image: expected (H, W), (H, W, 3) or (H, W, 4), got {image.shape}"
+    )
 
 
 class _Style:
@@ -96,15 +98,21 @@ class _Style:
         self.arrow = 0.3 * L
 
 
-def _circle(img: np.ndarray, p: np.ndarray, radius: float, color: tuple[int, int, int], edge: int) -> None:
+def _circle(
+    img: np.ndarray, p: np.ndarray, radius: float, color: tuple[int, int, int], edge: int
+) -> None:
     c, r = _pt(p), max(1, round(radius * _ONE))
     cv2.circle(img, c, r + edge * _ONE, _OUTLINE, -1, cv2.LINE_AA, _SHIFT)
     cv2.circle(img, c, r, color, -1, cv2.LINE_AA, _SHIFT)
 
 
-def _polyline(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int], thickness: int, *, closed: bool) -> None:
+def _polyline(
+    img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int], thickness: int, *, closed: bool
+) -> None:
     if len(pts) >= 2:
-        cv2.polylines(img, [_fx(pts).reshape(-1, 1, 2)], closed, color, thickness, cv2.LINE_AA, _SHIFT)
+        cv2.polylines(
+            img, [_fx(pts).reshape(-1, 1, 2)], closed, color, thickness, cv2.LINE_AA, _SHIFT
+        )
 
 
 # Where each label goes, in the fish's frame: (forward along m_dir, toward the fish's left).
@@ -238,7 +246,9 @@ def draw_overlay(
     if pose is None:
         _banner(img, banner)
     else:
-        _draw_pose(img, pose, label=label, layers=(contour, smooth_contour, medial_axis, axis_samples))
+        _draw_pose(
+            img, pose, label=label, layers=(contour, smooth_contour, medial_axis, axis_samples)
+        )
     if text:
         st = _Style(0.0, img.shape)
         font = float(np.clip(img.shape[1] / 900, 0.3, 1.2))
@@ -249,7 +259,9 @@ def draw_overlay(
     return img
 
 
-def _draw_pose(img: np.ndarray, pose: FishPose, *, label: bool, layers: tuple[bool, bool, bool, bool]) -> None:
+def _draw_pose(
+    img: np.ndarray, pose: FishPose, *, label: bool, layers: tuple[bool, bool, bool, bool]
+) -> None:
     show_contour, show_smooth, show_medial, show_samples = layers
     extent = np.ptp(pose.contour, axis=0)
     st = _Style(float(max(extent.max(), np.linalg.norm(pose.head - pose.tail))), img.shape)
@@ -264,8 +276,12 @@ def _draw_pose(img: np.ndarray, pose: FishPose, *, label: bool, layers: tuple[bo
         _polyline(img, axis, COLORS["medial_axis"], st.line, closed=False)
     # centre and the m_dir arrow (Table I: centre, major direction toward the head)
     tip = pose.center + pose.m_dir * st.arrow
-    cv2.arrowedLine(img, _pt(pose.center), _pt(tip), _OUTLINE, st.line + 2, cv2.LINE_AA, _SHIFT, 0.3)
-    cv2.arrowedLine(img, _pt(pose.center), _pt(tip), COLORS["m_dir"], st.line, cv2.LINE_AA, _SHIFT, 0.3)
+    cv2.arrowedLine(
+        img, _pt(pose.center), _pt(tip), _OUTLINE, st.line + 2, cv2.LINE_AA, _SHIFT, 0.3
+    )
+    cv2.arrowedLine(
+        img, _pt(pose.center), _pt(tip), COLORS["m_dir"], st.line, cv2.LINE_AA, _SHIFT, 0.3
+    )
     if show_samples:  # on top of the arrow, which runs along the up_axis
         for p in pose.up_axis:
             _circle(img, p, st.sample, COLORS["up_axis"], 1)
@@ -275,14 +291,20 @@ def _draw_pose(img: np.ndarray, pose: FishPose, *, label: bool, layers: tuple[bo
     if label:  # labels first, markers on top so a label never hides a point
         r, rs = st.marker + 1, st.sample + 1
         taken: list[_Box] = [
-            (p[0] - r, p[1] - r, p[0] + r, p[1] + r) for p in (pose.point(n) for n in ("center", *_TABLE_POINTS))
+            (p[0] - r, p[1] - r, p[0] + r, p[1] + r)
+            for p in (pose.point(n) for n in ("center", *_TABLE_POINTS))
         ]
         if show_samples:  # keep the axis samples readable too
-            taken += [(p[0] - rs, p[1] - rs, p[0] + rs, p[1] + rs) for p in (*pose.up_axis, *pose.low_axis)]
+            taken += [
+                (p[0] - rs, p[1] - rs, p[0] + rs, p[1] + rs)
+                for p in (*pose.up_axis, *pose.low_axis)
+            ]
         for name in (*_TABLE_POINTS, "center"):  # by priority when room is short
             fwd, side = _LABEL_SIDE[name]
             away = fwd * pose.m_dir + side * left
-            _label(img, LABELS[name], pose.point(name), away / np.hypot(*away), COLORS[name], st, taken)
+            _label(
+                img, LABELS[name], pose.point(name), away / np.hypot(*away), COLORS[name], st, taken
+            )
     _circle(img, pose.center, st.marker, COLORS["center"], 1)
     for name in _TABLE_POINTS:
         _circle(img, pose.point(name), st.marker, COLORS[name], 1)
