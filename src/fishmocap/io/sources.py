@@ -8,8 +8,9 @@
   sequence in natural order (``img2.png`` before ``img10.png``), all of one size
   (:class:`ImageSequenceSource`);
 * any other existing file → a video decoded with PyAV, threaded (:class:`VideoFileSource`).
-  PyAV was chosen over ``cv2.VideoCapture`` by measurement (``benchmarks/bench_decode.py``:
-  960x544 H.264 to RGB, PyAV threaded ~1.5x faster than cv2 on 2 cores).
+  PyAV was chosen over ``cv2.VideoCapture`` by measurement (``benchmarks/bench_decode.py``,
+  H.264 to RGB on 2 shared cores: a generated 960x544 clip 1308 vs 833 frames/s, the real
+  960x540 tracktor clip 469 vs 378; PyAV with one thread is still a little faster).
 
 Every source yields :class:`Frame` records ``(index, time, image)`` with ``image`` an RGB
 ``uint8`` array ``(height, width, 3)``; ``time`` is seconds from the first frame.
