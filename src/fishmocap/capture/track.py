@@ -106,7 +106,7 @@ class FishTracker:
         polarity: Literal["auto", "dark", "bright"] = "auto",
         shadow: bool | Literal["auto"] = "auto",
         min_contrast: float = 15.0,
-        merge_ratio: float = 1.6,
+        merge_ratio: float = 1.4,
     ) -> None:
         if polarity not in ("auto", "dark", "bright"):
             raise SegmentError(f"polarity must be 'auto', 'dark' or 'bright', got {polarity!r}")
@@ -121,6 +121,10 @@ class FishTracker:
         self._mask: np.ndarray | None = None  # last tracked mask
         self._centroid: np.ndarray | None = None
         self._area = 0
+        self._ref_area = 0.0
+        self._at_border = False
+        self._clean_mask: np.ndarray | None = None
+        self._merged_for = 0
         self._velocity = np.zeros(2)
         self._missing = 0
         self._ever = False
@@ -150,16 +154,32 @@ class FishTracker:
         size = np.sqrt(max(self._area, 1))
         return int(np.ceil(max(3.0, 0.25 * size + float(np.hypot(*self._velocity)))))
 
-    def _commit(self, mask: np.ndarray, state: str, n_comp: int) -> TrackResult:
+    def _commit(
+        self, mask: np.ndarray, state: str, n_comp: int, *, merged: bool = False
+    ) -> TrackResult:
         m = mask > 0
-        ys, xs = np.nonzero(m)
-        c = np.array([xs.mean(), ys.mean()])
-        if self._centroid is not None and self._missing == 0:
-            self._velocity = 0.5 * self._velocity + 0.5 * (c - self._centroid)
+        h, w = m.shape
+        if merged:
+            # Measurements are polluted: keep velocity, reference size and clean shape.
+            self._merged_for += 1
         else:
-            self._velocity = np.zeros(2)
-        self._centroid = c
-        self._area = int(m.sum())
+            ys, xs = np.nonzero(m)
+            c = np.array([xs.mean(), ys.mean()])
+            if self._centroid is not None and self._missing == 0 and state != "acquired":
+                self._velocity = 0.5 * self._velocity + 0.5 * (c - self._centroid)
+            else:
+                self._velocity = np.zeros(2)
+            self._centroid = c
+            self._area = int(m.sum())
+            # Slowly adapting reference size: a sudden growth is a merge, not the fish.
+            border = bool(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+            if state == "acquired" or self._at_border:
+                self._ref_area = float(self._area)
+            else:
+                self._ref_area = 0.8 * self._ref_area + 0.2 * self._area
+            self._at_border = border
+            self._clean_mask = mask
+            self._merged_for = 0
         self._mask = mask
         self._missing = 0
         self._ever = True
@@ -294,31 +314,50 @@ class FishTracker:
         dx, dy = (int(round(v)) for v in self._velocity)
         pred = _shift(self._mask, dx, dy)
         gate = cv2.dilate(pred, _disc(self._margin()))
-        near = np.unique(labels[gate > 0])
-        keep = [c.label for c in comps if c.label in set(near.tolist())]
+        # The previous shape, dilated only by what the prediction may be off.
+        slack = _disc(int(np.ceil(np.hypot(*self._velocity))) + 2)
+        near = set(np.unique(labels[gate > 0]).tolist())
+        keep = [c.label for c in comps if c.label in near]
         blob = np.isin(labels, keep) if keep else np.zeros(gray.shape, bool)
-        if blob.sum() > self.merge_ratio * self._area:
-            blob &= gate > 0  # merged with something: keep the part the fish can be in
-        moved = bool(blob.any())
-        seed = ((blob | (pred > 0)).astype(np.uint8)) * np.uint8(255)
-        support = blob.astype(np.uint8) * np.uint8(255)
-        mask, contrast = self._segment(gray, seed, self._polarity, support)
+        # Entering through the border the fish grows legitimately: no merge test then.
+        limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
+        mask, contrast, moved = self._segment_near(gray, blob, pred, cv2.dilate(pred, slack))
+        merged = blob.sum() > limit or np.count_nonzero(mask) > limit
+        if merged:
+            # Touching debris or another fish: keep to the last clean shape, moved on at the
+            # last clean velocity (brief contacts), until the two separate again.
+            age = self._merged_for + 1
+            sx, sy = (int(round(v * age)) for v in self._velocity)
+            clean = cv2.dilate(_shift(self._clean_mask, sx, sy), slack)
+            blob &= clean > 0
+            mask, contrast, moved = self._segment_near(gray, blob, clean, clean)
         area = int(np.count_nonzero(mask))
-        if area > self.merge_ratio * self._area:
-            # Touching debris or another fish: cut back to the previous shape (dilated).
-            cut = cv2.bitwise_and(mask, gate)
-            n, lab, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=8)
-            if n > 1:
-                best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-                mask = (lab == best).astype(np.uint8) * np.uint8(255)
-                area = int(stats[best, cv2.CC_STAT_AREA])
         ok = (
-            self._accept(mask, contrast)
-            and area >= 0.35 * self._area
+            area > 0
+            and self._accept(mask, contrast)
+            and area >= 0.35 * self._ref_area
             and np.count_nonzero(cv2.bitwise_and(mask, gate)) >= 0.5 * area
         )
         if not ok:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
             return self._lose(len(comps))
-        return self._commit(mask, "tracked" if moved else "held", len(comps))
+        return self._commit(mask, "tracked" if moved else "held", len(comps), merged=merged)
+
+    def _segment_near(
+        self, gray: np.ndarray, blob: np.ndarray, pred: np.ndarray, allowed_still: np.ndarray
+    ) -> tuple[np.ndarray, float, bool]:
+        """Otsu segmentation seeded by the moving blob and the predicted shape; growth is
+        kept to the moving pixels and ``allowed_still`` (still parts of a fish lie in its
+        previous shape; Otsu growth elsewhere would reach static debris touching it)."""
+        assert self._polarity is not None
+        support = blob.astype(np.uint8) * np.uint8(255)
+        seed = cv2.bitwise_or(support, pred)
+        mask, contrast = self._segment(gray, seed, self._polarity, support)
+        allowed = cv2.bitwise_or(cv2.dilate(support, _disc(1)), allowed_still)
+        mask = cv2.bitwise_and(mask, allowed)
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n > 2:
+            best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+            mask = (lab == best).astype(np.uint8) * np.uint8(255)
+        return mask, contrast, bool(blob.any())
