@@ -23,7 +23,14 @@ import numpy as np
 from .._atomic import atomic_path
 from ..motion import FishPose, Motion, MotionFrame, SourceInfo
 from .body import FinState, FishBody, FishShape, Midline, truth_pose
-from .raster import FishLook, FrameStyle, compose_frame, make_floor, render_fish_layer
+from .raster import (
+    FishLook,
+    FrameStyle,
+    SensorNoise,
+    compose_frame,
+    make_floor,
+    render_fish_layer,
+)
 from .swim import SwimParams, swim
 
 __all__ = [
@@ -120,8 +127,10 @@ def _render(
         shadow_offset=0.05 * bl * np.array([np.cos(light), np.sin(light)]),
         shadow_blur=max(0.8, 0.025 * bl),
         shadow_strength=0.32 if shadow else 0.0,
-        noise_sigma=float(noise_sigma),
         supersample=int(supersample),
+    )
+    noise = (
+        SensorNoise(r_noise, (height, width, 3), float(noise_sigma)) if noise_sigma > 0 else None
     )
     flick_f = r_scene.uniform(0.2, 0.6)
     flick_p = r_scene.uniform(0.0, 2.0 * np.pi)
@@ -137,7 +146,7 @@ def _render(
     )
     for i, body in enumerate(bodies):
         gain = 1.0 + style.flicker * np.sin(2.0 * np.pi * flick_f * i / fps + flick_p)
-        image, alpha = compose_frame(floor, body, look, style, gain=float(gain), rng=r_noise)
+        image, alpha = compose_frame(floor, body, look, style, gain=float(gain), noise=noise)
         yield image, truth_pose(body, u_num=u_num, l_num=l_num), alpha, body
 
 

@@ -16,7 +16,14 @@ import numpy as np
 
 from .body import FishBody
 
-__all__ = ["FishLook", "FrameStyle", "compose_frame", "make_floor", "render_fish_layer"]
+__all__ = [
+    "FishLook",
+    "FrameStyle",
+    "SensorNoise",
+    "compose_frame",
+    "make_floor",
+    "render_fish_layer",
+]
 
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon vertices
 _ONE = 1 << _SHIFT
@@ -88,8 +95,6 @@ class FrameStyle:
     shadow_strength : float
         Fraction of the floor's light the full shadow removes (it stays lighter than the
         fish).
-    noise_sigma : float
-        Sensor noise standard deviation, in 0–255 grey levels.
     flicker : float
         Relative amplitude of slow global illumination changes.
     supersample : int
@@ -99,9 +104,56 @@ class FrameStyle:
     shadow_offset: np.ndarray
     shadow_blur: float
     shadow_strength: float = 0.32
-    noise_sigma: float = 2.0
     flicker: float = 0.01
     supersample: int = 3
+
+
+class SensorNoise:
+    """Gaussian sensor noise, drawn cheaply: random windows of a few pre-drawn fields.
+
+    Drawing 1.5 million normal deviates per 960x544 frame would dominate the rendering
+    time; a window at a random offset into one of ``fields`` larger fields is, pixel by
+    pixel, still an independent draw from frame to frame.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of the fields and of the per-frame offsets.
+    shape : (H, W, 3)
+        Frame shape.
+    sigma : float
+        Standard deviation, grey levels.
+    fields : int
+        Number of pre-drawn fields.
+    """
+
+    _PAD = 61
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        shape: tuple[int, int, int],
+        sigma: float,
+        *,
+        fields: int = 4,
+    ) -> None:
+        h, w, c = shape
+        self._rng = rng
+        self._shape = (h, w)
+        self._fields = [
+            rng.standard_normal((h + self._PAD, w + self._PAD, c), dtype=np.float32)
+            * np.float32(sigma)
+            + np.float32(0.5)  # the rounding offset of the final conversion, folded in
+            for _ in range(fields)
+        ]
+
+    def __call__(self) -> np.ndarray:
+        """Noise (+0.5 for rounding) for one frame, ``(H, W, 3)`` float32 (a view)."""
+        k, dy, dx = (
+            int(v) for v in self._rng.integers(0, [len(self._fields), self._PAD, self._PAD])
+        )
+        h, w = self._shape
+        return self._fields[k][dy : dy + h, dx : dx + w]
 
 
 def make_floor(rng: np.random.Generator, width: int, height: int) -> np.ndarray:
@@ -302,7 +354,7 @@ def compose_frame(
     style: FrameStyle,
     *,
     gain: float,
-    rng: np.random.Generator,
+    noise: SensorNoise | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One video frame: floor × shadow, the fish over it, sensor noise.
 
@@ -314,8 +366,8 @@ def compose_frame(
         The posed fish, its looks and the scene options.
     gain : float
         Global illumination factor of this frame.
-    rng : numpy.random.Generator
-        Source of the sensor noise.
+    noise : SensorNoise or None
+        Sensor noise (None: a noiseless frame).
 
     Returns
     -------
@@ -325,13 +377,14 @@ def compose_frame(
         The fish's anti-aliased silhouette (body and fins, not the shadow), ``[0, 1]``.
     """
     height, width = floor.shape[:2]
-    img = floor * np.float32(gain)
+    # Work in grey levels (0–255) in place: few full-frame passes, this is the hot loop.
+    img = floor * np.float32(255.0 * gain)
     lo, hi = body.contour.min(axis=0), body.contour.max(axis=0)
     # Soft offset shadow of the silhouette: lighter than the fish, darker than the floor.
     off = np.asarray(style.shadow_offset, dtype=np.float64)
     pad = 3.0 * style.shadow_blur + 2.0
     x0, y0, x1, y1 = _crop(lo + off, hi + off, pad, width, height)
-    if x1 > x0 and y1 > y0:
+    if x1 > x0 and y1 > y0 and style.shadow_strength > 0:
         sm = np.zeros((y1 - y0, x1 - x0), np.float32)
         pts = np.round((body.contour + off - (x0, y0)) * _ONE).astype(np.int32)
         cv2.fillPoly(sm, [pts], 1.0, cv2.LINE_AA, _SHIFT)
@@ -342,10 +395,12 @@ def compose_frame(
         body, look, origin=np.array([x0, y0]), size=(x1 - x0, y1 - y0), ss=style.supersample
     )
     region = img[y0:y1, x0:x1]
-    img[y0:y1, x0:x1] = region * (1.0 - alpha[..., None]) + col
+    img[y0:y1, x0:x1] = region * (1.0 - alpha[..., None]) + col * np.float32(255.0)
     coverage = np.zeros((height, width), np.float32)
     coverage[y0:y1, x0:x1] = alpha
-    img *= 255.0
-    if style.noise_sigma > 0:
-        img += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(style.noise_sigma)
-    return np.clip(img + 0.5, 0, 255).astype(np.uint8), coverage
+    if noise is not None:
+        img += noise()
+    else:
+        img += np.float32(0.5)
+    np.clip(img, 0.0, 255.0, out=img)
+    return img.astype(np.uint8), coverage
