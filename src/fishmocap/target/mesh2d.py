@@ -197,8 +197,10 @@ def _insert_points(
         p = np.asarray(p, dtype=np.float64)
         inside = cv2.pointPolygonTest(contour32, (float(p[0]), float(p[1])), True)
         if inside > spacing:  # well inside: an interior vertex of the mesh
-            interior_idx[name] = len(interior)
-            interior.append(p)
+            near = [k for k, q in enumerate(interior) if np.linalg.norm(q - p) < 0.25 * spacing]
+            interior_idx[name] = near[0] if near else len(interior)
+            if not near:
+                interior.append(p)
         else:
             on_boundary[name] = p
     taken: dict[str, int] = {}
@@ -210,11 +212,10 @@ def _insert_points(
         proj = a + ab * t[:, None]
         i = int(np.argmin(np.linalg.norm(proj - p, axis=1)))
         q = proj[i]
-        seg_len = float(np.linalg.norm(ab[i]))
-        if t[i] * seg_len < 0.25 * spacing:
-            taken[name] = i  # an existing vertex is close enough: it becomes the point
-        elif (1 - t[i]) * seg_len < 0.25 * spacing:
-            taken[name] = (i + 1) % len(poly)
+        dv = np.linalg.norm(poly - q, axis=1)
+        j = int(np.argmin(dv))
+        if dv[j] < 0.25 * spacing:
+            taken[name] = j  # an existing vertex is close enough: it becomes the point
         else:  # split the segment at the projection (both parts ≥ spacing / 4)
             poly = np.insert(poly, i + 1, q, axis=0)
             taken = {k: (v + 1 if v > i else v) for k, v in taken.items()}
@@ -308,6 +309,8 @@ def triangulate_silhouette(
     if spacing is None:
         spacing = float(np.sqrt(4.0 * mean_tri / np.sqrt(3.0)))  # equilateral edge
     spacing = float(min(spacing, np.sqrt(4.0 * max_area / np.sqrt(3.0))))
+    # sub-pixel triangles resolve nothing in a picture: a tiny object gets fewer vertices
+    spacing, max_area = max(spacing, 1.0), max(max_area, 0.5)
     if spacing <= 0 or max_area <= 0:
         raise MeshingError("spacing and max_area must be positive")
     poly = boundary_polygon(c, spacing=spacing, offset=offset, simplify=simplify, min_angle=min_angle)
