@@ -35,16 +35,16 @@ __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 MIN_CONTOUR_POINTS = 20
 
 # §IV B — where the paper is silent. Fractions of the medial-axis length L or perimeter T.
-_LOCAL_CENTRE = 0.15  # the end's local centre sits this far (×L) along the axis
-_REFINE_PASSES = 2
+_LOCAL_CENTRE = 0.1  # the end's local centre sits this far (×L) along the axis
+_REFINE_PASSES = 8  # at most; it stops when both ends stay put
 _END_WINDOW = 0.5  # an end is refined within ±this× that distance of contour arc length
 _FORK_WINDOW = 0.12  # the second caudal tip lies within ±this×T of the first
 _FORK_TIP_RATIO = 0.6  # ... reaches at least this fraction of the first tip's distance
 _FORK_NOTCH = 0.04  # ... and a notch at least this×L deep separates the two tips
 _WIDTH_ZONES = ((0.1, 0.4), (0.6, 0.9))  # body zones compared for head vs tail
 _SHAPE_MIN = 0.08  # |shape score| below this is no evidence: the paper's far-point rule
-_SHAPE_STRONG = 0.5  # |shape score| above this overrules a confident prev_m_dir
-_FORK_WEIGHT = 0.3  # a fork at one end only adds this to the score toward "that is the tail"
+_SHAPE_STRONG = 0.65  # |shape score| above this overrules a confident prev_m_dir
+_FORK_WEIGHT = 0.4  # a fork at one end only adds this to the score toward "that is the tail"
 _PREV_CONF = 0.3  # |cos| between prev_m_dir and the head-tail heading needed to trust it
 _HEADING_BACK = 0.3  # heading at an end: from the axis point this×L back to the end
 # §IV D
@@ -94,6 +94,11 @@ def _polygon_pca(c: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     sxy = ((x * yn + 2.0 * x * y + 2.0 * xn * yn + xn * y) * cr).sum() / (12.0 * a2) - cx * cy
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # major eigenvector of the covariance
     return 0.5 * float(a2), ref + np.array([cx, cy]), np.array([np.cos(theta), np.sin(theta)])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.hypot(v[0], v[1]))
+    return v / n if n > 0.0 else np.array([1.0, 0.0])
 
 
 def _chain(i: int, j: int, k: int) -> np.ndarray:
@@ -229,10 +234,12 @@ class _Axis:
         return (wa - wb) / top if top > 0.0 else 0.0
 
 
-def _local_centre(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float) -> np.ndarray:
+def _local_centre(
+    c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float
+) -> np.ndarray:
     """Eq. 1 locally on the original contour: midpoint of the two points ``reach`` of arc
     length either side of ``e`` (on the body's sides, a point of the local midline)."""
-    w = (np.array([s[e] - reach, s[e] + reach]) % total)
+    w = np.array([s[e] - reach, s[e] + reach]) % total
     ext = np.append(s, total)
     cc = np.vstack([c, c[:1]])
     return _at_length(cc, ext, w).mean(axis=0)
@@ -240,26 +247,38 @@ def _local_centre(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: flo
 
 def _refine_end(
     c: np.ndarray, s: np.ndarray, total: float, e: int, centre: np.ndarray, reach: float
-) -> tuple[int, np.ndarray]:
-    """Re-pick an end as the point farthest from a local centre on the axis near it.
+) -> int:
+    """Re-pick an end as the point farthest from a local centre near it.
 
     For a bent fish the global barycentre sits off the axis and its farthest point slides
-    round a blunt end; a centre on the axis itself, ``reach`` pixels from the end, picks
-    the tip along the axis. The search stays within ±reach/2 of contour arc length, where
-    the sides are still nearer to the centre than the tip.
+    round a blunt end (or stops short of a curled tail tip); a centre on the local midline
+    (:func:`_local_centre`) picks the tip along the local axis. The search stays within
+    ±reach/2 of contour arc length, where the sides are still nearer to the centre than
+    the tip; repeated, it walks to the tip.
     """
     dl = np.hypot(*(c - centre).T)
     near = _circ_dist(s, s[e], total) <= _END_WINDOW * reach
-    return int(np.argmax(np.where(near, dl, -1.0))), dl
+    return int(np.argmax(np.where(near, dl, -1.0)))
 
 
 def _find_fork(
-    s: np.ndarray, total: float, e: int, dl: np.ndarray, axis_len: float
+    c: np.ndarray,
+    s: np.ndarray,
+    total: float,
+    e: int,
+    axis_len: float,
+    base: np.ndarray,
 ) -> tuple[int, int] | None:
     """§IV B forked caudal fin: another local max of ``dl`` near tip ``e``, past a notch.
 
+    ``base`` is a point on the axis well inside the body; distances are taken from it.
+    Both tips must stand out beyond the notch *along* the direction from ``base`` to
+    their midpoint: that tells a caudal fork from a pectoral fin near the head (whose tip
+    lies behind the notch at its base).
+
     Returns (other tip index, notch index) or None.
     """
+    dl = np.hypot(*(c - base).T)
     k = len(dl)
     n = max(2, k // 60)
     peak = dl >= maximum_filter1d(dl, size=2 * n + 1, mode="wrap")
@@ -276,7 +295,10 @@ def _find_fork(
         fwd = (j - e) % k
         seg = _chain(e, j, k) if fwd <= k - fwd else _chain(j, e, k)
         notch = int(seg[np.argmin(dl[seg])])
-        if min(dl[e], dl[j]) - dl[notch] >= _FORK_NOTCH * axis_len and dl[j] > best_d:
+        depth = _FORK_NOTCH * axis_len
+        outward = _unit(0.5 * (c[e] + c[j]) - base)
+        ahead = min(float((c[e] - c[notch]) @ outward), float((c[j] - c[notch]) @ outward))
+        if min(dl[e], dl[j]) - dl[notch] >= depth and ahead >= depth and dl[j] > best_d:
             best, best_d = (int(j), notch), float(dl[j])
     return best
 
@@ -396,13 +418,19 @@ def extract_features(
     ax = _Axis(smooth, ia, ib, c[ia], c[ib])
     reach = _LOCAL_CENTRE * ax.length
     for _ in range(_REFINE_PASSES):
-        ia, dla = _refine_end(c, s, total, ia, _local_centre(c, s, total, ia, reach), reach)
-        ib, dlb = _refine_end(c, s, total, ib, _local_centre(c, s, total, ib, reach), reach)
-        if ia == ib:
-            raise FeatureError("contour: head and tail cannot be told apart")
+        ja = _refine_end(c, s, total, ia, _local_centre(c, s, total, ia, reach), reach)
+        jb = _refine_end(c, s, total, ib, _local_centre(c, s, total, ib, reach), reach)
+        if (ja, jb) == (ia, ib):
+            break
+        ia, ib = ja, jb
+    if ia == ib:
+        raise FeatureError("contour: head and tail cannot be told apart")
     ax = _Axis(smooth, ia, ib, c[ia], c[ib])
-    fork_a = _find_fork(s, total, ia, dla, ax.length)
-    fork_b = _find_fork(s, total, ib, dlb, ax.length)
+    back = _HEADING_BACK * ax.length
+    base_a, base_b = ax.point_from_head(back), ax.point_from_tail(back)
+    out_a, out_b = _unit(c[ia] - base_a), _unit(c[ib] - base_b)
+    fork_a = _find_fork(c, s, total, ia, ax.length, base_a)
+    fork_b = _find_fork(c, s, total, ib, ax.length, base_b)
 
     # Head or tail? A fish is blunt at the head and tapers (often forks) to the tail;
     # prev_m_dir, when given and clearly aligned, decides (the paper's calibration).
@@ -411,13 +439,7 @@ def extract_features(
         score -= _FORK_WEIGHT
     elif fork_b is not None and fork_a is None:
         score += _FORK_WEIGHT
-    back = _HEADING_BACK * ax.length
-    head_dir_a = c[ia] - ax.point_from_head(back)
-    head_dir_b = ax.point_from_tail(back) - c[ib]
-    heading = head_dir_a / max(np.hypot(*head_dir_a), 1e-12) + head_dir_b / max(
-        np.hypot(*head_dir_b), 1e-12
-    )
-    heading /= max(float(np.hypot(*heading)), 1e-12)  # unit, toward end a if a is the head
+    heading = _unit(out_a - out_b)  # toward end a, if a is the head
     a_is_head: bool
     if prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
         a_is_head = bool(heading @ prev > 0.0)

@@ -1,0 +1,317 @@
+"""extract_features (§IV A–D) on analytic fish outlines whose every feature is known.
+
+The test fish (``make_fish``) is built in a local frame with its head at the origin and
+its midline running toward +x (straight, or a circular arc of known total turn), so its
+``m_dir`` is −x and its left side (x right, y down) is +y. A blunt head tapers to a forked
+caudal fin (or a point); two triangular pectoral fins sit at known places. Every named
+point is a vertex of the polygon, which is then moved rigidly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fishmocap.capture.efd import efd_smooth
+from fishmocap.capture.features import extract_features
+from fishmocap.errors import FeatureError
+from fishmocap.motion import POINT_NAMES, FishPose
+
+L = 300.0  # body length (head to caudal peduncle), px
+
+
+@dataclass
+class Fish:
+    contour: np.ndarray  # (K, 2)
+    truth: dict[str, np.ndarray]  # head, tail, l_fin, r_fin, jun_tl, jun_bl, jun_tr, jun_br
+    midline: np.ndarray  # (M, 2) dense analytic midline, head → tail
+    m_dir: np.ndarray  # local heading at the head (toward the head)
+    fork: bool
+
+
+def _resample(piece: np.ndarray, step: float) -> np.ndarray:
+    """Even points along a polyline, its first vertex kept, its last left to the next piece."""
+    cum = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(piece, axis=0).T))])
+    w = np.linspace(0, cum[-1], max(1, int(np.ceil(cum[-1] / step))) + 1)[:-1]
+    return np.c_[np.interp(w, cum, piece[:, 0]), np.interp(w, cum, piece[:, 1])]
+
+
+def make_fish(
+    *,
+    bend: float = 0.0,
+    curl: float = 1.0,
+    tail: str = "fork",
+    fins: bool = True,
+    angle: float = 0.0,
+    shift: tuple[float, float] = (400.0, 300.0),
+    reverse: bool = False,
+    roll: int = 0,
+    step: float = 1.0,
+) -> Fish:
+    # Midline: tangent angle φ(u) = bend·u^curl at arc length L·u (curl 1: a circular arc).
+    grid = np.linspace(0, 1.2, 4801)
+    phi_g = bend * grid**curl
+    tang = np.c_[np.cos(phi_g), np.sin(phi_g)] * L
+    cum = np.vstack([[0, 0], np.cumsum(0.5 * (tang[1:] + tang[:-1]) * np.diff(grid)[:, None], 0)])
+
+    def mid(u):
+        u = np.atleast_1d(np.asarray(u, float))
+        phi = bend * u**curl
+        c = np.c_[np.interp(u, grid, cum[:, 0]), np.interp(u, grid, cum[:, 1])]
+        return c, np.c_[-np.sin(phi), np.cos(phi)]  # point, left normal
+
+    if tail == "fork":
+        width = lambda u: 0.24 * L * np.sqrt(u) * (1 - 0.85 * u)  # noqa: E731  (peduncle 3.6 %)
+    else:
+        width = lambda u: 0.26 * L * np.sqrt(u) * (1 - u)  # noqa: E731  (tapers to a point)
+
+    def at(u, off):
+        c, n = mid(u)
+        return (c + off * n)[0]
+
+    def side(u0, u1, sgn):
+        u = np.linspace(u0, u1, 1500)
+        c, n = mid(u)
+        return c + sgn * width(u)[:, None] * n
+
+    ub1, ub2, ut, fin = 0.22, 0.30, 0.36, 0.12 * L
+    t: dict[str, np.ndarray] = {"head": at(0.0, 0.0)}
+    for nm, sg in (("l", 1.0), ("r", -1.0)):
+        t[f"jun_t{nm}"], t[f"jun_b{nm}"] = at(ub1, sg * width(ub1)), at(ub2, sg * width(ub2))
+        t[f"{nm}_fin"] = at(ut, sg * (width(ut) + fin))
+    seg = lambda *p: np.array(p)  # noqa: E731
+    left = (
+        [side(0, ub1, 1), seg(t["jun_tl"], t["l_fin"]), seg(t["l_fin"], t["jun_bl"]), side(ub2, 1, 1)]
+        if fins
+        else [side(0, 1, 1)]
+    )
+    right = (
+        [side(1, ub2, -1), seg(t["jun_br"], t["r_fin"]), seg(t["r_fin"], t["jun_tr"]), side(ub1, 0, -1)]
+        if fins
+        else [side(1, 0, -1)]
+    )
+    if tail == "fork":
+        tl, tr, notch = at(1.18, 0.09 * L), at(1.18, -0.09 * L), at(1.072, 0.0)
+        caudal = [seg(at(1, width(1)), tl), seg(tl, notch), seg(notch, tr), seg(tr, at(1, -width(1)))]
+        t["tail"] = 0.5 * (tl + tr)
+        u_end = 1.18
+    else:
+        caudal = []
+        t["tail"] = at(1.0, 0.0)
+        u_end = 1.0
+    contour = np.vstack([_resample(p, step) for p in left + caudal + right])
+    midline = mid(np.linspace(0, u_end, 2000))[0]
+
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    move = lambda p: p @ rot.T + np.asarray(shift)  # noqa: E731
+    contour = move(contour)
+    if reverse:
+        contour = contour[::-1]
+    contour = np.roll(contour, roll, axis=0)
+    return Fish(
+        contour=contour,
+        truth={k: move(v) for k, v in t.items()},
+        midline=move(midline),
+        m_dir=rot @ np.array([-1.0, 0.0]),
+        fork=tail == "fork",
+    )
+
+
+def _dist_to_polyline(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    t = np.clip(np.einsum("nmj,mj->nm", pts[:, None] - a, ab) / np.einsum("mj,mj->m", ab, ab), 0, 1)
+    return np.min(np.linalg.norm(pts[:, None] - a - t[..., None] * ab, axis=2), axis=1)
+
+
+def _err(pose: FishPose, fish: Fish, name: str) -> float:
+    return float(np.hypot(*(getattr(pose, name) - fish.truth[name])))
+
+
+def _pixel_pca(contour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Independent §IV A truth: PCA of the rasterised pixels inside the contour."""
+    off = contour.min(0) - 2
+    size = np.ceil(contour.max(0) - off + 2).astype(int)
+    mask = np.zeros((size[1], size[0]), np.uint8)
+    cv2.fillPoly(mask, [np.round((contour - off) * 4).astype(np.int32)], 1, shift=2)
+    ys, xs = np.nonzero(mask)
+    pts = np.c_[xs, ys] + off
+    w, v = np.linalg.eigh(np.cov(pts.T))
+    return pts.mean(0), v[:, 1]
+
+
+# ----------------------------------------------------------------------------- truth
+@pytest.mark.parametrize("reverse", [False, True])
+@pytest.mark.parametrize("angle", np.linspace(0, 2 * np.pi, 8, endpoint=False) + 0.3)
+def test_straight_fish_every_feature(angle, reverse):
+    fish = make_fish(angle=angle, reverse=reverse, roll=123)
+    pose = extract_features(fish.contour)
+    for name in ("head", "tail", "l_fin", "r_fin"):  # left/right never swapped
+        assert _err(pose, fish, name) < 1.0, name
+    for name in ("jun_tl", "jun_tr", "jun_bl", "jun_br"):
+        assert _err(pose, fish, name) < 2.0, name
+    assert pose.m_dir @ fish.m_dir > np.cos(np.radians(0.5))
+    # §IV C: centre = barycentre on the midline; samples at i/(n+1) of each arc.
+    bary = _pixel_pca(fish.contour)[0]
+    h, tl = fish.truth["head"], fish.truth["tail"]
+    centre = h + ((bary - h) @ fish.m_dir * -1) * -fish.m_dir
+    np.testing.assert_allclose(pose.center, centre, atol=1.0)
+    i_up, i_low = np.arange(1, 4)[:, None] / 4, np.arange(1, 16)[:, None] / 16
+    np.testing.assert_allclose(pose.up_axis, centre + i_up * (h - centre), atol=1.0)
+    np.testing.assert_allclose(pose.low_axis, centre + i_low * (tl - centre), atol=1.0)
+    np.testing.assert_allclose(pose.medial_axis[0], h)
+    np.testing.assert_allclose(pose.medial_axis[-1], tl)
+    assert _dist_to_polyline(pose.medial_axis, fish.midline).max() < 1.0
+
+
+@pytest.mark.parametrize("bend", [-2.0, -1.0, 1.0, 2.0])
+def test_bent_fish_every_feature(bend):
+    fish = make_fish(bend=bend, angle=1.1 * bend, reverse=bend < -1.5)
+    pose = extract_features(fish.contour)
+    assert _err(pose, fish, "head") < 0.012 * L  # a blunt nose: ~2 px off along the rim
+    assert _err(pose, fish, "tail") < 1.0
+    for name in ("l_fin", "r_fin"):
+        assert _err(pose, fish, name) < 1.0, name
+    for name in ("jun_tl", "jun_tr", "jun_bl", "jun_br"):
+        assert _err(pose, fish, name) < 2.0, name
+    # S = 5 harmonics smooth a C-bend; the axis stays within 2 % of L of the midline.
+    samples = np.vstack([pose.up_axis, pose.low_axis, [pose.center]])
+    assert _dist_to_polyline(samples, fish.midline).max() < 0.02 * L
+    assert pose.m_dir @ (pose.head - pose.tail) > 0
+    # m_dir is the PCA major axis of the pixels inside (up to sign), §IV A
+    bary, major = _pixel_pca(fish.contour)
+    assert abs(pose.m_dir @ major) > np.cos(np.radians(1.0))
+    # the centre is the barycentre moved onto the axis: the closest point to it
+    d_axis = _dist_to_polyline(bary[None], pose.medial_axis)[0]
+    assert abs(np.hypot(*(pose.center - bary)) - d_axis) < 1e-6 + 1.0
+
+
+def test_pointed_tail_and_sample_order():
+    fish = make_fish(tail="point", angle=2.0)
+    pose = extract_features(fish.contour, u_num=4, l_num=7)
+    assert pose.u_num == 4 and pose.l_num == 7
+    assert _err(pose, fish, "head") < 1.0 and _err(pose, fish, "tail") < 1.0
+    d_head = np.hypot(*(pose.up_axis - pose.head).T)
+    d_tail = np.hypot(*(pose.low_axis - pose.tail).T)
+    assert np.all(np.diff(d_head) < 0) and np.all(np.diff(d_tail) < 0)  # [-1] nearest the end
+    assert d_head[-1] > 0 and d_tail[-1] > 0  # neither end repeated: head_len, tail_len > 0
+
+
+def test_outputs_carry_the_contour_smooth_contour_and_axis():
+    fish = make_fish(bend=0.8)
+    pose = extract_features(fish.contour, harmonics=7)
+    np.testing.assert_array_equal(pose.contour, fish.contour)
+    np.testing.assert_allclose(pose.smooth_contour, efd_smooth(fish.contour, harmonics=7))
+    assert pose.medial_axis.shape[1] == 2 and len(pose.medial_axis) > 50
+    for name in POINT_NAMES:
+        assert np.all(np.isfinite(pose.point(name)))
+
+
+def test_far_point_rule_is_not_trusted_blindly():
+    """The paper takes the farthest point from the barycentre as the tail. In a J-bend
+    (the tail curled back toward the body) the farthest point is the head: the shape
+    (blunt head, tapering tail) must still tell them apart."""
+    fish = make_fish(tail="point", bend=3.6, curl=3.0, angle=0.4)
+    bary = _pixel_pca(fish.contour)[0]
+    far = fish.contour[np.argmax(np.hypot(*(fish.contour - bary).T))]
+    assert np.hypot(*(far - fish.truth["head"])) < 0.05 * L  # the far point is the head ...
+    pose = extract_features(fish.contour)
+    assert _err(pose, fish, "head") < 0.015 * L and _err(pose, fish, "tail") < 0.015 * L
+    assert _err(pose, fish, "l_fin") < 1.0 and _err(pose, fish, "r_fin") < 1.0
+
+
+# ----------------------------------------------------------------------------- prev_m_dir
+def _ellipse(n: int = 400, a: float = 150.0, b: float = 40.0, angle: float = 0.6) -> np.ndarray:
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    return np.c_[a * np.cos(t), b * np.sin(t)] @ rot.T + [300, 200]
+
+
+def test_prev_m_dir_decides_a_symmetric_shape():
+    c = _ellipse()
+    axis = np.array([np.cos(0.6), np.sin(0.6)])
+    for sign in (1.0, -1.0):
+        prev = sign * (axis + [0.3, -0.2])  # within π/2, not exact
+        pose = extract_features(c, prev_m_dir=prev)
+        assert pose.m_dir @ (sign * axis) > np.cos(np.radians(0.5))
+        np.testing.assert_allclose(pose.head, [300, 200] + sign * 150 * axis, atol=1.0)
+        np.testing.assert_allclose(pose.tail, [300, 200] - sign * 150 * axis, atol=1.0)
+
+
+def test_confident_prev_m_dir_is_kept_against_moderate_shape_evidence():
+    fish = make_fish(tail="point", angle=-0.7)  # tapers: the shape alone says "head"
+    assert _err(extract_features(fish.contour), fish, "head") < 1.0
+    pose = extract_features(fish.contour, prev_m_dir=-fish.m_dir)  # the previous frame disagrees
+    assert pose.m_dir @ -fish.m_dir > 0.99
+    assert np.hypot(*(pose.head - fish.truth["tail"])) < 1.0
+    pose = extract_features(fish.contour, prev_m_dir=fish.m_dir)
+    assert pose.m_dir @ fish.m_dir > 0.99 and _err(pose, fish, "head") < 1.0
+
+
+def test_strong_shape_evidence_recovers_from_a_wrong_prev_m_dir():
+    fish = make_fish(angle=2.5)  # tapering body AND a forked tail: strong evidence
+    pose = extract_features(fish.contour, prev_m_dir=-fish.m_dir)
+    assert _err(pose, fish, "head") < 1.0 and _err(pose, fish, "tail") < 1.0
+    assert pose.m_dir @ fish.m_dir > 0.99
+
+
+def test_prev_m_dir_across_the_body_leaves_it_to_the_shape():
+    fish = make_fish(tail="point", angle=0.2)
+    across = np.array([-fish.m_dir[1], fish.m_dir[0]])
+    pose = extract_features(fish.contour, prev_m_dir=across)
+    assert _err(pose, fish, "head") < 1.0
+
+
+# ----------------------------------------------------------------------------- errors
+@pytest.mark.parametrize(
+    "bad",
+    [
+        _ellipse(19),  # too few points
+        np.c_[np.linspace(0, 100, 50), np.linspace(0, 50, 50)],  # collinear: zero area
+        np.where(np.arange(100)[:, None] == 7, np.nan, _ellipse(100)),  # non-finite
+        np.zeros((50, 3)),  # not (K, 2)
+        np.ones((40, 2)),  # one point repeated
+    ],
+)
+def test_unusable_contours_raise_feature_error(bad):
+    with pytest.raises(FeatureError):
+        extract_features(bad)
+
+
+def test_bad_options_raise_value_error():
+    with pytest.raises(ValueError):
+        extract_features(_ellipse(), u_num=0)
+    with pytest.raises(ValueError):
+        extract_features(_ellipse(), prev_m_dir=[0.0, 0.0])
+
+
+# ----------------------------------------------------------------------------- invariance
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    bend=st.floats(-1.8, 1.8),
+    angle=st.floats(0, 2 * np.pi),
+    dx=st.floats(-500, 500),
+    dy=st.floats(-500, 500),
+    reverse=st.booleans(),
+    roll=st.integers(0, 900),
+)
+def test_rigid_motion_moves_the_features(bend, angle, dx, dy, reverse, roll):
+    base = make_fish(bend=bend, shift=(0.0, 0.0))
+    moved = make_fish(bend=bend, angle=angle, shift=(dx, dy), reverse=reverse, roll=roll)
+    p0, p1 = extract_features(base.contour), extract_features(moved.contour)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    expect = p0.transformed(np.c_[rot, [dx, dy]])
+    tol = 1e-6 if not reverse and roll == 0 else 0.5  # the two sides swap roles in Eq. 1
+    for name in POINT_NAMES:
+        np.testing.assert_allclose(p1.point(name), expect.point(name), atol=max(tol, 1e-6), err_msg=name)
+    np.testing.assert_allclose(p1.m_dir, expect.m_dir, atol=1e-6)
+    np.testing.assert_allclose(p1.up_axis, expect.up_axis, atol=tol)
+    np.testing.assert_allclose(p1.low_axis, expect.low_axis, atol=tol)
+    # and against the known truth, whatever the motion
+    for name in ("tail", "l_fin", "r_fin"):
+        assert _err(p1, moved, name) < 1.0, name
