@@ -33,6 +33,7 @@ import re
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,7 +55,7 @@ EXPORT_DIR = "exports"
 MODEL_SUFFIX = ".fishmodel"
 MOTION_SUFFIX = ".motion.json"
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
-EXPORT_FORMATS = ("mp4", "gif", "glb")
+EXPORT_FORMATS = ("mp4", "gif", "glb", "json")
 
 #: What a name from a request may look like: one path component, no leading dot.
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$")
@@ -446,7 +447,9 @@ class Project:
         self._edited_motion: tuple[int, Motion] | None = None
         self._overlay_cache: OrderedDict[tuple[int, int], bytes] = OrderedDict()
         self._curves: tuple[int, dict[str, Any]] | None = None
-        self._export_lock = threading.Lock()
+        # Exports run on one long-lived thread: an offscreen GL context is current in
+        # the thread that made it, and each HTTP request has a thread of its own.
+        self._export_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fishmocap-export")
         src = self.motion.source
         video_spec: str | None = None
         if video is not None:
@@ -695,15 +698,15 @@ class Project:
         out_dir.mkdir(exist_ok=True)
         out = out_dir / f"{name}.{fmt}"
         r = self.layout.retarget
-        with self._export_lock:
-            edits = edit_objects(self.edits.list())
-            retarget_to_file(
-                self.layout.motion, self.layout.models[name], out,
-                interp=r["interp"], smooth=r["smooth"], deform=r["deform"],
-                first_frame=r["first_frame"], background=r["background"],
-                source=self.video_spec if r["background"] == "video" else None,
-                edits=edits or None, progress=progress,
-            )
+        edits = edit_objects(self.edits.list())
+        job = self._export_pool.submit(
+            retarget_to_file, self.layout.motion, self.layout.models[name], out,
+            interp=r["interp"], smooth=r["smooth"], deform=r["deform"],
+            first_frame=r["first_frame"], background=r["background"],
+            source=self.video_spec if r["background"] == "video" else None,
+            edits=edits or None, progress=progress,
+        )
+        job.result()
         return out
 
     def export_path(self, filename: str) -> Path:

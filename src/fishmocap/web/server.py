@@ -318,7 +318,7 @@ class EditorHandler(BaseHTTPRequestHandler):
     def h_export(self) -> None:
         b = self._body()
         name = self._model_name(self._field(b, "model", str, "a model name"))
-        fmt = self._field(b, "format", str, "mp4, gif or glb")
+        fmt = self._field(b, "format", str, "mp4, gif, glb or json")
         out = self.project.export(name, fmt)
         self._json({"file": out.name, "url": f"/api/exports/{out.name}", "bytes": out.stat().st_size})
 
