@@ -1,0 +1,141 @@
+"""CaptureParams, CaptureSession and capture_video on synthetic video with exact truth."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from fishmocap.capture import pipeline as pl
+from fishmocap.capture.pipeline import CaptureParams, CaptureSession, capture_video
+from fishmocap.errors import FeatureError, NoFishError
+from fishmocap.io.sources import Frame, FrameSource
+from fishmocap.synth.fishvideo import render_fish_frames
+
+W, H = 256, 160
+
+
+class MemorySource(FrameSource):
+    """Frames held in memory (a 'file': sample_frames works)."""
+
+    def __init__(self, images: list[np.ndarray]) -> None:
+        self.images = images
+        self.path, self.width, self.height = "memory", images[0].shape[1], images[0].shape[0]
+        self.fps, self.frame_count, self.is_live = 30.0, len(images), False
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, im in enumerate(self.images):
+            yield Frame(i, i / 30.0, im)
+
+    def sample_frames(self, n: int) -> list[np.ndarray]:
+        idx = np.linspace(0, len(self.images) - 1, min(n, len(self.images))).round().astype(int)
+        return [self.images[i] for i in idx]
+
+
+@pytest.fixture(scope="module")
+def synth() -> tuple[list[np.ndarray], list]:
+    data = list(render_fish_frames(width=W, height=H, fps=30, seconds=1.0, seed=5, shadow=False))
+    return [d[0] for d in data], [d[1] for d in data]
+
+
+def test_params_validation_and_record() -> None:
+    for bad in (
+        dict(scale=0),
+        dict(scale=5),
+        dict(background="vibee"),
+        dict(min_area=2),
+        dict(u_num=0),
+        dict(select=(1,)),
+        dict(start=-1),
+        dict(shadow="maybe"),
+        dict(background="vibe", background_options={"radius": -1}),
+    ):
+        with pytest.raises(ValueError):
+            CaptureParams(**bad)
+    p = CaptureParams(select=(3, 4), scale=0.5)
+    d = p.to_dict()
+    assert d["select"] == [3.0, 4.0] and d["scale"] == 0.5
+    assert set(d) == {f for f in CaptureParams.__dataclass_fields__}
+
+
+def test_capture_matches_truth(synth: tuple) -> None:
+    images, truth = synth
+    motion = capture_video(MemorySource(images), CaptureParams(), progress=False)
+    assert len(motion.frames) == len(images) and motion.tracked_fraction > 0.9
+    bl = float(np.linalg.norm(truth[0].head - truth[0].tail))
+    err = [
+        np.linalg.norm(f.pose.center - t.center) / bl
+        for f, t in zip(motion.frames, truth, strict=True)
+        if f.pose is not None
+    ]
+    assert np.median(err) < 0.05
+    assert motion.params["background"] == CaptureParams().background
+    assert motion.source.width == W and motion.source.frame_count == len(images)
+
+
+def test_scale_gives_source_pixels(synth: tuple) -> None:
+    images, _ = synth
+    full = capture_video(MemorySource(images), CaptureParams(), progress=False)
+    half = capture_video(MemorySource(images), CaptureParams(scale=0.5), progress=False)
+    assert half.params["processing_size"] == [W // 2, H // 2]
+    d = [
+        np.linalg.norm(a.pose.center - b.pose.center)
+        for a, b in zip(full.frames, half.frames, strict=True)
+        if a.pose is not None and b.pose is not None
+    ]
+    assert len(d) > 10 and np.median(d) < 2.0  # same place, in source pixels
+
+
+def test_start_skips_frames_and_timings(synth: tuple) -> None:
+    images, _ = synth
+    seen: list[dict] = []
+    motion = capture_video(
+        MemorySource(images),
+        CaptureParams(start=10),
+        progress=False,
+        on_frame=lambda fr, res: seen.append(res.timings),
+    )
+    assert [f.index for f in motion.frames] == list(range(10, len(images)))
+    assert set(seen[0]) >= {"background", "filter", "features", "total"}
+
+
+def test_no_fish_at_all() -> None:
+    rng = np.random.default_rng(0)
+    empty = [np.clip(150 + rng.normal(0, 3, (H, W, 3)), 0, 255).astype(np.uint8) for _ in range(6)]
+    with pytest.raises(NoFishError, match="no fish found in 6 frames"):
+        capture_video(MemorySource(empty), CaptureParams(), progress=False)
+    with pytest.raises(NoFishError, match="frame 0"):
+        capture_video(MemorySource(empty), CaptureParams(select=(10, 10)), progress=False)
+
+
+def test_feature_failure_is_an_untracked_frame(synth: tuple, monkeypatch: pytest.MonkeyPatch) -> None:
+    images, _ = synth
+    s = CaptureSession(W, H, CaptureParams(), seed_frames=images[::5])
+
+    def broken(contour: np.ndarray, **kw: object) -> None:
+        raise FeatureError("contour: head and tail cannot be told apart")
+
+    monkeypatch.setattr(s, "_extract", broken)
+    res = s.process(images[0], 0, 0.0)
+    assert res.pose is None and res.contour is not None and "head and tail" in (res.error or "")
+
+
+def test_live_session_without_seed() -> None:
+    data = list(render_fish_frames(width=W, height=H, fps=30, seconds=2.0, seed=5, shadow=False))
+    s = CaptureSession(W, H, CaptureParams())  # no seed frames: live
+    res = [s.process(im, i, i / 30) for i, (im, _) in enumerate(data)]
+    # After the last running-median re-seed (frame 32) the fish is tracked accurately.
+    late = [
+        np.linalg.norm(r.pose.center - t.center)
+        for i, (r, (_, t)) in enumerate(zip(res, data, strict=True))
+        if i > pl.LIVE_RESEED_AT[-1] + 2
+    ]
+    assert np.median(late) < 3.0
+
+
+def test_bad_frame_rejected(synth: tuple) -> None:
+    images, _ = synth
+    s = CaptureSession(W, H, CaptureParams(), seed_frames=images[:1])
+    with pytest.raises(pl.FishmocapError, match="expected 256x160"):
+        s.process(np.zeros((10, 10, 3), np.uint8), 0, 0.0)
