@@ -142,6 +142,8 @@ class Retargeter:
         Control-point names, see :func:`control_names`.
     implicit_kind : str
         The MLS variant actually used for the implicit model I.
+    notes : list of str
+        Warnings about the model, e.g. control points that (nearly) coincide at rest.
 
     Raises
     ------
@@ -222,6 +224,16 @@ class Retargeter:
         self._explicit_mls = MLSDeformer(  # Alg. 3, line 7
             self.rest_vertices_local, rest_c, kind=deform, alpha=alpha
         )
+        # Control points (nearly) on top of each other at rest get different targets from
+        # different bones; MLS then folds the mesh between them. Say so, once.
+        self.notes: list[str] = []
+        d = np.linalg.norm(rest_c[:, None] - rest_c[None], axis=-1)
+        close = np.argwhere(np.triu(d < 0.01 * sk.body_len, k=1))
+        for i, j in close:
+            self.notes.append(
+                f"model: control points {self.names[i]} and {self.names[j]} are only "
+                f"{d[i, j]:.2g} units apart at rest; the mesh may fold between them"
+            )
 
     # -- parameters → local control points ------------------------------------------------
 
@@ -513,6 +525,7 @@ def retarget_motion(
             "first_frame": first_frame,
             "max_gap": int(max_gap),
             "n_edits": len(edit_list),
+            "notes": list(rt.notes),
         },
     )
 

@@ -1,0 +1,89 @@
+"""Retarget a *captured* motion: synthetic video → capture → bundled cartoon model → animation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fishmocap
+from fishmocap.model import compute_skeleton
+
+from ._fish import signed_areas
+from .test_twolevel import _check_bones_and_angles
+
+synth = pytest.importorskip("fishmocap.synth")
+pipeline = pytest.importorskip("fishmocap.capture.pipeline")
+build = pytest.importorskip("fishmocap.target.build")
+
+CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
+
+
+@pytest.fixture(scope="module")
+def captured(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cap") / "fish.mp4"
+    video = synth.generate_fish_video(out, width=320, height=192, seconds=1.5, seed=3)
+    motion = pipeline.capture_video(str(video.path), pipeline.CaptureParams(), progress=False)
+    model = build.build_model(CARTOON, density=0.3)
+    return video, motion, model
+
+
+def test_captured_motion_retargets_with_exact_bones_and_angles(captured):
+    from fishmocap.retarget.twolevel import retarget_motion
+
+    video, motion, model = captured
+    assert motion.tracked_fraction > 0.9
+    anim = retarget_motion(motion, model, interp=0, smooth="none", progress=False)
+    worst_angle = 0.0
+    for i, f in enumerate(motion.frames):
+        if f.pose is not None:
+            worst_angle = max(worst_angle, _check_bones_and_angles(anim.frame_controls(i), f.pose, model))
+    # Eq. 11: the model's centre is k times the captured centre
+    k = model.skeleton.body_len / compute_skeleton(motion.tracked_frames[0].pose).body_len
+    assert anim.scale_k == pytest.approx(k)
+    cap_c = np.array([f.pose.center for f in motion.frames if f.pose is not None])
+    tracked = np.array([f.pose is not None for f in motion.frames])
+    np.testing.assert_allclose(anim.controls["center"][tracked], k * cap_c, atol=1e-9)
+    # and it follows the *true* centre to within the capture's accuracy (15 % of a body)
+    true_c = np.array([f.pose.center for f in video.truth.frames])[: len(motion.frames)]
+    err = np.linalg.norm(anim.controls["center"][tracked] / k - true_c[tracked], axis=1)
+    assert err.max() < 0.15 * video.body_length
+    print(f"\ncaptured: worst angle error {worst_angle:.2e}°, centre error vs truth "
+          f"{err.max() / video.body_length:.3f} BL")
+
+
+@pytest.mark.parametrize("which", ["truth", "captured"])
+def test_synthetic_swim_folds_few_triangles(captured, which):
+    # Known limitation (docs/retargeting.md): where the fish bends hard and a pectoral fin
+    # points back along the body, the model's fin must overlap the body and rigid MLS
+    # folds a few triangles at the fin's base; a capture glitch (frame 40 of this clip
+    # has a U-shaped medial axis) folds a large part of the front. Bound and report it.
+    from fishmocap.retarget.twolevel import retarget_motion
+
+    from ._fish import fish_model
+
+    video, motion, _ = captured
+    source = video.truth if which == "truth" else motion
+    model = fish_model(n_vertices=1200)
+    anim = retarget_motion(source, model, progress=False)  # interp=5, Kalman, rigid
+    assert anim.n_frames == (len(source.frames) - 1) * 6 + 1
+    a0 = signed_areas(model.vertices, model.triangles)
+    ratios = np.array([signed_areas(v, model.triangles) / a0 for v in anim.vertices])
+    folded = (ratios < 0).mean(axis=1)
+    print(f"\n{which} → analytic fish: worst signed-area ratio {ratios.min():.3f}, folded "
+          f"triangles max {folded.max():.2%}, 90th pct {np.quantile(folded, 0.9):.2%}")
+    assert np.quantile(folded, 0.9) < 0.02
+    if which == "truth":
+        assert folded.max() < 0.02
+
+
+def test_coincident_control_points_are_noted(captured):
+    from fishmocap.retarget.twolevel import Retargeter
+
+    _, _, model = captured
+    rest = model.rest.with_points(jun_br=model.rest.r_fin + [0.3, 0.0])
+    crowded = type(model)(kind=model.kind, vertices=model.vertices, triangles=model.triangles,
+                          rest=rest, skeleton=compute_skeleton(rest))
+    notes = Retargeter(crowded, init_len=50.0).notes
+    assert any("jun_br and r_fin" in n for n in notes), notes
