@@ -188,14 +188,14 @@ def run_demo(
     outputs["motion"] = motion_path
     outputs["overlay"] = overlay_path
     say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")
-    with contextlib.suppress(Exception):
-        from .synth import score_motion
+    from .synth.score import score_capture
 
-        s = score_motion(motion, synth.truth, synth.body_length, warmup_s=1.0)
-        say(
-            "      vs ground truth: head {head_median_bl:.2%} BL, tail {tail_median_bl:.2%} BL, "
-            "axis {axis_mean_bl:.2%} BL, m_dir {m_dir_median_deg:.1f}° (medians)".format(**s)
-        )
+    sc = score_capture(motion, synth.truth, body_length=synth.body_length, skip_seconds=1.0)
+    say(
+        f"      vs ground truth (after 1 s): head {sc.head_median:.2%} BL, tail {sc.tail_median:.2%} BL, "
+        f"axis {sc.axis_mean:.2%} BL, fins {sc.fin_median:.2%} BL, m_dir {sc.m_dir_median_deg:.1f}° "
+        f"(medians; tracked {sc.tracked_fraction:.1%})"
+    )
 
     say("[3/4] building a target model from the bundled cartoon fish (Twemoji, CC-BY 4.0) …")
     picture = resources.files("fishmocap") / "data" / "cartoon_fish.png"
