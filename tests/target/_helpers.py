@@ -31,7 +31,7 @@ def ellipse_rgb(w: int = 300, h: int = 200, *, axes: tuple[int, int] = (100, 50)
     return img
 
 
-def fish_mesh(*, left_fin: float = 1.6, right_fin: float = 1.2):
+def fish_mesh(*, left_fin: float = 0.6, right_fin: float = 0.4):
     """A fish-like triangle mesh: head toward +X, back toward +Y, left side toward −Z.
 
     Body: an ellipsoid 4 long (X), 1.2 high (Y), 0.9 wide (Z), blunt head at +X; a thin
@@ -47,8 +47,8 @@ def fish_mesh(*, left_fin: float = 1.6, right_fin: float = 1.2):
     body.vertices = np.column_stack([2.0 * x, 0.6 * v[:, 1] * taper, 0.45 * v[:, 2] * taper])
     parts = [body]
     for side, length in ((-1.0, left_fin), (1.0, right_fin)):
-        fin = trimesh.creation.box(extents=(0.5, 0.06, length))
-        fin.apply_translation((0.6, -0.1, side * (0.3 + length / 2)))
+        fin = trimesh.creation.box(extents=(0.35, 0.06, length))
+        fin.apply_translation((0.5, -0.1, side * (0.35 + length / 2)))
         parts.append(fin)
     tail = trimesh.creation.box(extents=(1.2, 0.5, 0.08))
     tail.apply_translation((-2.3, 0.0, 0.0))
