@@ -388,6 +388,11 @@ def motion_curves(motion: Motion) -> dict[str, list[float | None]]:
     return {"time": out(times), "tail_angle": out(tail), "heading": out(heading), "speed": out(speed)}
 
 
+#: Exports run on one long-lived thread per process: the renderer's offscreen GL context
+#: is current only in the thread that made it, and every HTTP request has its own thread.
+_EXPORT_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fishmocap-export")
+
+
 # -- the project -------------------------------------------------------------------------
 def _control_names(pose: Any) -> list[str]:
     from ..motion import POINT_NAMES
@@ -447,9 +452,6 @@ class Project:
         self._edited_motion: tuple[int, Motion] | None = None
         self._overlay_cache: OrderedDict[tuple[int, int], bytes] = OrderedDict()
         self._curves: tuple[int, dict[str, Any]] | None = None
-        # Exports run on one long-lived thread: an offscreen GL context is current in
-        # the thread that made it, and each HTTP request has a thread of its own.
-        self._export_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fishmocap-export")
         src = self.motion.source
         video_spec: str | None = None
         if video is not None:
@@ -699,7 +701,7 @@ class Project:
         out = out_dir / f"{name}.{fmt}"
         r = self.layout.retarget
         edits = edit_objects(self.edits.list())
-        job = self._export_pool.submit(
+        job = _EXPORT_POOL.submit(
             retarget_to_file, self.layout.motion, self.layout.models[name], out,
             interp=r["interp"], smooth=r["smooth"], deform=r["deform"],
             first_frame=r["first_frame"], background=r["background"],
