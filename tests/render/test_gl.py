@@ -10,7 +10,7 @@ import pytest
 from fishmocap.model import TargetModel, compute_skeleton
 from fishmocap.motion import FishPose
 from fishmocap.render import gl as glmod
-from fishmocap.render.gl import AMBIENT, DEFAULT_MESH_COLOR, LIGHT_DIR, RenderError, Renderer
+from fishmocap.render.gl import AMBIENT, DEFAULT_MESH_COLOR, LIGHT_DIR, Renderer, RenderError
 
 HAS_GL = glmod.gl_available()
 needs_gl = pytest.mark.skipif(not HAS_GL, reason="no EGL / OpenGL 3.3 context on this machine")
@@ -29,11 +29,19 @@ def rest_pose(cx: float, cy: float, length: float, width: float) -> FishPose:
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     contour = np.column_stack([cx + half * np.cos(t), cy + width / 2 * np.sin(t)])
     return FishPose(
-        center=(cx, cy), m_dir=(1, 0), head=(cx + half, cy), tail=(cx - half, cy),
-        l_fin=(cx, cy - width * 0.7), r_fin=(cx, cy + width * 0.7),
-        jun_tl=(cx + 5, cy - width / 2), jun_tr=(cx + 5, cy + width / 2),
-        jun_bl=(cx - 5, cy - width / 2), jun_br=(cx - 5, cy + width / 2),
-        up_axis=up, low_axis=low, contour=contour,
+        center=(cx, cy),
+        m_dir=(1, 0),
+        head=(cx + half, cy),
+        tail=(cx - half, cy),
+        l_fin=(cx, cy - width * 0.7),
+        r_fin=(cx, cy + width * 0.7),
+        jun_tl=(cx + 5, cy - width / 2),
+        jun_tr=(cx + 5, cy + width / 2),
+        jun_bl=(cx - 5, cy - width / 2),
+        jun_br=(cx - 5, cy + width / 2),
+        up_axis=up,
+        low_axis=low,
+        contour=contour,
     )
 
 
@@ -43,12 +51,22 @@ def grid_picture_model(texture: np.ndarray, n: int = 12) -> TargetModel:
     xs, ys = np.meshgrid(np.linspace(0, w, n + 1), np.linspace(0, h, n + 1))
     verts = np.column_stack([xs.ravel(), ys.ravel()])
     idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    a, b, c, d = (
+        idx[:-1, :-1].ravel(),
+        idx[:-1, 1:].ravel(),
+        idx[1:, :-1].ravel(),
+        idx[1:, 1:].ravel(),
+    )
     tris = np.concatenate([np.column_stack([a, b, d]), np.column_stack([a, c, d])])
     rest = rest_pose(w / 2, h / 2, w * 0.8, h * 0.4)
     return TargetModel(
-        kind="picture", vertices=verts, triangles=tris, rest=rest,
-        skeleton=compute_skeleton(rest), uvs=verts / [w, h], texture=texture,
+        kind="picture",
+        vertices=verts,
+        triangles=tris,
+        rest=rest,
+        skeleton=compute_skeleton(rest),
+        uvs=verts / [w, h],
+        texture=texture,
     )
 
 
@@ -60,8 +78,12 @@ def mesh3d_model(
     c = v[:, :2].mean(axis=0)
     rest = rest_pose(float(c[0]), float(c[1]), float(np.ptp(v[:, 0])), float(np.ptp(v[:, 1])))
     return TargetModel(
-        kind="mesh3d", vertices=v, triangles=faces, rest=rest,
-        skeleton=compute_skeleton(rest), colors=colors,
+        kind="mesh3d",
+        vertices=v,
+        triangles=faces,
+        rest=rest,
+        skeleton=compute_skeleton(rest),
+        colors=colors,
     )
 
 
@@ -92,7 +114,9 @@ def test_world_rectangle_maps_onto_output_y_down(backend: str) -> None:
     model = grid_picture_model(tex, n=2)
     # world 200x100 → output 400x200 (2 px per unit); put the picture at x 40..136, y 20..84
     verts = model.vertices + (40, 20)
-    r = Renderer(model, size=(400, 200), world_size=(200, 100), background=(0, 0, 0), backend=backend)
+    r = Renderer(
+        model, size=(400, 200), world_size=(200, 100), background=(0, 0, 0), backend=backend
+    )
     img = r.render(verts)
     assert img.shape == (200, 400, 4) and img.dtype == np.uint8
     # quadrant centres in output px: x = 2 * (40 + 24 | 40 + 72), y = 2 * (20 + 16 | 20 + 48)
@@ -142,7 +166,9 @@ def test_background_image_per_frame(backend: str, rng) -> None:
     tex = quadrant_texture(16, 16)
     model = grid_picture_model(tex, n=1)
     bg = rng.integers(0, 256, size=(60, 90, 3), dtype=np.uint8)
-    r = Renderer(model, size=(90, 60), world_size=(90, 60), background=(1.0, 1.0, 1.0), backend=backend)
+    r = Renderer(
+        model, size=(90, 60), world_size=(90, 60), background=(1.0, 1.0, 1.0), backend=backend
+    )
     img = r.render(model.vertices + (50, 30), background_image=bg)
     assert (img[..., 3] == 255).all()
     np.testing.assert_array_equal(img[:30, :, :3], bg[:30])  # above the picture: the frame
@@ -157,7 +183,9 @@ def test_colour_conventions_and_bad_input() -> None:
     model = grid_picture_model(quadrant_texture(8, 8), n=1)
     r = Renderer(model, size=(8, 8), world_size=(8, 8), background=(0, 128, 255), backend="cpu")
     assert tuple(r.render(model.vertices + 100)[0, 0]) == (0, 128, 255, 255)  # ints: 0..255
-    r = Renderer(model, size=(8, 8), world_size=(8, 8), background=(0.0, 0.5, 1.0, 1.0), backend="cpu")
+    r = Renderer(
+        model, size=(8, 8), world_size=(8, 8), background=(0.0, 0.5, 1.0, 1.0), backend="cpu"
+    )
     assert tuple(r.render(model.vertices + 100)[0, 0]) == (0, 128, 255, 255)  # floats: 0..1
     with pytest.raises(RenderError, match="vertices"):
         r.render(np.zeros((3, 2)))
@@ -205,10 +233,14 @@ def test_lambert_shading_follows_the_deformed_normals(backend: str) -> None:
     # must its brightness, since normals are recomputed from the deformed vertices
     verts = np.array([[0, 0, 0], [40, 0, 0], [0, 40, 0], [40, 40, 0]], float)
     model = mesh3d_model(verts, np.array([[0, 1, 3], [0, 3, 2]]))
-    r = Renderer(model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend)
+    r = Renderer(
+        model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend
+    )
     base = np.asarray(DEFAULT_MESH_COLOR[:3]) * 255
     flat = r.render(verts + (30, 30, 0))
-    np.testing.assert_allclose(flat[50, 50, :3], base * _expected_shade(np.array([0, 0, 1.0])), atol=2)
+    np.testing.assert_allclose(
+        flat[50, 50, :3], base * _expected_shade(np.array([0, 0, 1.0])), atol=2
+    )
     tilted = verts + (30, 30, 0)
     tilted[:, 2] = -0.8 * (tilted[:, 0] - 30)
     img = r.render(tilted)
@@ -229,7 +261,9 @@ def test_depth_test_shows_the_nearer_surface(backend: str) -> None:
     colors[: len(v1), 0] = 255
     colors[len(v1) :, 2] = 255
     model = mesh3d_model(verts, faces, colors=colors)
-    r = Renderer(model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend)
+    r = Renderer(
+        model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend
+    )
     img = r.render(verts)
     assert img[50, 55, 0] > 100 and img[50, 55, 2] == 0  # overlap: red wins
     assert img[50, 76, 2] > 60 and img[50, 76, 0] == 0  # only the blue one there
@@ -269,8 +303,14 @@ def test_gl_and_cpu_render_the_same_frame(samples: int, rng) -> None:
     world = (320.0, 180.0)
     v = _swim_picture(model, world)
     imgs = [
-        Renderer(model, size=(320, 180), world_size=world, background=(0.1, 0.2, 0.3),
-                 backend=b, samples=samples).render(v)
+        Renderer(
+            model,
+            size=(320, 180),
+            world_size=world,
+            background=(0.1, 0.2, 0.3),
+            backend=b,
+            samples=samples,
+        ).render(v)
         for b in ("gl", "cpu")
     ]
     diff = np.abs(imgs[0].astype(int) - imgs[1].astype(int))
@@ -297,7 +337,9 @@ def test_twemoji_picture_and_blub(shared_data, tmp_path) -> None:
     import trimesh
     from PIL import Image
 
-    tex = np.asarray(Image.open(shared_data / "pictures" / "twemoji-1f41f_fish.png").convert("RGBA"))
+    tex = np.asarray(
+        Image.open(shared_data / "pictures" / "twemoji-1f41f_fish.png").convert("RGBA")
+    )
     model = grid_picture_model(tex, n=20)
     r = Renderer(model, size=(512, 512), world_size=(512, 512))
     img = r.render(model.vertices)
@@ -305,11 +347,15 @@ def test_twemoji_picture_and_blub(shared_data, tmp_path) -> None:
     assert np.abs(img.astype(int) - tex.astype(int))[tex[..., 3] == 255].mean() < 1.0
     assert abs((img[..., 3] > 127).mean() - (tex[..., 3] > 127).mean()) < 0.002
 
-    mesh = trimesh.load(shared_data / "models3d" / "blub" / "fish_low_resolution.obj", process=False)
+    mesh = trimesh.load(
+        shared_data / "models3d" / "blub" / "fish_low_resolution.obj", process=False
+    )
     v = np.asarray(mesh.vertices)
     v = (v - v.mean(axis=0)) * (200 / np.ptp(v, axis=0).max()) + (160, 120, 0)
     blub = mesh3d_model(v, np.asarray(mesh.faces))
-    out = Renderer(blub, size=(320, 240), world_size=(320, 240), background=(1.0, 1.0, 1.0)).render(v)
+    out = Renderer(blub, size=(320, 240), world_size=(320, 240), background=(1.0, 1.0, 1.0)).render(
+        v
+    )
     body = (out[..., :3] != 255).any(axis=2)
     assert body.mean() > 0.05
     lum = out[..., :3].mean(axis=2)[body]

@@ -1,4 +1,4 @@
-"""glTF export: structure, one key per output frame, and the loaded file reproduces the animation."""
+"""glTF export: structure, one key per output frame, the loaded file reproduces the animation."""
 
 from __future__ import annotations
 
@@ -35,11 +35,20 @@ def swim(model: TargetModel, n: int, *, fps: float = 30.0, seed: int = 0) -> Ani
         p[:, 1] += bend + 0.01 * length * (1 - u) * rng.standard_normal()
         th = 0.5 * np.sin(0.7 * t[k]) + 2.8  # headings near ±π test the unwrapping
         rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        p[:, :2] = p[:, :2] @ rot.T + (WORLD[0] / 2 + 150 * np.cos(t[k]), WORLD[1] / 2 + 60 * np.sin(t[k]))
+        p[:, :2] = p[:, :2] @ rot.T + (
+            WORLD[0] / 2 + 150 * np.cos(t[k]),
+            WORLD[1] / 2 + 60 * np.sin(t[k]),
+        )
         out[k] = p
     return Animation(
-        fps=fps, times=t, source_index=t * fps, vertices=out, controls={},
-        tracked=np.ones(n, bool), world_size=WORLD, scale_k=1.0,
+        fps=fps,
+        times=t,
+        source_index=t * fps,
+        vertices=out,
+        controls={},
+        tracked=np.ones(n, bool),
+        world_size=WORLD,
+        scale_k=1.0,
     )
 
 
@@ -59,11 +68,13 @@ def _accessor(g: pygltflib.GLTF2, blob: bytes, index: int) -> np.ndarray:
 
 def _quat_matrix(q: np.ndarray) -> np.ndarray:
     x, y, z, w = q.astype(np.float64)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def reconstruct(path, key: int) -> np.ndarray:
@@ -167,7 +178,9 @@ def test_loaded_file_reproduces_every_frame(tmp_path, picture_case) -> None:
     path = tmp_path / "fish.glb"
     info = export_glb(model, anim, path)
     body = model.skeleton.body_len
-    assert info.max_error_fraction < 1e-3 and info.max_error == pytest.approx(info.max_error_fraction * body)
+    assert info.max_error_fraction < 1e-3 and info.max_error == pytest.approx(
+        info.max_error_fraction * body
+    )
     worst = 0.0
     for k in (0, 1, 37, anim.n_frames - 1):
         rec = reconstruct(path, k)
@@ -220,7 +233,10 @@ def test_3d_model_with_colours_and_trimesh_load(tmp_path) -> None:
 
     scene = trimesh.load(str(path), force="scene")
     (mesh,) = scene.geometry.values()
-    assert mesh.vertices.shape == (model.n_vertices, 3) and mesh.faces.shape == (model.n_triangles, 3)
+    assert mesh.vertices.shape == (model.n_vertices, 3) and mesh.faces.shape == (
+        model.n_triangles,
+        3,
+    )
 
 
 def test_blub_export(tmp_path, shared_data) -> None:
@@ -242,9 +258,14 @@ def test_bad_input_and_atomicity(tmp_path, picture_case) -> None:
     target = tmp_path / "x.glb"
     target.write_bytes(b"old")
     bad = Animation(
-        fps=30.0, times=anim.times, source_index=anim.source_index,
-        vertices=anim.vertices[:, :-1], controls={}, tracked=anim.tracked,
-        world_size=WORLD, scale_k=1.0,
+        fps=30.0,
+        times=anim.times,
+        source_index=anim.source_index,
+        vertices=anim.vertices[:, :-1],
+        controls={},
+        tracked=anim.tracked,
+        world_size=WORLD,
+        scale_k=1.0,
     )
     with pytest.raises(GltfExportError, match="animation.vertices"):
         export_glb(model, bad, target)

@@ -132,7 +132,11 @@ def test_png_pattern_into_an_existing_folder(tmp_path) -> None:
             w.write(f)
         assert not (tmp_path / "shot_000.png").exists()
     np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "shot_001.png")), src[1])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "shot_000.png", "shot_001.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "notes.txt",
+        "shot_000.png",
+        "shot_001.png",
+    ]
     assert keep.read_text() == "mine"
 
 

@@ -145,9 +145,7 @@ def _parse_color(value: Sequence[float], name: str) -> tuple[float, float, float
     if all_int:
         arr = arr / 255.0
     if not np.all(np.isfinite(arr)) or arr.min() < 0.0 or arr.max() > 1.0:
-        raise RenderError(
-            f"{name}: expected floats in 0..1 or ints in 0..255, got {tuple(vals)!r}"
-        )
+        raise RenderError(f"{name}: expected floats in 0..1 or ints in 0..255, got {tuple(vals)!r}")
     if arr.size == 3:
         arr = np.append(arr, 1.0)
     return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
@@ -157,8 +155,7 @@ def _check_image(img: Any, name: str) -> np.ndarray:
     arr = np.asarray(img)
     if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.size == 0:
         raise RenderError(
-            f"{name}: expected an RGB or RGBA uint8 image (H, W, 3|4), "
-            f"got {arr.dtype} {arr.shape}"
+            f"{name}: expected an RGB or RGBA uint8 image (H, W, 3|4), got {arr.dtype} {arr.shape}"
         )
     return np.ascontiguousarray(arr[:, :, :3])
 
@@ -266,7 +263,7 @@ class _GLBackend:
         texture: np.ndarray | None,
         use_light: bool,
         use_depth: bool,
-        samples: int,
+        samples: int | None,
     ) -> None:
         import moderngl
 
@@ -323,6 +320,10 @@ class _GLBackend:
         )
         self.bg_tex: Any = None
 
+        if samples is None:  # MSAA only where it is cheap: not on a software rasteriser
+            renderer = str(ctx.info.get("GL_RENDERER", "")).lower()
+            soft = any(k in renderer for k in ("llvmpipe", "softpipe", "swiftshader", "software"))
+            samples = 0 if soft else 4
         samples = int(min(max(samples, 0), ctx.max_samples))
         self.resolve_fbo = None
         if samples > 0:
@@ -433,9 +434,10 @@ class Renderer:
         'gl' needs an EGL context (raises :class:`RenderError` otherwise); 'cpu' is the
         numba rasteriser of :mod:`fishmocap.render.raster`; 'auto' takes GL when it can and
         otherwise falls back to the CPU with a one-time warning.
-    samples : int
-        MSAA samples for GL (0 = off; clamped to what the driver offers). The CPU backend
-        does not antialias.
+    samples : int or None
+        MSAA samples for GL (0 = off; clamped to what the driver offers). None (default):
+        4 on a GPU, 0 on a software rasteriser (llvmpipe), where 4x MSAA costs ~8x the
+        frame time. The CPU backend does not antialias.
     shading : bool or None
         Light the mesh (default: only 3D models).
 
@@ -443,6 +445,8 @@ class Renderer:
     ----------
     backend : str
         'gl' or 'cpu', whichever was chosen.
+    samples : int
+        MSAA samples in use (0 for the CPU backend).
     """
 
     def __init__(
@@ -453,7 +457,7 @@ class Renderer:
         world_size: tuple[float, float],
         background: Sequence[float] | np.ndarray | None = None,
         backend: Backend = "auto",
-        samples: int = 4,
+        samples: int | None = None,
         shading: bool | None = None,
     ) -> None:
         global _warned_fallback
@@ -500,7 +504,9 @@ class Renderer:
         if model.texture is not None and model.uvs is not None:
             tex = np.asarray(model.texture)
             if tex.dtype != np.uint8 or tex.ndim != 3 or tex.shape[2] not in (3, 4):
-                raise RenderError(f"model.texture: expected RGBA uint8, got {tex.dtype} {tex.shape}")
+                raise RenderError(
+                    f"model.texture: expected RGBA uint8, got {tex.dtype} {tex.shape}"
+                )
             if tex.shape[2] == 3:
                 tex = np.concatenate([tex, np.full(tex.shape[:2] + (1,), 255, np.uint8)], axis=2)
             texture = np.ascontiguousarray(premultiply(tex))
@@ -538,6 +544,7 @@ class Renderer:
             try:
                 self._impl = _GLBackend(samples=samples, **common)  # type: ignore[arg-type]
                 self.backend = "gl"
+                self.samples = self._impl.samples
             except FishmocapError as exc:
                 if backend == "gl":
                     raise
@@ -553,6 +560,7 @@ class Renderer:
 
             self._impl = CpuRasterizer(**common)  # type: ignore[arg-type]
             self.backend = "cpu"
+            self.samples = 0
 
     # ----------------------------------------------------------------------------------
 

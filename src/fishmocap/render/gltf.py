@@ -160,7 +160,9 @@ def _kabsch_z(ref: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     t = pts.mean(axis=1)
     q = pts - t[:, None, :]
     dot = np.einsum("vi,nvi->n", ref[:, :2], q[:, :, :2])
-    cross = np.einsum("v,nv->n", ref[:, 0], q[:, :, 1]) - np.einsum("v,nv->n", ref[:, 1], q[:, :, 0])
+    cross = np.einsum("v,nv->n", ref[:, 0], q[:, :, 1]) - np.einsum(
+        "v,nv->n", ref[:, 1], q[:, :, 0]
+    )
     return np.arctan2(cross, dot), t
 
 
@@ -187,9 +189,7 @@ def _pca_basis(d: np.ndarray, k_max: int) -> np.ndarray:
     k = int(min(k_max, keep.sum()))
     if k == 0:
         return np.zeros((0, d.shape[1]))
-    basis = (evecs[:, :k].T @ sub) / np.sqrt(evals[:k])[:, None]
-    q, _ = np.linalg.qr(basis.T)  # re-orthonormalise (round-off)
-    return q.T
+    return (evecs[:, :k].T @ sub) / np.sqrt(evals[:k])[:, None]  # orthonormal rows
 
 
 def _choose_targets(
@@ -197,17 +197,26 @@ def _choose_targets(
 ) -> tuple[int, np.ndarray]:
     """Fewest leading basis rows whose reconstruction keeps every vertex within ``tol``.
 
-    Returns (k, weights (N, k_all)).
+    Bisection over the count (the residual shrinks as rows are added; the exported file is
+    checked exactly afterwards). Returns (k, weights (N, k_all)).
     """
     w = d @ basis.T
-    resid = d.copy()
-    k = 0
-    while True:
-        err = np.sqrt((resid.reshape(len(d), n_vertices, 3) ** 2).sum(axis=2)).max()
-        if err <= tol or k == len(basis):
-            return k, w
-        resid -= np.outer(w[:, k], basis[k])
-        k += 1
+    d32, w32, b32 = d.astype(np.float32), w.astype(np.float32), basis.astype(np.float32)
+
+    def max_err(k: int) -> float:  # float32 is plenty for choosing k (halves memory traffic)
+        r = (d32 - w32[:, :k] @ b32[:k]).reshape(len(d), n_vertices, 3)
+        return float(np.sqrt(np.einsum("nvi,nvi->nv", r, r).max()))
+
+    if max_err(len(basis)) > tol:
+        return len(basis), w
+    lo, hi = 0, len(basis)  # invariant: hi meets the tolerance
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if max_err(mid) <= tol:
+            hi = mid
+        else:
+            lo = mid + 1
+    return hi, w
 
 
 def _png_bytes(texture: np.ndarray) -> bytes:
@@ -362,15 +371,18 @@ def export_glb(
         blend = tex.shape[2] == 4 and bool((tex[:, :, 3] < 255).any())
         images.append({"bufferView": out.view(_png_bytes(tex)), "mimeType": "image/png"})
         samplers.append(
-            {"magFilter": _LINEAR, "minFilter": _LINEAR_MIPMAP_LINEAR, "wrapS": _CLAMP, "wrapT": _CLAMP}
+            {
+                "magFilter": _LINEAR,
+                "minFilter": _LINEAR_MIPMAP_LINEAR,
+                "wrapS": _CLAMP,
+                "wrapT": _CLAMP,
+            }
         )
         textures.append({"sampler": 0, "source": 0})
         material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
     elif model.colors is not None:
         col = np.ascontiguousarray(model.colors, dtype=np.uint8)
-        attrs["COLOR_0"] = out.accessor(
-            col, kind="VEC4", target=_ARRAY_BUFFER, normalized=True
-        )
+        attrs["COLOR_0"] = out.accessor(col, kind="VEC4", target=_ARRAY_BUFFER, normalized=True)
         blend = bool((col[:, 3] < 255).any())
     else:
         material["pbrMetallicRoughness"]["baseColorFactor"] = list(DEFAULT_MESH_COLOR)
@@ -380,9 +392,13 @@ def export_glb(
         extensions_used.append("KHR_materials_unlit")
 
     if n_v < 65535:
-        idx = out.accessor(tris.astype(np.uint16).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+        idx = out.accessor(
+            tris.astype(np.uint16).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER
+        )
     else:
-        idx = out.accessor(tris.astype(np.uint32).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+        idx = out.accessor(
+            tris.astype(np.uint32).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER
+        )
 
     primitive: dict[str, Any] = {"attributes": attrs, "indices": idx, "material": 0, "mode": 4}
     mesh: dict[str, Any] = {"name": name, "primitives": [primitive]}
@@ -391,13 +407,19 @@ def export_glb(
         fit_normals = model.is_3d
         if fit_normals:
             # NORMAL targets: least-squares fit of every frame's normal change to its weights
-            nrm = np.stack([vertex_normals(f, tris, incidence=inc) for f in local.astype(np.float32)])
+            nrm = np.stack(
+                [vertex_normals(f, tris, incidence=inc) for f in local.astype(np.float32)]
+            )
             dn = (nrm - normals[None]).reshape(n_frames, -1)
-            ntargets, *_ = np.linalg.lstsq(weights32.astype(np.float64), dn, rcond=None)
+            wt = weights32.astype(np.float64)
+            gram = wt.T @ wt + 1e-9 * np.eye(k)  # normal equations: K × K, cheap
+            ntargets = np.linalg.solve(gram, wt.T @ dn)
             ntargets32 = ntargets.reshape(k, n_v, 3).astype(np.float32)
         for j in range(k):
             t: dict[str, int] = {
-                "POSITION": out.accessor(targets32[j], kind="VEC3", target=_ARRAY_BUFFER, minmax=True)
+                "POSITION": out.accessor(
+                    targets32[j], kind="VEC3", target=_ARRAY_BUFFER, minmax=True
+                )
             }
             if fit_normals:
                 t["NORMAL"] = out.accessor(ntargets32[j], kind="VEC3", target=_ARRAY_BUFFER)
@@ -419,7 +441,11 @@ def export_glb(
     ]
     if k:
         samplers_anim.append(
-            {"input": t_acc, "output": out.accessor(weights32.ravel(), kind="SCALAR"), "interpolation": "LINEAR"}
+            {
+                "input": t_acc,
+                "output": out.accessor(weights32.ravel(), kind="SCALAR"),
+                "interpolation": "LINEAR",
+            }
         )
         channels.append({"sampler": 2, "target": {"node": 0, "path": "weights"}})
 
@@ -482,6 +508,9 @@ def export_glb(
     )
     write_bytes_atomic(path, glb)
     return GlbInfo(
-        n_frames=int(n_frames), n_targets=int(k), max_error=max_err,
-        max_error_fraction=frac, n_bytes=len(glb),
+        n_frames=int(n_frames),
+        n_targets=int(k),
+        max_error=max_err,
+        max_error_fraction=frac,
+        n_bytes=len(glb),
     )

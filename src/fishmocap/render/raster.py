@@ -39,9 +39,7 @@ def build_mipmaps(texture: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
         y1 = np.minimum(np.arange(h2) * 2 + 1, prev.shape[0] - 1)
         x0 = np.minimum(np.arange(w2) * 2, prev.shape[1] - 1)
         x1 = np.minimum(np.arange(w2) * 2 + 1, prev.shape[1] - 1)
-        level = 0.25 * (
-            prev[y0][:, x0] + prev[y1][:, x0] + prev[y0][:, x1] + prev[y1][:, x1]
-        )
+        level = 0.25 * (prev[y0][:, x0] + prev[y1][:, x0] + prev[y0][:, x1] + prev[y1][:, x1])
         levels.append(level)
     widths = np.array([lv.shape[1] for lv in levels], dtype=np.int64)
     heights = np.array([lv.shape[0] for lv in levels], dtype=np.int64)
@@ -80,8 +78,23 @@ def _owns(dx, dy):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _rasterize(
-    px, pz, tris, uvs, colors, normals, tex, tw, th, toff,
-    use_tex, use_light, use_depth, light, ambient, color_buf, zbuf,
+    px,
+    pz,
+    tris,
+    uvs,
+    colors,
+    normals,
+    tex,
+    tw,
+    th,
+    toff,
+    use_tex,
+    use_light,
+    use_depth,
+    light,
+    ambient,
+    color_buf,
+    zbuf,
 ):  # pragma: no cover - compiled
     height, width = zbuf.shape
     n_levels = tw.shape[0]
@@ -261,11 +274,23 @@ class CpuRasterizer:
         self._px[:, 1] = positions[:, 1] * self._sy
         self._pz[:] = -positions[:, 2] / self._z_scale
         _rasterize(
-            self._px, self._pz, self._tris, self._uvs, self._colors,
+            self._px,
+            self._pz,
+            self._tris,
+            self._uvs,
+            self._colors,
             normals if normals is not None else self._no_normals,
-            self._tex, self._tw, self._th, self._toff,
-            self._use_tex, self._use_light and normals is not None, self._use_depth,
-            self._light, np.float32(AMBIENT), buf, self._zbuf,
+            self._tex,
+            self._tw,
+            self._th,
+            self._toff,
+            self._use_tex,
+            self._use_light and normals is not None,
+            self._use_depth,
+            self._light,
+            np.float32(AMBIENT),
+            buf,
+            self._zbuf,
         )
         if not readback:
             return None

@@ -261,7 +261,9 @@ class Mp4Writer(FrameWriter):
         if self.codec in ("libx264", "h264"):
             stream.options = {"crf": str(self.crf), "preset": self.preset}
         else:
-            stream.bit_rate = max(int(2.0 * stream.width * stream.height * float(self._rate)), 400_000)
+            stream.bit_rate = max(
+                int(2.0 * stream.width * stream.height * float(self._rate)), 400_000
+            )
         self._stream = stream
 
     def _write(self, frame: np.ndarray) -> None:
