@@ -104,7 +104,7 @@ class Animation:
         return self.vertices.shape[2] == 3
 
     def axis(self, name: str) -> np.ndarray:
-        """Stack ``up_axis[i]`` (or ``low_axis[i]``) controls: ``(N, n, 2)`` float64, i ascending."""
+        """Stack the ``up_axis[i]`` (or ``low_axis[i]``) controls: ``(N, n, 2)`` float64."""
         if name not in ("up_axis", "low_axis"):
             raise KeyError(f"axis: expected 'up_axis' or 'low_axis', got {name!r}")
         items = sorted(

@@ -91,16 +91,26 @@ def fish_model(
         m = np.hstack([_rot(rest_angle), np.array(offset)[:, None]])
         pose = FishPose(**rest, contour=contour).transformed(m)
         v = verts @ _rot(rest_angle).T + offset
-        return TargetModel(kind="picture", vertices=v, triangles=tris, rest=pose,
-                           skeleton=compute_skeleton(pose),
-                           uvs=(v - v.min(0)) / np.ptp(v, axis=0))
+        return TargetModel(
+            kind="picture",
+            vertices=v,
+            triangles=tris,
+            rest=pose,
+            skeleton=compute_skeleton(pose),
+            uvs=(v - v.min(0)) / np.ptp(v, axis=0),
+        )
     # mesh3d: head +x (image) → head -y (image) → flip y → head +y (model, y up)
     to_model = np.array([[1.0, 0.0], [0.0, -1.0]]) @ _rot(-np.pi / 2)
     pose = FishPose(**rest, contour=contour).transformed(np.hstack([to_model, np.zeros((2, 1))]))
     xy = verts @ to_model.T
     z = 0.25 * b * np.clip(1 - (verts[:, 0] / a) ** 2 - (verts[:, 1] / (b + fin)) ** 2, 0, None)
-    return TargetModel(kind="mesh3d", vertices=np.column_stack([xy, z]), triangles=tris,
-                       rest=pose, skeleton=compute_skeleton(pose))
+    return TargetModel(
+        kind="mesh3d",
+        vertices=np.column_stack([xy, z]),
+        triangles=tris,
+        rest=pose,
+        skeleton=compute_skeleton(pose),
+    )
 
 
 def swim_pose(
@@ -147,9 +157,18 @@ def swim_pose(
     ax = axis(side)
     contour = np.vstack([ax + [0, -w], ax[::-1] + [0, w]])
     pts = {
-        "center": c0, "head": head, "tail": tail, "l_fin": l_fin, "r_fin": r_fin,
-        "jun_tl": jun_tl, "jun_tr": jun_tr, "jun_bl": jun_bl, "jun_br": jun_br,
-        "up_axis": up, "low_axis": low, "contour": contour,
+        "center": c0,
+        "head": head,
+        "tail": tail,
+        "l_fin": l_fin,
+        "r_fin": r_fin,
+        "jun_tl": jun_tl,
+        "jun_tr": jun_tr,
+        "jun_bl": jun_bl,
+        "jun_br": jun_br,
+        "up_axis": up,
+        "low_axis": low,
+        "contour": contour,
     }
     if rng is not None and jitter > 0:
         pts = {k: v + rng.normal(scale=jitter, size=np.shape(v)) for k, v in pts.items()}
@@ -177,7 +196,9 @@ def swim_motion(
         c = (start[0] + velocity[0] * i, start[1] + velocity[1] * i)
         pose = None
         if i not in untracked:
-            pose = swim_pose(i / fps, center=c, heading=0.3 + turn * i, rng=rng, jitter=jitter, **kw)
+            pose = swim_pose(
+                i / fps, center=c, heading=0.3 + turn * i, rng=rng, jitter=jitter, **kw
+            )
         frames.append(MotionFrame(index=i, time=i / fps, pose=pose))
     src = SourceInfo(path="synthetic", width=640, height=480, fps=fps, frame_count=n)
     return Motion(source=src, params={"u_num": 3, "l_num": 15}, frames=frames)
@@ -186,4 +207,6 @@ def swim_motion(
 def signed_areas(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Signed area of each triangle, ``(T,)``, of 2D vertices ``v``."""
     a, b, c = v[tris[:, 0], :2], v[tris[:, 1], :2], v[tris[:, 2], :2]
-    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    return 0.5 * (
+        (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    )

@@ -38,7 +38,9 @@ def test_captured_motion_retargets_with_exact_bones_and_angles(captured):
     worst_angle = 0.0
     for i, f in enumerate(motion.frames):
         if f.pose is not None:
-            worst_angle = max(worst_angle, _check_bones_and_angles(anim.frame_controls(i), f.pose, model))
+            worst_angle = max(
+                worst_angle, _check_bones_and_angles(anim.frame_controls(i), f.pose, model)
+            )
     # Eq. 11: the model's centre is k times the captured centre
     k = model.skeleton.body_len / compute_skeleton(motion.tracked_frames[0].pose).body_len
     assert anim.scale_k == pytest.approx(k)
@@ -49,8 +51,10 @@ def test_captured_motion_retargets_with_exact_bones_and_angles(captured):
     true_c = np.array([f.pose.center for f in video.truth.frames])[: len(motion.frames)]
     err = np.linalg.norm(anim.controls["center"][tracked] / k - true_c[tracked], axis=1)
     assert err.max() < 0.15 * video.body_length
-    print(f"\ncaptured: worst angle error {worst_angle:.2e}°, centre error vs truth "
-          f"{err.max() / video.body_length:.3f} BL")
+    print(
+        f"\ncaptured: worst angle error {worst_angle:.2e}°, centre error vs truth "
+        f"{err.max() / video.body_length:.3f} BL"
+    )
 
 
 @pytest.mark.parametrize("which", ["truth", "captured"])
@@ -71,8 +75,10 @@ def test_synthetic_swim_folds_few_triangles(captured, which):
     a0 = signed_areas(model.vertices, model.triangles)
     ratios = np.array([signed_areas(v, model.triangles) / a0 for v in anim.vertices])
     folded = (ratios < 0).mean(axis=1)
-    print(f"\n{which} → analytic fish: worst signed-area ratio {ratios.min():.3f}, folded "
-          f"triangles max {folded.max():.2%}, 90th pct {np.quantile(folded, 0.9):.2%}")
+    print(
+        f"\n{which} → analytic fish: worst signed-area ratio {ratios.min():.3f}, folded "
+        f"triangles max {folded.max():.2%}, 90th pct {np.quantile(folded, 0.9):.2%}"
+    )
     assert np.quantile(folded, 0.9) < 0.02
     if which == "truth":
         assert folded.max() < 0.02
@@ -83,7 +89,12 @@ def test_coincident_control_points_are_noted(captured):
 
     _, _, model = captured
     rest = model.rest.with_points(jun_br=model.rest.r_fin + [0.3, 0.0])
-    crowded = type(model)(kind=model.kind, vertices=model.vertices, triangles=model.triangles,
-                          rest=rest, skeleton=compute_skeleton(rest))
+    crowded = type(model)(
+        kind=model.kind,
+        vertices=model.vertices,
+        triangles=model.triangles,
+        rest=rest,
+        skeleton=compute_skeleton(rest),
+    )
     notes = Retargeter(crowded, init_len=50.0).notes
     assert any("jun_br and r_fin" in n for n in notes), notes

@@ -41,8 +41,9 @@ def test_noisy_input_gets_smoother_and_closer_to_truth(rng, backward):
     t = np.arange(300) / 30.0
     truth = np.stack([0.4 * np.sin(2 * np.pi * 0.5 * t), 50 * t], 1)
     noisy = truth + rng.normal(scale=[0.05, 1.0], size=truth.shape)
-    out = kalman_smooth(noisy, dt=1 / 30, process_noise=[5.0, 5.0],
-                        measurement_noise=[0.05, 1.0], backward=backward)
+    out = kalman_smooth(
+        noisy, dt=1 / 30, process_noise=[5.0, 5.0], measurement_noise=[0.05, 1.0], backward=backward
+    )
     for d in range(2):
         # frame-to-frame jitter (second differences of the error) at least halved
         assert _roughness(out[:, d] - truth[:, d]) < 0.5 * _roughness(noisy[:, d] - truth[:, d])

@@ -265,8 +265,14 @@ def test_kalman_keeps_bone_lengths_and_follows_the_motion():
 
 
 def test_untracked_frames_are_bridged_or_held_never_zero():
-    motion = swim_motion(30, velocity=(2.0, 0.0), turn=0.0, amp=0.0, fin_amp=0.0,
-                         untracked=(0, 1, 10, 11, 12, *range(18, 30)))
+    motion = swim_motion(
+        30,
+        velocity=(2.0, 0.0),
+        turn=0.0,
+        amp=0.0,
+        fin_amp=0.0,
+        untracked=(0, 1, 10, 11, 12, *range(18, 30)),
+    )
     a = retarget_motion(motion, PICTURE, interp=0, smooth="none", max_gap=5, progress=False)
     k, c = a.scale_k, a.controls["center"]
     centres = {f.index: f.pose.center for f in motion.frames if f.pose is not None}
@@ -282,7 +288,9 @@ def test_untracked_frames_are_bridged_or_held_never_zero():
     # a long interior gap holds the last pose
     motion2 = swim_motion(20, velocity=(2.0, 0.0), untracked=tuple(range(5, 15)))
     a2 = retarget_motion(motion2, PICTURE, interp=0, smooth="none", max_gap=3, progress=False)
-    np.testing.assert_allclose(a2.controls["center"][5:15], np.tile(a2.controls["center"][4], (10, 1)))
+    np.testing.assert_allclose(
+        a2.controls["center"][5:15], np.tile(a2.controls["center"][4], (10, 1))
+    )
 
 
 def test_pose_parameters_of_a_straight_fish_are_zero():

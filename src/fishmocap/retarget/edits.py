@@ -143,7 +143,9 @@ def edit_weight(edit: PoseEdit, frame: float | np.ndarray) -> float | np.ndarray
     if edit.span == 0.0:
         w = (d < 1e-9).astype(np.float64)
     elif edit.falloff == "cosine":
-        w = np.where(d < edit.span, 0.5 * (1.0 + np.cos(np.pi * np.minimum(d / edit.span, 1.0))), 0.0)
+        w = np.where(
+            d < edit.span, 0.5 * (1.0 + np.cos(np.pi * np.minimum(d / edit.span, 1.0))), 0.0
+        )
     else:
         w = np.clip(1.0 - d / edit.span, 0.0, 1.0)
     return float(w) if np.ndim(w) == 0 else w
@@ -236,12 +238,12 @@ def edits_from_dict(data: Any) -> list[PoseEdit]:
     if isinstance(data, list):
         return coerce_edits(data)
     if not isinstance(data, dict) or data.get("format") != "fishmocap.edits":
-        raise FormatError("edits: expected an object with \"format\": \"fishmocap.edits\"")
+        raise FormatError('edits: expected an object with "format": "fishmocap.edits"')
     if data.get("version") != 1:
         raise FormatError(f"edits: unsupported version {data.get('version')!r}, expected 1")
     items = data.get("edits")
     if not isinstance(items, list):
-        raise FormatError("edits: expected an \"edits\" list")
+        raise FormatError('edits: expected an "edits" list')
     return coerce_edits(items)
 
 

@@ -121,7 +121,8 @@ class MLSDeformer:
         v_hat = v - p_star  # (V, 2)
 
         if kind == "affine":
-            # Schaefer et al. §2.1: f_a(v) = (v - p*) (sum_i w_i p̂_i^T p̂_i)^-1 sum_j w_j p̂_j^T q̂_j + q*
+            # Schaefer et al. §2.1:
+            #   f_a(v) = (v - p*) (sum_i w_i p̂_i^T p̂_i)^-1 sum_j w_j p̂_j^T q̂_j + q*
             m = np.einsum("vc,vca,vcb->vab", w, p_hat, p_hat)
             eig = np.linalg.eigvalsh(m)
             ratio = eig[:, 0] / np.maximum(eig[:, 1], np.finfo(float).tiny)
@@ -156,7 +157,7 @@ class MLSDeformer:
                 self._len = np.abs(vc)  # |v - p*|
             # Complex products as one real product: z q = [Re z, Im z] @ [q; q_perp],
             # q_perp = (-q_y, q_x) (a complex matvec is far slower in numpy's BLAS path).
-            self._matrix = np.ascontiguousarray(np.hstack([c.real, c.imag]))
+            self._matrix = np.hstack([c.real, c.imag])
         if snapped.any():
             rows = np.nonzero(snapped)[0]
             one_hot = np.zeros((len(rows), self.n_controls))
@@ -169,6 +170,11 @@ class MLSDeformer:
                 self._matrix[rows] = np.hstack([one_hot, np.zeros_like(one_hot)])
             else:
                 self._matrix[rows] = one_hot
+        if kind == "rigid":
+            # One product gives f_vec (rows :V) and q* (rows V:).
+            wn0 = np.hstack([self._wn, np.zeros_like(self._wn)])
+            self._matrix = np.ascontiguousarray(np.vstack([self._matrix, wn0]))
+            del self._wn
         self.snapped = snapped
 
     def deform(self, targets: np.ndarray) -> np.ndarray:
@@ -185,9 +191,7 @@ class MLSDeformer:
         """
         q = np.asarray(targets, dtype=np.float64)
         if q.shape != (self.n_controls, 2):
-            raise DeformationError(
-                f"targets: expected shape ({self.n_controls}, 2), got {q.shape}"
-            )
+            raise DeformationError(f"targets: expected shape ({self.n_controls}, 2), got {q.shape}")
         if self.kind == "affine":
             return self._matrix @ q
         qq = np.vstack([q, np.column_stack([-q[:, 1], q[:, 0]])])  # [q; q_perp], (2C, 2)
@@ -195,9 +199,11 @@ class MLSDeformer:
         if self.kind == "similarity":
             return z
         # f_r(v) = |v - p*| f_vec / |f_vec| + q*   (Schaefer et al. §2.3)
-        norm = np.sqrt((z**2).sum(axis=1))
+        n = self.n_points
+        f_vec, q_star = z[:n], z[n:]
+        norm = np.hypot(f_vec[:, 0], f_vec[:, 1])
         scale = np.divide(self._len, norm, out=np.zeros_like(norm), where=norm > 0.0)
-        return scale[:, None] * z + self._wn @ q
+        return f_vec * scale[:, None] + q_star
 
 
 def mls_deform(

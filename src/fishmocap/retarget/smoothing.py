@@ -238,8 +238,9 @@ def kalman_smooth(
     """
     v = _as_values(values)
     n, d = v.shape
-    kf = ConstantVelocityKalman(d, dt=dt, process_noise=process_noise,
-                                measurement_noise=measurement_noise)
+    kf = ConstantVelocityKalman(
+        d, dt=dt, process_noise=process_noise, measurement_noise=measurement_noise
+    )
     out = np.empty_like(v)
     if not backward:
         for i in range(n):

@@ -190,17 +190,30 @@ class Retargeter:
         def local(p: np.ndarray) -> np.ndarray:
             return (np.atleast_2d(p) * flip - centre) @ r0.T
 
-        pts = {n: local(rest.point(n))[0] for n in ("center", "head", "tail", "jun_tl",
-                                                    "jun_tr", "jun_bl", "jun_br", "l_fin",
-                                                    "r_fin")}
-        rest_c = np.vstack([
-            pts["center"],
-            local(rest.up_axis),
-            local(rest.low_axis),
-            pts["head"],
-            pts["tail"],
-            *(pts[n] for n in ("jun_tl", "jun_tr", "jun_bl", "jun_br", "l_fin", "r_fin")),
-        ])
+        pts = {
+            n: local(rest.point(n))[0]
+            for n in (
+                "center",
+                "head",
+                "tail",
+                "jun_tl",
+                "jun_tr",
+                "jun_bl",
+                "jun_br",
+                "l_fin",
+                "r_fin",
+            )
+        }
+        rest_c = np.vstack(
+            [
+                pts["center"],
+                local(rest.up_axis),
+                local(rest.low_axis),
+                pts["head"],
+                pts["tail"],
+                *(pts[n] for n in ("jun_tl", "jun_tr", "jun_bl", "jun_br", "l_fin", "r_fin")),
+            ]
+        )
         self.rest_controls_local = rest_c  # (C, 2) E.C at rest, local frame
         self.rest_vertices_local = local(model.vertices[:, :2])  # (V, 2) E.V
         self._z = model.vertices[:, 2].copy() if model.is_3d else None
@@ -469,15 +482,24 @@ def retarget_motion(
     if smooth != "none":
         kp = kalman or smoothing.KalmanParams()
         sk0 = compute_skeleton(_first_tracked(motion, first_frame))
-        seg = np.r_[sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len,
-                    sk0.r_fin_len]  # captured segment lengths, in parameter order
+        seg = np.r_[
+            sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len, sk0.r_fin_len
+        ]  # captured segment lengths, in parameter order
         pos_sd = kp.position_noise * init_len
-        meas = np.r_[pos_sd, pos_sd, kp.angle_noise,
-                     np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9))]
-        proc = np.r_[np.full(2, kp.position_accel * init_len),
-                     np.full(params.shape[1] - 2, kp.angle_accel)]
+        meas = np.r_[
+            pos_sd,
+            pos_sd,
+            kp.angle_noise,
+            np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9)),
+        ]
+        proc = np.r_[
+            np.full(2, kp.position_accel * init_len), np.full(params.shape[1] - 2, kp.angle_accel)
+        ]
         params = smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
-            params, dt=1.0 / fps, process_noise=proc, measurement_noise=meas,
+            params,
+            dt=1.0 / fps,
+            process_noise=proc,
+            measurement_noise=meas,
             backward=(smooth == "rts"),
         )
 
