@@ -52,7 +52,7 @@ __all__ = [
 #: File suffixes read as 3D meshes (through trimesh).
 MESH_SUFFIXES: tuple[str, ...] = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
 #: Longest side (pixels) of a texture kept in a model; larger ones are downscaled.
-MAX_TEXTURE_SIZE = 2048
+MAX_TEXTURE_SIZE = 4096  # what every GPU samples
 _TEXTURE_WORDS = ("texture", "diffuse", "albedo", "basecolor", "base_color", "color")
 
 
@@ -281,11 +281,14 @@ def load_mesh(
     if uvs is not None and tex is None:
         tpath = Path(texture) if texture is not None else _sibling_texture(p)
         if tpath is not None:
-            try:
-                with Image.open(tpath) as im:
-                    tex = _rgba(im)
-            except (OSError, ValueError) as exc:
-                raise MeshError(f"texture {tpath}: not a readable image ({type(exc).__name__})") from None
+            raw = cv2.imread(str(tpath), cv2.IMREAD_UNCHANGED)  # faster PNG decode than PIL
+            if raw is None or raw.ndim not in (2, 3):
+                raise MeshError(f"texture {tpath}: not a readable image")
+            if raw.dtype != np.uint8:
+                raw = (raw / 257).astype(np.uint8) if raw.dtype == np.uint16 else raw.astype(np.uint8)
+            if raw.ndim == 2:
+                raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2RGB)
+            tex = _rgba(cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB))
             material["texture_file"] = tpath.name
             if texture is None:
                 notes.append(f"mesh {p.name}: names no texture; using {tpath.name} beside it")
