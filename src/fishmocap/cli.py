@@ -263,7 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output: .mp4 .gif .webp .png (sequence) .glb (glTF) .json (control points)")
     r.add_argument("--side-by-side", action="store_true", help="source + overlay beside the model (Fig. 6)")
     r.add_argument("--interp", type=_int_range(0, 30), default=5, help="frames between video frames (default 5)")
-    r.add_argument("--smooth", choices=("kalman", "none"), default="kalman")
+    r.add_argument("--smooth", choices=("kalman", "rts", "none"), default="kalman",
+                   help="kalman: causal filter; rts: forward-backward smoother; none")
     r.add_argument("--deform", choices=("rigid", "similarity", "affine"), default="rigid")
     r.add_argument("--first-frame", type=_int_range(0, 10**9), help="frame whose axis length sets init_len (Eq. 11)")
     r.add_argument("--size", type=_size, help="output WxH (default: the source size)")
