@@ -234,15 +234,15 @@ class _Axis:
         return (wa - wb) / top if top > 0.0 else 0.0
 
 
-def _local_centre(
-    c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float
-) -> np.ndarray:
+def _local_centre(cc: np.ndarray, ext: np.ndarray, e: int, reach: float) -> np.ndarray:
     """Eq. 1 locally on the original contour: midpoint of the two points ``reach`` of arc
-    length either side of ``e`` (on the body's sides, a point of the local midline)."""
-    w = np.array([s[e] - reach, s[e] + reach]) % total
-    ext = np.append(s, total)
-    cc = np.vstack([c, c[:1]])
-    return _at_length(cc, ext, w).mean(axis=0)
+    length either side of point ``e`` (on the body's sides, a point of the local midline).
+
+    ``cc`` is the closed contour (K + 1, 2) and ``ext`` its arc length (K + 1,).
+    """
+    total = ext[-1]
+    w = np.array([ext[e] - reach, ext[e] + reach]) % total
+    return 0.5 * (_at_length(cc, ext, w).sum(axis=0))
 
 
 def _refine_end(
@@ -256,9 +256,9 @@ def _refine_end(
     ±reach/2 of contour arc length, where the sides are still nearer to the centre than
     the tip; repeated, it walks to the tip.
     """
-    dl = np.hypot(*(c - centre).T)
-    near = _circ_dist(s, s[e], total) <= _END_WINDOW * reach
-    return int(np.argmax(np.where(near, dl, -1.0)))
+    near = np.flatnonzero(_circ_dist(s, s[e], total) <= _END_WINDOW * reach)
+    d = c[near] - centre
+    return int(near[np.argmax(np.einsum("ij,ij->i", d, d))])
 
 
 def _find_fork(
@@ -417,12 +417,22 @@ def extract_features(
     # well off a bent fish's tips), then look for caudal forks.
     ax = _Axis(smooth, ia, ib, c[ia], c[ib])
     reach = _LOCAL_CENTRE * ax.length
-    for _ in range(_REFINE_PASSES):
-        ja = _refine_end(c, s, total, ia, _local_centre(c, s, total, ia, reach), reach)
-        jb = _refine_end(c, s, total, ib, _local_centre(c, s, total, ib, reach), reach)
-        if (ja, jb) == (ia, ib):
-            break
-        ia, ib = ja, jb
+    cc, ext = np.vstack([c, c[:1]]), np.append(s, total)
+    ends = []
+    for e in (ia, ib):
+        seen = {e}
+        for _ in range(_REFINE_PASSES):
+            lc = _local_centre(cc, ext, e, reach)
+            e_new = _refine_end(c, s, total, e, lc, reach)
+            if e_new in seen:  # settled, or hopping between two points: take the one
+                if e_new != e:  # farther out from both their centres (order-free)
+                    mid = 0.5 * (lc + _local_centre(cc, ext, e_new, reach))
+                    e = max((e, e_new), key=lambda j: float(np.hypot(*(c[j] - mid))))
+                break
+            seen.add(e_new)
+            e = e_new
+        ends.append(e)
+    ia, ib = ends
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
     ax = _Axis(smooth, ia, ib, c[ia], c[ib])
