@@ -29,13 +29,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=DATA)
     a = ap.parse_args(argv)
     pics = sorted((a.data / "pictures").glob("*.png"))
-    meshes = [a.data / "models3d" / "blub" / f for f in ("fish.obj", "fish_low_resolution.obj", "fish_control_mesh.obj")]
+    meshes = [
+        a.data / "models3d" / "blub" / f
+        for f in ("fish.obj", "fish_low_resolution.obj", "fish_control_mesh.obj")
+    ]
     if not pics:
         print(f"no pictures under {a.data}", file=sys.stderr)
         return 1
     warnings.simplefilter("ignore")
     build_model(pics[0])  # warm up (numba compiles the extractor once)
-    print(f"{'input':42s} {'verts':>6s} {'tris':>6s} {'min°':>6s} {'area err':>9s} {'build ms':>9s}")
+    print(
+        f"{'input':42s} {'verts':>6s} {'tris':>6s} {'min°':>6s} {'area err':>9s} {'build ms':>9s}"
+    )
     for path in [*pics, *[m for m in meshes if m.is_file()]]:
         times = []
         for _ in range(a.repeat):

@@ -18,9 +18,18 @@ from fishmocap.motion import FishPose
 def _pose(scale: float = 1.0) -> FishPose:
     t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     return FishPose(
-        center=[0.1234567891, 0], m_dir=[0, 1], head=[0, 3], tail=[0, -4], l_fin=[-1.5, 1],
-        r_fin=[1.5, 1], jun_tl=[-0.5, 1.2], jun_tr=[0.5, 1.2], jun_bl=[-0.5, 0.5],
-        jun_br=[0.5, 0.5], up_axis=[[0, 1], [0, 2]], low_axis=[[0, -1], [0, -2], [0, -3]],
+        center=[0.1234567891, 0],
+        m_dir=[0, 1],
+        head=[0, 3],
+        tail=[0, -4],
+        l_fin=[-1.5, 1],
+        r_fin=[1.5, 1],
+        jun_tl=[-0.5, 1.2],
+        jun_tr=[0.5, 1.2],
+        jun_bl=[-0.5, 0.5],
+        jun_br=[0.5, 0.5],
+        up_axis=[[0, 1], [0, 2]],
+        low_axis=[[0, -1], [0, -2], [0, -3]],
         contour=np.column_stack([np.cos(t), 4 * np.sin(t)]) * scale,
         medial_axis=[[0, 3], [0, 0], [0, -4]],
     )
@@ -33,12 +42,21 @@ def _model(kind: str = "mesh3d") -> TargetModel:
     tris = rng.integers(0, 30, size=(40, 3))
     rest = _pose()
     return TargetModel(
-        kind=kind, vertices=v, triangles=tris, rest=rest, skeleton=compute_skeleton(rest),
+        kind=kind,
+        vertices=v,
+        triangles=tris,
+        rest=rest,
+        skeleton=compute_skeleton(rest),
         uvs=rng.random((30, 2)).astype(np.float32),
         texture=rng.integers(0, 256, size=(16, 24, 4), dtype=np.uint8),
         colors=rng.integers(0, 256, size=(30, 4), dtype=np.uint8) if kind == "mesh3d" else None,
-        manual_points=("head", "up_axis[1]"), source="x.obj",
-        meta={"transform": np.eye(4), "material": {"name": "m", "diffuse": [1, 2, 3, 255]}, "n": np.int64(3)},
+        manual_points=("head", "up_axis[1]"),
+        source="x.obj",
+        meta={
+            "transform": np.eye(4),
+            "material": {"name": "m", "diffuse": [1, 2, 3, 255]},
+            "n": np.int64(3),
+        },
     )
 
 
@@ -126,11 +144,20 @@ def _npy(a):
         ({"drop": ("model.json",)}, "missing member model.json"),
         ({"drop": ("vertices.npy",)}, "missing member vertices.npy"),
         ({"replace": {"model.json": lambda d: b"{not json"}}, "not valid JSON"),
-        ({"replace": {"model.json": _json_edit(lambda d: d.update(format="other"))}}, "expected format"),
-        ({"replace": {"model.json": _json_edit(lambda d: d.update(version=99))}}, "unsupported version"),
+        (
+            {"replace": {"model.json": _json_edit(lambda d: d.update(format="other"))}},
+            "expected format",
+        ),
+        (
+            {"replace": {"model.json": _json_edit(lambda d: d.update(version=99))}},
+            "unsupported version",
+        ),
         ({"replace": {"model.json": _json_edit(lambda d: d.pop("rest"))}}, "lacks rest"),
         ({"replace": {"model.json": _json_edit(lambda d: d["rest"].pop("head"))}}, "rest pose"),
-        ({"replace": {"model.json": _json_edit(lambda d: d["skeleton"].pop("body_len"))}}, "skeleton"),
+        (
+            {"replace": {"model.json": _json_edit(lambda d: d["skeleton"].pop("body_len"))}},
+            "skeleton",
+        ),
         ({"replace": {"model.json": _json_edit(lambda d: d.update(kind="cube"))}}, "kind"),
         ({"replace": {"triangles.npy": lambda d: _npy(np.array([[0, 1, 999]]))}}, "index outside"),
         ({"replace": {"vertices.npy": lambda d: _npy(np.full((30, 3), np.nan))}}, "non-finite"),

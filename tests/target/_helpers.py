@@ -24,8 +24,14 @@ def save_png(path: Path, img: np.ndarray) -> Path:
     return path
 
 
-def ellipse_rgb(w: int = 300, h: int = 200, *, axes: tuple[int, int] = (100, 50),
-                bg: int = 255, fg: tuple[int, int, int] = (30, 90, 200)) -> np.ndarray:
+def ellipse_rgb(
+    w: int = 300,
+    h: int = 200,
+    *,
+    axes: tuple[int, int] = (100, 50),
+    bg: int = 255,
+    fg: tuple[int, int, int] = (30, 90, 200),
+) -> np.ndarray:
     img = np.full((h, w, 3), bg, np.uint8)
     cv2.ellipse(img, (w // 2, h // 2), axes, 0, 0, 360, fg, -1, lineType=cv2.LINE_8)
     return img

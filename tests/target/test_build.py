@@ -70,10 +70,18 @@ def test_alg1_by_hand():
     # a straight fish along x: centre 0, up_axis at 10, 20; head at 35; low_axis at
     # -10, -30, -60; tail at -70; fin tips 5 px beside junctions (3-4-5 triangles)
     pose = FishPose(
-        center=[0, 0], m_dir=[1, 0], head=[35, 0], tail=[-70, 0],
-        l_fin=[3, -4 - 8], r_fin=[3, 4 + 8], jun_tl=[0, -8], jun_tr=[0, 8],
-        jun_bl=[-8, -6], jun_br=[-8, 6],
-        up_axis=[[10, 0], [20, 0]], low_axis=[[-10, 0], [-30, 0], [-60, 0]],
+        center=[0, 0],
+        m_dir=[1, 0],
+        head=[35, 0],
+        tail=[-70, 0],
+        l_fin=[3, -4 - 8],
+        r_fin=[3, 4 + 8],
+        jun_tl=[0, -8],
+        jun_tr=[0, 8],
+        jun_bl=[-8, -6],
+        jun_br=[-8, 6],
+        up_axis=[[10, 0], [20, 0]],
+        low_axis=[[-10, 0], [-30, 0], [-60, 0]],
         contour=[[35, 0], [0, 9], [-70, 0], [0, -9]],
     )
     s = compute_skeleton(pose)
@@ -123,15 +131,25 @@ def test_bad_points(synth_picture, points, match):
 def test_points_build_a_pose_when_extraction_fails():
     contour = np.array([[0.0, 0], [10, 0], [10, 10], [0, 10]])
     pts = {
-        "center": [5, 5], "head": [5, 0], "tail": [5, 10], "l_fin": [0, 4], "r_fin": [10, 4],
-        "jun_tl": [1, 3], "jun_tr": [9, 3], "jun_bl": [1, 6], "jun_br": [9, 6],
-        "up_axis": [[5, 4], [5, 3], [5, 2]], "low_axis": [[5, 6 + i * 0.2] for i in range(15)],
+        "center": [5, 5],
+        "head": [5, 0],
+        "tail": [5, 10],
+        "l_fin": [0, 4],
+        "r_fin": [10, 4],
+        "jun_tl": [1, 3],
+        "jun_tr": [9, 3],
+        "jun_bl": [1, 6],
+        "jun_br": [9, 6],
+        "up_axis": [[5, 4], [5, 3], [5, 2]],
+        "low_axis": [[5, 6 + i * 0.2] for i in range(15)],
     }
     pose, manual = apply_points(None, pts, contour=contour, u_num=3, l_num=15)
     assert set(manual) == set(pts)
     assert np.allclose(pose.m_dir, [0, -1])
     with pytest.raises(FormatError, match="missing .*head"):
-        apply_points(None, {k: v for k, v in pts.items() if k != "head"}, contour=contour, u_num=3, l_num=15)
+        apply_points(
+            None, {k: v for k, v in pts.items() if k != "head"}, contour=contour, u_num=3, l_num=15
+        )
 
 
 def test_flower_with_points_file(shared_data, tmp_path):

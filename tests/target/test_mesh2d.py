@@ -90,7 +90,9 @@ def test_sharp_tip_is_blunted_so_angles_hold():
     assert mesh_quality(m.vertices, m.triangles)["min_angle"] >= 20.0
 
 
-@pytest.mark.parametrize("bad", [np.zeros((2, 2)), np.array([[0, 0], [1, 1], [2, 2.0]]), np.full((5, 2), np.nan)])
+@pytest.mark.parametrize(
+    "bad", [np.zeros((2, 2)), np.array([[0, 0], [1, 1], [2, 2.0]]), np.full((5, 2), np.nan)]
+)
 def test_degenerate_contours(bad):
     with pytest.raises(MeshingError):
         triangulate_silhouette(bad)

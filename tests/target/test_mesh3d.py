@@ -115,8 +115,11 @@ def test_non_manifold_is_kept_with_a_note():
     [
         (b"", "empty"),
         (b"\x00\x01garbage\xff" * 10, "not a readable mesh|no triangle mesh"),
-        (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-         b"property float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n", "no triangle"),
+        (
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+            b"property float z\nend_header\n0 0 0\n1 0 0\n0 1 0\n",
+            "no triangle",
+        ),
         (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 1 2\n", "no valid triangle|no triangle"),
     ],
 )
@@ -137,7 +140,9 @@ def test_vertex_colours_survive(tmp_path):
     import trimesh
 
     m = fish_mesh()
-    m.visual = trimesh.visual.ColorVisuals(m, vertex_colors=np.tile([200, 10, 20, 255], (len(m.vertices), 1)))
+    m.visual = trimesh.visual.ColorVisuals(
+        m, vertex_colors=np.tile([200, 10, 20, 255], (len(m.vertices), 1))
+    )
     p = tmp_path / "coloured.ply"
     m.export(p)
     mesh = load_mesh(p)

@@ -33,7 +33,9 @@ def test_canny_only_on_textured_background(tmp_path, rng):
     # a noisy, non-plain background: the colour test must stay off, Canny must find it
     h, w = 200, 300
     yy, xx = np.mgrid[0:h, 0:w]
-    bg = np.stack([(xx * 255 // w), (yy * 255 // h), np.full_like(xx, 128)], axis=2).astype(np.uint8)
+    bg = np.stack([(xx * 255 // w), (yy * 255 // h), np.full_like(xx, 128)], axis=2).astype(
+        np.uint8
+    )
     img = bg.copy()
     cv2.ellipse(img, (150, 100), (90, 45), 0, 0, 360, (20, 20, 20), -1)
     mask, method = silhouette_mask(img)

@@ -106,7 +106,9 @@ def save_model(model: TargetModel, path: str | os.PathLike[str]) -> None:
     if model.texture is not None:
         buf = io.BytesIO()
         tex = np.asarray(model.texture, np.uint8)
-        Image.fromarray(tex, "RGBA" if tex.shape[2] == 4 else "RGB").save(buf, "PNG", compress_level=3)
+        Image.fromarray(tex, "RGBA" if tex.shape[2] == 4 else "RGB").save(
+            buf, "PNG", compress_level=3
+        )
         members["texture.png"] = buf.getvalue()
     doc["arrays"] = sorted(members)
     with atomic_path(path) as tmp:
@@ -114,7 +116,9 @@ def save_model(model: TargetModel, path: str | os.PathLike[str]) -> None:
             z.writestr("model.json", json.dumps(doc, indent=1, allow_nan=False))
             for name, data in members.items():
                 # PNG is compressed already
-                z.writestr(name, data, compress_type=zipfile.ZIP_STORED if name.endswith(".png") else None)
+                z.writestr(
+                    name, data, compress_type=zipfile.ZIP_STORED if name.endswith(".png") else None
+                )
 
 
 def _read(z: zipfile.ZipFile, name: str, label: str) -> bytes:
@@ -123,7 +127,9 @@ def _read(z: zipfile.ZipFile, name: str, label: str) -> bytes:
     except KeyError:
         raise FormatError(f"model file {label}: missing member {name}") from None
     if info.file_size > _MAX_MEMBER:
-        raise FormatError(f"model file {label}: member {name} is too large ({info.file_size} bytes)")
+        raise FormatError(
+            f"model file {label}: member {name} is too large ({info.file_size} bytes)"
+        )
     try:
         return z.read(name)
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, ValueError) as exc:
@@ -137,7 +143,10 @@ def _array(z: zipfile.ZipFile, name: str, label: str, *, kinds: str, ndim: int) 
     except (ValueError, OSError, EOFError) as exc:
         raise FormatError(f"model file {label}: {name} is not a .npy array ({exc})") from None
     if a.dtype.kind not in kinds or a.ndim != ndim:
-        raise FormatError(f"model file {label}: {name}: expected a {ndim}-D array of kind {kinds}, got {a.dtype} {a.shape}")
+        raise FormatError(
+            f"model file {label}: {name}: expected a {ndim}-D array of kind {kinds}, "
+            f"got {a.dtype} {a.shape}"
+        )
     if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
         raise FormatError(f"model file {label}: {name} contains non-finite values")
     return a
@@ -168,9 +177,13 @@ def load_model(path: str | os.PathLike[str]) -> TargetModel:
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise FormatError(f"model file {label}: model.json is not valid JSON ({exc})") from None
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise FormatError(f"model file {label}: expected format {FORMAT!r}, got {doc.get('format') if isinstance(doc, dict) else type(doc).__name__!r}")
+            got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+            raise FormatError(f"model file {label}: expected format {FORMAT!r}, got {got!r}")
         if doc.get("version") != VERSION:
-            raise FormatError(f"model file {label}: unsupported version {doc.get('version')!r} (this reader knows {VERSION})")
+            raise FormatError(
+                f"model file {label}: unsupported version {doc.get('version')!r} "
+                f"(this reader knows {VERSION})"
+            )
         missing = [k for k in ("kind", "rest", "skeleton") if k not in doc]
         if missing:
             raise FormatError(f"model file {label}: model.json lacks {', '.join(missing)}")
@@ -178,16 +191,22 @@ def load_model(path: str | os.PathLike[str]) -> TargetModel:
         vertices = _array(z, "vertices.npy", label, kinds="f", ndim=2)
         triangles = _array(z, "triangles.npy", label, kinds="iu", ndim=2)
         uvs = _array(z, "uvs.npy", label, kinds="f", ndim=2) if "uvs.npy" in names else None
-        colors = _array(z, "colors.npy", label, kinds="u", ndim=2) if "colors.npy" in names else None
+        colors = (
+            _array(z, "colors.npy", label, kinds="u", ndim=2) if "colors.npy" in names else None
+        )
         if colors is not None and colors.shape != (len(vertices), 4):
-            raise FormatError(f"model file {label}: colors.npy: expected ({len(vertices)}, 4), got {colors.shape}")
+            raise FormatError(
+                f"model file {label}: colors.npy: expected ({len(vertices)}, 4), got {colors.shape}"
+            )
         texture = None
         if "texture.png" in names:
             try:
                 with Image.open(io.BytesIO(_read(z, "texture.png", label))) as im:
                     texture = np.asarray(im.convert("RGBA"), np.uint8).copy()
             except (OSError, ValueError, SyntaxError) as exc:
-                raise FormatError(f"model file {label}: texture.png is not a readable PNG ({type(exc).__name__})") from None
+                raise FormatError(
+                    f"model file {label}: texture.png is not a readable PNG ({type(exc).__name__})"
+                ) from None
         try:
             rest = FishPose.from_dict(doc["rest"])
         except (ValueError, TypeError, KeyError) as exc:
@@ -197,7 +216,9 @@ def load_model(path: str | os.PathLike[str]) -> TargetModel:
         except (ValueError, TypeError, KeyError) as exc:
             raise FormatError(f"model file {label}: skeleton: bad or missing {exc}") from None
         if skeleton.up_len.shape != (rest.u_num,) or skeleton.low_len.shape != (rest.l_num,):
-            raise FormatError(f"model file {label}: skeleton lengths do not match up_axis / low_axis")
+            raise FormatError(
+                f"model file {label}: skeleton lengths do not match up_axis / low_axis"
+            )
         manual = doc.get("manual_points", [])
         meta = doc.get("meta", {})
         if not isinstance(manual, list) or not all(isinstance(m, str) for m in manual):
@@ -205,7 +226,9 @@ def load_model(path: str | os.PathLike[str]) -> TargetModel:
         if not isinstance(meta, dict):
             raise FormatError(f"model file {label}: meta must be an object")
         if triangles.size and (triangles.min() < 0 or triangles.max() >= len(vertices)):
-            raise FormatError(f"model file {label}: triangles index outside the {len(vertices)} vertices")
+            raise FormatError(
+                f"model file {label}: triangles index outside the {len(vertices)} vertices"
+            )
         try:
             return TargetModel(
                 kind=doc["kind"],

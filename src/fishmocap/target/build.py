@@ -68,7 +68,9 @@ def _point(name: str, value: Any) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise FormatError(f"points: {name} must be an [x, y] pair of numbers, got {value!r}") from None
+        raise FormatError(
+            f"points: {name} must be an [x, y] pair of numbers, got {value!r}"
+        ) from None
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise FormatError(f"points: {name} must be a finite [x, y] pair, got {value!r}")
     return arr
@@ -76,10 +78,12 @@ def _point(name: str, value: Any) -> np.ndarray:
 
 def _split_points(
     points: Mapping[str, Any], *, u_num: int, l_num: int
-) -> tuple[dict[str, np.ndarray], list[str]]:
+) -> tuple[dict[str, Any], list[str]]:
     """Validate a points override; return attribute → value and the names as given."""
     if not isinstance(points, Mapping):
-        raise FormatError(f"points: expected a mapping of names to [x, y], got {type(points).__name__}")
+        raise FormatError(
+            f"points: expected a mapping of names to [x, y], got {type(points).__name__}"
+        )
     allowed = (*POINT_NAMES, "m_dir", *_LIST_NAMES)
     counts = {"up_axis": u_num, "low_axis": l_num}
     out: dict[str, Any] = {}
@@ -93,7 +97,9 @@ def _split_points(
             try:
                 idx = int(rest[:-1])
             except ValueError:
-                raise FormatError(f"points: {name!r} has a bad index (expected e.g. up_axis[0])") from None
+                raise FormatError(
+                    f"points: {name!r} has a bad index (expected e.g. up_axis[0])"
+                ) from None
             if base not in _LIST_NAMES:
                 raise FormatError(f"points: {name!r}: only up_axis[i] / low_axis[i] take an index")
             if not 0 <= idx < counts[base]:
@@ -165,7 +171,9 @@ def apply_points(
         was extracted.
     """
     vals, names = _split_points(points, u_num=u_num, l_num=l_num)
-    per_sample = {b: vals.pop(f"{b}@") for b in _LIST_NAMES if f"{b}@" in vals}
+    per_sample: dict[str, dict[int, np.ndarray]] = {
+        b: vals.pop(f"{b}@") for b in _LIST_NAMES if f"{b}@" in vals
+    }
     if pose is None:
         missing = [n for n in (*POINT_NAMES, *_LIST_NAMES) if n not in vals]
         missing += [f"{b}[i]" for b in per_sample if b in missing]
@@ -287,7 +295,9 @@ def build_model(
     _params(density, u_num, l_num, harmonics)
     p = Path(path)
     suffix = p.suffix.lower()
-    opts = dict(points=points, flip=flip, u_num=int(u_num), l_num=int(l_num), harmonics=int(harmonics))
+    opts: dict[str, Any] = dict(
+        points=points, flip=flip, u_num=int(u_num), l_num=int(l_num), harmonics=int(harmonics)
+    )
     if suffix in PICTURE_SUFFIXES:
         return _build_picture(p, density=density, progress=progress, max_size=max_size, **opts)
     if suffix in MESH_SUFFIXES:
@@ -315,8 +325,13 @@ def _build_picture(
         sil = extract_silhouette(pic, name=p.name)  # §V: picture → contour
         bar.update()
         pose = _extract_or_none(
-            sil.contour, have_points=bool(points), flip=flip, u_num=u_num, l_num=l_num,
-            harmonics=harmonics, name=p.name,
+            sil.contour,
+            have_points=bool(points),
+            flip=flip,
+            u_num=u_num,
+            l_num=l_num,
+            harmonics=harmonics,
+            name=p.name,
         )  # §IV A–D on the picture's contour
         manual: tuple[str, ...] = ()
         if points:
@@ -388,8 +403,13 @@ def _build_mesh(
         # extract in snapshot pixels, lift to the model frame (z = 0); the map flips y,
         # which keeps the fish's own left and right (see mesh3d's module notes)
         pose_px = _extract_or_none(
-            contour, have_points=bool(points), flip=flip, u_num=u_num, l_num=l_num,
-            harmonics=harmonics, name=p.name,
+            contour,
+            have_points=bool(points),
+            flip=flip,
+            u_num=u_num,
+            l_num=l_num,
+            harmonics=harmonics,
+            name=p.name,
         )
         pose = None if pose_px is None else pose_px.transformed(snap.to_model)
         if pose is not None and pose.m_dir[1] < 0:  # §V: head toward +y
@@ -410,7 +430,10 @@ def _build_mesh(
             "z_axis": aligned.z_choice,
             "flip_up": bool(flip_up),
             "material": m.material,
-            "snapshot": {"size": list(snap.mask.shape[::-1]), "px_per_unit": float(snap.to_image[0, 0])},
+            "snapshot": {
+                "size": list(snap.mask.shape[::-1]),
+                "px_per_unit": float(snap.to_image[0, 0]),
+            },
             "params": {"u_num": u_num, "l_num": l_num, "harmonics": harmonics, "flip": flip},
             "notes": list(m.notes),
         }

@@ -107,7 +107,9 @@ def _offset_outward(c: np.ndarray, offset: float) -> np.ndarray:
     det = n0[:, 0] * n[:, 1] - n0[:, 1] * n[:, 0]
     ok = np.abs(det) > 0.2
     safe = np.where(ok, det, 1.0)
-    x = np.stack([(d0 * n[:, 1] - d * n0[:, 1]) / safe, (n0[:, 0] * d - n[:, 0] * d0) / safe], axis=1)
+    x = np.stack(
+        [(d0 * n[:, 1] - d * n0[:, 1]) / safe, (n0[:, 0] * d - n[:, 0] * d0) / safe], axis=1
+    )
     avg = n0 + n
     la = np.linalg.norm(avg, axis=1, keepdims=True)
     avg = np.divide(avg, la, out=np.zeros_like(avg), where=la > 1e-9)
@@ -152,7 +154,9 @@ def boundary_polygon(
     """
     c = _dedupe(np.asarray(contour, dtype=np.float64))
     if len(c) < 3 or abs(_signed_area(c)) < 1.0:
-        raise MeshingError(f"contour is degenerate ({len(c)} points, area {abs(_signed_area(c)):.2f} px²)")
+        raise MeshingError(
+            f"contour is degenerate ({len(c)} points, area {abs(_signed_area(c)):.2f} px²)"
+        )
     if _signed_area(c) < 0:
         c = c[::-1]
     if simplify > 0:
@@ -174,7 +178,7 @@ def boundary_polygon(
         if len(sharp) == 0:
             break
         keep = np.ones(len(c), bool)
-        keep[sharp[:: 2] if len(sharp) > 1 else sharp] = False
+        keep[sharp[::2] if len(sharp) > 1 else sharp] = False
         c = _dedupe(c[keep])
     if len(c) < 3 or abs(_signed_area(c)) < 1.0:
         raise MeshingError("contour collapsed while blunting sharp tips")
@@ -313,7 +317,9 @@ def triangulate_silhouette(
     spacing, max_area = max(spacing, 1.0), max(max_area, 0.5)
     if spacing <= 0 or max_area <= 0:
         raise MeshingError("spacing and max_area must be positive")
-    poly = boundary_polygon(c, spacing=spacing, offset=offset, simplify=simplify, min_angle=min_angle)
+    poly = boundary_polygon(
+        c, spacing=spacing, offset=offset, simplify=simplify, min_angle=min_angle
+    )
     named: dict[str, int] = {}
     interior = np.empty((0, 2))
     interior_idx: dict[str, int] = {}
@@ -348,4 +354,6 @@ def triangulate_silhouette(
         p[:, 2, 0] - p[:, 0, 0]
     )
     tris[cross < 0] = tris[cross < 0][:, ::-1]
-    return Mesh2D(verts, tris.astype(np.int32), boundary.astype(np.int64), inserted, spacing, max_area)
+    return Mesh2D(
+        verts, tris.astype(np.int32), boundary.astype(np.int64), inserted, spacing, max_area
+    )

@@ -34,7 +34,7 @@ import numpy as np
 from PIL import Image
 from scipy.spatial import cKDTree
 
-from ..errors import FishmocapError, SourceError
+from ..errors import SourceError
 
 __all__ = [
     "MESH_SUFFIXES",
@@ -91,8 +91,13 @@ class Mesh3D:
 
     def with_vertices(self, vertices: np.ndarray) -> Mesh3D:
         return Mesh3D(
-            np.asarray(vertices, np.float64), self.faces, self.uvs, self.texture, self.colors,
-            self.material, self.notes,
+            np.asarray(vertices, np.float64),
+            self.faces,
+            self.uvs,
+            self.texture,
+            self.colors,
+            self.material,
+            self.notes,
         )
 
 
@@ -190,7 +195,7 @@ def clean_mesh(
     colors = None if colors is None else np.asarray(colors)[used]
     # merge coincident vertices that also share UV and colour (files that store every
     # face's corners separately), so neighbouring faces share vertices
-    key = [np.round(v / max(float(np.ptp(v, axis=0).max()), 1e-300), 9)]
+    key: list[np.ndarray] = [np.round(v / max(float(np.ptp(v, axis=0).max()), 1e-300), 9)]
     if uvs is not None:
         key.append(np.round(np.asarray(uvs, np.float64), 7))
     if colors is not None:
@@ -249,7 +254,7 @@ def load_mesh(
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
         if not geoms:
             raise MeshError(f"mesh {p}: contains no triangle mesh")
-        mesh = geoms[0] if len(geoms) == 1 else trimesh.util.concatenate(geoms)
+        mesh: Any = geoms[0] if len(geoms) == 1 else trimesh.util.concatenate(geoms)
     elif isinstance(loaded, trimesh.Trimesh):
         mesh = loaded
     else:
@@ -285,10 +290,14 @@ def load_mesh(
             if raw is None or raw.ndim not in (2, 3):
                 raise MeshError(f"texture {tpath}: not a readable image")
             if raw.dtype != np.uint8:
-                raw = (raw / 257).astype(np.uint8) if raw.dtype == np.uint16 else raw.astype(np.uint8)
+                raw = (
+                    (raw / 257).astype(np.uint8) if raw.dtype == np.uint16 else raw.astype(np.uint8)
+                )
             if raw.ndim == 2:
                 raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2RGB)
-            tex = _rgba(cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB))
+            tex = _rgba(
+                cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+            )
             material["texture_file"] = tpath.name
             if texture is None:
                 notes.append(f"mesh {p.name}: names no texture; using {tpath.name} beside it")
@@ -305,7 +314,8 @@ def load_mesh(
     for n in notes:
         warnings.warn(n, stacklevel=2)
     return Mesh3D(
-        v, f,
+        v,
+        f,
         None if uvs is None else uvs.astype(np.float32),
         tex,
         None if colors is None else colors.astype(np.uint8),
@@ -314,7 +324,9 @@ def load_mesh(
     )
 
 
-def _surface_samples(v: np.ndarray, f: np.ndarray, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def _surface_samples(
+    v: np.ndarray, f: np.ndarray, n: int, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted face centroids (weights) and ``n`` uniform surface samples."""
     p = v[f]
     area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
@@ -322,7 +334,11 @@ def _surface_samples(v: np.ndarray, f: np.ndarray, n: int, seed: int = 0) -> tup
     idx = rng.choice(len(f), size=n, p=area / area.sum())
     r1, r2 = rng.random(n), rng.random(n)
     s = np.sqrt(r1)
-    pts = (1 - s)[:, None] * p[idx, 0] + (s * (1 - r2))[:, None] * p[idx, 1] + (s * r2)[:, None] * p[idx, 2]
+    pts = (
+        (1 - s)[:, None] * p[idx, 0]
+        + (s * (1 - r2))[:, None] * p[idx, 1]
+        + (s * r2)[:, None] * p[idx, 2]
+    )
     return area, pts
 
 
@@ -422,7 +438,9 @@ def align_mesh(
         score = _mirror_asymmetry(sub, tree, np.cos(th)[:, None] * e2 + np.sin(th)[:, None] * e3)
         t0 = th[int(np.argmin(score))]
         fine = t0 + np.radians(np.arange(-5.0, 5.01, 0.5))
-        score = _mirror_asymmetry(sub, tree, np.cos(fine)[:, None] * e2 + np.sin(fine)[:, None] * e3)
+        score = _mirror_asymmetry(
+            sub, tree, np.cos(fine)[:, None] * e2 + np.sin(fine)[:, None] * e3
+        )
         t = fine[int(np.argmin(score))]
         z = np.cross(e1, np.cos(t) * e2 + np.sin(t) * e3)
     else:
@@ -447,7 +465,11 @@ def rotate_half_turn(aligned: AlignedMesh) -> AlignedMesh:
     """Turn the aligned mesh 180° about z (head from −y to +y); still a proper rotation."""
     r = np.diag([-1.0, -1.0, 1.0, 1.0])
     m = aligned.mesh
-    return AlignedMesh(m.with_vertices(m.vertices * np.array([-1.0, -1.0, 1.0])), r @ aligned.transform, aligned.z_choice)
+    return AlignedMesh(
+        m.with_vertices(m.vertices * np.array([-1.0, -1.0, 1.0])),
+        r @ aligned.transform,
+        aligned.z_choice,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -476,7 +498,9 @@ class Snapshot:
         return np.asarray(px, np.float64) @ a[:, :2].T + a[:, 2]
 
 
-def top_view_snapshot(vertices: np.ndarray, faces: np.ndarray, *, size: int = 400, pad: int = 8) -> Snapshot:
+def top_view_snapshot(
+    vertices: np.ndarray, faces: np.ndarray, *, size: int = 400, pad: int = 8
+) -> Snapshot:
     """Rasterise the mesh seen from +z (looking down) into a mask (§V's "2D snapshot").
 
     Parameters

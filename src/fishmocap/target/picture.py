@@ -31,7 +31,14 @@ from ..errors import NoFishError, SourceError
 
 #: File suffixes read as pictures (anything Pillow reads is accepted, these decide dispatch).
 PICTURE_SUFFIXES: tuple[str, ...] = (
-    ".png", ".jpg", ".jpeg", ".bmp", ".webp", ".tif", ".tiff", ".gif",
+    ".png",
+    ".jpg",
+    ".jpeg",
+    ".bmp",
+    ".webp",
+    ".tif",
+    ".tiff",
+    ".gif",
 )
 #: Default longest side (pixels) above which a picture is downscaled.
 DEFAULT_MAX_SIZE = 2048
@@ -111,9 +118,7 @@ class Silhouette:
         return float(np.count_nonzero(self.mask))
 
 
-def load_picture(
-    path: str | os.PathLike[str], *, max_size: int = DEFAULT_MAX_SIZE
-) -> Picture:
+def load_picture(path: str | os.PathLike[str], *, max_size: int = DEFAULT_MAX_SIZE) -> Picture:
     """Read a PNG/JPG/… picture as RGBA, downscaling it when its longest side exceeds ``max_size``.
 
     Parameters
@@ -139,7 +144,7 @@ def load_picture(
             has_alpha = im.mode in ("RGBA", "LA", "PA") or (
                 im.mode == "P" and "transparency" in im.info
             )
-            rgba = np.asarray(im.convert("RGBA"), dtype=np.uint8).copy()
+            rgba: np.ndarray = np.asarray(im.convert("RGBA"), dtype=np.uint8).copy()
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
         raise PictureError(f"picture {p}: not a readable image ({type(exc).__name__})") from None
     h, w = rgba.shape[:2]

@@ -101,7 +101,10 @@ def _picture_preview(model: TargetModel, long_side: int) -> np.ndarray:
     img = _checker(oh, ow)
     if tex is not None:
         t = tex if tex.shape[2] == 4 else np.dstack([tex, np.full(tex.shape[:2], 255, np.uint8)])
-        img = _over(img, cv2.resize(t, (ow, oh), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR))
+        img = _over(
+            img,
+            cv2.resize(t, (ow, oh), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR),
+        )
     # pixel centres at integer coordinates: pixel i spans [i - ½, i + ½] → scaled
     to_px = np.array([[s, 0.0, 0.5 * s - 0.5], [0.0, s, 0.5 * s - 0.5]])
     px = model.vertices[:, :2] @ to_px[:, :2].T + to_px[:, 2]
@@ -143,7 +146,7 @@ def _mesh_preview(model: TargetModel, long_side: int) -> np.ndarray:
     pts = np.round(px[tris] * 16).astype(np.int32)
     for i in order:
         cv2.fillConvexPoly(img, pts[i], tuple(int(c) for c in col[i]), cv2.LINE_AA, shift=4)
-    top = order[-min(len(order), 4000):] if len(tris) > 4000 else order
+    top = order[-min(len(order), 4000) :] if len(tris) > 4000 else order
     _draw_wire(img, px, tris[top], alpha=0.25 if len(tris) > 4000 else 0.4)
     _draw_points(img, model, to_px)
     return img
