@@ -35,7 +35,7 @@ __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 MIN_CONTOUR_POINTS = 20
 
 # §IV B — where the paper is silent. Fractions of the medial-axis length L or perimeter T.
-_LOCAL_CENTRE = 0.1  # the end's local centre sits this far (×L) along the axis
+_LOCAL_CENTRE = 0.045  # an end's local centre: this×T of arc either side (≈ 0.1 L)
 _REFINE_PASSES = 8  # at most; it stops when both ends stay put
 _END_WINDOW = 0.5  # an end is refined within ±this× that distance of contour arc length
 _FORK_WINDOW = 0.12  # the second caudal tip lies within ±this×T of the first
@@ -415,8 +415,7 @@ def extract_features(
 
     # Refine both ends from local centres on the axis (twice: the first far points can be
     # well off a bent fish's tips), then look for caudal forks.
-    ax = _Axis(smooth, ia, ib, c[ia], c[ib])
-    reach = _LOCAL_CENTRE * ax.length
+    reach = _LOCAL_CENTRE * total
     cc, ext = np.vstack([c, c[:1]]), np.append(s, total)
     ends = []
     for e in (ia, ib):
