@@ -29,7 +29,12 @@ def test_circle_has_one_harmonic_with_analytic_coefficients(rng, sense):
     # x = cx + r cos(θ0 + σωt), y = cy + r sin(θ0 + σωt)
     np.testing.assert_allclose(
         [a1, b1, c1, d1],
-        [r * np.cos(theta0), -sense * r * np.sin(theta0), r * np.sin(theta0), sense * r * np.cos(theta0)],
+        [
+            r * np.cos(theta0),
+            -sense * r * np.sin(theta0),
+            r * np.sin(theta0),
+            sense * r * np.cos(theta0),
+        ],
         atol=1e-3 * r,
     )
     assert np.all(np.abs(e.coeffs[1:]) < 1e-3 * r)
@@ -113,11 +118,13 @@ def test_start_point_only_shifts_the_phase(rng):
     co, si = np.cos(th), np.sin(th)
     a, b, c, d = e0.coeffs.T
     np.testing.assert_allclose(
-        e1.coeffs, np.c_[a * co + b * si, -a * si + b * co, c * co + d * si, -c * si + d * co],
+        e1.coeffs,
+        np.c_[a * co + b * si, -a * si + b * co, c * co + d * si, -c * si + d * co],
         atol=1e-9 * 60,
     )
     np.testing.assert_allclose(
-        efd_smooth(np.roll(blob, -shift, axis=0)), np.roll(efd_smooth(blob), -shift, axis=0),
+        efd_smooth(np.roll(blob, -shift, axis=0)),
+        np.roll(efd_smooth(blob), -shift, axis=0),
         atol=1e-9 * 60,
     )
     rev = blob[::-1]

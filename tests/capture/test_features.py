@@ -86,18 +86,33 @@ def make_fish(
         t[f"{nm}_fin"] = at(ut, sg * (width(ut) + fin))
     seg = lambda *p: np.array(p)  # noqa: E731
     left = (
-        [side(0, ub1, 1), seg(t["jun_tl"], t["l_fin"]), seg(t["l_fin"], t["jun_bl"]), side(ub2, 1, 1)]
+        [
+            side(0, ub1, 1),
+            seg(t["jun_tl"], t["l_fin"]),
+            seg(t["l_fin"], t["jun_bl"]),
+            side(ub2, 1, 1),
+        ]
         if fins
         else [side(0, 1, 1)]
     )
     right = (
-        [side(1, ub2, -1), seg(t["jun_br"], t["r_fin"]), seg(t["r_fin"], t["jun_tr"]), side(ub1, 0, -1)]
+        [
+            side(1, ub2, -1),
+            seg(t["jun_br"], t["r_fin"]),
+            seg(t["r_fin"], t["jun_tr"]),
+            side(ub1, 0, -1),
+        ]
         if fins
         else [side(1, 0, -1)]
     )
     if tail == "fork":
         tl, tr, notch = at(1.18, 0.09 * L), at(1.18, -0.09 * L), at(1.072, 0.0)
-        caudal = [seg(at(1, width(1)), tl), seg(tl, notch), seg(notch, tr), seg(tr, at(1, -width(1)))]
+        caudal = [
+            seg(at(1, width(1)), tl),
+            seg(tl, notch),
+            seg(notch, tr),
+            seg(tr, at(1, -width(1))),
+        ]
         t["tail"] = 0.5 * (tl + tr)
         u_end = 1.18
     else:
@@ -308,7 +323,9 @@ def test_rigid_motion_moves_the_features(bend, angle, dx, dy, reverse, roll):
     expect = p0.transformed(np.c_[rot, [dx, dy]])
     tol = 1e-6 if not reverse and roll == 0 else 0.5  # the two sides swap roles in Eq. 1
     for name in POINT_NAMES:
-        np.testing.assert_allclose(p1.point(name), expect.point(name), atol=max(tol, 1e-6), err_msg=name)
+        np.testing.assert_allclose(
+            p1.point(name), expect.point(name), atol=max(tol, 1e-6), err_msg=name
+        )
     np.testing.assert_allclose(p1.m_dir, expect.m_dir, atol=1e-6)
     np.testing.assert_allclose(p1.up_axis, expect.up_axis, atol=tol)
     np.testing.assert_allclose(p1.low_axis, expect.low_axis, atol=tol)

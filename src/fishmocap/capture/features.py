@@ -23,7 +23,7 @@ from typing import Any
 
 import numba
 import numpy as np
-from scipy.ndimage import maximum_filter1d
+from scipy.ndimage import maximum_filter1d  # type: ignore[import-untyped]
 
 from ..errors import FeatureError
 from ..motion import FishPose
@@ -36,7 +36,7 @@ MIN_CONTOUR_POINTS = 20
 
 # §IV B — where the paper is silent. Fractions of the medial-axis length L or perimeter T.
 _LOCAL_CENTRE = 0.045  # an end's local centre: this×T of arc either side (≈ 0.1 L)
-_REFINE_PASSES = 8  # at most; it stops when both ends stay put
+_REFINE_PASSES = 8  # at most; it stops when the end stays put
 _END_WINDOW = 0.5  # an end is refined within ±this× that distance of contour arc length
 _FORK_WINDOW = 0.12  # the second caudal tip lies within ±this×T of the first
 _FORK_TIP_RATIO = 0.6  # ... reaches at least this fraction of the first tip's distance
@@ -58,7 +58,11 @@ def _validate(contour: Any) -> np.ndarray:
     try:
         c = np.array(contour, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise FeatureError(f"contour: expected a (K, 2) float array, got {type(contour).__name__}") from exc
+        raise FeatureError(
+            f"contour: expected a (K, 2) float array, got {type(contour).__name__}"
+        ) from exc
+    if c.ndim == 3 and c.shape[1:] == (1, 2):  # OpenCV's (K, 1, 2) contour layout
+        c = c[:, 0, :]
     if c.ndim != 2 or c.shape[1] != 2:
         raise FeatureError(f"contour: expected a (K, 2) array, got shape {c.shape}")
     if c.shape[0] < MIN_CONTOUR_POINTS:
@@ -216,10 +220,10 @@ class _Axis:
         if not self.length > 0.0:
             raise FeatureError("contour: head and tail coincide")
 
-    def point_from_head(self, dist: float) -> np.ndarray:
+    def point_from_head(self, dist: float | np.ndarray) -> np.ndarray:
         return _at_length(self.poly, self.cum, dist)
 
-    def point_from_tail(self, dist: float) -> np.ndarray:
+    def point_from_tail(self, dist: float | np.ndarray) -> np.ndarray:
         return _at_length(self.poly, self.cum, self.length - dist)
 
     def shape_score(self) -> float:
@@ -289,7 +293,7 @@ def _find_fork(
     )
     best: tuple[int, int] | None = None
     best_d = -1.0
-    for j in cand:  # a handful of peaks at most, not a loop over points
+    for j in cand.tolist():  # a handful of peaks at most, not a loop over points
         if j == e:
             continue
         fwd = (j - e) % k
@@ -400,7 +404,9 @@ def extract_features(
     if prev_m_dir is not None:
         prev = np.asarray(prev_m_dir, dtype=np.float64).reshape(-1)
         if prev.shape != (2,) or not np.all(np.isfinite(prev)) or not np.hypot(*prev) > 0.0:
-            raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
+            raise ValueError(
+                f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}"
+            )
 
     smooth = efd_smooth(c, harmonics=harmonics)  # §IV C, Eqs. 2–6
 
@@ -413,8 +419,8 @@ def extract_features(
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
 
-    # Refine both ends from local centres on the axis (twice: the first far points can be
-    # well off a bent fish's tips), then look for caudal forks.
+    # Walk each end to the tip seen from a local centre on its own midline (the far points
+    # from the barycentre can be well off a bent fish's tips), then look for caudal forks.
     reach = _LOCAL_CENTRE * total
     cc, ext = np.vstack([c, c[:1]]), np.append(s, total)
     ends = []
