@@ -73,7 +73,9 @@ def _out_path(path: str, allowed: tuple[str, ...], what: str) -> Path:
     p = Path(path)
     name = p.name.lower()
     if allowed and not any(name.endswith(ext) for ext in allowed):
-        raise FishmocapError(f"{what} {path!r}: unknown extension; expected one of {', '.join(allowed)}")
+        raise FishmocapError(
+            f"{what} {path!r}: unknown extension; expected one of {', '.join(allowed)}"
+        )
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise FishmocapError(f"{what} {path!r}: output folder {str(parent)!r} does not exist")
@@ -81,9 +83,18 @@ def _out_path(path: str, allowed: tuple[str, ...], what: str) -> Path:
 
 
 def _add_feature_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--u-num", type=_int_range(1, 50), default=3, help="axis samples centre→head (default 3)")
-    p.add_argument("--l-num", type=_int_range(1, 100), default=15, help="axis samples centre→tail (default 15)")
-    p.add_argument("--harmonics", type=_int_range(1, 100), default=5, help="elliptic Fourier harmonics S (default 5)")
+    p.add_argument(
+        "--u-num", type=_int_range(1, 50), default=3, help="axis samples centre→head (default 3)"
+    )
+    p.add_argument(
+        "--l-num", type=_int_range(1, 100), default=15, help="axis samples centre→tail (default 15)"
+    )
+    p.add_argument(
+        "--harmonics",
+        type=_int_range(1, 100),
+        default=5,
+        help="elliptic Fourier harmonics S (default 5)",
+    )
 
 
 def _progress_flag(p: argparse.ArgumentParser) -> None:
@@ -98,10 +109,16 @@ def cmd_capture(args: argparse.Namespace) -> int:
     from .workflows import capture_to_files
 
     out = _out_path(args.output, (".json", ".json.gz"), "motion file")
-    overlay = _out_path(args.overlay, (".mp4", ".gif", ".webp"), "overlay") if args.overlay else None
+    overlay = (
+        _out_path(args.overlay, (".mp4", ".gif", ".webp"), "overlay") if args.overlay else None
+    )
     kw: dict[str, Any] = dict(
-        u_num=args.u_num, l_num=args.l_num, harmonics=args.harmonics, scale=args.scale,
-        select=args.select, start=args.start,
+        u_num=args.u_num,
+        l_num=args.l_num,
+        harmonics=args.harmonics,
+        scale=args.scale,
+        select=args.select,
+        start=args.start,
     )
     if args.background:
         kw["background"] = args.background
@@ -113,7 +130,9 @@ def cmd_capture(args: argparse.Namespace) -> int:
     motion = capture_to_files(args.video, params, out, overlay=overlay, progress=args.progress)
     dt = time.perf_counter() - t0
     n, k = len(motion.frames), len(motion.tracked_frames)
-    print(f"tracked {k}/{n} frames ({100 * k / max(n, 1):.1f} %) in {dt:.1f} s ({n / max(dt, 1e-9):.1f} frames/s)")
+    print(
+        f"tracked {k}/{n} frames ({100 * k / max(n, 1):.1f} %) in {dt:.1f} s ({n / max(dt, 1e-9):.1f} frames/s)"
+    )
     print(f"motion:  {out}")
     if overlay:
         print(f"overlay: {overlay}")
@@ -127,8 +146,17 @@ def cmd_model(args: argparse.Namespace) -> int:
     preview = _out_path(args.preview, (".png",), "preview") if args.preview else None
     t0 = time.perf_counter()
     model = model_to_files(
-        args.input, out, preview=preview, points=args.points, density=args.density, flip=args.flip,
-        u_num=args.u_num, l_num=args.l_num, harmonics=args.harmonics,
+        args.input,
+        out,
+        preview=preview,
+        points=args.points,
+        density=args.density,
+        flip=args.flip,
+        flip_up=args.flip_up,
+        texture=args.texture,
+        u_num=args.u_num,
+        l_num=args.l_num,
+        harmonics=args.harmonics,
     )
     dt = time.perf_counter() - t0
     print(
@@ -159,9 +187,19 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         _out_path(args.output, RETARGET_OUTPUTS, "output")
     t0 = time.perf_counter()
     info = retarget_to_file(
-        args.motion, args.model, out, side_by_side=args.side_by_side, interp=args.interp,
-        smooth=args.smooth, deform=args.deform, first_frame=args.first_frame, size=args.size,
-        background=args.background, source=args.source, edits=args.edits, progress=args.progress,
+        args.motion,
+        args.model,
+        out,
+        side_by_side=args.side_by_side,
+        interp=args.interp,
+        smooth=args.smooth,
+        deform=args.deform,
+        first_frame=args.first_frame,
+        size=args.size,
+        background=args.background,
+        source=args.source,
+        edits=args.edits,
+        progress=args.progress,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:.1f} fps in {dt:.1f} s")
@@ -177,8 +215,14 @@ def cmd_live(args: argparse.Namespace) -> int:
     if args.stats:
         _out_path(args.stats, (".json",), "stats")
     stats = run_live(
-        args.source, model=args.model, select=args.select, record=args.record,
-        headless=args.headless, frames=args.frames, stats_path=args.stats, scale=args.scale,
+        args.source,
+        model=args.model,
+        select=args.select,
+        record=args.record,
+        headless=args.headless,
+        frames=args.frames,
+        stats_path=args.stats,
+        scale=args.scale,
     )
     print(stats.summary())
     return 0
@@ -188,8 +232,12 @@ def cmd_edit(args: argparse.Namespace) -> int:
     from .web.server import run_editor
 
     run_editor(
-        args.project, port=args.port, host=args.host, open_browser=args.browser,
-        video=args.video, picture=args.picture,
+        args.project,
+        port=args.port,
+        host=args.host,
+        open_browser=args.browser,
+        video=args.video,
+        picture=args.picture,
     )
     return 0
 
@@ -210,8 +258,15 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
     out = _out_path(args.output, (".mp4",), "video")
     w, h = args.size
-    vid = generate_fish_video(out, width=w, height=h, fps=args.fps, seconds=args.seconds,
-                              seed=args.seed, progress=args.progress)
+    vid = generate_fish_video(
+        out,
+        width=w,
+        height=h,
+        fps=args.fps,
+        seconds=args.seconds,
+        seed=args.seed,
+        progress=args.progress,
+    )
     truth = out.with_name(out.name[: -len(".mp4")] + ".truth.motion.json")
     save_motion(vid.truth, truth)
     print(f"video:   {out} ({len(vid.truth.frames)} frames, body length {vid.body_length:.1f} px)")
@@ -229,54 +284,106 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"fishmocap {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    c = sub.add_parser("capture", help="video → motion file (paper §III–IV)",
-                       description="Capture a fish's motion from a top-view video, image folder or camera.",
-                       epilog="example: fishmocap capture tank.mp4 -o fish.motion.json --overlay check.mp4")
+    c = sub.add_parser(
+        "capture",
+        help="video → motion file (paper §III–IV)",
+        description="Capture a fish's motion from a top-view video, image folder or camera.",
+        epilog="example: fishmocap capture tank.mp4 -o fish.motion.json --overlay check.mp4",
+    )
     c.add_argument("video", help="video file, image folder/glob, or camera index")
     c.add_argument("-o", "--output", required=True, help="motion file to write (.json or .json.gz)")
-    c.add_argument("--overlay", help="also write the source with the captured features drawn (.mp4)")
-    c.add_argument("--select", type=_point, help="X,Y: a point on the fish to track (source pixels)")
+    c.add_argument(
+        "--overlay", help="also write the source with the captured features drawn (.mp4)"
+    )
+    c.add_argument(
+        "--select", type=_point, help="X,Y: a point on the fish to track (source pixels)"
+    )
     c.add_argument("--start", type=_int_range(0, 10**9), default=0, help="first frame to process")
-    c.add_argument("--scale", type=_float_range(0.0, 4.0), default=1.0,
-                   help="processing scale, e.g. 0.5 processes 1920x1088 at 960x544 (default 1)")
+    c.add_argument(
+        "--scale",
+        type=_float_range(0.0, 4.0),
+        default=1.0,
+        help="processing scale, e.g. 0.5 processes 1920x1088 at 960x544 (default 1)",
+    )
     c.add_argument("--background", help="background subtractor: vibe, median, mog2, knn")
     _add_feature_options(c)
     _progress_flag(c)
     c.set_defaults(func=cmd_capture)
 
-    m = sub.add_parser("model", help="picture or 3D mesh → target model (paper §III, §V)",
-                       epilog="example: fishmocap model carp.png -o carp.fishmodel --preview carp.png")
+    m = sub.add_parser(
+        "model",
+        help="picture or 3D mesh → target model (paper §III, §V)",
+        epilog="example: fishmocap model carp.png -o carp.fishmodel --preview carp.png",
+    )
     m.add_argument("input", help="picture (PNG/JPG) or 3D mesh (OBJ/GLB/glTF/PLY)")
     m.add_argument("-o", "--output", required=True, help="model file to write (.fishmodel)")
     m.add_argument("--preview", help="PNG: texture with wireframe and labelled control points")
     m.add_argument("--points", help="JSON of named control points set by hand")
-    m.add_argument("--density", type=_float_range(0.0, 10.0), default=1.0, help="mesh density factor")
-    m.add_argument("--flip", action="store_true", help="3D meshes: swap head and tail")
+    m.add_argument(
+        "--density", type=_float_range(0.0, 10.0), default=1.0, help="mesh density factor"
+    )
+    m.add_argument(
+        "--flip", action="store_true", help="swap head and tail (when the shape is ambiguous)"
+    )
+    m.add_argument(
+        "--flip-up",
+        action="store_true",
+        help="3D meshes: turn the model upside down (back ↔ belly)",
+    )
+    m.add_argument("--texture", help="3D meshes: texture picture to use instead of the material's")
     _add_feature_options(m)
     m.set_defaults(func=cmd_model)
 
-    r = sub.add_parser("retarget", help="motion + model → animation (paper §V, Alg. 2–3)",
-                       epilog="example: fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4")
+    r = sub.add_parser(
+        "retarget",
+        help="motion + model → animation (paper §V, Alg. 2–3)",
+        epilog="example: fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4",
+    )
     r.add_argument("motion", help="motion file from `fishmocap capture`")
     r.add_argument("model", help="model file from `fishmocap model`")
-    r.add_argument("-o", "--output", required=True,
-                   help="output: .mp4 .gif .webp .png (sequence) .glb (glTF) .json (control points)")
-    r.add_argument("--side-by-side", action="store_true", help="source + overlay beside the model (Fig. 6)")
-    r.add_argument("--interp", type=_int_range(0, 30), default=5, help="frames between video frames (default 5)")
-    r.add_argument("--smooth", choices=("kalman", "rts", "none"), default="kalman",
-                   help="kalman: causal filter; rts: forward-backward smoother; none")
+    r.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="output: .mp4 .gif .webp .png (sequence) .glb (glTF) .json (control points)",
+    )
+    r.add_argument(
+        "--side-by-side", action="store_true", help="source + overlay beside the model (Fig. 6)"
+    )
+    r.add_argument(
+        "--interp",
+        type=_int_range(0, 30),
+        default=5,
+        help="frames between video frames (default 5)",
+    )
+    r.add_argument(
+        "--smooth",
+        choices=("kalman", "rts", "none"),
+        default="kalman",
+        help="kalman: causal filter; rts: forward-backward smoother; none",
+    )
     r.add_argument("--deform", choices=("rigid", "similarity", "affine"), default="rigid")
-    r.add_argument("--first-frame", type=_int_range(0, 10**9), help="frame whose axis length sets init_len (Eq. 11)")
+    r.add_argument(
+        "--first-frame",
+        type=_int_range(0, 10**9),
+        help="frame whose axis length sets init_len (Eq. 11)",
+    )
     r.add_argument("--size", type=_size, help="output WxH (default: the source size)")
-    r.add_argument("--background", default="white",
-                   help="colour name or #rrggbb, a picture path, 'video' (the source) or 'none' (transparent)")
+    r.add_argument(
+        "--background",
+        default="white",
+        help="colour name or #rrggbb, a picture path, 'video' (the source) or 'none' (transparent)",
+    )
     r.add_argument("--source", help="the source video, if it moved since capture")
     r.add_argument("--edits", help="edits JSON from the editor")
     _progress_flag(r)
     r.set_defaults(func=cmd_retarget)
 
-    lv = sub.add_parser("live", help="real time: camera/video → capture → retarget → render",
-                        epilog="example: fishmocap live 0 --model carp.fishmodel --record out.mp4")
+    lv = sub.add_parser(
+        "live",
+        help="real time: camera/video → capture → retarget → render",
+        epilog="example: fishmocap live 0 --model carp.fishmodel --record out.mp4",
+    )
     lv.add_argument("source", help="camera index, video file or image folder")
     lv.add_argument("--model", required=True, help="model file")
     lv.add_argument("--select", type=_point, help="X,Y: a point on the fish")
@@ -287,23 +394,38 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--scale", type=_float_range(0.0, 4.0), default=1.0, help="processing scale")
     lv.set_defaults(func=cmd_live)
 
-    e = sub.add_parser("edit", help="the browser editor for captured and retargeted frames",
-                       epilog="example: fishmocap edit myproject/ --video tank.mp4 --picture carp.png")
+    e = sub.add_parser(
+        "edit",
+        help="the browser editor for captured and retargeted frames",
+        epilog="example: fishmocap edit myproject/ --video tank.mp4 --picture carp.png",
+    )
     e.add_argument("project", help="project folder (created from --video and --picture if new)")
-    e.add_argument("--port", type=_int_range(0, 65535), default=0, help="port (default: a free one)")
+    e.add_argument(
+        "--port", type=_int_range(0, 65535), default=0, help="port (default: a free one)"
+    )
     e.add_argument("--host", default="127.0.0.1", help="interface (default 127.0.0.1 only)")
     e.add_argument("--video", help="source video for a new project")
     e.add_argument("--picture", help="target picture or mesh for a new project")
-    e.add_argument("--no-browser", dest="browser", action="store_false", help="don't open a browser")
+    e.add_argument(
+        "--no-browser", dest="browser", action="store_false", help="don't open a browser"
+    )
     e.set_defaults(func=cmd_edit)
 
-    d = sub.add_parser("demo", help="run the whole pipeline on the bundled default and say where the outputs are")
-    d.add_argument("-o", "--output", default="fishmocap-demo", help="output folder (default ./fishmocap-demo)")
-    d.add_argument("--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video")
+    d = sub.add_parser(
+        "demo", help="run the whole pipeline on the bundled default and say where the outputs are"
+    )
+    d.add_argument(
+        "-o", "--output", default="fishmocap-demo", help="output folder (default ./fishmocap-demo)"
+    )
+    d.add_argument(
+        "--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video"
+    )
     _progress_flag(d)
     d.set_defaults(func=cmd_demo)
 
-    s = sub.add_parser("synth", help="generate a synthetic top-view fish video with exact ground truth")
+    s = sub.add_parser(
+        "synth", help="generate a synthetic top-view fish video with exact ground truth"
+    )
     s.add_argument("output", help="video to write (.mp4); the truth goes beside it")
     s.add_argument("--size", type=_size, default=(960, 544))
     s.add_argument("--fps", type=_float_range(0.0, 1000.0), default=30.0)

@@ -60,6 +60,8 @@ def model_to_files(
     points: PathLike | dict[str, Any] | None = None,
     density: float = 1.0,
     flip: bool = False,
+    flip_up: bool = False,
+    texture: PathLike | None = None,
     u_num: int = 3,
     l_num: int = 15,
     harmonics: int = 5,
@@ -71,7 +73,15 @@ def model_to_files(
 
     pts = load_points(points) if isinstance(points, (str, os.PathLike)) else points
     model = build_model(
-        source, density=density, points=pts, flip=flip, u_num=u_num, l_num=l_num, harmonics=harmonics
+        source,
+        density=density,
+        points=pts,
+        flip=flip,
+        flip_up=flip_up,
+        texture=texture,
+        u_num=u_num,
+        l_num=l_num,
+        harmonics=harmonics,
     )
     save_model(model, output)
     if preview is not None:
@@ -89,7 +99,9 @@ def load_points(path: PathLike) -> dict[str, Any]:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise FormatError(f"points file {p}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):
-        raise FormatError(f"points file {p}: expected an object of named points, got {type(data).__name__}")
+        raise FormatError(
+            f"points file {p}: expected an object of named points, got {type(data).__name__}"
+        )
     return data
 
 
@@ -122,8 +134,14 @@ def retarget_to_file(
     model = load_model(model_path)
     edit_list = _load_edits(edits)
     anim = retarget_motion(
-        motion, model, interp=interp, smooth=smooth, deform=deform, first_frame=first_frame,
-        edits=edit_list, progress=progress,
+        motion,
+        model,
+        interp=interp,
+        smooth=smooth,
+        deform=deform,
+        first_frame=first_frame,
+        edits=edit_list,
+        progress=progress,
     )
     out = Path(output)
     name = out.name.lower()
@@ -139,8 +157,15 @@ def retarget_to_file(
         from .render.animate import render_animation
 
         render_animation(
-            model, anim, out, motion=motion, size=size, background=background,
-            side_by_side=side_by_side, source=source, progress=progress,
+            model,
+            anim,
+            out,
+            motion=motion,
+            size=size,
+            background=background,
+            side_by_side=side_by_side,
+            source=source,
+            progress=progress,
         )
     return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
 
@@ -184,7 +209,9 @@ def run_demo(
     say("[2/4] capturing its motion (paper §III–IV) …")
     motion_path = out / "fish.motion.json"
     overlay_path = out / "capture_overlay.mp4"
-    motion = capture_to_files(video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress)
+    motion = capture_to_files(
+        video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress
+    )
     outputs["motion"] = motion_path
     outputs["overlay"] = overlay_path
     say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")

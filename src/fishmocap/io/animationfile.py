@@ -20,7 +20,9 @@ from ..motion import Motion
 _AXIS = re.compile(r"^(up_axis|low_axis)\[(\d+)\]$")
 
 
-def controls_to_dict(anim: Any, *, motion: Motion | None = None, ndigits: int = 3) -> dict[str, Any]:
+def controls_to_dict(
+    anim: Any, *, motion: Motion | None = None, ndigits: int = 3
+) -> dict[str, Any]:
     """The JSON-ready dict of an :class:`~fishmocap.animation.Animation`'s control points."""
     singles = {k: np.asarray(v) for k, v in anim.controls.items() if not _AXIS.match(k)}
     axes: dict[str, list[tuple[int, np.ndarray]]] = {"up_axis": [], "low_axis": []}
@@ -58,6 +60,10 @@ def controls_to_dict(anim: Any, *, motion: Motion | None = None, ndigits: int = 
     return out
 
 
-def save_controls_json(anim: Any, path: str | os.PathLike[str], *, motion: Motion | None = None) -> None:
+def save_controls_json(
+    anim: Any, path: str | os.PathLike[str], *, motion: Motion | None = None
+) -> None:
     """Write :func:`controls_to_dict` atomically."""
-    write_text_atomic(path, json.dumps(controls_to_dict(anim, motion=motion), separators=(",", ":")))
+    write_text_atomic(
+        path, json.dumps(controls_to_dict(anim, motion=motion), separators=(",", ":"))
+    )

@@ -286,9 +286,15 @@ class LivePipeline:
         q1: queue.Queue[Any] = queue.Queue(maxsize=2)
         q2: queue.Queue[Any] = queue.Queue(maxsize=2)
         threads = [
-            threading.Thread(target=self._read, args=(slot, max_frames), name="fishmocap-read", daemon=True),
-            threading.Thread(target=self._capture, args=(slot, q1), name="fishmocap-capture", daemon=True),
-            threading.Thread(target=self._render, args=(q1, q2), name="fishmocap-render", daemon=True),
+            threading.Thread(
+                target=self._read, args=(slot, max_frames), name="fishmocap-read", daemon=True
+            ),
+            threading.Thread(
+                target=self._capture, args=(slot, q1), name="fishmocap-capture", daemon=True
+            ),
+            threading.Thread(
+                target=self._render, args=(q1, q2), name="fishmocap-render", daemon=True
+            ),
         ]
         t_start = time.perf_counter()
         for th in threads:
@@ -379,14 +385,18 @@ def run_live(
         nonlocal writer
         if record is not None and (window is None or window.recording):
             if writer is None:
-                writer = open_writer(record, fps=float(src.fps or 30.0), size=(img.shape[1], img.shape[0]))
+                writer = open_writer(
+                    record, fps=float(src.fps or 30.0), size=(img.shape[1], img.shape[0])
+                )
                 writer.__enter__()
             writer.write(img[..., :3] if img.shape[2] == 4 else img)
         if window is not None:
             window.show(img, pipe.stats)
 
     try:
-        stats = pipe.run(max_frames=frames, on_output=on_output, poll=window.poll if window else None)
+        stats = pipe.run(
+            max_frames=frames, on_output=on_output, poll=window.poll if window else None
+        )
     except BaseException as exc:
         if writer is not None:
             writer.__exit__(type(exc), exc, exc.__traceback__)
@@ -399,7 +409,11 @@ def run_live(
     if stats_path is not None:
         stats.save(stats_path)
     if stats.ended_by.startswith("source error"):
-        print(f"fishmocap: {stats.ended_by}; the recording holds what came before" if record else stats.ended_by)
+        print(
+            f"fishmocap: {stats.ended_by}; the recording holds what came before"
+            if record
+            else stats.ended_by
+        )
     return stats
 
 

@@ -85,5 +85,7 @@ class LiveStats:
             )
         if self.latency_ms:
             lat = d["latency_ms"]
-            parts.append(f"latency arrival → model: median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms")
+            parts.append(
+                f"latency arrival → model: median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms"
+            )
         return "\n".join(parts)

@@ -92,7 +92,10 @@ def render_animation(
         if motion is not None:
             size = (motion.source.width, motion.source.height)
         else:
-            size = (int(round(anim.world_size[0] / anim.scale_k)), int(round(anim.world_size[1] / anim.scale_k)))
+            size = (
+                int(round(anim.world_size[0] / anim.scale_k)),
+                int(round(anim.world_size[1] / anim.scale_k)),
+            )
     size = (int(size[0]) + int(size[0]) % 2, int(size[1]) + int(size[1]) % 2)
     kind, value = parse_background(background, size)
     need_source = kind == "video" or side_by_side
@@ -104,7 +107,9 @@ def render_animation(
                 f"source video {src_path!r} not found; pass --source with the video the motion came from"
             )
     renderer = Renderer(
-        model, size=size, world_size=tuple(anim.world_size),
+        model,
+        size=size,
+        world_size=tuple(anim.world_size),
         background=value if kind == "color" else (1.0, 1.0, 1.0, 1.0),
     )
     n = len(anim.times)
@@ -119,7 +124,9 @@ def render_animation(
         from .compose import side_by_side as compose
         from .overlay import draw_overlay
 
-        probe = compose(np.zeros((size[1], size[0], 3), np.uint8), np.zeros((size[1], size[0], 4), np.uint8))
+        probe = compose(
+            np.zeros((size[1], size[0], 3), np.uint8), np.zeros((size[1], size[0], 4), np.uint8)
+        )
         out_size = (probe.shape[1], probe.shape[0])
     with open_writer(output, fps=float(anim.fps), size=out_size) as writer:
         for i in tqdm(range(n), desc="rendering", unit="frame", disable=not progress):
