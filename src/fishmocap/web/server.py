@@ -107,6 +107,9 @@ class EditorHandler(BaseHTTPRequestHandler):
     server: EditorServer
     protocol_version = "HTTP/1.1"
     server_version = "fishmocap-editor"
+    # headers and body go out in two writes; with Nagle + delayed ACK each reply would
+    # wait ~40 ms on loopback — far too long for dragging
+    disable_nagle_algorithm = True
 
     # -- plumbing ------------------------------------------------------------------------
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002

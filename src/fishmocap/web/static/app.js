@@ -152,17 +152,19 @@ function svgPoint(svg, ev) {
 const sendPreview = latestWins(async (body, t0) => {
   const data = await api("POST", "/api/preview", body);
   if (!S.drag) return;
+  const tData = performance.now();
   meshView.setVertices(data.vertices, data.dims);
   S.verts = data.vertices;
   applyViews();
   meshView.draw();
-  // the frame is on screen once the browser has painted after this draw
-  requestAnimationFrame(() => {
-    const dt = performance.now() - t0;
-    S.latencies.push(dt); if (S.latencies.length > 1000) S.latencies.shift();
-    S.lastLatency = dt;
-    setStatus(`dragging ${body.point}: ${dt.toFixed(0)} ms`, "busy");
-  });
+  const tDrawn = performance.now();
+  // the drawn frame is presented with the next animation frame: time it at the one after
+  requestAnimationFrame(() => requestAnimationFrame(() => {
+    const rec = { data: tData - t0, drawn: tDrawn - t0, shown: performance.now() - t0 };
+    S.latencies.push(rec); if (S.latencies.length > 2000) S.latencies.shift();
+    S.lastLatency = rec.shown;
+    setStatus(`dragging ${body.point}: ${rec.shown.toFixed(0)} ms`, "busy");
+  }));
 });
 
 function startDrag(svg, space, ev) {
@@ -175,7 +177,7 @@ function startDrag(svg, space, ev) {
 }
 function moveDrag(ev) {
   const d = S.drag; if (!d) return;
-  const t0 = performance.now();
+  const t0 = ev.timeStamp || performance.now();  // when the input event happened
   const p = svgPoint(d.svg, ev);
   d.pos = [p.x, p.y]; d.moved = true;
   d.handle.setAttribute("cx", p.x); d.handle.setAttribute("cy", p.y);
