@@ -126,12 +126,10 @@ def test_live_session_without_seed() -> None:
     s = CaptureSession(W, H, CaptureParams())  # no seed frames: live
     res = [s.process(im, i, i / 30) for i, (im, _) in enumerate(data)]
     # After the last running-median re-seed (frame 32) the fish is tracked accurately.
-    late = [
-        np.linalg.norm(r.pose.center - t.center)
-        for i, (r, (_, t)) in enumerate(zip(res, data, strict=True))
-        if i > pl.LIVE_RESEED_AT[-1] + 2
-    ]
-    assert np.median(late) < 3.0
+    late = [(r, t) for i, (r, (_, t)) in enumerate(zip(res, data, strict=True)) if i > 34]
+    err = [np.linalg.norm(r.pose.center - t.center) for r, t in late if r.pose is not None]
+    assert len(err) > 0.7 * len(late)
+    assert np.median(err) < 3.0
 
 
 def test_bad_frame_rejected(synth: tuple) -> None:

@@ -52,7 +52,8 @@ class TrackResult:
     freeze : (H, W) uint8 {0, 255} or None
         Region whose background must not be updated next frame (the fish, dilated).
     components : int
-        Salient foreground components found in the frame.
+        Salient foreground components in the searched region (the whole frame while
+        searching, the region around the fish while tracking).
     state : {"acquired", "tracked", "held", "lost", "searching"}
         ``held``: no motion, kept by Otsu segmentation in the last region.
     """
@@ -74,8 +75,11 @@ def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
 
 
 def _disc(radius: int) -> np.ndarray:
+    # Small radii: a disc. Large ones (gates, freeze regions) are rough by nature, and a
+    # square kernel is much faster for OpenCV (separable) than a large ellipse.
     r = max(int(radius), 1)
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    shape = cv2.MORPH_ELLIPSE if r <= 3 else cv2.MORPH_RECT
+    return cv2.getStructuringElement(shape, (2 * r + 1, 2 * r + 1))
 
 
 class FishTracker:
@@ -124,6 +128,7 @@ class FishTracker:
         self._ref_area = 0.0
         self._at_border = False
         self._clean_mask: np.ndarray | None = None
+        self._box: tuple[int, int, int, int] | None = None
         self._merged_for = 0
         self._velocity = np.zeros(2)
         self._missing = 0
@@ -157,14 +162,19 @@ class FishTracker:
     def _commit(
         self, mask: np.ndarray, state: str, n_comp: int, *, merged: bool = False
     ) -> TrackResult:
-        m = mask > 0
-        h, w = m.shape
+        box = cv2.boundingRect(cv2.findNonZero(mask))
+        bx, by, bw, bh = box
+        pad = self._margin() + 1
+        h, w = mask.shape
+        fx0, fy0 = max(bx - pad, 0), max(by - pad, 0)
+        fx1, fy1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+        m = mask[fy0:fy1, fx0:fx1] > 0
         if merged:
             # Measurements are polluted: keep velocity, reference size and clean shape.
             self._merged_for += 1
         else:
             ys, xs = np.nonzero(m)
-            c = np.array([xs.mean(), ys.mean()])
+            c = np.array([xs.mean() + fx0, ys.mean() + fy0])
             if self._centroid is not None and self._missing == 0 and state != "acquired":
                 self._velocity = 0.5 * self._velocity + 0.5 * (c - self._centroid)
             else:
@@ -172,7 +182,7 @@ class FishTracker:
             self._centroid = c
             self._area = int(m.sum())
             # Slowly adapting reference size: a sudden growth is a merge, not the fish.
-            border = bool(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+            border = bx == 0 or by == 0 or bx + bw == w or by + bh == h
             if state == "acquired" or self._at_border:
                 self._ref_area = float(self._area)
             else:
@@ -181,9 +191,11 @@ class FishTracker:
             self._clean_mask = mask
             self._merged_for = 0
         self._mask = mask
+        self._box = (int(bx), int(by), int(bw), int(bh))
         self._missing = 0
         self._ever = True
-        freeze = cv2.dilate(mask, _disc(self._margin()))
+        freeze = np.zeros_like(mask)
+        freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(self._margin()))
         return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state)
 
     def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
@@ -239,13 +251,13 @@ class FishTracker:
         NoFishError
             ``select`` is on empty background in the first frame.
         """
-        labels, comps = find_components(foreground, min_area=self.min_area)
         first, self._first = self._first, False
+        if self._mask is not None and not (first and self.select is not None):
+            return self._follow(gray, foreground)
+        labels, comps = find_components(foreground, min_area=self.min_area)
         if first and self.select is not None:
             return self._acquire_selected(gray, labels, comps, index)
-        if self._mask is None:
-            return self._reacquire(gray, labels, comps)
-        return self._follow(gray, labels, comps)
+        return self._reacquire(gray, labels, comps)
 
     def _acquire_selected(
         self, gray: np.ndarray, labels: np.ndarray, comps: list[Component], index: int
@@ -307,12 +319,25 @@ class FishTracker:
                 return self._commit(mask, "acquired", len(comps))
         return self._lose(len(comps), "searching" if not self._ever else "lost")
 
-    def _follow(
-        self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]
-    ) -> TrackResult:
+    def _roi(self, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+        """Region the fish can be in this frame: its last box, grown by speed and size."""
+        assert self._box is not None
+        bx, by, bw, bh = self._box
+        e = self._margin() + int(np.ceil(2 * np.hypot(*self._velocity))) + max(bw, bh) // 2 + 4
+        h, w = shape
+        return max(bx - e, 0), max(by - e, 0), min(bx + bw + e, w), min(by + bh + e, h)
+
+    def _follow(self, gray_full: np.ndarray, fg_full: np.ndarray) -> TrackResult:
         assert self._mask is not None and self._polarity is not None
+        assert self._clean_mask is not None
+        # Everything below runs on a crop around the fish (full-frame dilations are slow).
+        x0, y0, x1, y1 = self._roi(gray_full.shape)
+        gray = gray_full[y0:y1, x0:x1]
+        labels, comps = find_components(fg_full[y0:y1, x0:x1], min_area=self.min_area)
+        prev = self._mask[y0:y1, x0:x1]
+        clean_prev = self._clean_mask[y0:y1, x0:x1]
         dx, dy = (int(round(v)) for v in self._velocity)
-        pred = _shift(self._mask, dx, dy)
+        pred = _shift(prev, dx, dy)
         gate = cv2.dilate(pred, _disc(self._margin()))
         # The previous shape, dilated only by what the prediction may be off.
         slack = _disc(int(np.ceil(np.hypot(*self._velocity))) + 2)
@@ -328,7 +353,7 @@ class FishTracker:
             # last clean velocity (brief contacts), until the two separate again.
             age = self._merged_for + 1
             sx, sy = (int(round(v * age)) for v in self._velocity)
-            clean = cv2.dilate(_shift(self._clean_mask, sx, sy), slack)
+            clean = cv2.dilate(_shift(clean_prev, sx, sy), slack)
             blob &= clean > 0
             mask, contrast, moved = self._segment_near(gray, blob, clean, clean)
         area = int(np.count_nonzero(mask))
@@ -342,7 +367,10 @@ class FishTracker:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
             return self._lose(len(comps))
-        return self._commit(mask, "tracked" if moved else "held", len(comps), merged=merged)
+        full = np.zeros_like(gray_full)
+        full[y0:y1, x0:x1] = mask
+        state = "tracked" if moved else "held"
+        return self._commit(full, state, len(comps), merged=merged)
 
     def _segment_near(
         self, gray: np.ndarray, blob: np.ndarray, pred: np.ndarray, allowed_still: np.ndarray

@@ -1,0 +1,115 @@
+"""Capture speed per stage (paper Table II) and accuracy, per background method.
+
+At 960x544 (the paper's processing size) on a synthetic video with exact truth
+(``fishmocap.synth``), or on a real clip. Decode alone and every capture run are measured
+side by side in one process, so the ratio "whole capture / decode alone" compares like
+with like (target: <= 2.5x).
+
+    python benchmarks/bench_capture.py                      # synthetic, 5 s, every method
+    python benchmarks/bench_capture.py --seconds 3 --methods median,vibe
+    python benchmarks/bench_capture.py --video ../shared/data/video/trout.avi --scale 0.5
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from fishmocap.capture.background import BACKGROUND_METHODS
+from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.io.sources import open_source
+
+
+def decode_alone(path: str) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    n = 0
+    with open_source(path) as src:
+        for _ in src:
+            n += 1
+    return time.perf_counter() - t0, n
+
+
+def run(path: str, method: str, scale: float, truth=None, shadow: bool = False) -> dict:
+    stages: dict[str, list[float]] = defaultdict(list)
+
+    def on_frame(frame, res) -> None:
+        for k, v in res.timings.items():
+            stages[k].append(v)
+
+    t0 = time.perf_counter()
+    motion = capture_video(
+        path, CaptureParams(background=method, scale=scale, shadow=shadow), progress=False,
+        on_frame=on_frame,
+    )
+    wall = time.perf_counter() - t0
+    out = {
+        "wall": wall,
+        "tracked": motion.tracked_fraction,
+        **{k: statistics.mean(v) for k, v in stages.items()},
+    }
+    if truth is not None:
+        bl = float(np.linalg.norm(truth.frames[0].pose.head - truth.frames[0].pose.tail))
+        err = defaultdict(list)
+        for f, t in zip(motion.frames, truth.frames, strict=False):
+            if f.pose is None:
+                continue
+            for name in ("center", "head", "tail"):
+                err[name].append(np.linalg.norm(getattr(f.pose, name) - getattr(t.pose, name)) / bl)
+        for name, e in err.items():
+            out[f"{name}_err"] = float(np.median(e)) * 100  # % of body length
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--video", help="a real clip instead of the synthetic video")
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--methods", default=",".join(BACKGROUND_METHODS))
+    ap.add_argument("--shadow", action="store_true", help="also turn on the shadow split")
+    ap.add_argument("--no-fish-shadow", action="store_true", help="synthetic video without a shadow")
+    args = ap.parse_args()
+
+    tmp = tempfile.TemporaryDirectory()
+    truth = None
+    if args.video:
+        path = args.video
+    else:
+        from fishmocap.synth import generate_fish_video
+
+        path = str(Path(tmp.name) / "synth.mp4")
+        video = generate_fish_video(
+            path, width=960, height=544, seconds=args.seconds, seed=2, shadow=not args.no_fish_shadow
+        )
+        truth = video.truth
+    run(path, "vibe", args.scale)  # warm-up: numba compile cache, file cache
+    dec, n = decode_alone(path)
+    print(f"{path}: {n} frames; decode alone {1e3 * dec / n:.2f} ms/frame")
+    head = (
+        f"{'method':8s} {'bg ms':>6s} {'filter':>6s} {'feat':>6s} {'total':>6s} "
+        f"{'wall ms':>7s} {'x decode':>8s} {'tracked':>7s}"
+    )
+    if truth is not None:
+        head += "  err % BL: centre head tail"
+    print(head)
+    for m in args.methods.split(","):
+        dec, _ = decode_alone(path)  # decode measured again beside each run
+        r = run(path, m, args.scale, truth, args.shadow)
+        line = (
+            f"{m:8s} {r['background']:6.2f} {r['filter']:6.2f} {r['features']:6.2f} "
+            f"{r['total']:6.2f} {1e3 * r['wall'] / n:7.2f} {r['wall'] / dec:8.2f} {r['tracked']:7.2f}"
+        )
+        if truth is not None:
+            line += f"  {r['center_err']:.2f} {r['head_err']:.2f} {r['tail_err']:.2f}"
+        print(line)
+    tmp.cleanup()
+
+
+if __name__ == "__main__":
+    main()
