@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
-import statistics
 import sys
 import tempfile
 import threading
@@ -29,8 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 
 
 def build(root: Path, density: float) -> None:
@@ -51,8 +57,13 @@ def build(root: Path, density: float) -> None:
 
 def summary(xs: list[float]) -> dict[str, float]:
     a = np.asarray(xs)
-    return {"n": int(a.size), "median": float(np.median(a)), "p95": float(np.percentile(a, 95)),
-            "max": float(a.max()), "mean": float(a.mean())}
+    return {
+        "n": int(a.size),
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "max": float(a.max()),
+        "mean": float(a.mean()),
+    }
 
 
 def main() -> int:
@@ -85,8 +96,9 @@ def main() -> int:
             t.append((time.perf_counter() - t0) * 1e3)
         server_ms = summary(t)
         conn = http.client.HTTPConnection(*srv.server_address[:2])
-        body = json.dumps({"model": "pic", "frame": 40, "point": "l_fin", "space": "model",
-                           "position": target})
+        body = json.dumps(
+            {"model": "pic", "frame": 40, "point": "l_fin", "space": "model", "position": target}
+        )
         t, size = [], 0
         for _ in range(50):
             t0 = time.perf_counter()
@@ -123,20 +135,31 @@ def main() -> int:
         srv.shutdown()
 
     res = {
-        "vertices": n_v, "backend": backend, "preview_json_bytes": size,
-        "server_preview_ms": server_ms, "http_preview_ms": http_ms,
-        "recompute_after_edit_ms": recompute_ms, "animation_frames": int(anim.n_frames),
+        "vertices": n_v,
+        "backend": backend,
+        "preview_json_bytes": size,
+        "server_preview_ms": server_ms,
+        "http_preview_ms": http_ms,
+        "recompute_after_edit_ms": recompute_ms,
+        "animation_frames": int(anim.n_frames),
         "browser_ms": {k: summary([r[k] for r in lat]) for k in ("data", "drawn", "shown")},
     }
     print(f"model: {n_v} vertices; page backend {backend}; preview reply {size / 1024:.0f} kB")
-    print(f"server preview: median {server_ms['median']:.1f} ms; HTTP round trip median "
-          f"{http_ms['median']:.1f} ms (p95 {http_ms['p95']:.1f})")
+    print(
+        f"server preview: median {server_ms['median']:.1f} ms; HTTP round trip median "
+        f"{http_ms['median']:.1f} ms (p95 {http_ms['p95']:.1f})"
+    )
     print(f"saved edit → whole animation ({anim.n_frames} frames) re-retargeted in {recompute_ms:.0f} ms")
     for k, s in res["browser_ms"].items():
-        print(f"drag → {k:<5}: median {s['median']:6.1f} ms  p95 {s['p95']:6.1f}  max {s['max']:6.1f}  (n={s['n']})")
+        print(
+            f"drag → {k:<5}: median {s['median']:6.1f} ms  p95 {s['p95']:6.1f}  "
+            f"max {s['max']:6.1f}  (n={s['n']})"
+        )
     shown = res["browser_ms"]["shown"]
-    print(f"target < 100 ms drag → shown: median {'met' if shown['median'] < 100 else 'NOT met'}, "
-          f"p95 {'met' if shown['p95'] < 100 else 'NOT met'}")
+    print(
+        f"target < 100 ms drag → shown: median {'met' if shown['median'] < 100 else 'NOT met'}, "
+        f"p95 {'met' if shown['p95'] < 100 else 'NOT met'}"
+    )
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
     return 0

@@ -27,14 +27,23 @@ import pytest
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
 ]
 
 
 def _chromium() -> str | None:
-    for c in (os.environ.get("FISHMOCAP_CHROMIUM"), "/usr/bin/chromium", shutil.which("chromium"),
-              shutil.which("chromium-browser")):
+    for c in (
+        os.environ.get("FISHMOCAP_CHROMIUM"),
+        "/usr/bin/chromium",
+        shutil.which("chromium"),
+        shutil.which("chromium-browser"),
+    ):
         if c and Path(c).is_file():
             return c
     return None
@@ -74,7 +83,9 @@ def open_editor(page: Any, url: str) -> None:
 
 
 def scrub_to(page: Any, frame: int) -> None:
-    page.eval_on_selector("#scrub", "(el, f) => { el.value = f; el.dispatchEvent(new Event('input')); }", frame)
+    page.eval_on_selector(
+        "#scrub", "(el, f) => { el.value = f; el.dispatchEvent(new Event('input')); }", frame
+    )
     page.wait_for_function(
         "f => (document.body.dataset.shown || '').startsWith(f + ':')", arg=frame, timeout=20_000
     )
@@ -158,14 +169,26 @@ def test_scrub_drag_reload_export(page: Any, server: Any, project_dir: Path) -> 
         page.click(f"button.export[data-format='{fmt}']")
         page.wait_for_function(
             "f => (document.querySelector('#exports a') || {}).textContent === 'carp.' + f",
-            arg=fmt, timeout=120_000,
+            arg=fmt,
+            timeout=120_000,
         )
         exported[fmt] = project_dir / "exports" / f"carp.{fmt}"
         plain = project_dir / f"plain.{fmt}"  # the unedited animation, from `fishmocap retarget`
         subprocess.run(
-            [sys.executable, "-m", "fishmocap", "retarget", str(project_dir / "fish.motion.json"),
-             str(project_dir / "carp.fishmodel"), "-o", str(plain), "--no-progress"],
-            check=True, timeout=120, capture_output=True,
+            [
+                sys.executable,
+                "-m",
+                "fishmocap",
+                "retarget",
+                str(project_dir / "fish.motion.json"),
+                str(project_dir / "carp.fishmodel"),
+                "-o",
+                str(plain),
+                "--no-progress",
+            ],
+            check=True,
+            timeout=120,
+            capture_output=True,
         )
     ours = json.loads(exported["json"].read_text())["frames"]
     theirs = json.loads((project_dir / "plain.json").read_text())["frames"]
@@ -228,7 +251,10 @@ def _start_server(project: Path, port: int = 0) -> tuple[subprocess.Popen[str], 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "fishmocap.web.server", str(project), str(port)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
     )
     assert proc.stdout is not None
     deadline = time.monotonic() + 60

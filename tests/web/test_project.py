@@ -32,8 +32,14 @@ def test_run_editor_creates_a_project_from_video_and_picture(
         threading.Thread(target=probe, daemon=True).start()
 
     root = tmp_path / "new"
-    run_editor(root, open_browser=False, video=base_project / "fish.mp4",
-               picture=base_project.parent / "carp.png", progress=False, ready=ready)
+    run_editor(
+        root,
+        open_browser=False,
+        video=base_project / "fish.mp4",
+        picture=base_project.parent / "carp.png",
+        progress=False,
+        ready=ready,
+    )
     out = capsys.readouterr().out
     assert "capturing" in out and "building the target model" in out and "http://127.0.0.1:" in out
     info = seen["info"]
@@ -50,13 +56,15 @@ def test_not_a_project_without_video_and_picture(tmp_path: Path) -> None:
 
 
 def test_project_json_cannot_point_outside(project_dir: Path, tmp_path: Path) -> None:
-    (project_dir / "project.json").write_text(json.dumps(
-        {"motion": "../outside.motion.json", "models": {"carp": "carp.fishmodel"}}))
+    (project_dir / "project.json").write_text(
+        json.dumps({"motion": "../outside.motion.json", "models": {"carp": "carp.fishmodel"}})
+    )
     (tmp_path / "outside.motion.json").write_text("{}")
     with pytest.raises(ProjectError, match="outside the project"):
         read_layout(project_dir)
-    (project_dir / "project.json").write_text(json.dumps(
-        {"motion": "fish.motion.json", "models": {"../x": "carp.fishmodel"}}))
+    (project_dir / "project.json").write_text(
+        json.dumps({"motion": "fish.motion.json", "models": {"../x": "carp.fishmodel"}})
+    )
     with pytest.raises(ProjectError, match="plain file name"):
         read_layout(project_dir)
     (project_dir / "project.json").write_text("{broken")

@@ -20,8 +20,15 @@ from fishmocap.retarget.edits import PoseEdit
 from fishmocap.retarget.twolevel import retarget_motion
 
 
-def call(srv: Any, method: str, path: str, body: Any = None, *, raw: bytes | None = None,
-         headers: dict[str, str] | None = None) -> tuple[int, Any, str]:
+def call(
+    srv: Any,
+    method: str,
+    path: str,
+    body: Any = None,
+    *,
+    raw: bytes | None = None,
+    headers: dict[str, str] | None = None,
+) -> tuple[int, Any, str]:
     host, port = srv.server_address[:2]
     conn = http.client.HTTPConnection(host, port, timeout=60)
     data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
@@ -87,8 +94,9 @@ def test_motion_curves_follow_the_true_motion(server: Any, project_dir: Path) ->
         pose = truth.frames[i].pose
         assert m["frames"][i]["points"]["l_fin"] == pytest.approx(pose.l_fin.tolist(), abs=1e-3)
         h = math.degrees(math.atan2(-pose.m_dir[1], pose.m_dir[0]))
-        assert (m["curves"]["heading"][i] - h) % 360 == pytest.approx(0, abs=1e-2) or \
-            (m["curves"]["heading"][i] - h) % 360 == pytest.approx(360, abs=1e-2)
+        assert (m["curves"]["heading"][i] - h) % 360 == pytest.approx(0, abs=1e-2) or (
+            m["curves"]["heading"][i] - h
+        ) % 360 == pytest.approx(360, abs=1e-2)
     c5, c4 = truth.frames[5].pose.center, truth.frames[4].pose.center
     assert m["curves"]["speed"][5] == pytest.approx(np.linalg.norm(c5 - c4) * 15.0, rel=1e-3)
     assert m["curves"]["speed"][0] is None
@@ -115,7 +123,9 @@ def test_vertices_are_the_retargeted_animation(server: Any, project_dir: Path) -
         v = get(server, f"/api/vertices/carp/{frame}")
         expect = anim.vertices[out_index(anim, frame)]
         assert np.allclose(np.reshape(v["vertices"], (-1, 2)), expect, atol=2e-3)
-        assert v["controls"]["l_fin"] == pytest.approx(anim.controls["l_fin"][out_index(anim, frame)], abs=2e-3)
+        assert v["controls"]["l_fin"] == pytest.approx(
+            anim.controls["l_fin"][out_index(anim, frame)], abs=2e-3
+        )
 
 
 # -- editing -------------------------------------------------------------------------------
@@ -123,11 +133,19 @@ def test_model_edit_preview_is_the_saved_key_and_stays_in_span(server: Any) -> N
     before = {f: np.array(get(server, f"/api/vertices/carp/{f}")["vertices"]) for f in range(30)}
     base = get(server, "/api/vertices/carp/12")
     target = (np.array(base["controls"]["l_fin"]) + [6.0, -9.0]).tolist()
-    st, prev, _ = call(server, "POST", "/api/preview",
-                       {"model": "carp", "frame": 12, "point": "l_fin", "space": "model", "position": target})
+    st, prev, _ = call(
+        server,
+        "POST",
+        "/api/preview",
+        {"model": "carp", "frame": 12, "point": "l_fin", "space": "model", "position": target},
+    )
     assert st == 200 and prev["controls"]["l_fin"] == pytest.approx(target, abs=1e-3)
-    st, state, _ = call(server, "POST", "/api/edits",
-                        {"frame": 12, "point": "l_fin", "space": "model", "target": target, "span": 4})
+    st, state, _ = call(
+        server,
+        "POST",
+        "/api/edits",
+        {"frame": 12, "point": "l_fin", "space": "model", "target": target, "span": 4},
+    )
     assert st == 201 and len(state["edits"]) == 1 and state["can_undo"]
     after = {f: np.array(get(server, f"/api/vertices/carp/{f}")["vertices"]) for f in range(30)}
     assert np.allclose(after[12], prev["vertices"], atol=2e-3)  # what the drag showed is what was saved
@@ -139,8 +157,12 @@ def test_model_edit_preview_is_the_saved_key_and_stays_in_span(server: Any) -> N
 def test_capture_edit_moves_the_captured_point(server: Any, project_dir: Path) -> None:
     truth = load_motion(project_dir / "fish.motion.json")
     p = truth.frames[8].pose.tail + [0.0, 7.0]
-    st, state, _ = call(server, "POST", "/api/edits",
-                        {"frame": 8, "point": "tail", "space": "capture", "target": p.tolist(), "span": 3})
+    st, state, _ = call(
+        server,
+        "POST",
+        "/api/edits",
+        {"frame": 8, "point": "tail", "space": "capture", "target": p.tolist(), "span": 3},
+    )
     assert st == 201
     m = get(server, "/api/motion")
     assert m["frames"][8]["points"]["tail"] == pytest.approx(p.tolist(), abs=1e-3)
@@ -177,10 +199,22 @@ def test_export_is_fishmocap_retarget_with_the_edits(server: Any, project_dir: P
     data = get(server, r["url"])
     cli_out = project_dir / "cli.mp4"
     subprocess.run(
-        [sys.executable, "-m", "fishmocap", "retarget", str(project_dir / "fish.motion.json"),
-         str(project_dir / "carp.fishmodel"), "-o", str(cli_out), "--edits",
-         str(project_dir / "edits.json"), "--no-progress"],
-        check=True, timeout=120, capture_output=True,
+        [
+            sys.executable,
+            "-m",
+            "fishmocap",
+            "retarget",
+            str(project_dir / "fish.motion.json"),
+            str(project_dir / "carp.fishmodel"),
+            "-o",
+            str(cli_out),
+            "--edits",
+            str(project_dir / "edits.json"),
+            "--no-progress",
+        ],
+        check=True,
+        timeout=120,
+        capture_output=True,
     )
 
     def frames(src: Any) -> list[np.ndarray]:
@@ -193,11 +227,21 @@ def test_export_is_fishmocap_retarget_with_the_edits(server: Any, project_dir: P
 
 
 # -- refusals ------------------------------------------------------------------------------
-@pytest.mark.parametrize("path", [
-    "/static/../server.py", "/static/..%2fserver.py", "/static/%2e%2e/project.py",
-    "/api/exports/..%2f..%2fedits.json", "/api/exports/../edits.json", "/api/model/..%2fcarp",
-    "/static/server.py", "/api/exports/.editor", "/static/..\\server.py", "/%2e%2e/%2e%2e/etc/passwd",
-])
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/static/../server.py",
+        "/static/..%2fserver.py",
+        "/static/%2e%2e/project.py",
+        "/api/exports/..%2f..%2fedits.json",
+        "/api/exports/../edits.json",
+        "/api/model/..%2fcarp",
+        "/static/server.py",
+        "/api/exports/.editor",
+        "/static/..\\server.py",
+        "/%2e%2e/%2e%2e/etc/passwd",
+    ],
+)
 def test_no_path_traversal(server: Any, path: str) -> None:
     status, body, ctype = call(server, "GET", path)
     assert status in (400, 404) and "json" in ctype and body["error"]
@@ -252,8 +296,11 @@ def test_edits_survive_a_new_server(project_dir: Path) -> None:
             srv.shutdown()
             srv.server_close()
 
-    run(lambda s: call(s, "POST", "/api/edits",
-                       {"frame": 5, "point": "r_fin", "space": "model", "target": [1.0, 2.0]}))
+    run(
+        lambda s: call(
+            s, "POST", "/api/edits", {"frame": 5, "point": "r_fin", "space": "model", "target": [1.0, 2.0]}
+        )
+    )
     run(lambda s: call(s, "PUT", "/api/session", {"frame": 5}))
 
     def check(s: Any) -> None:

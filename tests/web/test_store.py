@@ -14,8 +14,13 @@ from fishmocap.web.store import EditStore, SessionStore
 
 
 def make_store(tmp_path: Path) -> EditStore:
-    return EditStore(tmp_path / "edits.json", tmp_path / ".editor" / "history.json",
-                     validate=validate_edit, dump=dump_edits, load=load_edits_doc)
+    return EditStore(
+        tmp_path / "edits.json",
+        tmp_path / ".editor" / "history.json",
+        validate=validate_edit,
+        dump=dump_edits,
+        load=load_edits_doc,
+    )
 
 
 def edit(frame: int = 3, point: str = "l_fin", x: float = 10.0, **kw) -> dict:

@@ -117,7 +117,9 @@ def _check_retarget(opts: Any, where: str) -> dict[str, Any]:
         raise FormatError(f"{where}: 'retarget' must be an object, got {type(opts).__name__}")
     unknown = sorted(set(opts) - set(RETARGET_DEFAULTS))
     if unknown:
-        raise FormatError(f"{where}: unknown retarget options {unknown}; expected {sorted(RETARGET_DEFAULTS)}")
+        raise FormatError(
+            f"{where}: unknown retarget options {unknown}; expected {sorted(RETARGET_DEFAULTS)}"
+        )
     out = dict(RETARGET_DEFAULTS)
     out.update(opts)
     if not isinstance(out["interp"], int) or not 0 <= out["interp"] <= 30:
@@ -160,7 +162,10 @@ def read_layout(root: PathLike) -> Layout:
         models = {safe_name(k, "model name"): rel(v, f"model {k!r}") for k, v in models_doc.items()}
         video = rel(doc["video"], "video") if doc.get("video") else None
         return Layout(
-            root_p, rel(doc["motion"], "motion"), models, video,
+            root_p,
+            rel(doc["motion"], "motion"),
+            models,
+            video,
             _check_retarget(doc.get("retarget", {}), str(pj)),
         )
     motions = sorted(root_p.glob(f"*{MOTION_SUFFIX}"))
@@ -181,7 +186,11 @@ def read_layout(root: PathLike) -> Layout:
 
 
 def create_project(
-    root: PathLike, video: PathLike, picture: PathLike, *, progress: bool = True,
+    root: PathLike,
+    video: PathLike,
+    picture: PathLike,
+    *,
+    progress: bool = True,
     say: Callable[[str], None] = print,
 ) -> Layout:
     """Make a project from a video and a picture (or 3D mesh): capture, build the model.
@@ -287,7 +296,8 @@ class FrameCache:
             with open_source(self.spec) as src:  # type: ignore[arg-type]
                 for frame in src:
                     ok, buf = cv2.imencode(
-                        ".jpg", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR),
+                        ".jpg",
+                        cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR),
                         [cv2.IMWRITE_JPEG_QUALITY, 92],
                     )
                     with self._cond:
@@ -321,6 +331,8 @@ class FrameCache:
         if data is None:
             return None
         bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ProjectError(f"frame {index}: its cached JPEG does not decode")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
@@ -441,8 +453,11 @@ class Project:
         }
         (self.root / STATE_DIR).mkdir(exist_ok=True)
         self.edits = EditStore(
-            self.root / EDITS_FILE, self.root / STATE_DIR / "history.json",
-            validate=validate_edit, dump=dump_edits, load=load_edits_doc,
+            self.root / EDITS_FILE,
+            self.root / STATE_DIR / "history.json",
+            validate=validate_edit,
+            dump=dump_edits,
+            load=load_edits_doc,
         )
         self.session = SessionStore(self.root / STATE_DIR / "session.json")
         self._lock = threading.RLock()
@@ -485,13 +500,21 @@ class Project:
             "name": self.root.name,
             "source": {
                 "path": Path(src.path).name if src.path else None,
-                "width": src.width, "height": src.height, "fps": src.fps,
-                "frame_count": self.n_frames, "has_video": self.video_spec is not None,
+                "width": src.width,
+                "height": src.height,
+                "fps": src.fps,
+                "frame_count": self.n_frames,
+                "has_video": self.video_spec is not None,
             },
             "motion": self.layout.motion.name,
             "models": {
-                n: {"kind": m.kind, "vertices": m.n_vertices, "triangles": m.n_triangles,
-                    "is_3d": m.is_3d, "textured": m.texture is not None}
+                n: {
+                    "kind": m.kind,
+                    "vertices": m.n_vertices,
+                    "triangles": m.n_triangles,
+                    "is_3d": m.is_3d,
+                    "textured": m.texture is not None,
+                }
                 for n, m in self.models.items()
             },
             "control_points": _control_names(first),
@@ -517,12 +540,18 @@ class Project:
             if self._curves is None or self._curves[0] != v:
                 m = self.edited_motion()
                 frames = [
-                    {"index": f.index, "time": round(f.time, 6), "tracked": f.pose is not None,
-                     "points": pose_points(f.pose) if f.pose is not None else None}
+                    {
+                        "index": f.index,
+                        "time": round(f.time, 6),
+                        "tracked": f.pose is not None,
+                        "points": pose_points(f.pose) if f.pose is not None else None,
+                    }
                     for f in m.frames
                 ]
-                self._curves = (v, {"fps": m.source.fps, "frames": frames,
-                                    "curves": motion_curves(m), "edits_version": v})
+                self._curves = (
+                    v,
+                    {"fps": m.source.fps, "frames": frames, "curves": motion_curves(m), "edits_version": v},
+                )
             return self._curves[1]
 
     def frame_jpeg(self, index: int, *, overlay: bool = True) -> bytes:
@@ -556,7 +585,9 @@ class Project:
         m = self.model(name)
         rest = pose_points(m.rest)
         return {
-            "name": name, "kind": m.kind, "is_3d": m.is_3d,
+            "name": name,
+            "kind": m.kind,
+            "is_3d": m.is_3d,
             "dims": int(m.vertices.shape[1]),
             "vertices": np.round(m.vertices, 4).ravel().tolist(),
             "triangles": m.triangles.ravel().tolist(),
@@ -575,8 +606,12 @@ class Project:
     # -- retargeting ---------------------------------------------------------------------
     def _retarget_kwargs(self) -> dict[str, Any]:
         r = self.layout.retarget
-        return {"interp": r["interp"], "smooth": r["smooth"], "deform": r["deform"],
-                "first_frame": r["first_frame"]}
+        return {
+            "interp": r["interp"],
+            "smooth": r["smooth"],
+            "deform": r["deform"],
+            "first_frame": r["first_frame"],
+        }
 
     def animation(self, name: str) -> Any:
         """The whole retargeted animation with the current edits (cached per edit version)."""
@@ -589,8 +624,9 @@ class Project:
             if cached is not None and cached[0] == v:
                 return cached[1]
             edits = edit_objects(self.edits.list())
-            anim = retarget_motion(self.motion, model, edits=edits or None, progress=False,
-                                   **self._retarget_kwargs())
+            anim = retarget_motion(
+                self.motion, model, edits=edits or None, progress=False, **self._retarget_kwargs()
+            )
             self._anims[name] = (v, anim)
             return anim
 
@@ -603,11 +639,17 @@ class Project:
         self.check_frame(frame)
         anim = self.animation(name)
         j = self._output_index(anim, frame)
-        return self._pack(anim.vertices[j], {k: v[j] for k, v in anim.controls.items()},
-                          frame=frame, tracked=bool(anim.tracked[j]), anim=anim)
+        return self._pack(
+            anim.vertices[j],
+            {k: v[j] for k, v in anim.controls.items()},
+            frame=frame,
+            tracked=bool(anim.tracked[j]),
+            anim=anim,
+        )
 
-    def _pack(self, verts: np.ndarray, controls: dict[str, Any], *, frame: int, tracked: bool,
-              anim: Any) -> dict[str, Any]:
+    def _pack(
+        self, verts: np.ndarray, controls: dict[str, Any], *, frame: int, tracked: bool, anim: Any
+    ) -> dict[str, Any]:
         return {
             "frame": frame,
             "tracked": tracked,
@@ -626,8 +668,7 @@ class Project:
         with self._lock:
             cached = self._retargeters.get(name)
             if cached is None or cached[0] != init_len:
-                rt = Retargeter(self.model(name), deform=self.layout.retarget["deform"],
-                                init_len=init_len)
+                rt = Retargeter(self.model(name), deform=self.layout.retarget["deform"], init_len=init_len)
                 cached = (init_len, rt)
                 self._retargeters[name] = cached
             return cached[1]
@@ -677,8 +718,7 @@ class Project:
         if space == "model":
             overrides = dict(controls)
             overrides[point] = pos
-            verts, ctrl = rt.retarget_pose(pose or self.motion.tracked_frames[0].pose,
-                                           overrides=overrides)
+            verts, ctrl = rt.retarget_pose(pose or self.motion.tracked_frames[0].pose, overrides=overrides)
         else:
             if pose is None:
                 raise ValueError(f"frame {frame}: the fish is not tracked here, no captured point to move")
@@ -702,11 +742,18 @@ class Project:
         r = self.layout.retarget
         edits = edit_objects(self.edits.list())
         job = _EXPORT_POOL.submit(
-            retarget_to_file, self.layout.motion, self.layout.models[name], out,
-            interp=r["interp"], smooth=r["smooth"], deform=r["deform"],
-            first_frame=r["first_frame"], background=r["background"],
+            retarget_to_file,
+            self.layout.motion,
+            self.layout.models[name],
+            out,
+            interp=r["interp"],
+            smooth=r["smooth"],
+            deform=r["deform"],
+            first_frame=r["first_frame"],
+            background=r["background"],
             source=self.video_spec if r["background"] == "video" else None,
-            edits=edits or None, progress=progress,
+            edits=edits or None,
+            progress=progress,
         )
         job.result()
         return out

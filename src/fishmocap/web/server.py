@@ -215,7 +215,10 @@ class EditorHandler(BaseHTTPRequestHandler):
     def _model_name(self, m: str) -> str:
         name = unquote(m)
         if name not in self.project.models:
-            raise ApiError(HTTPStatus.NOT_FOUND, f"no model named {name!r}; the project has {sorted(self.project.models)}")
+            raise ApiError(
+                HTTPStatus.NOT_FOUND,
+                f"no model named {name!r}; the project has {sorted(self.project.models)}",
+            )
         return name
 
     @staticmethod
@@ -330,8 +333,9 @@ class EditorHandler(BaseHTTPRequestHandler):
         ctype = mimetypes.guess_type(p.name)[0] or "application/octet-stream"
         if p.suffix == ".glb":
             ctype = "model/gltf-binary"
-        self._send(200, p.read_bytes(), ctype,
-                   extra={"Content-Disposition": f'attachment; filename="{p.name}"'})
+        self._send(
+            200, p.read_bytes(), ctype, extra={"Content-Disposition": f'attachment; filename="{p.name}"'}
+        )
 
 
 class EditorServer(ThreadingHTTPServer):
@@ -405,7 +409,8 @@ def run_editor(
     if _needs_creation(root):
         if video is None or picture is None:
             raise ProjectError(
-                f"{root} is not an editor project (no motion or model); pass --video and --picture to create it"
+                f"{root} is not an editor project (no motion or model); "
+                "pass --video and --picture to create it"
             )
         print(f"creating project {root} …", flush=True)
         create_project(root, video, picture, progress=progress)
