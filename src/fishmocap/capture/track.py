@@ -323,7 +323,7 @@ class FishTracker:
         """Region the fish can be in this frame: its last box, grown by speed and size."""
         assert self._box is not None
         bx, by, bw, bh = self._box
-        e = self._margin() + int(np.ceil(2 * np.hypot(*self._velocity))) + max(bw, bh) // 2 + 4
+        e = self._margin() + int(np.ceil(2 * np.hypot(*self._velocity))) + max(bw, bh) // 4 + 4
         h, w = shape
         return max(bx - e, 0), max(by - e, 0), min(bx + bw + e, w), min(by + bh + e, h)
 
