@@ -163,8 +163,8 @@ def _vibe_init(median: np.ndarray, n_samples: int, state: np.ndarray) -> np.ndar
         for x in range(w):
             for k in range(n_samples):
                 r = _xorshift(state)
-                yy = y + np.int64(r % np.uint32(3)) - 1
-                xx = x + np.int64((r >> np.uint32(8)) % np.uint32(3)) - 1
+                yy = y + int(r % np.uint32(3)) - 1
+                xx = x + int((r >> np.uint32(8)) % np.uint32(3)) - 1
                 yy = min(max(yy, 0), h - 1)
                 xx = min(max(xx, 0), w - 1)
                 samples[y, x, k] = median[yy, xx]
@@ -281,13 +281,14 @@ class ViBeBackground(BackgroundModel):
     def _apply(self, gray: np.ndarray, freeze: np.ndarray | None) -> np.ndarray:
         assert self._samples is not None and self._out is not None  # set by seed()
         use = freeze is not None
+        fr = freeze if freeze is not None else self._nofreeze
         _vibe_apply(
             gray,
             self._samples,
             self.radius,
             self.min_matches,
             self.subsampling,
-            freeze if use else self._nofreeze,
+            fr,
             use,
             self._state,
             self._out,
@@ -340,7 +341,7 @@ class MedianBackground(BackgroundModel):
             up = cv2.compare(gray, bg, cv2.CMP_GT)
             down = cv2.compare(gray, bg, cv2.CMP_LT)
             if freeze is not None:
-                keep = cv2.compare(freeze, 0, cv2.CMP_EQ)
+                keep = np.where(freeze == 0, np.uint8(255), np.uint8(0))
                 cv2.bitwise_and(up, keep, dst=up)
                 cv2.bitwise_and(down, keep, dst=down)
             step = np.full_like(bg, self.rate)

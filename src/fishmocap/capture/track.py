@@ -347,7 +347,7 @@ class FishTracker:
         # Entering through the border the fish grows legitimately: no merge test then.
         limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
         mask, contrast, moved = self._segment_near(gray, blob, pred, cv2.dilate(pred, slack))
-        merged = blob.sum() > limit or np.count_nonzero(mask) > limit
+        merged = bool(blob.sum() > limit or np.count_nonzero(mask) > limit)
         if merged:
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity (brief contacts), until the two separate again.
