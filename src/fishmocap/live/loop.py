@@ -1,77 +1,297 @@
 """Real time: frames arrive → capture → retarget → render → display / record.
 
-Four stages overlap in a pipeline of threads (numpy, OpenCV, numba and PyAV release the
-GIL in their inner loops):
+The stages run in a pipeline of threads, so that they overlap (OpenCV, numpy, PyAV and
+the GL driver release the GIL in their inner loops)::
 
-``reader`` (decode) → ``capture`` (background, filter, features, retarget) → ``render`` →
-``output`` (the main thread: window, recording).
+    reader thread      decode (file) or grab (camera)          ─┐ hand-over slot
+    capture thread     background, filter, features (§III),     │ (latest wins when live)
+                       Kalman filter (§V C), retarget (Alg. 2–3) ─┤ queue (1–2 items)
+    calling thread     render (the GL context lives here), compose,─┤ queue (2 items)
+                       window                                      │
+    encoder thread     H.264 (render.writers, atomic)            ◀─┘
 
-Between the reader and the capture stage sits a one-frame *latest-wins* slot when the
-source is live (a camera, or a file played at its own pace): if the loop falls behind,
-the oldest frame is dropped and counted instead of lagging further and further behind.
-For a plain file read as fast as possible nothing is dropped (the reader waits).
+*Dropping.* A live source (a camera, or a file played at its own pace with
+``open_source(..., realtime=True)``) is read continuously by the reader thread into a
+one-frame *latest-wins* slot: when the capture stage is still busy with an earlier frame
+the waiting one is replaced by the newer one and counted in ``LiveStats.frames_dropped``
+(a :class:`~fishmocap.io.sources.RealtimeSource` also counts the frames it overwrote
+itself). So the loop never lags further and further behind a camera; it shows fewer
+frames instead, and says how many it skipped. A plain file is read as fast as the loop
+goes and nothing is dropped (the reader waits).
+
+*Untracked frames* (the fish left the view, the camera is covered) are data: the model
+holds its last tracked pose until the fish is found again, and the capture overlay says
+"not tracked". The Kalman filter bridges short gaps and restarts after long ones.
+
+*Recording* keeps the source's timeline: a frame the loop dropped is filled with the
+previous output frame, so the video plays at the source's speed. It is written through
+:func:`fishmocap.render.writers.open_writer` (atomic) and closed — not aborted — when the
+source ends or a camera disconnects, so it holds everything before.
 """
 
 from __future__ import annotations
 
+import collections
 import os
 import queue
+import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import FishmocapError, SourceError
+from ..errors import FishmocapError, NoFishError, SourceError
 from ..model import TargetModel, compute_skeleton
+from ..motion import FishPose
 from .stats import LiveStats
+
+__all__ = [
+    "DisplayError",
+    "FrameSlot",
+    "LivePipeline",
+    "Recorder",
+    "run_live",
+]
 
 _END = object()
 
+#: Untracked source frames after which the Kalman filter restarts instead of bridging.
+MAX_GAP = 15
+#: Gap in pixels between the source panel and the model panel of the composed view.
+PANEL_GAP = 8
 
-class LatestSlot:
-    """A one-item hand-over. ``drop=True``: a new item replaces an unread one (counted)."""
 
-    def __init__(self, *, drop: bool) -> None:
-        self._drop = drop
-        self._cv = threading.Condition()
-        self._item: Any = None
-        self._has = False
-        self._closed = False
+class DisplayError(FishmocapError):
+    """No display for the live window (run with ``--headless``), or it cannot be opened."""
+
+
+# ------------------------------------------------------------------------- hand-overs
+
+
+class FrameSlot:
+    """A small FIFO hand-over between two threads.
+
+    Parameters
+    ----------
+    capacity : int
+        Items held at most.
+    drop : bool
+        True: a put into a full slot replaces the *oldest* item, which is counted in
+        :attr:`dropped` (live input: latest wins). False: the put waits for room.
+    """
+
+    def __init__(self, *, capacity: int = 1, drop: bool) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity: expected >= 1, got {capacity!r}")
+        self.capacity = int(capacity)
+        self.drop = bool(drop)
         self.dropped = 0
+        self._items: collections.deque[Any] = collections.deque()
+        self._cv = threading.Condition()
+        self._closed = False
 
     def put(self, item: Any) -> bool:
+        """Hand an item over; False once the slot is closed (the item is discarded)."""
         with self._cv:
-            if not self._drop:
-                while self._has and not self._closed:
+            if not self.drop:
+                while len(self._items) >= self.capacity and not self._closed:
                     self._cv.wait(0.1)
             if self._closed:
                 return False
-            if self._has:
+            if len(self._items) >= self.capacity:
+                self._items.popleft()
                 self.dropped += 1
-            self._item, self._has = item, True
+            self._items.append(item)
             self._cv.notify_all()
             return True
 
     def get(self, timeout: float | None = None) -> Any:
+        """The oldest item; ``_END`` once closed and empty; ``queue.Empty`` on timeout."""
         with self._cv:
             end = None if timeout is None else time.perf_counter() + timeout
-            while not self._has:
+            while not self._items:
                 if self._closed:
                     return _END
                 rest = None if end is None else end - time.perf_counter()
                 if rest is not None and rest <= 0:
                     raise queue.Empty
                 self._cv.wait(0.1 if rest is None else min(rest, 0.1))
-            item, self._item, self._has = self._item, None, False
+            item = self._items.popleft()
             self._cv.notify_all()
             return item
 
     def close(self) -> None:
+        """No more puts; gets drain what is left, then return ``_END``."""
         with self._cv:
             self._closed = True
             self._cv.notify_all()
+
+
+@dataclass(slots=True, eq=False)
+class _Arrived:
+    frame: Any  # io.sources.Frame
+    t_arrival: float  # perf_counter() when the reader got it
+    decode_ms: float | None  # only for files read as fast as possible
+
+
+@dataclass(slots=True, eq=False)
+class _Captured:
+    arrived: _Arrived
+    pose: FishPose | None  # source px, as captured (the overlay shows the measurement)
+    vertices: np.ndarray | None  # world units; the held pose when untracked
+    scale_k: float  # Eq. 11 of the retargeter that made ``vertices``
+    state: str
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- recording
+
+
+class Recorder:
+    """Encodes composed frames on its own thread (``render.writers``, atomic).
+
+    Frames are queued (at most ``depth``); :meth:`put` waits when the encoder is behind,
+    which holds the capture stage back and so makes the reader drop (live) or wait (file).
+    Give each frame its source index: a gap is filled with the previous frame so that the
+    video keeps the source's timeline.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Output (``.mp4``, ``.gif``, ``.webp``, a folder or PNG pattern).
+    fps : float
+        The source's frame rate.
+    depth : int
+        Frames queued at most.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, fps: float, depth: int = 2) -> None:
+        self.path = Path(path)
+        self.fps = float(fps) if fps and fps > 0 else 30.0
+        self.frames_written = 0
+        self.error: BaseException | None = None
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=max(1, depth))
+        self._writer: Any = None
+        self._last_index: int | None = None
+        self._thread = threading.Thread(target=self._run, name="fishmocap-encode", daemon=True)
+        self._thread.start()
+
+    def put(self, image: np.ndarray, index: int) -> None:
+        """Queue one (H, W, 3) uint8 frame; ``image`` must not change until it is encoded
+        (the pipeline hands over frames from a ring of ``depth + 2`` buffers)."""
+        if self.error is not None:
+            return
+        self._q.put((image, int(index)))
+
+    def _run(self) -> None:
+        from ..render.writers import open_writer
+
+        while True:
+            item = self._q.get()
+            if item is _END:
+                break
+            if self.error is not None:
+                continue
+            image, index = item
+            try:
+                if self._writer is None:
+                    h, w = image.shape[:2]
+                    self._writer = open_writer(self.path, fps=self.fps, size=(w, h))
+                repeat = 1
+                if self._last_index is not None and index > self._last_index + 1:
+                    repeat = index - self._last_index  # dropped frames: hold the previous view
+                    for _ in range(repeat - 1):
+                        self._writer.write(self._prev)
+                self._writer.write(image)
+                self._prev = image
+                self._last_index = index
+                self.frames_written += repeat
+            except BaseException as exc:  # surfaced by close()
+                self.error = exc
+
+    def close(self, *, abort: bool = False) -> None:
+        """Finish the file (or discard it with ``abort``); raise what the encoder hit."""
+        self._q.put(_END)
+        self._thread.join()
+        w, self._writer = self._writer, None
+        if w is not None:
+            if abort or self.error is not None:
+                w.abort()
+            else:
+                w.close()
+        if self.error is not None and not abort:
+            raise self.error
+
+
+def _recording_paths(record: str | os.PathLike[str] | None) -> Callable[[], Path]:
+    """Paths of successive recordings: OUT.mp4, OUT-2.mp4, … (or a timestamped name)."""
+    n = 0
+
+    def next_path() -> Path:
+        nonlocal n
+        n += 1
+        if record is None:
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            return Path(f"fishmocap-live-{stamp}" + (f"-{n}" if n > 1 else "") + ".mp4")
+        p = Path(record)
+        return p if n == 1 else p.with_name(f"{p.stem}-{n}{p.suffix}")
+
+    return next_path
+
+
+# ---------------------------------------------------------------------------- the loop
+
+
+class _Composer:
+    """Source frame with the capture overlay beside the rendered model (paper Fig. 6),
+    written into a ring of preallocated buffers (no per-frame allocation of the output)."""
+
+    def __init__(self, src_size: tuple[int, int], model_size: tuple[int, int], ring: int) -> None:
+        sw, sh = src_size
+        mw, mh = model_size
+        self.src_w, self.src_h = sw, sh
+        self._mw = max(1, int(round(mw * sh / mh)))  # the model panel at the source's height
+        w = sw + PANEL_GAP + self._mw
+        self.size = (w + w % 2, sh + sh % 2)  # even for H.264
+        self._ring = [np.full((self.size[1], self.size[0], 3), 255, np.uint8) for _ in range(ring)]
+        self._i = 0
+
+    def compose(self, image: np.ndarray, pose: FishPose | None, model_rgb: np.ndarray) -> np.ndarray:
+        import cv2
+
+        from ..render.overlay import draw_overlay
+
+        out = self._ring[self._i]
+        self._i = (self._i + 1) % len(self._ring)
+        sw, sh = self.src_w, self.src_h
+        out[:sh, :sw] = draw_overlay(image, pose)
+        x0 = sw + PANEL_GAP
+        if model_rgb.shape[:2] == (sh, self._mw):
+            out[:sh, x0 : x0 + self._mw] = model_rgb
+        else:
+            cv2.resize(model_rgb, (self._mw, sh), dst=out[:sh, x0 : x0 + self._mw],
+                       interpolation=cv2.INTER_AREA)
+        return out
+
+
+def _kalman_noise(pose0: FishPose, init_len: float) -> tuple[np.ndarray, np.ndarray]:
+    """Process / measurement noise of the causal Kalman filter on the motion parameters,
+    as :func:`~fishmocap.retarget.twolevel.retarget_motion` sets it (§V C)."""
+    from ..retarget.smoothing import KalmanParams
+
+    kp = KalmanParams()
+    sk0 = compute_skeleton(pose0)
+    seg = np.r_[sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len, sk0.r_fin_len]
+    pos_sd = kp.position_noise * init_len
+    meas = np.r_[pos_sd, pos_sd, kp.angle_noise,
+                 np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9))]
+    proc = np.r_[np.full(2, kp.position_accel * init_len), np.full(len(seg) + 1, kp.angle_accel)]
+    return proc, meas
 
 
 class LivePipeline:
@@ -80,15 +300,24 @@ class LivePipeline:
     Parameters
     ----------
     source : FrameSource
-        A camera, a real-time file source (``open_source(..., realtime=True)``) or a file.
+        A camera, a real-time file source (``open_source(..., realtime=True)``) or a file
+        (read as fast as the loop goes, nothing dropped).
     model : TargetModel
         The character to animate.
     params : CaptureParams
-        Capture options (select, scale, background, …).
-    side_by_side : bool
-        Output frames show the source with its overlay beside the model (else the model only).
+        Capture options (select, scale, background, …); ``u_num``/``l_num`` must match the
+        model's rest pose.
     smooth : bool
-        Causal smoothing of the captured pose before retargeting.
+        Causal Kalman filter on the motion parameters before retargeting (§V C).
+    deform : {"rigid", "similarity", "affine"}
+        MLS variant (ref. [25]).
+    render_size : (W, H), optional
+        Size of the rendered model; default the source's size.
+    background : (r, g, b, a)
+        Clear colour of the rendered model (opaque, so no alpha has to be composited).
+    compose : bool
+        Also build the side-by-side view (source + capture overlay | model) for every
+        frame; needed by a window or a recording, off for pure speed measurements.
     """
 
     def __init__(
@@ -97,55 +326,90 @@ class LivePipeline:
         model: TargetModel,
         params: Any,
         *,
-        side_by_side: bool = True,
         smooth: bool = True,
         deform: str = "rigid",
         render_size: tuple[int, int] | None = None,
         background: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
+        compose: bool = False,
     ) -> None:
         from ..capture.pipeline import CaptureSession
 
+        if not isinstance(model, TargetModel):
+            raise FishmocapError(f"live: model: expected a TargetModel, got {type(model).__name__}")
+        if (params.u_num, params.l_num) != (model.rest.u_num, model.rest.l_num):
+            raise FishmocapError(
+                f"live: capture samples u_num={params.u_num}, l_num={params.l_num} but the model's "
+                f"rest pose has u_num={model.rest.u_num}, l_num={model.rest.l_num}"
+            )
         self.source = source
         self.model = model
         self.params = params
-        self.side_by_side = side_by_side
-        self.deform = deform
         self.smooth = smooth
-        self.size = render_size or (int(source.width), int(source.height))
+        self.deform = deform
+        self.live = bool(getattr(source, "is_live", False))
+        self.fps = float(source.fps) if getattr(source, "fps", 0) else 30.0
+        self.size = tuple(int(v) for v in (render_size or (source.width, source.height)))
         self.background = background
-        seed = None if getattr(source, "is_live", False) else source.sample_frames(15) or None
-        self.session = CaptureSession(source.width, source.height, params, seed_frames=seed)
-        self.stats = LiveStats(source=str(source.path), fps_source=float(source.fps or 0.0))
+        self.compose = compose
+        self.stats = LiveStats(source=str(source.path), fps_source=self.fps, live=self.live)
+        self.session = CaptureSession(source.width, source.height, params,
+                                      seed_frames=self._seed_frames() or None)
         self._stop = threading.Event()
         self._paused = threading.Event()
-        self._retargeter: Any = None
-        self._renderer: Any = None
-        self._k = 1.0
-        self._last_vertices: np.ndarray | None = None
-        self._smoothed: Any = None
-        self._select_request: tuple[float, float] | None = None
-        self._t0_stream: float | None = None
+        self._select: tuple[tuple[float, float] | None] | None = None  # (point,) when asked
         self._errors: list[BaseException] = []
+        # capture-thread state
+        self._rt: Any = None
+        self._kf: Any = None
+        self._z_prev: np.ndarray | None = None
+        self._last_tracked_index: int | None = None
+        self._held: np.ndarray | None = None
+        self._held_k = 1.0
+        # render state (calling thread)
+        self._renderer: Any = None
+        self._renderer_k: float | None = None
+        self._blank = np.empty((self.size[1], self.size[0], 3), np.uint8)
+        self._blank[:] = (np.asarray(background[:3]) * 255 + 0.5).astype(np.uint8)
+        self._t0_stream: float | None = None
+        #: called in the calling thread for each output: (view | None, captured, rgb)
+        self.on_output: Callable[[np.ndarray | None, Any, np.ndarray], None] | None = None
+
+    def _seed_frames(self) -> list[np.ndarray]:
+        """Frames to seed the background: spread through a file; for a file played in real
+        time, through the file behind it (before its clock starts); none for a camera."""
+        n = int(getattr(self.params, "seed_count", 15))
+        src = self.source
+        if not self.live:
+            return src.sample_frames(n)
+        inner = getattr(src, "inner", None)
+        if inner is not None:
+            return inner.sample_frames(n)
+        return []
 
     # ------------------------------------------------------------------ controls
     def stop(self) -> None:
+        """End the run after the frame in progress (thread-safe)."""
         self._stop.set()
 
+    @property
+    def paused(self) -> bool:
+        return self._paused.is_set()
+
     def toggle_pause(self) -> None:
+        """Freeze / resume the view; a live source keeps running (and dropping) meanwhile."""
         if self._paused.is_set():
             self._paused.clear()
         else:
             self._paused.set()
 
-    def reselect(self, x: float, y: float) -> None:
-        """Track the fish under source pixel (x, y) from the next frame on."""
-        self._select_request = (float(x), float(y))
+    def reselect(self, point: tuple[float, float] | None) -> None:
+        """Track the fish under source pixel ``point`` from the next frame on (None: the
+        largest moving object). Thread-safe; a miss is noted, the loop goes on."""
+        self._select = (None if point is None else (float(point[0]), float(point[1])),)
 
     # ------------------------------------------------------------------ stages
-    def _read(self, slot: LatestSlot, max_frames: int | None) -> None:
+    def _read(self, slot: FrameSlot, max_frames: int | None) -> None:
         it = iter(self.source)
-        live = bool(getattr(self.source, "is_live", False))
-        n = 0
         try:
             while not self._stop.is_set():
                 t = time.perf_counter()
@@ -154,149 +418,187 @@ class LivePipeline:
                 except StopIteration:
                     break
                 t_arr = time.perf_counter()
-                if self._t0_stream is None:
-                    self._t0_stream = t_arr - float(frame.time)
+                # The source's clock: no frame arrives before it is due, so the earliest
+                # (arrival - frame time) seen so far is the best estimate of its start.
+                t0 = t_arr - float(frame.time)
+                if self._t0_stream is None or t0 < self._t0_stream:
+                    self._t0_stream = t0
                 self.stats.frames_in += 1
-                decode_ms = (t_arr - t) * 1000.0
-                slot.put((frame, t_arr, None if live else decode_ms))
-                n += 1
-                if max_frames is not None and n >= max_frames:
+                self.stats.last_index = int(frame.index)
+                if not slot.put(_Arrived(frame, t_arr, None if self.live else (t_arr - t) * 1e3)):
+                    break
+                if max_frames is not None and frame.index + 1 >= max_frames:
+                    self.stats.ended_by = f"{max_frames} frames"
                     break
         except SourceError as exc:
-            self.stats.ended_by = f"source error: {exc}"
+            # A camera that disconnects, a file truncated half-way: end the run cleanly.
+            self.stats.ended_by = str(exc)
+            self.stats.source_error = True
         except BaseException as exc:  # surfaced by run()
             self._errors.append(exc)
+            self._stop.set()
         finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception:  # noqa: BLE001 - nothing more to read either way
+                    pass
             slot.close()
 
-    def _retarget(self, pose: Any) -> np.ndarray:
-        from ..retarget.twolevel import Retargeter
-
-        if self._retargeter is None:
-            init_len = compute_skeleton(pose).body_len  # Eq. 11: the first tracking frame
-            self._retargeter = Retargeter(self.model, deform=self.deform, init_len=init_len)
-            self._k = self.model.skeleton.body_len / init_len
-        if self.smooth:
-            pose = self._smooth_pose(pose)
-        vertices, _ = self._retargeter.retarget_pose(pose)
-        return vertices
-
-    def _smooth_pose(self, pose: Any) -> Any:
-        """Causal exponential smoothing of the pose's points (light; keeps latency low)."""
-        from ..motion import POINT_NAMES
-
-        a = 0.6
-        prev = self._smoothed
-        if prev is None or prev.u_num != pose.u_num or prev.l_num != pose.l_num:
-            self._smoothed = pose
-            return pose
-        kw = {n: a * getattr(pose, n) + (1 - a) * getattr(prev, n) for n in POINT_NAMES}
-        kw["up_axis"] = a * pose.up_axis + (1 - a) * prev.up_axis
-        kw["low_axis"] = a * pose.low_axis + (1 - a) * prev.low_axis
-        m = a * pose.m_dir + (1 - a) * prev.m_dir
-        kw["m_dir"] = m if np.hypot(*m) > 1e-6 else pose.m_dir
-        self._smoothed = pose.with_points(**kw)
-        return self._smoothed
-
-    def _capture(self, slot: LatestSlot, out: queue.Queue[Any]) -> None:
-        try:
-            while not self._stop.is_set():
-                item = slot.get()
-                if item is _END:
-                    break
-                while self._paused.is_set() and not self._stop.is_set():
-                    time.sleep(0.02)
-                frame, t_arr, decode_ms = item
-                if self._select_request is not None:
-                    sel, self._select_request = self._select_request, None
-                    self.session.reselect(sel)
-                t = time.perf_counter()
-                res = self.session.process(frame.image, frame.index, frame.time)
-                t1 = time.perf_counter()
-                timings = dict(getattr(res, "timings", {}) or {})
-                if decode_ms is not None:
-                    timings["decode"] = decode_ms
-                vertices = self._last_vertices
-                if res.pose is not None:
-                    vertices = self._retarget(res.pose)
-                    self._last_vertices = vertices
-                    self.stats.frames_tracked += 1
-                timings["retarget"] = (time.perf_counter() - t1) * 1000.0
-                timings["_capture_total"] = (t1 - t) * 1000.0
-                out.put((frame, res, vertices, t_arr, timings))
-        except BaseException as exc:
-            self._errors.append(exc)
-            self._stop.set()
-        finally:
-            out.put(_END)
-
-    def _render(self, inq: queue.Queue[Any], outq: queue.Queue[Any]) -> None:
-        from ..render.gl import Renderer
-
+    def _capture(self, slot: FrameSlot, out: FrameSlot) -> None:
         try:
             while True:
-                item = inq.get()
-                if item is _END:
+                item = slot.get()
+                if item is _END or self._stop.is_set():
                     break
-                frame, res, vertices, t_arr, timings = item
-                t = time.perf_counter()
-                if vertices is not None:
-                    if self._renderer is None:
-                        world = (self.source.width * self._k, self.source.height * self._k)
-                        self._renderer = Renderer(
-                            self.model, size=self.size, world_size=world, background=self.background
-                        )
-                    rgba = self._renderer.render(vertices)
-                else:
-                    rgba = np.zeros((self.size[1], self.size[0], 4), np.uint8)
-                    rgba[..., :3] = (np.asarray(self.background[:3]) * 255).astype(np.uint8)
-                    rgba[..., 3] = 255
-                t1 = time.perf_counter()
-                timings["render"] = (t1 - t) * 1000.0
-                self.stats.latency_ms.append((t1 - t_arr) * 1000.0)
-                if self._t0_stream is not None and self.stats.fps_source > 0:
-                    due = self._t0_stream + float(frame.time)
-                    self.stats.lag_frames.append(max(0.0, (t1 - due) * self.stats.fps_source))
-                outq.put((frame, res, rgba, timings))
+                if self._paused.is_set():
+                    self.stats.frames_paused += 1
+                    if not self.live:  # a file waits for the resume
+                        while self._paused.is_set() and not self._stop.is_set():
+                            time.sleep(0.02)
+                    else:
+                        continue
+                res = self._capture_one(item)
+                if not out.put(res):
+                    break
         except BaseException as exc:
             self._errors.append(exc)
             self._stop.set()
         finally:
-            outq.put(_END)
+            out.close()
+
+    def _capture_one(self, item: _Arrived) -> _Captured:
+        frame = item.frame
+        if self._select is not None:
+            (point,), self._select = self._select, None
+            self.session.reselect(point)
+            self._rt = None  # Eq. 11: the new fish's first tracking frame sets init_len
+            self._reset_filter()
+        t0 = time.perf_counter()
+        try:
+            res = self.session.process(frame.image, frame.index, frame.time)
+            pose, state, timings = res.pose, res.state, dict(res.timings)
+        except NoFishError as exc:  # a click beside the fish: say so, keep going
+            self.stats.note(f"frame {frame.index}: {exc}")
+            pose, state, timings = None, "searching", {}
+        timings.pop("total", None)
+        t1 = time.perf_counter()
+        timings["capture"] = (t1 - t0) * 1e3
+        if pose is not None:
+            self._held, self._held_k = self._retarget(pose, int(frame.index)), self._rt.scale_k
+            self.stats.frames_tracked += 1
+        timings["retarget"] = (time.perf_counter() - t1) * 1e3
+        if item.decode_ms is not None:
+            timings["decode"] = item.decode_ms
+        return _Captured(item, pose, self._held, self._held_k, state, timings)
+
+    def _reset_filter(self) -> None:
+        self._kf = None
+        self._z_prev = None
+        self._last_tracked_index = None
+
+    def _retarget(self, pose: FishPose, index: int) -> np.ndarray:
+        from ..retarget.smoothing import ConstantVelocityKalman
+        from ..retarget.twolevel import Retargeter, pose_parameters
+
+        if self._rt is None:
+            init_len = compute_skeleton(pose).body_len  # Eq. 11: the first tracking frame
+            self._rt = Retargeter(self.model, deform=self.deform, init_len=init_len)  # type: ignore[arg-type]
+            for n in self._rt.notes:
+                self.stats.note(n)
+        z = pose_parameters(pose)
+        gap = None if self._last_tracked_index is None else index - self._last_tracked_index
+        if gap is not None and (gap <= 0 or gap > MAX_GAP):
+            self._reset_filter()
+            gap = None
+        if self._z_prev is not None:
+            # Unwrap the angles through time so the filter never crosses the ±π seam.
+            z[2:] = self._z_prev[2:] + (z[2:] - self._z_prev[2:] + np.pi) % (2 * np.pi) - np.pi
+        self._z_prev = z.copy()
+        self._last_tracked_index = index
+        if self.smooth:
+            if self._kf is None:
+                proc, meas = _kalman_noise(pose, self._rt.init_len)
+                self._kf = ConstantVelocityKalman(len(z), dt=1.0 / self.fps,
+                                                  process_noise=proc, measurement_noise=meas)
+            elif gap is not None:
+                for _ in range(gap - 1):  # frames dropped or untracked since the last one
+                    self._kf.predict()
+            z = self._kf.step(z)
+        vertices, _ = self._rt.solve(z)  # Alg. 2, Alg. 3, §V C
+        return vertices
+
+    def _render(self, c: _Captured) -> np.ndarray:
+        """The model as (H, W, 3) RGB (or the blank background before the first track)."""
+        if c.vertices is None:
+            return self._blank
+        if self._renderer is None or self._renderer_k != c.scale_k:
+            self._make_renderer(c.scale_k)
+        rgba = self._renderer.render(c.vertices)
+        return rgba[..., :3]  # opaque background: alpha is 255 everywhere
+
+    def _make_renderer(self, k: float) -> None:
+        from ..render.gl import Renderer
+
+        if self._renderer is not None:
+            self._renderer.close()
+        world = (self.source.width * k, self.source.height * k)  # Eq. 11: source px × k
+        kw: dict[str, Any] = dict(size=self.size, world_size=world, background=self.background)
+        try:
+            self._renderer = Renderer(self.model, **kw)
+        except FishmocapError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the GL context belongs to another thread
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            self.stats.note(f"OpenGL unusable in this thread ({msg}); rendering on the CPU")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                self._renderer = Renderer(self.model, backend="cpu", **kw)
+        self._renderer_k = k
+        self.stats.renderer = self._renderer.backend
 
     # ------------------------------------------------------------------ run
     def run(
         self,
         *,
         max_frames: int | None = None,
-        on_output: Callable[[np.ndarray, Any, Any], None] | None = None,
+        recorder: Callable[[], Recorder | None] | None = None,
+        show: Callable[[np.ndarray, LiveStats], None] | None = None,
         poll: Callable[[], None] | None = None,
     ) -> LiveStats:
-        """Run until the source ends, ``max_frames`` were read, or :meth:`stop`.
+        """Run until the source ends, source frame ``max_frames - 1`` arrived, or :meth:`stop`.
 
-        ``on_output(image, frame, capture_result)`` runs in the calling thread for every
-        output frame (side-by-side RGB or the model's RGBA); ``poll()`` between frames
-        (a GUI's event pump).
+        Parameters
+        ----------
+        max_frames : int, optional
+            Stop after this many source frames (``N / fps`` seconds of a live source).
+        recorder : callable returning Recorder or None, optional
+            Asked for every output frame: the recorder to write it to (None: not recording).
+        show : callable(view, stats), optional
+            Display the composed view (called in this thread).
+        poll : callable, optional
+            Called between frames in this thread (a GUI's event pump).
+
+        Returns
+        -------
+        LiveStats
+            ``ended_by`` says why the run ended; ``source_error`` is True when the source
+            failed (camera disconnected, file truncated).
         """
-        from ..render.compose import side_by_side
-        from ..render.overlay import draw_overlay
-
-        live = bool(getattr(self.source, "is_live", False))
-        slot = LatestSlot(drop=live)
-        q1: queue.Queue[Any] = queue.Queue(maxsize=2)
-        q2: queue.Queue[Any] = queue.Queue(maxsize=2)
+        compose = self.compose or recorder is not None or show is not None
+        slot = FrameSlot(capacity=1 if self.live else 3, drop=self.live)
+        self._slot = slot
+        work = FrameSlot(capacity=1 if self.live else 2, drop=False)
         threads = [
-            threading.Thread(
-                target=self._read, args=(slot, max_frames), name="fishmocap-read", daemon=True
-            ),
-            threading.Thread(
-                target=self._capture, args=(slot, q1), name="fishmocap-capture", daemon=True
-            ),
-            threading.Thread(
-                target=self._render, args=(q1, q2), name="fishmocap-render", daemon=True
-            ),
+            threading.Thread(target=self._read, args=(slot, max_frames), name="fishmocap-read",
+                             daemon=True),
+            threading.Thread(target=self._capture, args=(slot, work), name="fishmocap-capture",
+                             daemon=True),
         ]
+        composer: _Composer | None = None
         t_start = time.perf_counter()
+        self.stats.started = time.time()
         for th in threads:
             th.start()
         try:
@@ -304,45 +606,104 @@ class LivePipeline:
                 if poll is not None:
                     poll()
                 try:
-                    item = q2.get(timeout=0.05)
+                    c = work.get(timeout=0.02)
                 except queue.Empty:
-                    if self._stop.is_set() and not any(t.is_alive() for t in threads[1:]):
-                        break
                     continue
-                if item is _END:
+                if c is _END:
                     break
-                frame, res, rgba, timings = item
                 t = time.perf_counter()
-                if on_output is not None:
-                    if self.side_by_side:
-                        img = side_by_side(draw_overlay(frame.image, res.pose), rgba)
-                    else:
-                        img = rgba
-                    on_output(img, frame, res)
-                timings["output"] = (time.perf_counter() - t) * 1000.0
-                self._account(timings)
+                rgb = self._render(c)
+                t1 = time.perf_counter()
+                c.timings["render"] = (t1 - t) * 1e3
+                self._account_arrival(c, t1)
+                view = None
+                if compose:
+                    if composer is None:
+                        composer = _Composer((self.source.width, self.source.height),
+                                             self.size, ring=4)
+                    view = composer.compose(c.arrived.frame.image, c.pose, rgb)
+                    rec = recorder() if recorder is not None else None
+                    if rec is not None:
+                        rec.put(view, c.arrived.frame.index)
+                    if show is not None:
+                        show(view, self.stats)
+                if self.on_output is not None:
+                    self.on_output(view, c, rgb)
+                c.timings["output"] = (time.perf_counter() - t1) * 1e3
+                self._account(c, time.perf_counter())
+                if self._stop.is_set():
+                    break
         except KeyboardInterrupt:
             self.stats.ended_by = "interrupted"
         finally:
             self._stop.set()
             slot.close()
-            for th in threads:
-                th.join(timeout=5.0)
+            work.close()
+            threads[1].join(timeout=5.0)
+            threads[0].join(timeout=float(getattr(self.source, "disconnect_timeout", 0.5)) + 1.0)
+            self.source.close()  # also ends a real-time source's wait for the next frame
+            threads[0].join(timeout=5.0)
             self.stats.wall_s = time.perf_counter() - t_start
-            self.stats.frames_dropped = slot.dropped + int(getattr(self.source, "dropped", 0) or 0)
-            self.source.close()
+            self.stats.frames_dropped = self._dropped()
+            if self._renderer is not None:
+                self._renderer.close()
+                self._renderer = None
         if self._errors:
             raise self._errors[0]
         return self.stats
 
-    def _account(self, timings: dict[str, float]) -> None:
-        self.stats.frames_processed += 1
+    def _account_arrival(self, c: _Captured, t_rendered: float) -> None:
+        st = self.stats
+        st.latency_ms.append((t_rendered - c.arrived.t_arrival) * 1e3)
+        if self.live and self._t0_stream is not None:
+            due = self._t0_stream + float(c.arrived.frame.time)
+            st.lag_frames.append((t_rendered - due) * self.fps)
+            st.lag_at_s.append(float(c.arrived.frame.time))
+
+    def _account(self, c: _Captured, t_done: float) -> None:
+        st = self.stats
+        st.frames_processed += 1
+        st.output_times.append(t_done)
+        tm = c.timings
         for key in ("decode", "background", "filter", "features", "retarget", "render", "output"):
-            if key in timings:
-                self.stats.add(key, timings[key])
-        total = sum(timings.get(k, 0.0) for k in ("decode", "retarget", "render"))
-        total += timings.get("_capture_total", 0.0)
-        self.stats.add("total", total)
+            if key in tm:
+                st.add(key, tm[key])
+        st.add("total", tm.get("capture", 0.0) + tm.get("retarget", 0.0) + tm.get("render", 0.0))
+        st.last_state = c.state
+        st.frames_dropped = self._dropped()
+
+    def _dropped(self) -> int:
+        slot = getattr(self, "_slot", None)
+        own = slot.dropped if slot is not None else 0
+        return own + int(getattr(self.source, "dropped", 0) or 0)
+
+
+# ------------------------------------------------------------------------ entry point
+
+
+def _check_display(headless: bool) -> None:
+    if headless:
+        return
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        raise DisplayError(
+            "live: no display found (DISPLAY is not set); run with --headless "
+            "(and --record OUT.mp4 / --stats STATS.json)"
+        )
+
+
+def _load_model(model: str | os.PathLike[str] | TargetModel) -> TargetModel:
+    if isinstance(model, TargetModel):
+        return model
+    from ..io.modelfile import load_model
+
+    p = Path(model)
+    if not p.is_file():
+        raise FishmocapError(f"live: model {p}: no such file")
+    if p.suffix.lower() == ".fishmodel":
+        return load_model(p)
+    from ..target.build import build_model  # a picture or a 3D mesh, built on the fly
+
+    return build_model(p)
 
 
 def run_live(
@@ -357,64 +718,105 @@ def run_live(
     scale: float = 1.0,
     realtime: bool = True,
 ) -> LiveStats:
-    """``fishmocap live``: run the loop, show a window unless headless, record, save stats.
+    """``fishmocap live``: capture, retarget and render as frames arrive.
 
-    A file or image folder is played at its own frame rate like a camera (``realtime``),
-    so the loop drops frames when it falls behind instead of slowing the clock.
+    Parameters
+    ----------
+    source : str, PathLike or int
+        Camera index, video file or image folder. A file or folder is played at its own
+        frame rate like a camera (``realtime``), so the loop drops frames when it falls
+        behind instead of slowing the clock.
+    model : str, PathLike or TargetModel
+        A ``.fishmodel`` file (or a picture / 3D mesh, built on the fly).
+    select : (x, y), optional
+        A point on the fish, source pixels; default the largest moving object.
+    record : str or PathLike, optional
+        Record the side-by-side view (source + overlay | model) here (``.mp4``…). With a
+        window, recording starts at once and the ``s`` key stops / restarts it
+        (``OUT-2.mp4``, …).
+    headless : bool
+        No window (required where there is no display).
+    frames : int, optional
+        Stop after this many source frames.
+    stats_path : str or PathLike, optional
+        Write :meth:`LiveStats.to_dict` as JSON (atomic).
+    scale : float
+        Capture processing scale (``CaptureParams.scale``).
+    realtime : bool
+        Play files at their own pace (default); False reads them as fast as possible.
+
+    Returns
+    -------
+    LiveStats
+
+    Raises
+    ------
+    DisplayError
+        No display and not ``headless``.
+    SourceError
+        The source cannot be opened. A source failing *during* the run (a camera that
+        disconnects) ends the run instead: ``stats.ended_by`` says why, a message goes to
+        stderr and the recording holds what came before.
     """
     from ..capture.pipeline import CaptureParams
-    from ..io.modelfile import load_model
     from ..io.sources import open_source
-    from ..render.writers import open_writer
 
-    mdl = model if isinstance(model, TargetModel) else load_model(model)
-    is_camera = isinstance(source, int) or str(source).isdigit()
-    src = open_source(int(source) if is_camera else source, realtime=realtime and not is_camera)
-    params = CaptureParams(select=select, scale=scale)
-    pipe = LivePipeline(src, mdl, params)
-    writer = None
-    window = None
-    if not headless:
-        if not os.environ.get("DISPLAY") and os.name != "nt":
-            raise FishmocapError("no display found: run with --headless (and --record/--stats)")
-        from .window import LiveWindow
-
-        window = LiveWindow(pipe)
-
-    def on_output(img: np.ndarray, frame: Any, res: Any) -> None:
-        nonlocal writer
-        if record is not None and (window is None or window.recording):
-            if writer is None:
-                writer = open_writer(
-                    record, fps=float(src.fps or 30.0), size=(img.shape[1], img.shape[0])
-                )
-                writer.__enter__()
-            writer.write(img[..., :3] if img.shape[2] == 4 else img)
-        if window is not None:
-            window.show(img, pipe.stats)
-
+    _check_display(headless)
+    if frames is not None and (isinstance(frames, bool) or int(frames) < 1):
+        raise FishmocapError(f"live: frames: expected a positive count, got {frames!r}")
+    mdl = _load_model(model)
     try:
+        params = CaptureParams(select=select, scale=scale, u_num=mdl.rest.u_num,
+                               l_num=mdl.rest.l_num)
+    except ValueError as exc:
+        raise FishmocapError(f"live: {exc}") from None
+    is_camera = isinstance(source, int) or (str(source).strip().isdigit()
+                                            and not os.path.exists(str(source)))
+    src = open_source(source if not is_camera else int(str(source)),
+                      realtime=realtime and not is_camera)
+    window = None
+    rec: Recorder | None = None
+    next_path = _recording_paths(record)
+    recorded: list[tuple[Path, int]] = []
+    try:
+        pipe = LivePipeline(src, mdl, params)
+        if not headless:
+            from .window import LiveWindow
+
+            window = LiveWindow(pipe, recording=record is not None)
+
+        def recorder() -> Recorder | None:
+            nonlocal rec
+            want = record is not None if window is None else window.recording
+            if want and rec is None:
+                rec = Recorder(next_path(), fps=pipe.fps)
+            elif not want and rec is not None:
+                rec.close()
+                recorded.append((rec.path, rec.frames_written))
+                rec = None
+            return rec
+
         stats = pipe.run(
-            max_frames=frames, on_output=on_output, poll=window.poll if window else None
+            max_frames=frames,
+            recorder=recorder if (record is not None or window is not None) else None,
+            show=window.show if window is not None else None,
+            poll=window.poll if window is not None else None,
         )
-    except BaseException as exc:
-        if writer is not None:
-            writer.__exit__(type(exc), exc, exc.__traceback__)
+    except BaseException:
+        if rec is not None:
+            rec.close(abort=True)
+        src.close()
         raise
     finally:
         if window is not None:
             window.close()
-    if writer is not None:
-        writer.__exit__(None, None, None)  # a playable recording even when the camera dropped
+    if rec is not None:
+        rec.close()  # closed, not aborted: a playable recording also after a disconnect
+        recorded.append((rec.path, rec.frames_written))
+    stats.recordings = [(str(p), n) for p, n in recorded]
     if stats_path is not None:
         stats.save(stats_path)
-    if stats.ended_by.startswith("source error"):
-        print(
-            f"fishmocap: {stats.ended_by}; the recording holds what came before"
-            if record
-            else stats.ended_by
-        )
+    if stats.source_error:
+        kept = "; ".join(f"{p} holds the {n} frames before" for p, n in recorded)
+        print(f"fishmocap live: {stats.ended_by}" + (f"; {kept}" if kept else ""), file=sys.stderr)
     return stats
-
-
-__all__ = ["LatestSlot", "LivePipeline", "run_live"]

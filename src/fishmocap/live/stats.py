@@ -1,9 +1,19 @@
-"""Per-stage timing statistics of the live loop (medians and 95th percentiles)."""
+"""What the live loop measured: per-stage times (medians, 95th percentiles), drops, lag.
+
+Stages (milliseconds per processed frame), named as in the paper's Table II:
+``decode`` (files read as fast as possible only), ``background`` (grey conversion,
+resize, subtraction), ``filter`` (opening, components, tracking, Otsu, contour),
+``features``, ``retarget`` (Kalman filter + Alg. 2–3 + §V C), ``render`` (offscreen, with
+the read-back), ``output`` (overlay, side-by-side view, hand-over to the encoder, window),
+and ``total`` = background + filter + features + retarget + render, the paper's total.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,81 +21,175 @@ import numpy as np
 
 from .._atomic import write_text_atomic
 
+__all__ = ["STAGES", "LiveStats"]
+
 STAGES = ("decode", "background", "filter", "features", "retarget", "render", "output", "total")
+
+
+def _summary(values: list[float]) -> dict[str, float | int | None]:
+    """Median, 95th percentile, mean and count (None instead of NaN: valid JSON)."""
+    if not values:
+        return {"median": None, "p95": None, "mean": None, "n": 0}
+    a = np.asarray(values, dtype=np.float64)
+    return {
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "mean": float(a.mean()),
+        "n": int(a.size),
+    }
 
 
 @dataclass
 class LiveStats:
-    """What the live loop measured. Times in milliseconds, per processed frame."""
+    """Counters and timings of one live run (times in milliseconds per processed frame).
+
+    Attributes
+    ----------
+    source : str
+        The source's path (``camera:N`` for a camera).
+    fps_source : float
+        The source's frame rate.
+    live : bool
+        Frames arrived on the wall clock (camera or real-time file): dropping and lag apply.
+    frames_in : int
+        Frames the reader got from the source.
+    frames_processed : int
+        Frames that went through capture → retarget → render.
+    frames_dropped : int
+        Frames skipped because the loop was behind a live source (the source's own count
+        plus the loop's latest-wins slot).
+    frames_paused : int
+        Live frames skipped while paused.
+    frames_tracked : int
+        Processed frames with a captured pose.
+    ended_by : str
+        Why the run ended (``end of source``, ``N frames``, ``stopped``, ``interrupted`` or
+        the source's error message).
+    source_error : bool
+        The source failed during the run (camera disconnected, file truncated).
+    renderer : str
+        The render backend used (``gl`` or ``cpu``).
+    stages : dict of str to list of float
+        Per-frame milliseconds of each stage, see the module doc.
+    latency_ms : list of float
+        Arrival of a frame → its model rendered.
+    lag_frames : list of float
+        Live only: how late the rendered output is behind the source's clock, in frame
+        periods (frame due at ``first arrival + frame.time``).
+    recordings : list of (path, frames)
+        The recordings written.
+    notes : list of str
+        Things worth saying (a missed selection click, GL fallback…), without repeats.
+    """
 
     source: str = ""
     fps_source: float = 0.0
-    frames_in: int = 0  # frames the source delivered
-    frames_processed: int = 0  # frames that went through capture → render
-    frames_dropped: int = 0  # frames skipped because the loop was behind a live source
+    live: bool = False
+    frames_in: int = 0
+    frames_processed: int = 0
+    frames_dropped: int = 0
+    frames_paused: int = 0
     frames_tracked: int = 0
     wall_s: float = 0.0
     ended_by: str = "end of source"
+    source_error: bool = False
+    renderer: str = ""
+    started: float = 0.0
+    last_index: int = -1
+    last_state: str = ""
     stages: dict[str, list[float]] = field(default_factory=lambda: {s: [] for s in STAGES})
-    latency_ms: list[float] = field(default_factory=list)  # arrival → rendered model
-    lag_frames: list[float] = field(default_factory=list)  # source frames ahead of the output
+    latency_ms: list[float] = field(default_factory=list)
+    lag_frames: list[float] = field(default_factory=list)
+    lag_at_s: list[float] = field(default_factory=list)
+    recordings: list[tuple[str, int]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    output_times: deque[float] = field(default_factory=lambda: deque(maxlen=31))
 
     def add(self, stage: str, ms: float) -> None:
+        """Record one frame's time of ``stage``, milliseconds."""
         self.stages.setdefault(stage, []).append(float(ms))
 
-    @staticmethod
-    def _summ(values: list[float]) -> dict[str, float]:
-        if not values:
-            return {"median": float("nan"), "p95": float("nan"), "mean": float("nan"), "n": 0}
-        a = np.asarray(values, dtype=np.float64)
-        return {
-            "median": float(np.median(a)),
-            "p95": float(np.percentile(a, 95)),
-            "mean": float(a.mean()),
-            "n": int(a.size),
-        }
+    def note(self, text: str) -> None:
+        """Remember a one-line remark (kept once, at most 50)."""
+        if text not in self.notes and len(self.notes) < 50:
+            self.notes.append(text)
 
     @property
     def fps(self) -> float:
+        """Processed frames per second of wall time over the whole run."""
         return self.frames_processed / self.wall_s if self.wall_s > 0 else 0.0
 
+    def recent_fps(self) -> float:
+        """Output frames per second over the last 30 frames (for the window)."""
+        t = self.output_times
+        if len(t) < 2 or t[-1] <= t[0]:
+            return 0.0
+        return (len(t) - 1) / (t[-1] - t[0])
+
+    def recent_ms(self, stage: str, n: int = 30) -> float | None:
+        """Median of the last ``n`` times of ``stage`` (None before the first)."""
+        v = self.stages.get(stage)
+        return float(np.median(v[-n:])) if v else None
+
     def to_dict(self) -> dict[str, Any]:
+        """Everything as plain JSON-ready values (the ``--stats`` file)."""
+        lag = self.lag_frames
+        half = lag[len(lag) // 2 :]
         return {
             "source": self.source,
             "fps_source": self.fps_source,
+            "live": self.live,
             "frames_in": self.frames_in,
             "frames_processed": self.frames_processed,
             "frames_dropped": self.frames_dropped,
+            "frames_paused": self.frames_paused,
             "frames_tracked": self.frames_tracked,
             "wall_s": self.wall_s,
             "fps": self.fps,
             "ended_by": self.ended_by,
-            "stages_ms": {k: self._summ(v) for k, v in self.stages.items() if v},
-            "latency_ms": self._summ(self.latency_ms),
-            "final_lag_frames": self.lag_frames[-1] if self.lag_frames else 0.0,
-            "max_lag_frames_last_half": (
-                float(max(self.lag_frames[len(self.lag_frames) // 2 :])) if self.lag_frames else 0.0
-            ),
+            "source_error": self.source_error,
+            "renderer": self.renderer,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(self.started))
+            if self.started
+            else None,
+            "stages_ms": {k: _summary(v) for k, v in self.stages.items() if v},
+            "latency_ms": _summary(self.latency_ms),
+            "lag_frames": _summary(lag),
+            "final_lag_frames": float(lag[-1]) if lag else None,
+            "max_lag_frames_last_half": float(max(half)) if half else None,
+            "recordings": [{"path": p, "frames": n} for p, n in self.recordings],
+            "notes": list(self.notes),
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        write_text_atomic(path, json.dumps(self.to_dict(), indent=2))
+        """Write :meth:`to_dict` as JSON (atomic)."""
+        write_text_atomic(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
     def summary(self) -> str:
+        """A few lines for the terminal."""
         d = self.to_dict()
-        parts = [
+        lines = [
             f"{self.frames_processed} frames processed ({self.frames_tracked} tracked, "
-            f"{self.frames_dropped} dropped) in {self.wall_s:.1f} s = {self.fps:.1f} FPS; ended by {self.ended_by}"
+            f"{self.frames_dropped} dropped) in {self.wall_s:.1f} s = {self.fps:.1f} FPS "
+            f"[{self.renderer or 'no'} renderer]; ended by {self.ended_by}"
         ]
         st = d["stages_ms"]
         if st:
-            parts.append(
+            lines.append(
                 "per frame (median / p95 ms): "
                 + ", ".join(f"{k} {v['median']:.1f}/{v['p95']:.1f}" for k, v in st.items())
             )
         if self.latency_ms:
             lat = d["latency_ms"]
-            parts.append(
+            lines.append(
                 f"latency arrival → model: median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms"
             )
-        return "\n".join(parts)
+        if self.lag_frames:
+            lines.append(
+                f"lag behind the source: final {d['final_lag_frames']:.2f} frames, "
+                f"max in the last half {d['max_lag_frames_last_half']:.2f}"
+            )
+        for p, n in self.recordings:
+            lines.append(f"recording: {p} ({n} frames)")
+        lines += [f"note: {n}" for n in self.notes]
+        return "\n".join(lines)
