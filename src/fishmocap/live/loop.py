@@ -389,6 +389,8 @@ class LivePipeline:
     # ------------------------------------------------------------------ controls
     def stop(self) -> None:
         """End the run after the frame in progress (thread-safe)."""
+        if not self._stop.is_set() and self.stats.ended_by == "end of source":
+            self.stats.ended_by = "stopped"
         self._stop.set()
 
     @property
@@ -473,6 +475,7 @@ class LivePipeline:
         if self._select is not None:
             (point,), self._select = self._select, None
             self.session.reselect(point)
+            self.stats.reselections += 1
             self._rt = None  # Eq. 11: the new fish's first tracking frame sets init_len
             self._reset_filter()
         t0 = time.perf_counter()
@@ -629,7 +632,8 @@ class LivePipeline:
                         show(view, self.stats)
                 if self.on_output is not None:
                     self.on_output(view, c, rgb)
-                c.timings["output"] = (time.perf_counter() - t1) * 1e3
+                if compose:
+                    c.timings["output"] = (time.perf_counter() - t1) * 1e3
                 self._account(c, time.perf_counter())
                 if self._stop.is_set():
                     break
@@ -707,7 +711,7 @@ def _load_model(model: str | os.PathLike[str] | TargetModel) -> TargetModel:
 
 
 def run_live(
-    source: str | os.PathLike[str] | int,
+    source: str | os.PathLike[str] | int | Any,
     *,
     model: str | os.PathLike[str] | TargetModel,
     select: tuple[float, float] | None = None,
@@ -722,10 +726,11 @@ def run_live(
 
     Parameters
     ----------
-    source : str, PathLike or int
-        Camera index, video file or image folder. A file or folder is played at its own
-        frame rate like a camera (``realtime``), so the loop drops frames when it falls
-        behind instead of slowing the clock.
+    source : str, PathLike, int or FrameSource
+        Camera index, video file or image folder (or an open source, which is closed at
+        the end). A file or folder is played at its own frame rate like a camera
+        (``realtime``), so the loop drops frames when it falls behind instead of slowing
+        the clock.
     model : str, PathLike or TargetModel
         A ``.fishmodel`` file (or a picture / 3D mesh, built on the fly).
     select : (x, y), optional
@@ -759,7 +764,7 @@ def run_live(
         stderr and the recording holds what came before.
     """
     from ..capture.pipeline import CaptureParams
-    from ..io.sources import open_source
+    from ..io.sources import FrameSource, open_source
 
     _check_display(headless)
     if frames is not None and (isinstance(frames, bool) or int(frames) < 1):
@@ -770,10 +775,13 @@ def run_live(
                                l_num=mdl.rest.l_num)
     except ValueError as exc:
         raise FishmocapError(f"live: {exc}") from None
-    is_camera = isinstance(source, int) or (str(source).strip().isdigit()
-                                            and not os.path.exists(str(source)))
-    src = open_source(source if not is_camera else int(str(source)),
-                      realtime=realtime and not is_camera)
+    if isinstance(source, FrameSource):
+        src = source  # already open (a custom camera backend, tests); closed at the end
+    else:
+        is_camera = isinstance(source, int) or (
+            str(source).strip().isdigit() and not os.path.exists(str(source))
+        )
+        src = open_source(source, realtime=realtime and not is_camera)
     window = None
     rec: Recorder | None = None
     next_path = _recording_paths(record)

@@ -62,6 +62,8 @@ class LiveStats:
         Live frames skipped while paused.
     frames_tracked : int
         Processed frames with a captured pose.
+    reselections : int
+        Times the fish was (re)selected during the run (clicks, ``r``).
     ended_by : str
         Why the run ended (``end of source``, ``N frames``, ``stopped``, ``interrupted`` or
         the source's error message).
@@ -90,6 +92,7 @@ class LiveStats:
     frames_dropped: int = 0
     frames_paused: int = 0
     frames_tracked: int = 0
+    reselections: int = 0
     wall_s: float = 0.0
     ended_by: str = "end of source"
     source_error: bool = False
@@ -144,6 +147,7 @@ class LiveStats:
             "frames_dropped": self.frames_dropped,
             "frames_paused": self.frames_paused,
             "frames_tracked": self.frames_tracked,
+            "reselections": self.reselections,
             "wall_s": self.wall_s,
             "fps": self.fps,
             "ended_by": self.ended_by,
