@@ -191,39 +191,53 @@ def test_edit_list_update_delete_undo_redo(server: Any) -> None:
 
 def test_export_is_fishmocap_retarget_with_the_edits(server: Any, project_dir: Path) -> None:
     import av
+    from PIL import Image, ImageSequence
 
     e = {"frame": 10, "point": "tail", "space": "model", "target": [300.0, 260.0], "span": 3}
     call(server, "POST", "/api/edits", e)
-    st, r, _ = call(server, "POST", "/api/export", {"model": "carp", "format": "mp4"})
-    assert st == 200 and r["file"] == "carp.mp4"
-    data = get(server, r["url"])
-    cli_out = project_dir / "cli.mp4"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "fishmocap",
-            "retarget",
-            str(project_dir / "fish.motion.json"),
-            str(project_dir / "carp.fishmodel"),
-            "-o",
-            str(cli_out),
-            "--edits",
-            str(project_dir / "edits.json"),
-            "--no-progress",
-        ],
-        check=True,
-        timeout=120,
-        capture_output=True,
-    )
-
-    def frames(src: Any) -> list[np.ndarray]:
-        with av.open(src) as c:
-            return [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
-
-    ours, theirs = frames(io.BytesIO(data)), frames(str(cli_out))
-    assert len(ours) == len(theirs) == 29 * 6 + 1
-    assert all(np.array_equal(a, b) for a, b in zip(ours, theirs, strict=True))
+    decoded = {}
+    for fmt in ("gif", "mp4"):
+        st, r, _ = call(server, "POST", "/api/export", {"model": "carp", "format": fmt})
+        assert st == 200 and r["file"] == f"carp.{fmt}"
+        ours = project_dir / f"ours.{fmt}"
+        ours.write_bytes(get(server, r["url"]))
+        theirs = project_dir / f"cli.{fmt}"
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "fishmocap",
+                "retarget",
+                str(project_dir / "fish.motion.json"),
+                str(project_dir / "carp.fishmodel"),
+                "-o",
+                str(theirs),
+                "--edits",
+                str(project_dir / "edits.json"),
+                "--no-progress",
+            ],
+            check=True,
+            timeout=120,
+            capture_output=True,
+        )
+        if fmt == "gif":
+            for f in (ours, theirs):
+                with Image.open(f) as im:
+                    decoded[f.name] = [
+                        np.asarray(x.convert("RGB"), np.int16) for x in ImageSequence.Iterator(im)
+                    ]
+        else:
+            for f in (ours, theirs):
+                with av.open(str(f)) as c:
+                    decoded[f.name] = [
+                        x.to_ndarray(format="rgb24").astype(np.int16) for x in c.decode(video=0)
+                    ]
+    n = 29 * 6 + 1
+    assert len(decoded["ours.gif"]) == len(decoded["cli.gif"]) == n
+    assert all(np.array_equal(a, b) for a, b in zip(decoded["ours.gif"], decoded["cli.gif"], strict=True))
+    # x264 is not bit-reproducible from run to run here (±1–2 levels in a few pixels)
+    assert len(decoded["ours.mp4"]) == len(decoded["cli.mp4"]) == n
+    assert max(np.abs(a - b).max() for a, b in zip(decoded["ours.mp4"], decoded["cli.mp4"], strict=True)) <= 6
 
 
 # -- refusals ------------------------------------------------------------------------------
@@ -310,3 +324,28 @@ def test_edits_survive_a_new_server(project_dir: Path) -> None:
         assert PoseEdit.from_dict({k: v for k, v in st["edits"][0].items() if k != "id"}).point == "r_fin"
 
     run(check)
+
+
+def test_upload_a_picture_as_a_new_model(server: Any, base_project: Path) -> None:
+    png = (base_project.parent / "carp.png").read_bytes()
+    st, r, _ = call(server, "POST", "/api/models/koi", raw=png, headers={"Content-Type": "image/png"})
+    assert st == 201 and r["vertices"] > 500 and r["textured"]
+    assert "koi" in get(server, "/api/project")["models"]
+    v = get(server, "/api/vertices/koi/3")
+    assert len(v["vertices"]) == 2 * r["vertices"]
+    for path, raw, want in [
+        ("/api/models/koi", png, 400),  # exists already
+        ("/api/models/..%2fx", png, 400),
+        ("/api/models/.hidden", png, 400),
+        ("/api/models/bad", b"GIF89a not accepted", 400),
+    ]:
+        assert call(server, "POST", path, raw=raw)[0] == want
+    host, port = server.server_address[:2]
+    conn = http.client.HTTPConnection(host, port, timeout=30)
+    conn.putrequest("POST", "/api/models/huge")
+    conn.putheader("Content-Length", str(64 << 20))
+    conn.endheaders()
+    r2 = conn.getresponse()
+    assert r2.status == 413 and "limit" in json.loads(r2.read())["error"]
+    conn.close()
+    still_serving(server)

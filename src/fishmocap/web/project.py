@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from .._atomic import write_text_atomic
+from .._atomic import write_bytes_atomic, write_text_atomic
 from ..errors import FishmocapError, FormatError
 from ..model import TargetModel
 from ..motion import Motion
@@ -74,10 +74,14 @@ class ProjectError(FishmocapError):
     """A project folder is incomplete or a request names something it does not hold."""
 
 
+class PathRefused(ProjectError, ValueError):
+    """A name or path from a request or project.json would leave the project folder."""
+
+
 def safe_name(name: str, what: str = "name") -> str:
     """Check a file name from a request: one path component, no traversal, no dot-file."""
     if not isinstance(name, str) or not _SAFE_NAME.match(name) or ".." in name:
-        raise ProjectError(f"{what} {name!r}: expected a plain file name inside the project")
+        raise PathRefused(f"{what} {name!r}: expected a plain file name inside the project")
     return name
 
 
@@ -85,7 +89,7 @@ def inside(root: Path, path: Path) -> Path:
     """``path`` resolved, checked to lie inside ``root`` (symlinks followed)."""
     resolved = path.resolve()
     if resolved != root and root not in resolved.parents:
-        raise ProjectError(f"{path}: outside the project folder {root}")
+        raise PathRefused(f"{path}: outside the project folder {root}")
     return resolved
 
 
@@ -727,6 +731,47 @@ class Project:
             verts = anim.vertices[j].astype(np.float64) + (v1 - v0)
             ctrl = {k: controls[k] + (c1[k] - c0[k]) for k in controls}
         return self._pack(np.asarray(verts), ctrl, frame=frame, tracked=True, anim=anim)
+
+    # -- adding a model ------------------------------------------------------------------
+    def add_model(self, name: str, data: bytes, *, progress: bool = False) -> dict[str, Any]:
+        """Build a new target model from an uploaded picture (PNG, JPEG or WebP bytes).
+
+        The picture is kept in the project as ``<name>.<ext>``, the model written as
+        ``<name>.fishmodel`` and ``project.json`` updated; returns the model's facts.
+        """
+        from ..io.modelfile import save_model
+        from ..target.build import build_model
+
+        safe_name(name, "model name")
+        kinds = {b"\x89PNG\r\n\x1a\n": ".png", b"\xff\xd8\xff": ".jpg", b"RIFF": ".webp"}
+        ext = next((e for magic, e in kinds.items() if data.startswith(magic)), None)
+        if ext is None or (ext == ".webp" and data[8:12] != b"WEBP"):
+            raise ValueError("upload: expected a PNG, JPEG or WebP picture")
+        with self._lock:
+            if name in self.models:
+                raise ValueError(f"model {name!r} already exists in the project")
+            pic = inside(self.root, self.root / f"{name}{ext}")
+            path = inside(self.root, self.root / f"{name}{MODEL_SUFFIX}")
+            if pic.exists() or path.exists():
+                raise ValueError(f"{pic.name} or {path.name} already exists in the project")
+            write_bytes_atomic(pic, data)
+            try:
+                model = build_model(pic, progress=progress)
+                first = self.motion.tracked_frames[0].pose
+                if model.rest.u_num != first.u_num or model.rest.l_num != first.l_num:
+                    raise ProjectError(
+                        f"model {name!r}: its axis has {model.rest.u_num}/{model.rest.l_num} samples, "
+                        f"the motion {first.u_num}/{first.l_num}"
+                    )
+                save_model(model, path)
+            except BaseException:
+                pic.unlink(missing_ok=True)
+                raise
+            self.layout.models[name] = path
+            self.models[name] = model
+            self._anim_locks[name] = threading.Lock()
+            write_text_atomic(self.root / PROJECT_FILE, json.dumps(self.layout.to_json(), indent=1) + "\n")
+        return self.info()["models"][name]
 
     # -- export --------------------------------------------------------------------------
     def export(self, name: str, fmt: str, *, progress: bool = False) -> Path:

@@ -13,6 +13,7 @@ GET      /api/motion                         per-frame captured points and motio
 GET      /api/frame/<i>.jpg[?overlay=0]      source frame JPEG with the capture overlay
 GET      /api/model/<m>                      mesh: vertices, triangles, UVs, rest points
 GET      /api/model/<m>/texture.png          its texture (PNG)
+POST     /api/models/<m>                     upload a picture (≤ 32 MB) → new model <m>
 GET      /api/vertices/<m>/<i>               retargeted vertices + controls at frame i
 POST     /api/preview                        {model, frame, point, space, position}
 GET      /api/edits                          {edits, can_undo, can_redo, version}
@@ -45,12 +46,14 @@ from typing import Any
 from urllib.parse import parse_qs, unquote, urlsplit
 
 from ..errors import FishmocapError
-from .project import Project, ProjectError, create_project, read_layout
+from .project import PathRefused, Project, ProjectError, create_project, read_layout
 
 PathLike = str | os.PathLike[str]
 
-#: Largest request body accepted (JSON edits are a few hundred bytes).
+#: Largest JSON request body accepted (edits are a few hundred bytes).
 MAX_BODY = 1 << 20
+#: Largest picture upload accepted (a new target model).
+MAX_UPLOAD = 32 << 20
 
 STATIC_FILES = {
     "index.html": "text/html; charset=utf-8",
@@ -85,6 +88,7 @@ ROUTES: list[Route] = [
         ("GET", r"^/api/frame/(?P<i>\d{1,9})(?:\.jpg)?$", "frame"),
         ("GET", r"^/api/model/(?P<m>[^/]+)$", "model"),
         ("GET", r"^/api/model/(?P<m>[^/]+)/texture\.png$", "texture"),
+        ("POST", r"^/api/models/(?P<m>[^/]+)$", "model_add"),
         ("GET", r"^/api/vertices/(?P<m>[^/]+)/(?P<i>\d{1,9})$", "vertices"),
         ("POST", r"^/api/preview$", "preview"),
         ("GET", r"^/api/edits$", "edits_list"),
@@ -136,6 +140,13 @@ class EditorHandler(BaseHTTPRequestHandler):
         self._json({"error": message, "status": int(status)}, int(status))
 
     def _body(self) -> Any:
+        raw = self._raw_body(MAX_BODY)
+        try:
+            return json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ApiError(HTTPStatus.BAD_REQUEST, f"malformed JSON body: {exc}") from None
+
+    def _raw_body(self, limit: int) -> bytes:
         length_h = self.headers.get("Content-Length")
         if self.headers.get("Transfer-Encoding", "").lower() == "chunked":
             raise ApiError(HTTPStatus.LENGTH_REQUIRED, "chunked bodies are not accepted; send Content-Length")
@@ -145,19 +156,19 @@ class EditorHandler(BaseHTTPRequestHandler):
             raise ApiError(HTTPStatus.BAD_REQUEST, f"Content-Length {length_h!r} is not a number") from None
         if length < 0:
             raise ApiError(HTTPStatus.BAD_REQUEST, "Content-Length is negative")
-        if length > MAX_BODY:
+        if length > limit:
             self.close_connection = True  # don't read (or keep) the oversized rest
             raise ApiError(
                 HTTPStatus.REQUEST_ENTITY_TOO_LARGE,
-                f"request body of {length} bytes is over the {MAX_BODY}-byte limit",
+                f"request body of {length} bytes is over the {limit}-byte limit",
             )
         raw = self.rfile.read(length) if length else b""
+        if len(raw) < length:
+            self.close_connection = True
+            raise ApiError(HTTPStatus.BAD_REQUEST, f"body ended after {len(raw)} of {length} bytes")
         if not raw:
-            raise ApiError(HTTPStatus.BAD_REQUEST, "expected a JSON body, got an empty one")
-        try:
-            return json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ApiError(HTTPStatus.BAD_REQUEST, f"malformed JSON body: {exc}") from None
+            raise ApiError(HTTPStatus.BAD_REQUEST, "expected a request body, got an empty one")
+        return raw
 
     def _dispatch(self) -> None:
         try:
@@ -185,6 +196,8 @@ class EditorHandler(BaseHTTPRequestHandler):
             self._error(exc.status, exc.message)
         except KeyError as exc:
             self._error(HTTPStatus.NOT_FOUND, str(exc.args[0]) if exc.args else "not found")
+        except PathRefused as exc:
+            self._error(HTTPStatus.BAD_REQUEST, str(exc))
         except ProjectError as exc:
             self._error(HTTPStatus.NOT_FOUND, str(exc))
         except (ValueError, TypeError) as exc:
@@ -259,6 +272,13 @@ class EditorHandler(BaseHTTPRequestHandler):
 
     def h_model(self, m: str) -> None:
         self._json(self.project.model_json(self._model_name(m)))
+
+    def h_model_add(self, m: str) -> None:
+        from .project import safe_name
+
+        name = safe_name(unquote(m), "model name")
+        data = self._raw_body(MAX_UPLOAD)
+        self._json({"name": name, **self.project.add_model(name, data)}, 201)
 
     def h_texture(self, m: str) -> None:
         self._send(200, self.project.texture_png(self._model_name(m)), "image/png")

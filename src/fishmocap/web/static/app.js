@@ -328,6 +328,22 @@ async function loadModel(name) {
   meshView.setMesh(mesh, img);
   goto(S.frame, { save: false });
 }
+$("#add-model").onchange = async () => {
+  const file = $("#add-model").files[0]; if (!file) return;
+  const name = file.name.replace(/\.[^.]*$/, "").replace(/[^A-Za-z0-9_.-]/g, "_").replace(/^[.]+/, "") || "model";
+  setStatus(`building model ${name} from ${file.name}…`, "busy");
+  try {
+    const r = await fetch(`/api/models/${encodeURIComponent(name)}`, { method: "POST", body: file });
+    const data = await r.json();
+    if (!r.ok) throw new Error(data.error || `upload failed: HTTP ${r.status}`);
+    S.info.models[name] = data;
+    const o = document.createElement("option"); o.value = o.textContent = name; $("#model-select").appendChild(o);
+    $("#model-select").value = name;
+    await loadModel(name); saveSession();
+    setStatus(`model ${name}: ${data.vertices} vertices`);
+  } catch (e) { fail(e); }
+  $("#add-model").value = "";
+};
 $("#model-select").onchange = () => { loadModel($("#model-select").value).then(saveSession).catch(fail); };
 for (const b of document.querySelectorAll("button.export")) {
   b.onclick = async () => {
