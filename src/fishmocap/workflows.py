@@ -195,8 +195,7 @@ def run_demo(
     outputs: dict[str, Path] = {}
 
     def say(msg: str) -> None:
-        if progress:
-            print(msg, flush=True)
+        print(msg, flush=True)  # stage lines always; ``progress`` only switches the bars
 
     say(f"[1/4] generating a {seconds:g} s synthetic top-view fish video (960x544) …")
     video = out / "synthetic_fish.mp4"
