@@ -9,7 +9,7 @@ const S = {
   info: null, motion: null, modelName: null, mesh: null, world: [1, 1], k: 1,
   frame: 0, nFrames: 0, verts: null, controls: {}, tracked: true,
   edits: [], canUndo: false, canRedo: false, editsVersion: 0,
-  span: 5, follow: false, playing: false, drag: null,
+  span: 5, follow: false, overlay: true, playing: false, drag: null,
   latencies: [], ready: false, error: null,
 };
 window.fishEditor = S;  // tests and the benchmark read the state from here
@@ -123,11 +123,11 @@ const fetchVertices = latestWins(async (frame) => {
   if (!S.playing) setStatus(`frame ${frame}`);
 });
 
-function frameUrl(i) { return `/api/frame/${i}.jpg?v=${S.editsVersion}`; }
+function frameUrl(i) { return `/api/frame/${i}.jpg?v=${S.editsVersion}${S.overlay ? "" : "&overlay=0"}`; }
 let saveTimer = null;
 function saveSession() {
   clearTimeout(saveTimer);
-  saveTimer = setTimeout(() => api("PUT", "/api/session", { frame: S.frame, model: S.modelName, span: S.span }).catch(fail), 250);
+  saveTimer = setTimeout(() => api("PUT", "/api/session", { frame: S.frame, model: S.modelName, span: S.span, overlay: S.overlay }).catch(fail), 250);
 }
 
 function goto(frame, { save = true } = {}) {
@@ -247,6 +247,7 @@ function highlightEditRows() {
 $("#undo").onclick = () => api("POST", "/api/undo").then(applyEdits).catch(fail);
 $("#redo").onclick = () => api("POST", "/api/redo").then(applyEdits).catch(fail);
 $("#span").onchange = () => { S.span = Math.max(0, $("#span").value | 0); $("#span").value = S.span; saveSession(); };
+$("#overlay").onchange = () => { S.overlay = $("#overlay").checked; $("#source-image").setAttribute("href", frameUrl(S.frame)); saveSession(); };
 $("#follow").onchange = () => { S.follow = $("#follow").checked; drawModel(); drawSourceHandles(); };
 
 // -- timeline & playback -------------------------------------------------------------------
@@ -375,6 +376,7 @@ async function start() {
   for (const name of Object.keys(info.models)) { const o = document.createElement("option"); o.value = o.textContent = name; sel.appendChild(o); }
   const sess = info.session;
   S.span = sess.span; $("#span").value = sess.span;
+  S.overlay = sess.overlay !== false; $("#overlay").checked = S.overlay;
   S.frame = Math.min(sess.frame, S.nFrames - 1);
   const name = sess.model && info.models[sess.model] ? sess.model : Object.keys(info.models)[0];
   sel.value = name;
