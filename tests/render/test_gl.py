@@ -360,3 +360,86 @@ def test_twemoji_picture_and_blub(shared_data, tmp_path) -> None:
     assert body.mean() > 0.05
     lum = out[..., :3].mean(axis=2)[body]
     assert lum.std() > 5  # shaded, not a flat silhouette
+
+
+# ----------------------------------------------------------------------------- bounding-box path
+
+
+def _alpha_ramp_model() -> TargetModel:
+    tex = np.zeros((64, 96, 4), np.uint8)
+    yy, xx = np.mgrid[:64, :96]
+    tex[..., 0] = xx * 255 // 95
+    tex[..., 1] = yy * 4
+    tex[..., 2] = 90
+    inside = ((xx - 48) / 46) ** 2 + ((yy - 32) / 30) ** 2 <= 1
+    tex[..., 3] = np.where(inside, np.clip(xx * 6, 0, 255), 0)  # partly transparent too
+    return grid_picture_model(tex, n=8)
+
+
+@needs_gl
+@pytest.mark.parametrize("samples", [0, 4])
+@pytest.mark.parametrize(
+    "background", [(0.2, 0.4, 0.6), None, (1.0, 0.5, 0.0, 0.5)], ids=["opaque", "none", "half"]
+)
+def test_bbox_render_is_pixel_identical_to_the_full_frame(samples: int, background) -> None:
+    model = _alpha_ramp_model()
+    world = (320.0, 180.0)
+    r = Renderer(
+        model, size=(330, 190), world_size=world, background=background, backend="gl",
+        samples=samples,
+    )  # fmt: skip
+    out = np.empty((190, 330, 4), np.uint8)
+    base = _swim_picture(model, world)
+    # inside, touching the left/top edges, half outside on the right, and off-screen
+    for shift in [(0, 0), (-120, -60), (150, 40), (1000, 0)]:
+        v = base + shift
+        full = r.render(v, full_frame=True)
+        box = r.render(v)
+        np.testing.assert_array_equal(box, full)
+        assert r.render(v, out=out) is out
+        np.testing.assert_array_equal(out, full)
+    r.close()
+
+
+@needs_gl
+def test_bbox_render_of_a_3d_mesh_is_pixel_identical() -> None:
+    v, f = sphere(25, (60, 40, 0), subdivisions=3)
+    model = mesh3d_model(v, f)
+    r = Renderer(model, size=(200, 120), world_size=(200, 120), background=(1.0, 1.0, 1.0))
+    for shift in [(0, 0, 0), (90, 30, 5), (-70, 0, 0)]:
+        w = v + shift
+        w[:, 2] += 3 * np.sin(w[:, 0] / 9)
+        np.testing.assert_array_equal(r.render(w), r.render(w, full_frame=True))
+    r.close()
+
+
+@needs_gl
+def test_bbox_render_over_background_frames_is_pixel_identical(rng) -> None:
+    model = _alpha_ramp_model()
+    world = (320.0, 180.0)
+    frame = rng.integers(0, 256, size=(180, 320, 3), dtype=np.uint8)
+    small = rng.integers(0, 256, size=(45, 80, 3), dtype=np.uint8)  # stretched 4x
+    v = _swim_picture(model, world) + (30, 10)
+    r = Renderer(model, size=(320, 180), world_size=world, background=(0, 0, 0))
+    for _ in range(2):  # the second frame reuses the background texture
+        np.testing.assert_array_equal(
+            r.render(v, background_image=frame), r.render(v, background_image=frame, full_frame=True)
+        )
+        frame = frame[::-1].copy()
+        v = v - (40, 20)
+    # a fixed background picture of another size is stretched once; each frame's pixels
+    # are those of stretching it every frame (as before)
+    fixed = Renderer(model, size=(320, 180), world_size=world, background=small)
+    np.testing.assert_array_equal(fixed.render(v), r.render(v, background_image=small))
+    r.close()
+    fixed.close()
+
+
+def test_out_argument_is_checked_and_filled_on_the_cpu_backend() -> None:
+    model = grid_picture_model(quadrant_texture(8, 8), n=1)
+    r = Renderer(model, size=(8, 8), world_size=(8, 8), backend="cpu")
+    out = np.empty((8, 8, 4), np.uint8)
+    assert r.render(model.vertices, out=out) is out
+    np.testing.assert_array_equal(out, r.render(model.vertices))
+    with pytest.raises(RenderError, match="out"):
+        r.render(model.vertices, out=np.empty((8, 8, 3), np.uint8))

@@ -22,6 +22,7 @@ import warnings
 from collections.abc import Sequence
 from typing import Any, Literal
 
+import cv2
 import numpy as np
 import scipy.sparse
 
@@ -38,6 +39,8 @@ LIGHT_DIR = np.array([-0.35, -0.45, 1.0]) / np.linalg.norm([-0.35, -0.45, 1.0])
 AMBIENT = 0.35
 #: Fallback colour of a 3D mesh with neither texture nor vertex colours (RGBA, 0..1).
 DEFAULT_MESH_COLOR = (0.93, 0.55, 0.25, 1.0)
+#: Pixels of margin around the projected bounding box of the vertices (see _GLBackend.draw).
+BBOX_PAD = 2
 
 
 class RenderError(FishmocapError):
@@ -344,6 +347,9 @@ class _GLBackend:
                 )
             )
         self.samples = samples
+        self.world_size = (float(world_size[0]), float(world_size[1]))
+        self._clear_cache: dict[Any, int] = {}
+        self._rect_buf = np.empty(size[0] * size[1] * 4, np.uint8)  # box readback
 
     def _set(self, name: str, value: Any) -> None:
         if name in self.prog:
@@ -360,6 +366,86 @@ class _GLBackend:
             self.bg_tex.repeat_y = False
         self.bg_tex.write(np.ascontiguousarray(image), alignment=1)
 
+    def _upload_background_rect(self, image: np.ndarray, rect: tuple[int, int, int, int]) -> None:
+        """Write only ``rect`` (grown by one texel) of a same-size background frame."""
+        h, w = image.shape[:2]
+        if self.bg_tex is None or self.bg_tex.size != (w, h):
+            self._upload_background(image)
+            return
+        x, y, rw, rh = rect
+        x0, y0 = max(x - 1, 0), max(y - 1, 0)
+        x1, y1 = min(x + rw + 1, w), min(y + rh + 1, h)
+        self.bg_tex.write(
+            np.ascontiguousarray(image[y0:y1, x0:x1]),
+            viewport=(x0, y0, x1 - x0, y1 - y0),
+            alignment=1,
+        )
+
+    # -- per-frame drawing ---------------------------------------------------------------
+    #
+    # A frame is drawn only inside the model's screen-space bounding box (padded): the
+    # viewport stays the whole output (the same projection, so the same rasterised
+    # pixels), a scissor box limits clearing, shading and the readback to the box, and
+    # the rest of the output is filled on the CPU with what the GL would have drawn there
+    # (the clear colour, or the same-size background frame). On a software rasteriser
+    # (llvmpipe) the cost scales with the pixels touched and read back, so a fish that
+    # covers a fifth of the frame costs about a fifth. ``full_frame=True`` draws and reads
+    # everything (the reference the tests compare against).
+
+    def _bbox(self, positions: np.ndarray) -> tuple[int, int, int, int]:
+        """(x, y, w, h) window rectangle holding every vertex, padded; w or h may be 0."""
+        w, h = self.size
+        sx, sy = w / self.world_size[0], h / self.world_size[1]
+        if len(positions) == 0:
+            return (0, 0, 0, 0)
+        lo = positions[:, :2].min(axis=0)
+        hi = positions[:, :2].max(axis=0)
+        pad = BBOX_PAD
+        x0 = max(int(np.floor(lo[0] * sx)) - pad, 0)
+        y0 = max(int(np.floor(lo[1] * sy)) - pad, 0)
+        x1 = min(int(np.ceil(hi[0] * sx)) + pad, w)
+        y1 = min(int(np.ceil(hi[1] * sy)) + pad, h)
+        return (x0, y0, max(x1 - x0, 0), max(y1 - y0, 0))
+
+    def _clear_pixel(self, clear_color: tuple[float, float, float, float], straight: bool) -> int:
+        """The RGBA8 value (as one native uint32) that clearing to ``clear_color`` leaves."""
+        key = (clear_color, straight)
+        val = self._clear_cache.get(key)
+        if val is None:
+            r, g, b, a = clear_color
+            self.fbo.use()
+            self.fbo.scissor = None
+            self.fbo.clear(r * a, g * a, b * a, a, depth=1.0, viewport=(0, 0, 1, 1))
+            src = self.fbo
+            if self.resolve_fbo is not None:  # a multisampled buffer cannot be read
+                self.ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
+                src = self.resolve_fbo
+            px = np.empty((1, 1, 4), np.uint8)
+            src.read_into(px, viewport=(0, 0, 1, 1), components=4, alignment=1)
+            if straight:
+                unpremultiply(px)
+            val = int(px.view(np.uint32)[0, 0, 0])
+            self._clear_cache[key] = val
+        return val
+
+    def stretch_background(self, image: np.ndarray) -> np.ndarray:
+        """``image`` (RGB) as the full-screen background quad draws it at the output size."""
+        mgl = self._mgl
+        self._upload_background(image)
+        self.fbo.use()
+        self.fbo.scissor = None
+        self.ctx.viewport = (0, 0, *self.size)
+        self.ctx.disable(mgl.BLEND | mgl.DEPTH_TEST)
+        self.bg_tex.use(0)
+        self.quad_vao.render(mgl.TRIANGLE_STRIP)
+        src = self.fbo
+        if self.resolve_fbo is not None:
+            self.ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
+            src = self.resolve_fbo
+        out = np.empty((self.size[1], self.size[0], 4), np.uint8)
+        src.read_into(out, components=4, alignment=1)
+        return np.ascontiguousarray(out[:, :, :3])
+
     def draw(
         self,
         positions: np.ndarray,
@@ -368,37 +454,81 @@ class _GLBackend:
         background_image: np.ndarray | None,
         *,
         readback: bool = True,
+        straight: bool = False,
+        out: np.ndarray | None = None,
+        full_frame: bool = False,
     ) -> np.ndarray | None:
+        """Draw one frame; return straight-alpha RGBA when ``straight`` else premultiplied.
+
+        ``out``, when given, is the (H, W, 4) uint8 C-contiguous array to fill.
+        """
         mgl = self._mgl
         ctx = self.ctx
-        self.pos_buf.write(positions)
-        if normals is not None:
-            self.nrm_buf.write(normals)
-        self.fbo.use()
-        ctx.viewport = (0, 0, *self.size)
-        r, g, b, a = clear_color
-        ctx.clear(r * a, g * a, b * a, a, depth=1.0)  # premultiplied clear colour
-        if background_image is not None:
-            ctx.disable(mgl.BLEND | mgl.DEPTH_TEST)
-            self._upload_background(background_image)
-            self.bg_tex.use(0)
-            self.quad_vao.render(mgl.TRIANGLE_STRIP)
-        flags = mgl.BLEND | (mgl.DEPTH_TEST if self.use_depth else 0)
-        ctx.enable_only(flags)
-        ctx.blend_func = mgl.ONE, mgl.ONE_MINUS_SRC_ALPHA  # premultiplied "over"
-        ctx.depth_func = "<"
-        if self.tex is not None:
-            self.tex.use(0)
-        self.vao.render(mgl.TRIANGLES)
+        w, h = self.size
+        bg = background_image
+        same_size_bg = bg is not None and bg.shape[0] == h and bg.shape[1] == w
+        if full_frame or (bg is not None and not same_size_bg):
+            rect = (0, 0, w, h)
+        else:
+            rect = self._bbox(positions)
+        rx, ry, rw, rh = rect
+        full = rect == (0, 0, w, h)
+
+        if rw > 0 and rh > 0:
+            self.pos_buf.write(positions)
+            if normals is not None:
+                self.nrm_buf.write(normals)
+            self.fbo.use()
+            ctx.viewport = (0, 0, w, h)
+            self.fbo.scissor = None if full else rect
+            r, g, b, a = clear_color
+            # premultiplied clear colour; clear() honours the framebuffer's scissor box
+            self.fbo.clear(r * a, g * a, b * a, a, depth=1.0, viewport=None if full else rect)
+            if bg is not None:
+                ctx.disable(mgl.BLEND | mgl.DEPTH_TEST)
+                if full:
+                    self._upload_background(bg)
+                else:  # only the texels the box samples (one more on each side)
+                    self._upload_background_rect(bg, rect)
+                self.bg_tex.use(0)
+                self.quad_vao.render(mgl.TRIANGLE_STRIP)
+            flags = mgl.BLEND | (mgl.DEPTH_TEST if self.use_depth else 0)
+            ctx.enable_only(flags)
+            ctx.blend_func = mgl.ONE, mgl.ONE_MINUS_SRC_ALPHA  # premultiplied "over"
+            ctx.depth_func = "<"
+            if self.tex is not None:
+                self.tex.use(0)
+            self.vao.render(mgl.TRIANGLES)
+            if not full:
+                self.fbo.scissor = None
         src = self.fbo
-        if self.resolve_fbo is not None:
+        if self.resolve_fbo is not None and rw > 0 and rh > 0:
             ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
             src = self.resolve_fbo
         if not readback:
             ctx.finish()
             return None
-        out = np.empty((self.size[1], self.size[0], 4), dtype=np.uint8)
-        src.read_into(out, components=4, alignment=1)
+
+        if out is None:
+            out = np.empty((h, w, 4), dtype=np.uint8)
+        if not full:  # the CPU side of the frame: what the GL would have left there
+            if bg is None:
+                out.view(np.uint32).fill(self._clear_pixel(clear_color, straight))
+            else:
+                cv2.cvtColor(bg, cv2.COLOR_RGB2RGBA, dst=out)
+        if rw > 0 and rh > 0:
+            if rx == 0 and rw == w:  # whole rows: read straight into the output
+                region = out[ry : ry + rh]
+                src.read_into(region, viewport=rect, components=4, alignment=1)
+            else:
+                region = self._rect_buf[: rw * rh * 4].reshape(rh, rw, 4)
+                src.read_into(region, viewport=rect, components=4, alignment=1)
+                if straight and bg is None:
+                    unpremultiply(region)
+                out[ry : ry + rh, rx : rx + rw] = region
+                return out
+            if straight and bg is None:
+                unpremultiply(region)
         return out
 
     def release(self) -> None:
@@ -555,6 +685,14 @@ class Renderer:
                         RuntimeWarning,
                         stacklevel=2,
                     )
+        if (
+            self._impl is not None  # GL
+            and self._bg_image is not None
+            and self._bg_image.shape[:2] != (height, width)
+        ):
+            # drawn once at the output size, so that every frame can take the cheap
+            # bounding-box path (the same pixels: texel centres sample exactly)
+            self._bg_image = self._impl.stretch_background(self._bg_image)
         if self._impl is None:
             from .raster import CpuRasterizer
 
@@ -588,6 +726,8 @@ class Renderer:
         *,
         background_image: np.ndarray | None = None,
         readback: bool = True,
+        out: np.ndarray | None = None,
+        full_frame: bool = False,
     ) -> np.ndarray:
         """Draw the model with the given vertex positions.
 
@@ -602,6 +742,13 @@ class Renderer:
         readback : bool
             False skips copying the image back from the GPU (benchmarks); the result is
             then an empty (0, 0, 4) array.
+        out : (H, W, 4) uint8 C-contiguous array, optional
+            Fill this array (and return it) instead of a new one: no per-frame allocation.
+            It is overwritten completely.
+        full_frame : bool
+            GL: draw and read back the whole frame instead of only the model's bounding
+            box (the same pixels, slower on a software rasteriser; for tests and
+            benchmarks).
 
         Returns
         -------
@@ -614,12 +761,41 @@ class Renderer:
             bg = _check_image(background_image, "background_image")
         if self._impl is None:
             raise RenderError("renderer: already closed")
-        out = self._impl.draw(pos, normals, self._clear, bg, readback=readback)
-        if out is None:
+        if out is not None:
+            w, h = self.size
+            if (
+                not isinstance(out, np.ndarray)
+                or out.dtype != np.uint8
+                or out.shape != (h, w, 4)
+                or not out.flags.c_contiguous
+                or not out.flags.writeable
+            ):
+                raise RenderError(
+                    f"out: expected a writable C-contiguous ({h}, {w}, 4) uint8 array, "
+                    f"got {getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}"
+                )
+        straight = bg is None and not self._opaque
+        if self.backend == "gl":
+            img = self._impl.draw(
+                pos,
+                normals,
+                self._clear,
+                bg,
+                readback=readback,
+                straight=straight,
+                out=out,
+                full_frame=full_frame,
+            )
+            return np.zeros((0, 0, 4), np.uint8) if img is None else img
+        img = self._impl.draw(pos, normals, self._clear, bg, readback=readback)
+        if img is None:
             return np.zeros((0, 0, 4), np.uint8)
-        if bg is None and not self._opaque:
-            unpremultiply(out)
-        return out
+        if straight:
+            unpremultiply(img)
+        if out is not None:
+            np.copyto(out, img)
+            return out
+        return img
 
     def close(self) -> None:
         """Release the GPU objects (the shared context stays)."""
