@@ -49,3 +49,13 @@ def clip_frames() -> tuple[list[np.ndarray], list[FishPose]]:
 
     out = list(render_fish_frames(width=W, height=H, fps=FPS, seconds=3.0, seed=2, supersample=1))
     return [im for im, _ in out], [p for _, p in out]
+
+
+@pytest.fixture(scope="session")
+def long_clip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An 8 s 320x192 synthetic video (240 frames)."""
+    from fishmocap.synth import generate_fish_video
+
+    path = tmp_path_factory.mktemp("live-long") / "long.mp4"
+    generate_fish_video(path, width=W, height=H, fps=FPS, seconds=8.0, seed=4, supersample=1)
+    return path

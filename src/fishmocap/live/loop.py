@@ -490,7 +490,6 @@ class LivePipeline:
         timings["capture"] = (t1 - t0) * 1e3
         if pose is not None:
             self._held, self._held_k = self._retarget(pose, int(frame.index)), self._rt.scale_k
-            self.stats.frames_tracked += 1
         timings["retarget"] = (time.perf_counter() - t1) * 1e3
         if item.decode_ms is not None:
             timings["decode"] = item.decode_ms
@@ -667,6 +666,7 @@ class LivePipeline:
     def _account(self, c: _Captured, t_done: float) -> None:
         st = self.stats
         st.frames_processed += 1
+        st.frames_tracked += c.pose is not None
         st.output_times.append(t_done)
         tm = c.timings
         for key in ("decode", "background", "filter", "features", "retarget", "render", "output"):

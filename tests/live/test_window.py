@@ -1,0 +1,83 @@
+"""The Tk window under a virtual X server: keys and a click reach the loop.
+
+Skipped unless ``Xvfb`` and ``xdotool`` are installed (``apt-get install xvfb xdotool``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from .support import decode_count
+
+pytestmark = pytest.mark.skipif(
+    not (shutil.which("Xvfb") and shutil.which("xdotool")), reason="needs Xvfb and xdotool"
+)
+
+SCRIPT = """
+import sys
+from fishmocap.live.loop import run_live
+run_live(sys.argv[1], model=sys.argv[2], record=sys.argv[3], stats_path=sys.argv[4])
+"""
+
+
+@pytest.fixture
+def display():
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "1280x800x24", "-nolisten",
+                             "tcp"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        line = xvfb.stdout.readline().strip()  # the display number, once it is ready
+        if not line.isdigit():
+            pytest.skip("Xvfb did not start")
+        yield f":{line}"
+    finally:
+        xvfb.terminate()
+        xvfb.wait(timeout=10)
+
+
+def _xdo(env, *args):
+    return subprocess.run(["xdotool", *args], env=env, capture_output=True, text=True, timeout=10)
+
+
+def test_window_keys_and_click(display, long_clip, model_file, tmp_path):
+    env = dict(os.environ, DISPLAY=display)
+    rec, st = tmp_path / "rec.mp4", tmp_path / "stats.json"
+    proc = subprocess.Popen([sys.executable, "-c", SCRIPT, str(long_clip), str(model_file),
+                             str(rec), str(st)], env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        wid = ""
+        for _ in range(120):
+            wid = _xdo(env, "search", "--name", "fishmocap live").stdout.split("\n")[0].strip()
+            if wid or proc.poll() is not None:
+                break
+            time.sleep(0.25)
+        assert wid, "the live window did not appear"
+        time.sleep(1.0)  # the first frames are shown
+        _xdo(env, "mousemove", "--window", wid, "160", "96")
+        _xdo(env, "click", "1")  # on the source panel: select there
+        time.sleep(0.4)
+        _xdo(env, "windowfocus", "--sync", wid)
+        for key in ("s", "s", "space", "space"):  # stop, restart recording; pause, resume
+            _xdo(env, "key", key)
+            time.sleep(0.4)
+        _xdo(env, "key", "q")
+        rc = proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert rc == 0, proc.stderr.read()
+    d = json.loads(st.read_text())
+    assert d["ended_by"] == "stopped"  # q, long before the 8 s clip ended
+    assert d["reselections"] >= 1
+    assert d["frames_paused"] >= 1
+    rec2 = tmp_path / "rec-2.mp4"
+    assert [r["path"] for r in d["recordings"]] == [str(rec), str(rec2)]
+    for r in d["recordings"]:
+        assert decode_count(r["path"])[0] == r["frames"] >= 1
