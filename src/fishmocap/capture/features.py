@@ -19,11 +19,11 @@ arc-length matching in Eq. 1 (C), and the fin search zone and junction tie-break
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
-from scipy.ndimage import maximum_filter1d  # type: ignore[import-untyped]
+from scipy.spatial import ConvexHull, QhullError  # type: ignore[import-untyped]
 
 from ..errors import FeatureError
 from ..motion import FishPose
@@ -38,9 +38,11 @@ MIN_CONTOUR_POINTS = 20
 _LOCAL_CENTRE = 0.045  # an end's local centre: this×T of arc either side (≈ 0.1 L)
 _REFINE_PASSES = 8  # at most; it stops when the end stays put
 _END_WINDOW = 0.5  # an end is refined within ±this× that distance of contour arc length
-_FORK_WINDOW = 0.12  # the second caudal tip lies within ±this×T of the first
-_FORK_TIP_RATIO = 0.6  # ... reaches at least this fraction of the first tip's distance
+_FORK_WINDOW = 0.16  # the second caudal tip lies within this×T of contour arc of the first
+_FORK_TIP_RATIO = 0.4  # ... stands out beyond the notch at least this fraction of the first
 _FORK_NOTCH = 0.04  # ... and a notch at least this×L deep separates the two tips
+_FORK_LOBE = 0.04  # ... each tip is the farthest from the notch over this×T of arc past it
+_FORK_LOBE_TOL = 1.05  # ... give or take this factor (a blunted tip is flat)
 _WIDTH_ZONES = ((0.1, 0.4), (0.6, 0.9))  # body zones compared for head vs tail
 _SHAPE_MIN = 0.08  # |shape score| below this is no evidence: the paper's far-point rule
 _SHAPE_STRONG = 0.65  # |shape score| above this overrules a confident prev_m_dir
@@ -265,6 +267,12 @@ def _refine_end(
     return int(near[np.argmax(np.einsum("ij,ij->i", d, d))])
 
 
+class _Fork(NamedTuple):
+    tips: tuple[int, int]  # contour indices of the two caudal tips
+    notch: int  # contour index of the notch between them
+    axial: bool  # both tips stand out comparably along the body's end direction
+
+
 def _find_fork(
     c: np.ndarray,
     s: np.ndarray,
@@ -272,48 +280,100 @@ def _find_fork(
     e: int,
     axis_len: float,
     base: np.ndarray,
-) -> tuple[int, int] | None:
-    """§IV B forked caudal fin: another local max of ``dl`` near tip ``e``, past a notch.
+) -> _Fork | None:
+    """§IV B forked caudal fin: "another local max-distance point near tail".
 
-    ``base`` is a point on the axis well inside the body; distances are taken from it.
-    Both tips must stand out beyond the notch *along* the direction from ``base`` to
-    their midpoint: that tells a caudal fork from a pectoral fin near the head (whose tip
-    lies behind the notch at its base).
+    Near the end ``e`` (within ``_FORK_WINDOW`` of contour arc either side), the two
+    caudal tips are neighbouring vertices of the convex hull of that piece of outline,
+    with the fork's notch between them: a hull edge at ``e`` bridges a concavity at least
+    ``_FORK_NOTCH``×L deep. Hull vertices are extreme points whatever the distances are
+    measured from, so a lobe whose tip the mask blunted or thinned still yields its
+    outermost point, and the test does not depend on the axis (which ends at the first
+    tip, so any reference point on it lies off to that tip's side). The hull is local so
+    that the body of a bent fish does not hide the inner lobe. When ``e`` itself is not
+    a hull vertex (the end walked into the notch), the hull edge over it is the one.
 
-    Returns (other tip index, notch index) or None.
+    ``base`` is a point on the axis well inside the body; the notch must lie on its side
+    of the tips' chord. ``axial`` is the stricter test used as head/tail evidence: both
+    tips stand out beyond the notch along the direction from ``base`` to their midpoint,
+    and comparably far, which tells a caudal fork from a pectoral fin next to the snout
+    (whose tip lies beside or behind the notch at its base).
     """
-    dl = np.hypot(*(c - base).T)
-    k = len(dl)
-    n = max(2, k // 60)
-    peak = dl >= maximum_filter1d(dl, size=2 * n + 1, mode="wrap")
-    cand = np.flatnonzero(
-        peak
-        & (_circ_dist(s, s[e], total) <= _FORK_WINDOW * total)
-        & (dl >= _FORK_TIP_RATIO * dl[e])
-    )
-    best: tuple[int, int] | None = None
-    best_d = -1.0
-    for j in cand.tolist():  # a handful of peaks at most, not a loop over points
-        if j == e:
+    w = _FORK_WINDOW * total
+    fwd_arc = (s - s[e]) % total  # arc from e forward to each point
+    near = np.flatnonzero((fwd_arc <= w) | (total - fwd_arc <= w))
+    if len(near) < 4:
+        return None
+    piece = near[np.argsort((fwd_arc[near] + w) % total)]  # contour order, e - w → e + w
+    try:
+        hv = ConvexHull(c[piece]).vertices  # positions within ``piece``
+    except QhullError:  # a degenerate (collinear) piece has no notch to bridge
+        return None
+    hv = np.sort(hv)
+    pe = int(np.flatnonzero(piece == e)[0])
+    i = int(np.searchsorted(hv, pe))
+    if i < len(hv) and hv[i] == pe:  # e on the hull: the edges on either side of it
+        spans = [(hv[i - 1], pe)] if i > 0 else []
+        spans += [(pe, hv[i + 1])] if i + 1 < len(hv) else []
+    elif 0 < i < len(hv):  # e inside a hull edge's pocket
+        spans = [(hv[i - 1], hv[i])]
+    else:
+        return None
+    need = _FORK_NOTCH * axis_len
+    best: _Fork | None = None
+    best_depth = -1.0
+    for lo, hi in spans:
+        seg = piece[lo : hi + 1]
+        if len(seg) < 3:
             continue
-        fwd = (j - e) % k
-        seg = _chain(e, j, k) if fwd <= k - fwd else _chain(j, e, k)
-        notch = int(seg[np.argmin(dl[seg])])
-        depth = _FORK_NOTCH * axis_len
-        outward = _unit(0.5 * (c[e] + c[j]) - base)
-        ahead = min(float((c[e] - c[notch]) @ outward), float((c[j] - c[notch]) @ outward))
-        if min(dl[e], dl[j]) - dl[notch] >= depth and ahead >= depth and dl[j] > best_d:
-            best, best_d = (int(j), notch), float(dl[j])
+        ta, tb = c[seg[0]], c[seg[-1]]
+        chord = tb - ta
+        n_chord = float(np.hypot(*chord))
+        if not n_chord > 0.0:
+            continue
+        rel = c[seg] - ta
+        depth = np.abs(chord[0] * rel[:, 1] - chord[1] * rel[:, 0]) / n_chord
+        i_n = int(np.argmax(depth))
+        notch = int(seg[i_n])
+        mid = 0.5 * (ta + tb)
+        if depth[i_n] < need or (c[notch] - mid) @ (base - mid) <= 0.0:
+            continue
+        # Each tip ends a lobe: past it (away from the notch) the outline turns back, so
+        # it is the farthest point from the notch there. A bend's inner side, bridged by
+        # the hull from a curled tail tip to the body, runs on away from its "notch".
+        d_n = np.hypot(*(c - c[notch]).T)
+        ext = _FORK_LOBE * total
+        past_a = np.flatnonzero(((s[seg[0]] - s) % total) <= ext)
+        past_b = np.flatnonzero(((s - s[seg[-1]]) % total) <= ext)
+        if (
+            d_n[past_a].max() > _FORK_LOBE_TOL * d_n[seg[0]]
+            or d_n[past_b].max() > _FORK_LOBE_TOL * d_n[seg[-1]]
+        ):
+            continue
+        outward = _unit(mid - base)
+        ahead = sorted(float((t - c[notch]) @ outward) for t in (ta, tb))
+        axial = ahead[0] >= need and ahead[0] >= _FORK_TIP_RATIO * ahead[1]
+        if depth[i_n] > best_depth:
+            best, best_depth = _Fork((int(seg[0]), int(seg[-1])), notch, axial), depth[i_n]
     return best
 
 
-def _junction(q: np.ndarray, p: np.ndarray, path: np.ndarray) -> np.ndarray:
+def _junction(q: np.ndarray, p: np.ndarray, path: np.ndarray, inside: float) -> np.ndarray:
     """Fig. 4: ``path`` runs from next to Q (fin tip) to P (head or tail), (n, 2).
 
     R maximises ∠PQR; the junction is the point between Q and R farthest from line QR.
     Angles within ``_ANGLE_TOL_PX`` pixels of the maximum (at R's distance) count as ties
     and the last such R along the path wins, so a straight fin edge (all its points at
     one angle) leads R to the fin base rather than to an arbitrary edge pixel.
+
+    Only points on the fish's side of line QR count: the junction is the bottom of the
+    notch that line QR bridges. Where the fin's edge bows outward (a fan-shaped fin held
+    out sideways), R is the fin base itself, the points between Q and R lie *outside* the
+    fish's side of QR (on the fin's convex edge), and the farthest of them would be the
+    middle of the fin edge — the paper's Fig. 4 fin has a straight or concave edge, where
+    the two readings agree. ``inside`` is +1 where the fish lies to the left of Q→R in the
+    cross-product sense (the contour's orientation sign, times −1 if ``path`` runs against
+    the contour's order), −1 otherwise.
     """
     if len(path) == 0:
         return q.copy()
@@ -328,9 +388,10 @@ def _junction(q: np.ndarray, p: np.ndarray, path: np.ndarray) -> np.ndarray:
         return path[0].copy()
     between = qr[:r]
     rr = qr[r]
-    off = np.abs(rr[0] * between[:, 1] - rr[1] * between[:, 0]) / max(dist[r], 1e-12)
+    off = inside * (rr[0] * between[:, 1] - rr[1] * between[:, 0]) / max(dist[r], 1e-12)
     j = int(np.argmax(off))
-    # No notch between Q and R (a straight fin edge ending at R): the base is R itself.
+    # No notch between Q and R (a straight or outward-bowed fin edge ending at R): the
+    # base is R itself.
     return path[r].copy() if off[j] < _ANGLE_TOL_PX else path[j].copy()
 
 
@@ -450,9 +511,11 @@ def extract_features(
     # Head or tail? A fish is blunt at the head and tapers (often forks) to the tail;
     # prev_m_dir, when given and clearly aligned, decides (the paper's calibration).
     score = ax.shape_score()
-    if fork_a is not None and fork_b is None:
+    axial_a = fork_a is not None and fork_a.axial
+    axial_b = fork_b is not None and fork_b.axial
+    if axial_a and not axial_b:
         score -= _FORK_WEIGHT
-    elif fork_b is not None and fork_a is None:
+    elif axial_b and not axial_a:
         score += _FORK_WEIGHT
     heading = _unit(out_a - out_b)  # toward end a, if a is the head
     a_is_head: bool
@@ -470,8 +533,8 @@ def extract_features(
         h, t, fork, heading = ib, ia, fork_a, -heading
     head = c[h].copy()
     if fork is not None:  # §IV B: tail = midpoint of the two caudal tips
-        tail = 0.5 * (c[t] + c[fork[0]])
-        t = fork[1]  # the contour splits at the notch between the tips
+        tail = 0.5 * (c[fork.tips[0]] + c[fork.tips[1]])
+        t = fork.notch  # the contour splits at the notch between the tips
     else:
         tail = c[t].copy()
 
@@ -502,12 +565,14 @@ def extract_features(
     left, right = (fwd, bwd) if area < 0.0 else (bwd, fwd)
     axis_q, cum_q = _resample(ax.poly, ax.cum, _AXIS_QUERY_POINTS)
     out: dict[str, np.ndarray] = {}
+    orient = 1.0 if area > 0.0 else -1.0
     for name, side in (("l", left), ("r", right)):
         j = _fin(c, side, axis_q, cum_q, ax.length)
         tip = c[side[j]]
+        toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = tip.copy()
-        out[f"jun_t{name}"] = _junction(tip, head, c[side[:j][::-1]])  # Fig. 4, P = head
-        out[f"jun_b{name}"] = _junction(tip, tail, c[side[j + 1 :]])  # P = tail
+        out[f"jun_t{name}"] = _junction(tip, head, c[side[:j][::-1]], -toward_tail)  # P = head
+        out[f"jun_b{name}"] = _junction(tip, tail, c[side[j + 1 :]], toward_tail)  # P = tail
 
     return FishPose(
         center=centre,
