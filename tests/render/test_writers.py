@@ -204,3 +204,23 @@ def test_clear_errors(tmp_path) -> None:
         open_writer(tmp_path / "f_%d_%d.png", fps=30, size=(W, H))
     assert {".mp4", ".gif", ".webp"} <= set(known_formats())
     assert list(tmp_path.iterdir()) == []
+
+
+def test_mp4_keeps_colours_bt601_limited_range(tmp_path) -> None:
+    # the RGB → YUV 4:2:0 conversion is ours (OpenCV) and must match what decoders
+    # assume (BT.601, limited range, swscale's default): saturated patches come back
+    cols = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 0), (0, 255, 255), (255, 0, 255),
+            (255, 255, 255), (0, 0, 0), (128, 128, 128), (200, 120, 40), (30, 60, 200),
+            (250, 200, 180)]  # fmt: skip
+    f = np.zeros((64, 96, 3), np.uint8)
+    for i, c in enumerate(cols):
+        y, x = divmod(i, 4)
+        f[y * 21 : (y + 1) * 21, x * 24 : (x + 1) * 24] = c
+    with open_writer(tmp_path / "c.mp4", fps=30, size=(96, 64)) as w:
+        for _ in range(4):
+            w.write(f)
+    out, _ = _decode_mp4(tmp_path / "c.mp4")
+    for i, c in enumerate(cols):
+        y, x = divmod(i, 4)
+        patch = out[2][y * 21 + 5 : (y + 1) * 21 - 5, x * 24 + 5 : (x + 1) * 24 - 5]
+        np.testing.assert_allclose(patch.reshape(-1, 3).mean(axis=0), c, atol=3)
