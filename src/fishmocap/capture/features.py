@@ -53,6 +53,7 @@ _HEADING_BACK = 0.3  # heading at an end: from the axis point this×L back to th
 _FIN_ZONE = 0.6  # pectoral fin tips are searched in the front 60 % of the axis
 _AXIS_QUERY_POINTS = 64  # the axis is resampled to this many points for distance queries
 _ANGLE_TOL_PX = 0.75  # Fig. 4: angles within this many pixels (at the distance) are ties
+_JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this×L deep
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -358,41 +359,90 @@ def _find_fork(
     return best
 
 
-def _junction(q: np.ndarray, p: np.ndarray, path: np.ndarray, inside: float) -> np.ndarray:
-    """Fig. 4: ``path`` runs from next to Q (fin tip) to P (head or tail), (n, 2).
+def _hull_depth(c: np.ndarray) -> np.ndarray:
+    """(K,) distance of each contour point inside its convex hull's edge (0 on vertices)."""
+    try:
+        hv = np.sort(ConvexHull(c).vertices)
+    except QhullError:
+        return np.zeros(len(c))
+    k = len(c)
+    nxt = np.roll(hv, -1)
+    span = (nxt - hv) % k  # points from each vertex to the next, cyclic
+    start = np.repeat(hv, span)
+    idx = (start + np.concatenate([np.arange(n) for n in span])) % k
+    a, b = c[start], c[np.repeat(nxt, span)]
+    ab = b - a
+    n = np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-12)
+    rel = c[idx] - a
+    out = np.zeros(k)
+    out[idx] = np.abs(ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0]) / n
+    out[hv] = 0.0
+    return out
+
+
+def _junction(
+    c: np.ndarray,
+    q: int,
+    p: np.ndarray,
+    path: np.ndarray,
+    inside: float,
+    need: float,
+    hull_depth: np.ndarray,
+) -> np.ndarray:
+    """Fig. 4: ``path`` holds the contour indices from next to Q (fin tip, index ``q``)
+    toward P (head or tail).
 
     R maximises ∠PQR; the junction is the point between Q and R farthest from line QR.
     Angles within ``_ANGLE_TOL_PX`` pixels of the maximum (at R's distance) count as ties
     and the last such R along the path wins, so a straight fin edge (all its points at
     one angle) leads R to the fin base rather than to an arbitrary edge pixel.
 
-    Only points on the fish's side of line QR count: the junction is the bottom of the
-    notch that line QR bridges. Where the fin's edge bows outward (a fan-shaped fin held
-    out sideways), R is the fin base itself, the points between Q and R lie *outside* the
-    fish's side of QR (on the fin's convex edge), and the farthest of them would be the
-    middle of the fin edge — the paper's Fig. 4 fin has a straight or concave edge, where
-    the two readings agree. ``inside`` is +1 where the fish lies to the left of Q→R in the
-    cross-product sense (the contour's orientation sign, times −1 if ``path`` runs against
-    the contour's order), −1 otherwise.
+    Only points on the fish's side of line QR count (``inside`` is +1 where the fish lies
+    to the left of Q→R in the cross-product sense, −1 otherwise), at least ``need`` px
+    deep: the junction is the bottom of the notch between fin and body that line QR
+    bridges. The paper's fin has a straight edge. A fan-shaped fin's edge bows outward,
+    and then line QR bridges no notch: held out sideways, R is the fin base and the edge
+    between bulges away from the fish; folded back, R is next to Q on the bowed edge.
+    Then the junction is the bottom of the first notch along the path under the contour's
+    convex hull (``hull_depth``: each contour point's depth under it, 0 on its vertices),
+    where the hull steps from the fin's edge onto the body — the same point the paper
+    finds for a straight edge.
     """
     if len(path) == 0:
-        return q.copy()
-    qp = p - q
-    qr = path - q
+        return c[q].copy()
+    qq = c[q]
+    qp = p - qq
+    qr = c[path] - qq
     ang = np.arctan2(np.abs(qp[0] * qr[:, 1] - qp[1] * qr[:, 0]), qr @ qp)
     dist = np.hypot(qr[:, 0], qr[:, 1])
     amax = float(ang.max())
     tie = ang >= amax - _ANGLE_TOL_PX / np.maximum(dist, _ANGLE_TOL_PX)
     r = int(np.flatnonzero(tie)[-1])
-    if r == 0:
-        return path[0].copy()
-    between = qr[:r]
-    rr = qr[r]
-    off = inside * (rr[0] * between[:, 1] - rr[1] * between[:, 0]) / max(dist[r], 1e-12)
-    j = int(np.argmax(off))
-    # No notch between Q and R (a straight or outward-bowed fin edge ending at R): the
-    # base is R itself.
-    return path[r].copy() if off[j] < _ANGLE_TOL_PX else path[j].copy()
+    if r > 0:
+        between = qr[:r]
+        rr = qr[r]
+        off = inside * (rr[0] * between[:, 1] - rr[1] * between[:, 0]) / max(dist[r], 1e-12)
+        j = int(np.argmax(off))
+        if off[j] >= need:
+            return c[path[j]].copy()  # the paper's S
+    if hull_depth[path[r]] >= need:
+        return c[path[r]].copy()  # R in a notch of the outline: the fin base itself
+    # R on the outline's convex hull: next to Q on a bowed edge. The hull's pockets along
+    # the path, from Q on (Q itself must be on the hull).
+    if hull_depth[q] < need:
+        full = np.concatenate([[q], path])
+        hv = np.flatnonzero(hull_depth[full] == 0.0)
+        for a, b in zip(hv[:-1].tolist(), hv[1:].tolist(), strict=False):
+            if b - a < 2:
+                continue
+            chord = c[full[b]] - c[full[a]]
+            rel = c[full[a + 1 : b]] - c[full[a]]
+            n = max(float(np.hypot(*chord)), 1e-12)
+            off = inside * (chord[0] * rel[:, 1] - chord[1] * rel[:, 0]) / n
+            j = int(np.argmax(off))
+            if off[j] >= need:
+                return c[full[a + 1 + j]].copy()
+    return c[path[r]].copy()
 
 
 def _fin(
@@ -566,13 +616,16 @@ def extract_features(
     axis_q, cum_q = _resample(ax.poly, ax.cum, _AXIS_QUERY_POINTS)
     out: dict[str, np.ndarray] = {}
     orient = 1.0 if area > 0.0 else -1.0
+    notch = max(_ANGLE_TOL_PX, _JUNCTION_NOTCH * ax.length)
+    hull_depth = _hull_depth(c)
     for name, side in (("l", left), ("r", right)):
         j = _fin(c, side, axis_q, cum_q, ax.length)
         tip = c[side[j]]
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = tip.copy()
-        out[f"jun_t{name}"] = _junction(tip, head, c[side[:j][::-1]], -toward_tail)  # P = head
-        out[f"jun_b{name}"] = _junction(tip, tail, c[side[j + 1 :]], toward_tail)  # P = tail
+        qi, path_t, path_b = int(side[j]), side[:j][::-1], side[j + 1 :]
+        out[f"jun_t{name}"] = _junction(c, qi, head, path_t, -toward_tail, notch, hull_depth)
+        out[f"jun_b{name}"] = _junction(c, qi, tail, path_b, toward_tail, notch, hull_depth)
 
     return FishPose(
         center=centre,
