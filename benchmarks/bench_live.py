@@ -1,85 +1,120 @@
 """The paper's Table II for our target models, end to end at 960x544, beside decode alone.
 
-    python benchmarks/bench_live.py                 # Table II rows + decode-alone baseline
-    python benchmarks/bench_live.py --drift 30      # also: a real-time source for 30 s
+    python benchmarks/bench_live.py                  # Table II rows + decode-alone baseline
+    python benchmarks/bench_live.py --drift 30       # also: a real-time source for 30 s
+    python benchmarks/bench_live.py --json out.json  # also save every figure
 
 For each model: decode → capture (background subtraction, filter, feature extraction) →
-retarget → render (offscreen, no display, no encode), frames read as fast as they come.
-Decode alone is measured on the same video in the same run, and the ratio printed.
-Needs ../shared/data for the pictures other than the bundled cartoon fish and for Blub.
+retarget → render (offscreen, read back; no display, no encode) through the live loop's
+threads, the video read as fast as the loop goes (nothing dropped). Decode alone is timed
+on the same video right before each model's run, and the ratio printed: the targets are
+e2e ≤ 4 × decode for picture models and ≤ 5 × for 3D models (≥ 60 FPS at 960x544).
+
+``--drift N`` plays the video like a camera (``open_source(..., realtime=True)``) for N s
+at 30 FPS with the cartoon fish: frames dropped, latency from a frame's arrival to its
+rendered model (target ≤ 2 frame periods = 66.7 ms) and the output's lag behind the
+source's clock at the end (target < 2 frames).
+
+The models other than the bundled cartoon fish come from ../shared/data (skipped when
+absent). One-time costs (numba compilation, the GL context) are paid by a warm-up run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "data"
 
+#: (name, path, build options) of the target models; paths relative to ../shared/data.
+MODELS: list[tuple[str, str | None, dict[str, Any]]] = [
+    ("Cartoon fish", None, {}),  # the bundled picture
+    ("Tropical fish", "pictures/twemoji-1f420_tropical_fish.png", {}),
+    ("Mermaid", "pictures/twemoji-1f9dc-200d-2640-fe0f_mermaid.png", {}),
+    ("Flower", "pictures/twemoji-1f33a_hibiscus.png", {"l_num": 25, "harmonics": 8}),
+    ("Larva", "pictures/larva-template-preview.png", {}),
+    ("3D Blub", "models3d/blub/fish.obj", {}),
+    ("3D Blub low", "models3d/blub/fish_low_resolution.obj", {}),
+]
 
-def decode_alone(video: Path) -> tuple[float, list[float]]:
+#: The paper's Table II (C++, i5-6400, 960x544): retarget, render, total in ms.
+PAPER = {"bg": 16.51, "filter": 10.03, "features": 8.10, "rows": {
+    "Carp": (2445, 3827, 1.13, 12.92, 48.69), "Cartoon Fish": (2667, 4136, 1.25, 12.06, 47.95),
+    "3D Whale": (6003, 9200, 8.16, 12.71, 55.51), "Mermaid": (3033, 4710, 1.48, 12.38, 48.50),
+    "Flower": (3492, 5431, 2.38, 12.07, 49.09)}}
+
+
+def decode_alone(video: Path) -> tuple[float, int]:
+    """Wall seconds and frames of decoding the whole video to RGB, nothing else."""
     from fishmocap.io.sources import open_source
 
-    times: list[float] = []
+    n = 0
     t0 = time.perf_counter()
     with open_source(video) as src:
-        it = iter(src)
-        while True:
-            t = time.perf_counter()
-            try:
-                next(it)
-            except StopIteration:
-                break
-            times.append((time.perf_counter() - t) * 1000)
-    return time.perf_counter() - t0, times
+        for _ in src:
+            n += 1
+    return time.perf_counter() - t0, n
 
 
-def models(tmp: Path) -> list[tuple[str, Path, dict]]:
+def build_models() -> list[tuple[str, Any, dict[str, Any]]]:
     from importlib import resources
 
-    from fishmocap.io.modelfile import save_model
     from fishmocap.target.build import build_model
 
-    entries: list[tuple[str, Path, dict]] = []
-    with resources.as_file(resources.files("fishmocap") / "data" / "cartoon_fish.png") as p:
-        entries.append(("Cartoon fish", Path(p), {}))
-    pics = SHARED / "pictures"
-    if pics.is_dir():
-        entries += [
-            ("Tropical fish", pics / "twemoji-1f420_tropical_fish.png", {}),
-            ("Mermaid", pics / "twemoji-1f9dc-200d-2640-fe0f_mermaid.png", {}),
-            ("Flower", pics / "twemoji-1f33a_hibiscus.png", {"l_num": 25, "harmonics": 8}),
-            ("Larva", pics / "larva-template-preview.png", {}),
-        ]
-    blub = SHARED / "models3d" / "blub" / "fish_control_mesh.obj"
-    if blub.is_file():
-        entries.append(("3D Blub", blub, {}))
     out = []
-    for name, path, kw in entries:
-        model = build_model(path, **kw)
-        mp = tmp / (name.replace(" ", "_") + ".fishmodel")
-        save_model(model, mp)
-        out.append((name, mp, kw))
+    for name, rel, kw in MODELS:
+        if rel is None:
+            with resources.as_file(resources.files("fishmocap") / "data" / "cartoon_fish.png") as p:
+                path = Path(p)
+                out.append((name, build_model(path, **kw), kw))
+            continue
+        path = SHARED / rel
+        if not path.is_file():
+            print(f"  {name}: skipped ({path} is absent)")
+            continue
+        try:
+            out.append((name, build_model(path, **kw), kw))
+        except Exception as exc:  # noqa: BLE001 - a model the builder cannot make is a row less
+            print(f"  {name}: skipped ({' '.join(str(exc).split())})")
     return out
+
+
+def run_model(video: Path, model: Any, kw: dict[str, Any], *, realtime: bool = False,
+              max_frames: int | None = None) -> tuple[Any, float]:
+    """One pass of the live loop (no display, no encode); (stats, wall seconds)."""
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.sources import open_source
+    from fishmocap.live.loop import LivePipeline
+
+    params = CaptureParams(u_num=model.rest.u_num, l_num=model.rest.l_num,
+                           harmonics=kw.get("harmonics", 5))
+    pipe = LivePipeline(open_source(video, realtime=realtime), model, params)
+    t0 = time.perf_counter()
+    stats = pipe.run(max_frames=max_frames)
+    return stats, time.perf_counter() - t0
+
+
+def _ms(st: dict[str, Any], k: str) -> str:
+    return f"{st[k]['median']:.2f}/{st[k]['p95']:.2f}" if k in st else "-"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=10.0, help="length of the generated video")
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of the generated video (10)")
     ap.add_argument("--drift", type=float, default=0.0, help="also run a real-time source for N s")
     ap.add_argument("--video", help="use this video instead of a generated 960x544 one")
+    ap.add_argument("--models", help="comma-separated model names (default: all available)")
+    ap.add_argument("--json", help="save the figures here")
     args = ap.parse_args()
 
-    from fishmocap.capture.pipeline import CaptureParams
-    from fishmocap.io.modelfile import load_model
-    from fishmocap.io.sources import open_source
-    from fishmocap.live.loop import LivePipeline
     from fishmocap.synth import generate_fish_video
 
     tmp = Path(tempfile.mkdtemp(prefix="fishmocap-bench-"))
@@ -87,59 +122,88 @@ def main() -> int:
         video = Path(args.video)
     else:
         video = tmp / "synthetic_960x544.mp4"
-        generate_fish_video(video, width=960, height=544, fps=30.0, seconds=args.seconds, seed=3)
+        secs = max(args.seconds, args.drift + 1.0)
+        print(f"generating a {secs:g} s 960x544 synthetic video ...", flush=True)
+        generate_fish_video(video, width=960, height=544, fps=30.0, seconds=secs, seed=3)
+    from fishmocap.io.sources import open_source
+
     with open_source(video) as src:
         print(f"video: {video.name} {src.width}x{src.height}, {src.frame_count} frames @ {src.fps:g} fps")
+    print("building models ...", flush=True)
+    models = build_models()
+    if args.models:
+        keep = {m.strip().lower() for m in args.models.split(",")}
+        models = [m for m in models if m[0].lower() in keep]
+    if not models:
+        print("no model to run")
+        return 1
+    run_model(video, models[0][1], models[0][2], max_frames=30)  # warm-up: JIT, GL context
 
-    rows = []
-    for name, mpath, kw in models(tmp):
-        model = load_model(mpath)
-        dec_wall, dec_times = decode_alone(video)  # side by side with each model's run
-        params = CaptureParams(u_num=kw.get("u_num", 3), l_num=kw.get("l_num", 15),
-                               harmonics=kw.get("harmonics", 5))
-        src = open_source(video)
-        pipe = LivePipeline(src, model, params, side_by_side=False)
-        t0 = time.perf_counter()
-        stats = pipe.run()
-        wall = time.perf_counter() - t0
+    rows: list[dict[str, Any]] = []
+    for name, model, kw in models:
+        dec_s, n_dec = decode_alone(video)  # the baseline, right beside this model's run
+        stats, wall = run_model(video, model, kw)
+        n = max(stats.frames_processed, 1)
         d = stats.to_dict()
-        st = d["stages_ms"]
-        rows.append((name, model, params, st, wall, dec_wall, stats, np.median(dec_times)))
-
-    def med(st: dict, k: str) -> str:
-        return f"{st[k]['median']:.2f}/{st[k]['p95']:.2f}" if k in st else "-"
+        rows.append({
+            "model": name, "vertices": model.n_vertices, "triangles": model.n_triangles,
+            "u_num": model.rest.u_num, "l_num": model.rest.l_num, "S": kw.get("harmonics", 5),
+            "is_3d": model.is_3d, "renderer": stats.renderer, "frames": stats.frames_processed,
+            "tracked": stats.frames_tracked, "stages_ms": d["stages_ms"],
+            "e2e_ms": 1e3 * wall / n, "fps": n / wall, "decode_ms": 1e3 * dec_s / max(n_dec, 1),
+            "ratio": (wall / n) / (dec_s / max(n_dec, 1)),
+        })
+        print(f"  {name}: {n / wall:.1f} FPS", flush=True)
 
     print()
-    print("Table II (ours): per-frame ms, median/p95; 'e2e' = wall time per frame of the whole loop")
-    hdr = (f"{'model':<14}{'verts':>7}{'tris':>7}{'u':>3}{'l':>4}{'S':>3}  {'decode':>11}{'bg sub':>11}"
-           f"{'filter':>11}{'features':>11}{'retarget':>11}{'render':>11}{'e2e ms':>8}{'FPS':>7}{'×decode':>9}")
+    print("Table II (ours), per frame: stage medians/p95 in ms; e2e = wall time per frame of the")
+    print("whole threaded loop; decode = decode alone of the same video, measured just before")
+    hdr = (f"{'model':<14}{'verts':>7}{'tris':>7}{'u':>3}{'l':>4}{'S':>3}{'bg sub':>12}{'filter':>12}"
+           f"{'features':>12}{'retarget':>12}{'render':>12}{'total':>13}{'e2e':>7}{'FPS':>6}"
+           f"{'decode':>8}{'×dec':>6}{'target':>7}")
     print(hdr)
-    for name, model, params, st, wall, dec_wall, stats, dec_med in rows:
-        n = max(stats.frames_processed, 1)
+    for r in rows:
+        st = r["stages_ms"]
+        target = 5.0 if r["is_3d"] else 4.0
+        ok = "ok" if r["ratio"] <= target else "MISS"
         print(
-            f"{name:<14}{model.n_vertices:>7}{model.n_triangles:>7}{params.u_num:>3}{params.l_num:>4}"
-            f"{params.harmonics:>3}  {med(st, 'decode'):>11}{med(st, 'background'):>11}{med(st, 'filter'):>11}"
-            f"{med(st, 'features'):>11}{med(st, 'retarget'):>11}{med(st, 'render'):>11}"
-            f"{1000 * wall / n:>8.2f}{n / wall:>7.1f}{wall / dec_wall:>9.2f}"
+            f"{r['model']:<14}{r['vertices']:>7}{r['triangles']:>7}{r['u_num']:>3}{r['l_num']:>4}"
+            f"{r['S']:>3}{_ms(st, 'background'):>12}{_ms(st, 'filter'):>12}{_ms(st, 'features'):>12}"
+            f"{_ms(st, 'retarget'):>12}{_ms(st, 'render'):>12}{_ms(st, 'total'):>13}"
+            f"{r['e2e_ms']:>7.2f}{r['fps']:>6.1f}{r['decode_ms']:>8.2f}{r['ratio']:>6.2f}"
+            f"{'≤' + str(int(target)) + ' ' + ok:>7}"
         )
-    print(f"decode alone: {1000 * rows[0][5] / max(rows[0][6].frames_processed, 1):.2f} ms/frame wall "
-          f"(median next() {rows[0][7]:.2f} ms)")
-    print("paper (C++, i5-6400): bg 16.51, filter 10.03, features 8.10, retarget 1.13–8.16, "
-          "render ~12, total 47.95–55.51 ms")
+    print("paper (C++, i5-6400, 960x544): bg 16.51, filter 10.03, features 8.10 ms; "
+          "retarget/render/total ms:")
+    for k, (v, t, rt, rd, tot) in PAPER["rows"].items():
+        print(f"  {k:<13} {v:>5} verts {t:>5} tris  retarget {rt:5.2f}  render {rd:5.2f}  total {tot:5.2f}")
 
+    result: dict[str, Any] = {"video": str(video), "rows": rows}
     if args.drift > 0:
-        name, mpath, _ = rows[0][0], models(tmp)[0][1], None
-        src = open_source(video, realtime=True)
-        pipe = LivePipeline(src, load_model(mpath), CaptureParams(), side_by_side=False)
-        n_frames = int(args.drift * src.fps)
-        stats = pipe.run(max_frames=n_frames)
+        name, model, kw = models[0]
+        with open_source(video) as src:
+            n_frames = int(round(args.drift * src.fps))
+        stats, wall = run_model(video, model, kw, realtime=True, max_frames=n_frames)
         d = stats.to_dict()
         lat = d["latency_ms"]
+        period = 1e3 / stats.fps_source
+        lag = np.asarray(stats.lag_frames)
+        last_s = lag[-int(stats.fps_source):] if lag.size else lag
         print()
-        print(f"real-time source for {args.drift:g} s: {stats.frames_processed} processed, "
-              f"{stats.frames_dropped} dropped; latency median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms; "
-              f"final lag {d['final_lag_frames']:.2f} frames, max lag in the last half "
-              f"{d['max_lag_frames_last_half']:.2f} frames")
+        print(f"real-time source, {name}, {args.drift:g} s at {stats.fps_source:g} FPS: "
+              f"{stats.frames_processed} processed, {stats.frames_dropped} dropped, "
+              f"{stats.frames_tracked} tracked")
+        print(f"  latency arrival → rendered model: median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms "
+              f"(= {lat['median'] / period:.2f} / {lat['p95'] / period:.2f} frame periods; target ≤ 2)")
+        print(f"  lag behind the source's clock: final {d['final_lag_frames']:.2f} frames, median of the "
+              f"last second {np.median(last_s):.2f}, max of the last half "
+              f"{d['max_lag_frames_last_half']:.2f} (target < 2 after {args.drift:g} s)")
+        result["drift"] = {"seconds": args.drift, **{k: d[k] for k in (
+            "frames_processed", "frames_dropped", "frames_tracked", "latency_ms", "lag_frames",
+            "final_lag_frames", "max_lag_frames_last_half")},
+            "lag_median_last_second": float(np.median(last_s)) if lag.size else None}
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
     return 0
 
 

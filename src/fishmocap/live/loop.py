@@ -411,6 +411,7 @@ class LivePipeline:
 
     # ------------------------------------------------------------------ stages
     def _read(self, slot: FrameSlot, max_frames: int | None) -> None:
+        cpu0 = time.thread_time()
         it = iter(self.source)
         try:
             while not self._stop.is_set():
@@ -447,8 +448,10 @@ class LivePipeline:
                 except Exception:  # noqa: BLE001 - nothing more to read either way
                     pass
             slot.close()
+            self.stats.thread_cpu_s["read"] = time.thread_time() - cpu0
 
     def _capture(self, slot: FrameSlot, out: FrameSlot) -> None:
+        cpu0 = time.thread_time()
         try:
             while True:
                 item = slot.get()
@@ -469,6 +472,7 @@ class LivePipeline:
             self._stop.set()
         finally:
             out.close()
+            self.stats.thread_cpu_s["capture"] = time.thread_time() - cpu0
 
     def _capture_one(self, item: _Arrived) -> _Captured:
         frame = item.frame
@@ -600,6 +604,7 @@ class LivePipeline:
         ]
         composer: _Composer | None = None
         t_start = time.perf_counter()
+        cpu0, proc0 = time.thread_time(), time.process_time()
         self.stats.started = time.time()
         for th in threads:
             th.start()
@@ -647,6 +652,8 @@ class LivePipeline:
             self.source.close()  # also ends a real-time source's wait for the next frame
             threads[0].join(timeout=5.0)
             self.stats.wall_s = time.perf_counter() - t_start
+            self.stats.thread_cpu_s["render+output"] = time.thread_time() - cpu0
+            self.stats.thread_cpu_s["process"] = time.process_time() - proc0
             self.stats.frames_dropped = self._dropped()
             if self._renderer is not None:
                 self._renderer.close()

@@ -80,6 +80,10 @@ class LiveStats:
         periods (frame due at ``first arrival + frame.time``).
     recordings : list of (path, frames)
         The recordings written.
+    thread_cpu_s : dict of str to float
+        CPU seconds used by each stage's thread (``read``, ``capture``, ``render+output``)
+        and by the whole process (``process``: also the decoder's, encoder's and GL
+        driver's own threads) during the run: where the time goes.
     notes : list of str
         Things worth saying (a missed selection click, GL fallback…), without repeats.
     """
@@ -106,6 +110,7 @@ class LiveStats:
     lag_at_s: list[float] = field(default_factory=list)
     recordings: list[tuple[str, int]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    thread_cpu_s: dict[str, float] = field(default_factory=dict)
     output_times: deque[float] = field(default_factory=lambda: deque(maxlen=31))
 
     def add(self, stage: str, ms: float) -> None:
@@ -161,6 +166,7 @@ class LiveStats:
             "lag_frames": _summary(lag),
             "final_lag_frames": float(lag[-1]) if lag else None,
             "max_lag_frames_last_half": float(max(half)) if half else None,
+            "thread_cpu_s": dict(self.thread_cpu_s),
             "recordings": [{"path": p, "frames": n} for p, n in self.recordings],
             "notes": list(self.notes),
         }
