@@ -34,13 +34,17 @@ def test_captured_motion_retargets_with_exact_bones_and_angles(captured):
 
     video, motion, model = captured
     assert motion.tracked_fraction > 0.9
-    anim = retarget_motion(motion, model, interp=0, smooth="none", progress=False)
+    anim = retarget_motion(
+        motion, model, interp=0, smooth="none", progress=False, fin_margin=None, fin_limit=None
+    )  # Alg. 3 as published
+    held = retarget_motion(motion, model, interp=0, smooth="none", progress=False)  # defaults
     worst_angle = 0.0
     for i, f in enumerate(motion.frames):
         if f.pose is not None:
             worst_angle = max(
                 worst_angle, _check_bones_and_angles(anim.frame_controls(i), f.pose, model)
             )
+            _check_bones_and_angles(held.frame_controls(i), f.pose, model, fins=False)
     # Eq. 11: the model's centre is k times the captured centre
     k = model.skeleton.body_len / compute_skeleton(motion.tracked_frames[0].pose).body_len
     assert anim.scale_k == pytest.approx(k)
@@ -58,11 +62,10 @@ def test_captured_motion_retargets_with_exact_bones_and_angles(captured):
 
 
 @pytest.mark.parametrize("which", ["truth", "captured"])
-def test_synthetic_swim_folds_few_triangles(captured, which):
-    # Known limitation (docs/retargeting.md): where the fish bends hard and a pectoral fin
-    # points back along the body, the model's fin must overlap the body and rigid MLS
-    # folds a few triangles at the fin's base; a capture glitch (frame 40 of this clip
-    # has a U-shaped medial axis) folds a large part of the front. Bound and report it.
+def test_synthetic_swim_does_not_fold(captured, which):
+    # Regression (docs/retargeting.md, "Folds"): with the paper's Alg. 3 and α = 1 up to
+    # ~1 % of the triangles fold in 60–80 % of these frames (fin bent onto the body, fin
+    # and head tips pinched). The defaults (α = 1.5, fin limits, FoldGuard) fold none.
     from fishmocap.retarget.twolevel import retarget_motion
 
     from ._fish import fish_model
@@ -77,11 +80,13 @@ def test_synthetic_swim_folds_few_triangles(captured, which):
     folded = (ratios < 0).mean(axis=1)
     print(
         f"\n{which} → analytic fish: worst signed-area ratio {ratios.min():.3f}, folded "
-        f"triangles max {folded.max():.2%}, 90th pct {np.quantile(folded, 0.9):.2%}"
+        f"triangles max {folded.max():.2%}, fin angles held {anim.meta['fin_limited']}, "
+        f"frames untangled {anim.meta['frames_untangled']}"
     )
-    assert np.quantile(folded, 0.9) < 0.02
     if which == "truth":
-        assert folded.max() < 0.02
+        assert ratios.min() > 0.0
+    else:  # capture glitches (a wrong medial axis for a few frames) may still fold
+        assert np.quantile(folded, 0.9) < 0.005
 
 
 def test_coincident_control_points_are_noted(captured):

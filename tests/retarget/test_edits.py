@@ -67,10 +67,13 @@ def test_capture_edit_of_an_axis_sample():
 
 def test_retarget_with_capture_edit_changes_only_the_span():
     motion = swim_motion(20, amp=0.1)
-    base = retarget_motion(motion, MODEL, interp=1, smooth="none", progress=False)
+    paper = {"fin_margin": None, "fin_limit": None}  # Alg. 3 as published: exact fin angles
+    base = retarget_motion(motion, MODEL, interp=1, smooth="none", progress=False, **paper)
     pose = motion.frames[8].pose
     e = PoseEdit(frame=8, point="r_fin", target=tuple(pose.r_fin + [5.0, 5.0]), span=3)
-    anim = retarget_motion(motion, MODEL, interp=1, smooth="none", edits=[e], progress=False)
+    anim = retarget_motion(
+        motion, MODEL, interp=1, smooth="none", edits=[e], progress=False, **paper
+    )
     changed = np.abs(anim.vertices - base.vertices).reshape(anim.n_frames, -1).max(1) > 1e-6
     inside = np.abs(anim.source_index - 8) < 3
     np.testing.assert_array_equal(changed, inside)

@@ -57,8 +57,11 @@ def _bone(sk, name: str) -> float:
     return float(getattr(sk, name))
 
 
-def _check_bones_and_angles(controls: dict, pose, model) -> float:
-    """Assert bone lengths (1e-6 rel) and captured angles (0.5°); return the worst angle error."""
+def _check_bones_and_angles(controls: dict, pose, model, *, fins: bool = True) -> float:
+    """Assert bone lengths (1e-6 rel) and captured angles (0.5°); return the worst angle error.
+
+    ``fins=False``: fin angles are not compared (the default fin limits may hold them).
+    """
     sk = model.skeleton
     worst = 0.0
     got = _segments(controls, pose.u_num, pose.l_num)
@@ -66,6 +69,8 @@ def _check_bones_and_angles(controls: dict, pose, model) -> float:
     for (name, a, b), (_, pa, pb) in zip(got, want, strict=True):
         length = float(np.linalg.norm(b - a))
         assert length == pytest.approx(_bone(sk, name), rel=1e-6, abs=1e-9), name
+        if not fins and "fin" in name:
+            continue
         if np.linalg.norm(pb - pa) > 1e-9 and _bone(sk, name) > 1e-9:
             err = _angdiff_deg(_ang(b - a), _ang(pb - pa))
             assert err < 0.5, f"{name}: angle off by {err:.3f}°"
@@ -87,11 +92,17 @@ def test_bone_lengths_and_angles_on_any_pose(t, heading, amp, jitter, seed, kind
     rng = np.random.default_rng(seed)
     model = MESH3D if three_d else PICTURE
     pose = swim_pose(t, heading=heading, amp=amp, rng=rng, jitter=jitter, length=80.0)
-    rt = Retargeter(model, deform=kind, init_len=compute_skeleton(pose).body_len)
+    init_len = compute_skeleton(pose).body_len
+    # the paper's Alg. 3 (no fin limits): every angle exact
+    rt = Retargeter(model, deform=kind, init_len=init_len, fin_margin=None, fin_limit=None)
     verts, controls = rt.retarget_pose(pose)
     _check_bones_and_angles(controls, pose, model)
     assert verts.shape == model.vertices.shape
     assert np.all(np.isfinite(verts))
+    # default fin limits: body angles exact, fins exact unless held at a limit
+    rt = Retargeter(model, deform=kind, init_len=init_len)
+    _, controls = rt.retarget_pose(pose)
+    _check_bones_and_angles(controls, pose, model, fins=rt.fin_limited == 0)
 
 
 def test_rest_pose_reproduces_the_model_exactly():

@@ -117,6 +117,104 @@ def pose_parameters(pose: FishPose) -> np.ndarray:
     return np.concatenate([pose.center, [th], _wrap(rel)])
 
 
+class FoldGuard:
+    """Cheap post-check of a deformed 2D mesh: find inverted triangles and untangle them.
+
+    MLS (ref. [25]) cannot stop a triangle from inverting where the requested shape
+    overlaps itself (a fat model bent as hard as a thin fish, a fin pressed onto the
+    body). After each deformation the signed areas are compared with the rest pose's;
+    where a triangle has turned over (or shrunk below ``min_ratio`` of its rest area),
+    the vertices around it (``rings`` rings) are relaxed toward the mean of their
+    neighbours — outline vertices along the outline only — with everything else held,
+    until no triangle there is folded or ``max_iter`` sweeps are done. Vertices only
+    move inside small folded regions; control points are not vertices, so bone lengths
+    and angles are untouched.
+
+    Parameters
+    ----------
+    rest : (V, 2) float array
+        Rest positions (any orientation; each triangle's rest sign is its reference).
+    triangles : (T, 3) int array
+    """
+
+    def __init__(
+        self,
+        rest: np.ndarray,
+        triangles: np.ndarray,
+        *,
+        min_ratio: float = 0.02,
+        rings: int = 2,
+        max_iter: int = 60,
+    ) -> None:
+        from scipy import sparse
+
+        self.tris = np.asarray(triangles, dtype=np.int64)
+        n = len(rest)
+        area = _signed_areas(rest, self.tris)
+        # Degenerate rest triangles have no orientation to keep: never count them.
+        tiny = np.abs(area) <= 1e-12 * max(float(np.abs(area).max(initial=0.0)), 1e-300)
+        self.rest_area = np.where(tiny, np.inf, area)
+        self.min_ratio, self.rings, self.max_iter = float(min_ratio), int(rings), int(max_iter)
+        e = np.vstack([self.tris[:, [0, 1]], self.tris[:, [1, 2]], self.tris[:, [2, 0]]])
+        key = np.sort(e, axis=1)
+        uniq, count = np.unique(key, axis=0, return_counts=True)
+        on_outline = np.zeros(n, dtype=bool)
+        outline_edges = uniq[count == 1]
+        on_outline[outline_edges.ravel()] = True
+        self._on_outline = on_outline
+        a = sparse.coo_matrix((np.ones(len(uniq)), (uniq[:, 0], uniq[:, 1])), shape=(n, n))
+        a = (a + a.T).tocsr()
+        self._adj = a
+        self._ring = (a + sparse.identity(n)).tocsr().astype(bool)
+        deg = np.asarray(a.sum(axis=1)).ravel()
+        self._deg = np.maximum(deg, 1.0)
+        self._vt = sparse.coo_matrix(  # vertex → triangle incidence
+            (np.ones(3 * len(self.tris)), (self.tris.ravel(), np.repeat(np.arange(len(self.tris)), 3))),
+            shape=(n, len(self.tris)),
+        ).tocsr()
+
+    def ratios(self, xy: np.ndarray) -> np.ndarray:
+        """Signed area / rest signed area per triangle, ``(T,)`` (< 0: inverted)."""
+        return _signed_areas(xy, self.tris) / self.rest_area
+
+    @property
+    def usable(self) -> np.ndarray:
+        return np.abs(self.rest_area) > 0
+
+    def fix(self, xy: np.ndarray) -> tuple[np.ndarray, int]:
+        """Untangle ``xy`` (V, 2); returns (fixed copy or ``xy`` itself, folded triangles found)."""
+        bad = self.ratios(xy) < self.min_ratio
+        n_bad = int(bad.sum())
+        if not n_bad:
+            return xy, 0
+        out = np.array(xy, dtype=np.float64, copy=True)
+        for grow in range(3):  # a stubborn fold: relax a wider region
+            region = np.zeros(len(out), dtype=bool)
+            region[self.tris[bad].ravel()] = True
+            for _ in range(self.rings + 2 * grow):
+                region = np.asarray(self._ring @ region).ravel() > 0
+            idx = np.nonzero(region & ~self._on_outline)[0]
+            if not len(idx):
+                break
+            sub = self._adj[idx]
+            near_t = np.unique(self._vt[idx].indices)
+            for it in range(self.max_iter):
+                out[idx] = (sub @ out) / self._deg[idx, None]
+                if it % 5 == 4:
+                    r = _signed_areas(out, self.tris[near_t]) / self.rest_area[near_t]
+                    if np.all(r >= self.min_ratio):
+                        return out, n_bad
+            bad = self.ratios(out) < self.min_ratio
+            if not bad.any():
+                break
+        return out, n_bad
+
+
+def _signed_areas(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    a, b, c = v[tris[:, 0], :2], v[tris[:, 1], :2], v[tris[:, 2], :2]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
 class Retargeter:
     """Retarget captured poses onto one target model (paper §V A–C).
 
@@ -132,7 +230,18 @@ class Retargeter:
         The captured fish's medial-axis length in the first tracking frame, source px
         (Eq. 11); ``compute_skeleton(pose).body_len`` of that frame's pose.
     alpha : float
-        MLS weight exponent.
+        MLS weight exponent (ref. [25]: 1). 1.5 keeps each control point's influence more
+        local: fewer folds where neighbouring controls disagree (measured, docs).
+    fin_margin : float or None
+        Degrees: a fin bone is kept at least this far from its base chord (jun_t → jun_b,
+        deformed by the body), so that it never lies on the body (see :meth:`_limit_fin`).
+    fin_limit : float or None
+        Degrees: a fin turns at most this far from its rest angle to its base chord.
+        Within these limits the captured fin angle is reproduced exactly; beyond, it is
+        held at the limit (:attr:`fin_limited` counts it). ``None`` for both: the paper's
+        unconstrained Alg. 3.
+    untangle : bool
+        2D models: run :class:`FoldGuard` after every deformation.
 
     Attributes
     ----------
@@ -157,7 +266,10 @@ class Retargeter:
         *,
         deform: DeformKind = "rigid",
         init_len: float,
-        alpha: float = 1.0,
+        alpha: float = 1.5,
+        fin_margin: float | None = 20.0,
+        fin_limit: float | None = 30.0,
+        untangle: bool = True,
     ) -> None:
         if deform not in DEFORM_KINDS:
             raise RetargetError(f"deform: expected one of {DEFORM_KINDS}, got {deform!r}")
@@ -237,6 +349,29 @@ class Retargeter:
         self._explicit_mls = MLSDeformer(  # Alg. 3, line 7
             self.rest_vertices_local, rest_c, kind=deform, alpha=alpha
         )
+        # Post-check (2D models): untangle triangles MLS turned over. A 3D mesh's top-view
+        # projection overlaps itself at rest, so its projected areas say nothing.
+        self.guard = (
+            FoldGuard(self.rest_vertices_local, model.triangles) if untangle and not model.is_3d else None
+        )
+        self.folds_found = 0  # folded triangles met (and untangled) so far
+        self.frames_untangled = 0
+        # Fin limits (see _limit_fin): which side of its base chord each fin lies at rest.
+        self.fin_limited = 0  # how many fin angles were limited so far
+        self._fin_lim: list[tuple[float, float, float]] | None = None
+        if fin_margin is not None or fin_limit is not None:
+            m = float(np.deg2rad(fin_margin or 0.0))
+            self._fin_lim = []
+            for t, b, f in ((0, 2, 4), (1, 3, 5)):
+                jt, jb, tip = junctions[t], junctions[b], rest_c[n_body + f]
+                c = float(np.arctan2(*(jb - jt)[::-1]))
+                beta = float(_wrap(np.array(float(np.arctan2(*(tip - jt)[::-1])) - c)))
+                sign = 1.0 if beta >= 0 else -1.0
+                beta *= sign
+                lim = np.inf if fin_limit is None else float(np.deg2rad(fin_limit))
+                lo = max(min(m, beta), beta - lim)
+                hi = min(max(np.pi - m, beta), beta + lim)
+                self._fin_lim.append((sign, lo, hi))
         # Control points (nearly) on top of each other at rest get different targets from
         # different bones; MLS then folds the mesh between them. Say so, once.
         self.notes: list[str] = []
@@ -281,9 +416,30 @@ class Retargeter:
         u, lo = self.u_num, self.l_num
         lf, rf = params[3 + u + lo + 2] + _REF_L, params[3 + u + lo + 3] + _REF_R
         sk = self._skeleton
+        lf, rf = self._limit_fin(lf, jun[0], jun[2], 0), self._limit_fin(rf, jun[1], jun[3], 1)
         l_fin = jun[0] + sk.l_fin_len * np.array([np.cos(lf), np.sin(lf)])  # Alg. 3, line 5
         r_fin = jun[1] + sk.r_fin_len * np.array([np.cos(rf), np.sin(rf)])  # line 6
         return np.vstack([body, jun, l_fin, r_fin])  # lines 1–2: body from I.C, jun from I.V
+
+    def _limit_fin(self, angle: float, jun_t: np.ndarray, jun_b: np.ndarray, side: int) -> float:
+        """Keep a fin bone out of the body: its angle from its base chord within limits.
+
+        The base chord runs from the fin's front junction to its rear one (deformed by the
+        body, Alg. 2 line 12). A fin bone turned across that line lies on the body and
+        the mesh must fold at the fin's base; ``fin_margin`` keeps it that far off the
+        chord on both ends (the rest angle is always allowed).
+        """
+        if self._fin_lim is None:
+            return angle
+        sign, lo, hi = self._fin_lim[side]
+        c = float(np.arctan2(jun_b[1] - jun_t[1], jun_b[0] - jun_t[0]))
+        b = sign * float(_wrap(np.array(angle - c)))  # > 0: outside the body
+        if lo <= b <= hi:
+            return angle
+        below = (lo - b) % (2 * np.pi)
+        above = (b - hi) % (2 * np.pi)
+        self.fin_limited += 1
+        return c + sign * (lo if below <= above else hi)
 
     def world_transform(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """§V C: rotation (rest forward → M.m_dir) and translation k·M.center (Eq. 11).
@@ -316,13 +472,16 @@ class Retargeter:
             for name, value in overrides.items():
                 p = np.asarray(value, dtype=np.float64)
                 if p.shape != (2,) or not np.all(np.isfinite(p)):
-                    raise RetargetError(
-                        f"overrides[{name!r}]: expected a finite (x, y) pair, got {value!r}"
-                    )
+                    raise RetargetError(f"overrides[{name!r}]: expected a finite (x, y) pair, got {value!r}")
                 targets[self._override_index(name)] = p
         # MLS commutes with rigid motions of the targets, so deforming the local rest pose
         # straight onto world targets is Alg. 3 line 7 followed by §V C in one product.
         xy = self._explicit_mls.deform(targets)
+        if self.guard is not None:
+            xy, n_bad = self.guard.fix(xy)
+            if n_bad:
+                self.folds_found += n_bad
+                self.frames_untangled += 1
         if self._z is not None:
             return np.column_stack([xy, self._z]), targets
         return xy, targets
@@ -400,7 +559,10 @@ def retarget_motion(
     progress: bool = True,
     max_gap: int = 15,
     kalman: smoothing.KalmanParams | None = None,
-    alpha: float = 1.0,
+    alpha: float = 1.5,
+    fin_margin: float | None = 20.0,
+    fin_limit: float | None = 30.0,
+    untangle: bool = True,
 ) -> Animation:
     """Retarget a whole captured motion onto a model (paper §V, Alg. 2–3, Eq. 11).
 
@@ -431,8 +593,8 @@ def retarget_motion(
         longer runs hold the last tracked pose.
     kalman : KalmanParams, optional
         Filter noise settings; default :class:`~fishmocap.retarget.smoothing.KalmanParams`.
-    alpha : float
-        MLS weight exponent.
+    alpha, fin_margin, fin_limit, untangle
+        See :class:`Retargeter`.
 
     Returns
     -------
@@ -464,7 +626,15 @@ def retarget_motion(
     edit_list = edits_mod.coerce_edits(edits or [])
     motion = edits_mod.apply_capture_edits(motion, edit_list)
     init_len = compute_skeleton(_first_tracked(motion, first_frame)).body_len  # Eq. 11
-    rt = Retargeter(model, deform=deform, init_len=init_len, alpha=alpha)
+    rt = Retargeter(
+        model,
+        deform=deform,
+        init_len=init_len,
+        alpha=alpha,
+        fin_margin=fin_margin,
+        untangle=untangle,
+        fin_limit=fin_limit,
+    )
     for f in motion.tracked_frames:
         rt.check_pose(f.pose, where=f"motion frame {f.index}")  # type: ignore[arg-type]
 
@@ -492,9 +662,7 @@ def retarget_motion(
             kp.angle_noise,
             np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9)),
         ]
-        proc = np.r_[
-            np.full(2, kp.position_accel * init_len), np.full(params.shape[1] - 2, kp.angle_accel)
-        ]
+        proc = np.r_[np.full(2, kp.position_accel * init_len), np.full(params.shape[1] - 2, kp.angle_accel)]
         params = smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
             params,
             dt=1.0 / fps,
@@ -548,6 +716,13 @@ def retarget_motion(
             "max_gap": int(max_gap),
             "n_edits": len(edit_list),
             "notes": list(rt.notes),
+            "alpha": float(alpha),
+            "fin_margin": fin_margin,
+            "fin_limit": fin_limit,
+            # fin angles held at a limit (2 per output frame) and frames untangled
+            "fin_limited": int(rt.fin_limited),
+            "frames_untangled": int(rt.frames_untangled),
+            "folds_untangled": int(rt.folds_found),
         },
     )
 
