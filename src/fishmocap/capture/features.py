@@ -291,8 +291,9 @@ def _find_fork(
     measured from, so a lobe whose tip the mask blunted or thinned still yields its
     outermost point, and the test does not depend on the axis (which ends at the first
     tip, so any reference point on it lies off to that tip's side). The hull is local so
-    that the body of a bent fish does not hide the inner lobe. When ``e`` itself is not
-    a hull vertex (the end walked into the notch), the hull edge over it is the one.
+    that the body of a bent fish does not hide the inner lobe. The hull edges tried are
+    those over ``e`` (it may have walked into the notch) or starting within
+    ``_FORK_LOBE``×T of it (a blunted tip has several hull vertices).
 
     ``base`` is a point on the axis well inside the body; the notch must lie on its side
     of the tips' chord. ``axial`` is the stricter test used as head/tail evidence: both
@@ -311,15 +312,15 @@ def _find_fork(
     except QhullError:  # a degenerate (collinear) piece has no notch to bridge
         return None
     hv = np.sort(hv)
-    pe = int(np.flatnonzero(piece == e)[0])
-    i = int(np.searchsorted(hv, pe))
-    if i < len(hv) and hv[i] == pe:  # e on the hull: the edges on either side of it
-        spans = [(hv[i - 1], pe)] if i > 0 else []
-        spans += [(pe, hv[i + 1])] if i + 1 < len(hv) else []
-    elif 0 < i < len(hv):  # e inside a hull edge's pocket
-        spans = [(hv[i - 1], hv[i])]
-    else:
-        return None
+    # Hull edges over e or starting within a tip's arc of it: a blunted tip (the mask's
+    # pixel staircase) has several hull vertices, and the notch edge starts at the last.
+    rel = (fwd_arc[piece] + w) % total - w  # signed arc from e, increasing
+    tip = _FORK_LOBE * total
+    spans = [
+        (int(lo), int(hi))
+        for lo, hi in zip(hv[:-1], hv[1:], strict=True)
+        if rel[lo] <= tip and rel[hi] >= -tip
+    ]
     need = _FORK_NOTCH * axis_len
     best: _Fork | None = None
     best_depth = -1.0
