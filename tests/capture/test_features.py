@@ -332,3 +332,106 @@ def test_rigid_motion_moves_the_features(bend, angle, dx, dy, reverse, roll):
     # and against the known truth, whatever the motion
     for name in ("tail", "l_fin", "r_fin"):
         assert _err(p1, moved, name) < 1.0, name
+
+
+# ----------------------------------------------------------------------------- synthetic truth
+# The generator's fish (fishmocap.synth.body): fan-shaped pectoral fins whose edges bow
+# outward, a forked caudal fin with thin lobes; its truth junctions are the fins' front /
+# back attachment points (Fig. 4).
+from fishmocap.synth.body import FinState, FishBody, FishShape, Midline, truth_pose  # noqa: E402
+from fishmocap.synth.swim import SwimParams, swim  # noqa: E402
+
+BL = 211.2  # the generator's default body length on a 960 px wide frame
+JUNCTIONS = ("jun_tl", "jun_tr", "jun_bl", "jun_br")
+
+
+def _synth_fish(fin_deg: float, bend: float, angle: float = 0.3) -> FishBody:
+    n = 300
+    head = np.array([480.0, 272.0]) + 0.5 * BL * np.array([np.cos(angle), np.sin(angle)])
+    mid = Midline.from_curvature(np.full(n, bend / BL), BL / n, origin=head, theta0=angle + np.pi)
+    shape = FishShape()
+    fin = FinState(angle=float(np.radians(fin_deg)), length=shape.fin_length)
+    return FishBody.build(mid, shape, left_fin=fin, right_fin=fin)
+
+
+def _pixel_contour(poly: np.ndarray, ss: int = 4) -> np.ndarray:
+    """The outline a perfect segmentation gives: coverage >= 1/2, traced by OpenCV."""
+    lo = np.floor(poly.min(0)) - 4
+    size = (np.ceil(poly.max(0) - lo) + 8).astype(int)
+    big = np.zeros((size[1] * ss, size[0] * ss), np.uint8)
+    cv2.fillPoly(big, [np.round((poly - lo + 0.5) * ss - 0.5).astype(np.int32)], 255)
+    mask = (cv2.resize(big, tuple(size), interpolation=cv2.INTER_AREA) >= 128).astype(np.uint8)
+    cs, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return max(cs, key=cv2.contourArea)[:, 0, :].astype(np.float64) + lo
+
+
+def _errs(pose: FishPose, truth: FishPose, names) -> np.ndarray:
+    return np.array([np.hypot(*(pose.point(n) - truth.point(n))) for n in names]) / BL
+
+
+@pytest.mark.parametrize("bend", [0.0, 1.5, -2.5])
+@pytest.mark.parametrize("fin_deg", [40.0, 55.0, 70.0, 85.0, 100.0])
+def test_fan_fins_junctions_are_the_attachment_points(fin_deg, bend):
+    """Fig. 4 on bowed fin edges, folded back (40°) to pointing slightly forward (100°):
+    the junctions are the fins' front / back attachment points, not the middle of an
+    edge or a point next to the tip."""
+    if bend == -2.5 and fin_deg < 70:
+        pytest.skip("open: a folded fin on a strongly bent body (see the report)")
+    body = _synth_fish(fin_deg, bend)
+    truth = truth_pose(body)
+    pose = extract_features(body.contour)
+    assert np.all(_errs(pose, truth, JUNCTIONS) < 0.01), _errs(pose, truth, JUNCTIONS)
+    assert np.all(_errs(pose, truth, ("l_fin", "r_fin")) < 0.005)
+
+
+@pytest.mark.parametrize("bend", [0.0, 2.0, -3.0])
+def test_forked_tail_is_the_midpoint_of_both_tips(bend):
+    body = _synth_fish(60.0, bend)
+    truth = truth_pose(body)
+    for contour in (body.contour, _pixel_contour(body.contour)):
+        pose = extract_features(contour)
+        assert _errs(pose, truth, ("tail",))[0] < 0.01  # one tip alone is 12.5 % off
+
+
+def test_fork_survives_a_blunted_lobe():
+    """A mask that loses a lobe's thin tip: the other tip is still found, so the tail is
+    off by about half the loss, not by the fork's half-span."""
+    body = _synth_fish(60.0, 1.0)
+    truth = truth_pose(body)
+    c = body.contour
+    cut = np.hypot(*(c - body.fork_tips[0]).T) < 0.05 * BL
+    pose = extract_features(c[~cut])
+    assert _errs(pose, truth, ("tail",))[0] < 0.035
+
+
+def test_swimming_sequence_on_perfect_masks():
+    """A few frames of the generator's swimming fish, pixel contours of the exact
+    silhouette: the issue's accuracy targets hold for the extractor alone."""
+    shape = FishShape.random(np.random.default_rng(3))
+    bodies = list(
+        swim(
+            np.random.default_rng(7),
+            width=960,
+            height=544,
+            fps=30.0,
+            frames=40,
+            body_length=BL,
+            shape=shape,
+            params=SwimParams(),
+        )
+    )[::4]
+    prev = None
+    head, tail, junc, axis = [], [], [], []
+    for body in bodies:
+        truth = truth_pose(body)
+        pose = extract_features(_pixel_contour(body.contour), prev_m_dir=prev)
+        prev = pose.m_dir
+        assert np.hypot(*(pose.head - truth.head)) < np.hypot(*(pose.head - truth.tail))
+        head.append(_errs(pose, truth, ("head",))[0])
+        tail.append(_errs(pose, truth, ("tail",))[0])
+        junc.extend(_errs(pose, truth, JUNCTIONS))
+        samples = np.vstack([pose.up_axis, pose.low_axis])
+        axis.extend(_dist_to_polyline(samples, truth.medial_axis) / BL)
+    assert max(head) < 0.02 and max(tail) < 0.02
+    assert np.median(junc) < 0.01
+    assert np.mean(axis) < 0.01

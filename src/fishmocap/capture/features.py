@@ -340,23 +340,32 @@ def _find_fork(
         mid = 0.5 * (ta + tb)
         if depth[i_n] < need or (c[notch] - mid) @ (base - mid) <= 0.0:
             continue
-        # Each tip ends a lobe: past it (away from the notch) the outline turns back, so
-        # it is the farthest point from the notch there. A bend's inner side, bridged by
-        # the hull from a curled tail tip to the body, runs on away from its "notch".
+        # Each tip ends a lobe: past it (away from the notch) the outline turns back. The
+        # tip is the farthest point from the notch within a tip's arc past the hull vertex
+        # (a lobe cut blunt by the mask has its outer corner there), and over the next such
+        # arc nothing is farther. A bend's inner side, bridged by the hull from a curled
+        # tail tip to the body, runs on away from its "notch" instead.
         d_n = np.hypot(*(c - c[notch]).T)
         ext = _FORK_LOBE * total
-        past_a = np.flatnonzero(((s[seg[0]] - s) % total) <= ext)
-        past_b = np.flatnonzero(((s - s[seg[-1]]) % total) <= ext)
-        if (
-            d_n[past_a].max() > _FORK_LOBE_TOL * d_n[seg[0]]
-            or d_n[past_b].max() > _FORK_LOBE_TOL * d_n[seg[-1]]
-        ):
+        tips = []
+        for v, sgn in ((int(seg[0]), -1.0), (int(seg[-1]), 1.0)):
+            past = sgn * (s - s[v]) % total  # arc from v away from the notch
+            near_v = np.flatnonzero(past <= ext)
+            t_v = int(near_v[np.argmax(d_n[near_v])])
+            past_t = sgn * (s - s[t_v]) % total
+            beyond = np.flatnonzero(past_t <= ext)
+            if d_n[beyond].max() > _FORK_LOBE_TOL * d_n[t_v]:
+                break
+            tips.append(t_v)
+        if len(tips) < 2:
             continue
+        ta, tb = c[tips[0]], c[tips[1]]
+        mid = 0.5 * (ta + tb)
         outward = _unit(mid - base)
         ahead = sorted(float((t - c[notch]) @ outward) for t in (ta, tb))
         axial = ahead[0] >= need and ahead[0] >= _FORK_TIP_RATIO * ahead[1]
         if depth[i_n] > best_depth:
-            best, best_depth = _Fork((int(seg[0]), int(seg[-1])), notch, axial), depth[i_n]
+            best, best_depth = _Fork((tips[0], tips[1]), notch, axial), depth[i_n]
     return best
 
 
