@@ -74,6 +74,10 @@ class CaptureParams:
         vs background in the blob's dilated region) always runs.
     seed_count : int
         Frames sampled through a file to seed the background (temporal median).
+    colour : bool
+        With colour input and a seeded background, tell the shadow (the floor, darker in
+        every channel alike) from translucent fins (another colour) per pixel
+        (:func:`~fishmocap.capture.segment.colour_classes`). Grey input: no effect.
     """
 
     u_num: int = 3
@@ -89,6 +93,7 @@ class CaptureParams:
     polarity: Literal["auto", "dark", "bright"] = "auto"
     shadow: bool | Literal["auto"] = False
     seed_count: int = 15
+    colour: bool = True
 
     def __post_init__(self) -> None:
         def integer(name: str, lo: int, hi: int) -> None:
@@ -128,6 +133,8 @@ class CaptureParams:
             object.__setattr__(self, "select", (x, y))
         if self.polarity not in ("auto", "dark", "bright"):
             raise ValueError(f"polarity: expected 'auto', 'dark' or 'bright', got {self.polarity!r}")
+        if not isinstance(self.colour, bool):
+            raise ValueError(f"colour: expected True or False, got {self.colour!r}")
         if not (isinstance(self.shadow, bool) or self.shadow == "auto"):
             raise ValueError(f"shadow: expected True, False or 'auto', got {self.shadow!r}")
         # Fail early on bad background options.
@@ -223,8 +230,11 @@ class CaptureSession:
         self.min_area_px = max(4, int(round(params.min_area * pw * ph)))
         self._live = not seed_frames
         self._buffer: list[np.ndarray] = []
+        self._bg_rgb: np.ndarray | None = None  # the background's colour (colour input)
         if seed_frames:
             self._bg.seed([self._gray(f) for f in seed_frames])
+            if params.colour:
+                self._bg_rgb = self._colour_background(seed_frames)
         self._tracker = self._new_tracker(params.select)
         self._freeze: np.ndarray | None = None
         self._prev_m_dir: np.ndarray | None = None
@@ -244,6 +254,23 @@ class CaptureSession:
                 f"{image.shape[1]}x{image.shape[0]}"
             )
         return _to_gray(image, self.proc_size)
+
+    def _rgb(self, image: np.ndarray) -> np.ndarray:
+        rgb = image[..., :3]
+        if (rgb.shape[1], rgb.shape[0]) != self.proc_size:
+            rgb = cv2.resize(rgb, self.proc_size, interpolation=cv2.INTER_AREA)
+        return rgb
+
+    def _colour_background(self, frames: list[np.ndarray]) -> np.ndarray | None:
+        """Per-pixel median colour of the seed frames, or None for grey footage."""
+        first = frames[0]
+        if first.ndim != 3:
+            return None
+        sub = first[::8, ::8, :3].astype(np.int16)
+        if np.abs(np.diff(sub, axis=2)).mean() < 1.0:
+            return None  # grey video stored as RGB: colour cannot tell anything apart
+        stack = np.stack([self._rgb(f) for f in frames])
+        return np.median(stack, axis=0).round().astype(np.uint8)
 
     def _new_tracker(self, select: tuple[float, float] | None) -> FishTracker:
         sel = None
@@ -289,7 +316,12 @@ class CaptureSession:
         fg = self._bg.apply(gray, freeze=self._freeze)
         t1 = _time.perf_counter()
         fg = open_mask(fg, radius=self.params.opening)  # §IV: opening against salt and pepper
-        tr = self._tracker.update(gray, fg, index)
+        if self._bg_rgb is not None:
+            tr = self._tracker.update(
+                gray, fg, index, rgb=self._rgb(image), rgb_background=self._bg_rgb
+            )
+        else:
+            tr = self._tracker.update(gray, fg, index)
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
         contour = mask_contour(tr.mask) if tr.mask is not None else None
         t2 = _time.perf_counter()

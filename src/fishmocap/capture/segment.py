@@ -18,11 +18,16 @@ from typing import Literal
 
 import cv2
 import numpy as np
+from numba import njit
 
 from ..errors import FishmocapError
 
 __all__ = [
+    "COLOUR_BACKGROUND",
+    "COLOUR_OBJECT",
+    "COLOUR_SHADOW",
     "Component",
+    "colour_classes",
     "SegmentError",
     "estimate_polarity",
     "fill_holes",
@@ -189,6 +194,82 @@ def estimate_polarity(gray: np.ndarray, mask: np.ndarray, *, ring: int = 5) -> P
     return "dark" if inner <= outer else "bright"
 
 
+#: Classes of :func:`colour_classes`.
+COLOUR_BACKGROUND, COLOUR_SHADOW, COLOUR_OBJECT = 0, 1, 2
+
+
+@njit(cache=True)
+def _colour_classes(
+    rgb: np.ndarray,
+    bg: np.ndarray,
+    shadow_ratio: float,
+    chroma: float,
+    min_change: float,
+    out: np.ndarray,
+) -> None:
+    h, w = out.shape
+    c2 = chroma * chroma
+    for y in range(h):
+        for x in range(w):
+            r, g, b = np.float32(rgb[y, x, 0]), np.float32(rgb[y, x, 1]), np.float32(rgb[y, x, 2])
+            br, bgg, bb = np.float32(bg[y, x, 0]), np.float32(bg[y, x, 1]), np.float32(bg[y, x, 2])
+            nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
+            a = (r * br + g * bgg + b * bb) / nb  # brightness distortion
+            dr, dg, db = r - a * br, g - a * bgg, b - a * bb
+            cd = (dr * dr + dg * dg + db * db) / nb  # squared chromaticity distortion
+            if a < shadow_ratio or (cd > c2 and a < 1.0 - min_change):
+                out[y, x] = 2
+            elif a < 1.0 - min_change:
+                out[y, x] = 1
+            else:
+                out[y, x] = 0
+
+
+def colour_classes(
+    rgb: np.ndarray,
+    background: np.ndarray,
+    *,
+    shadow_ratio: float = 0.62,
+    chroma: float = 0.04,
+    min_change: float = 0.05,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Object / shadow / background per pixel from colour (Horprasert et al. 1999).
+
+    Each pixel ``I`` is compared with the background's colour ``B``: its brightness
+    distortion ``a = I·B / B·B`` and chromaticity distortion ``|I − aB| / |B|``. A cast
+    shadow darkens every channel in proportion (``a < 1``, no chromaticity change), so a
+    pixel is
+
+    * **shadow** where it is darker by more than ``min_change`` but not below
+      ``shadow_ratio`` of the background and keeps its colour (distortion ≤ ``chroma``);
+    * **object** where it is darker than any shadow (``a < shadow_ratio``) or darker with
+      another colour (translucent fins over the floor);
+    * **background** otherwise (brighter pixels too: this serves dark fish, the ones whose
+      shadow touches them in the darker Otsu class; a ghost, where the background still
+      holds the fish and the frame shows the floor, is brighter).
+
+    Parameters
+    ----------
+    rgb, background : (H, W, 3) uint8
+        The frame and the background's colour, same shape.
+
+    Returns
+    -------
+    (H, W) uint8
+        :data:`COLOUR_BACKGROUND`, :data:`COLOUR_SHADOW` or :data:`COLOUR_OBJECT`.
+    """
+    if rgb.shape != background.shape or rgb.ndim != 3 or rgb.shape[2] < 3:
+        raise SegmentError(
+            f"colour_classes: expected two (H, W, 3) images of one shape, got {rgb.shape} and "
+            f"{background.shape}"
+        )
+    if out is None:
+        out = np.empty(rgb.shape[:2], np.uint8)
+    _colour_classes(rgb, background, float(shadow_ratio), float(chroma), float(min_change), out)
+    return out
+
+
 def _object_side(gray: np.ndarray, t: int, polarity: Polarity) -> np.ndarray:
     return (gray <= t) if polarity == "dark" else (gray > t)
 
@@ -211,6 +292,8 @@ def segment_object(
     max_growth: float = 30.0,
     shadow: bool | Literal["auto"] = "auto",
     shadow_eta: float = 0.85,
+    classes: np.ndarray | None = None,
+    background: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Otsu segmentation [26] of the object around ``seed`` (shadow removed, holes filled).
 
@@ -239,6 +322,16 @@ def segment_object(
         The fish relative to the background.
     support : (H, W) uint8 {0, 255}, optional
         The foreground pixels of the tracked blob (see step 1).
+    classes : (H, W) uint8, optional
+        :func:`colour_classes` of the frame (colour input, dark fish). Then the colour decides between
+        fish and shadow: object-coloured pixels are added to the Otsu class (translucent
+        fins, lighter than the body but not the floor's colour), shadow-coloured ones
+        (the floor, proportionally darker) are removed from it, and the grey split of
+        step 2 is not needed.
+    background : (H, W) uint8, optional
+        The background's grey levels (with ``classes``): shadow-coloured pixels are only
+        dropped where the background is on the floor's side of Otsu's threshold (where it
+        still holds a fish that was there while it was seeded, the Otsu class decides).
 
     Returns
     -------
@@ -287,10 +380,17 @@ def segment_object(
         sup = support[y0:y1, x0:x1] > 0
         side = (g < bg_level - delta) if polarity == "dark" else (g > bg_level + delta)
         grown |= sup & side
+    if classes is not None and polarity == "dark":
+        cl = classes[y0:y1, x0:x1]
+        grown |= cl == COLOUR_OBJECT
+        drop = cl == COLOUR_SHADOW
+        if background is not None:
+            drop &= background[y0:y1, x0:x1] > t
+        grown &= ~drop
     m = grown.astype(np.uint8) * np.uint8(255)
 
     # Step 2: the shadow split (§IV, [26]).
-    if shadow is not False:
+    if shadow is not False and (classes is None or polarity != "dark"):
         inside = g[m > 0]
         t2, eta2 = otsu_threshold(inside)
         fish_side = _object_side(g, t2, polarity) & (m > 0)

@@ -32,7 +32,9 @@ from ..errors import NoFishError
 from .segment import (
     Component,
     Polarity,
+    COLOUR_OBJECT,
     SegmentError,
+    colour_classes,
     estimate_polarity,
     find_components,
     segment_object,
@@ -133,6 +135,10 @@ class FishTracker:
         self._velocity = np.zeros(2)
         self._missing = 0
         self._ever = False
+        self._classes: np.ndarray | None = None  # colour classes of the frame (or crop)
+        self._bg_gray_crop: np.ndarray | None = None  # the background's grey, same region
+        self._bg_src: np.ndarray | None = None
+        self._bg_gray: np.ndarray | None = None
 
     @property
     def polarity(self) -> Polarity | None:
@@ -149,7 +155,8 @@ class FishTracker:
         support: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
         return segment_object(
-            gray, seed, polarity=polarity, support=support, shadow=self.shadow
+            gray, seed, polarity=polarity, support=support, shadow=self.shadow,
+            classes=self._classes, background=self._bg_gray_crop,
         )
 
     def _accept(self, mask: np.ndarray, contrast: float) -> bool:
@@ -234,7 +241,15 @@ class FishTracker:
 
     # ---------------------------------------------------------------------- API
 
-    def update(self, gray: np.ndarray, foreground: np.ndarray, index: int) -> TrackResult:
+    def update(
+        self,
+        gray: np.ndarray,
+        foreground: np.ndarray,
+        index: int,
+        *,
+        rgb: np.ndarray | None = None,
+        rgb_background: np.ndarray | None = None,
+    ) -> TrackResult:
         """Track the fish in one frame.
 
         Parameters
@@ -245,6 +260,10 @@ class FishTracker:
             Its foreground mask after the morphological opening.
         index : int
             The frame's index (for messages).
+        rgb, rgb_background : (H, W, 3) uint8, optional
+            The frame in colour and the background's colour: the shadow is then told from
+            translucent fins by colour (:func:`~fishmocap.capture.segment.colour_classes`),
+            computed only in the region searched.
 
         Raises
         ------
@@ -252,8 +271,25 @@ class FishTracker:
             ``select`` is on empty background in the first frame.
         """
         first, self._first = self._first, False
+        colour = rgb is not None and rgb_background is not None
+        if colour and rgb_background is not self._bg_src:
+            assert rgb_background is not None
+            self._bg_src = rgb_background
+            self._bg_gray = cv2.cvtColor(np.ascontiguousarray(rgb_background[..., :3]), cv2.COLOR_RGB2GRAY)
+        self._bg_gray_crop = None
         if self._mask is not None and not (first and self.select is not None):
-            return self._follow(gray, foreground)
+            self._classes = None
+            roi = self._roi(gray.shape)
+            if colour:
+                x0, y0, x1, y1 = roi
+                assert rgb is not None and rgb_background is not None
+                self._classes = colour_classes(rgb[y0:y1, x0:x1], rgb_background[y0:y1, x0:x1])
+                assert self._bg_gray is not None
+                self._bg_gray_crop = self._bg_gray[y0:y1, x0:x1]
+            return self._follow(gray, foreground, roi)
+        # (Re)acquisition, rare: the colour classes of the whole frame.
+        self._classes = colour_classes(rgb, rgb_background) if colour else None  # type: ignore[arg-type]
+        self._bg_gray_crop = self._bg_gray if colour else None
         labels, comps = find_components(foreground, min_area=self.min_area)
         if first and self.select is not None:
             return self._acquire_selected(gray, labels, comps, index)
@@ -327,11 +363,13 @@ class FishTracker:
         h, w = shape
         return max(bx - e, 0), max(by - e, 0), min(bx + bw + e, w), min(by + bh + e, h)
 
-    def _follow(self, gray_full: np.ndarray, fg_full: np.ndarray) -> TrackResult:
+    def _follow(
+        self, gray_full: np.ndarray, fg_full: np.ndarray, roi: tuple[int, int, int, int]
+    ) -> TrackResult:
         assert self._mask is not None and self._polarity is not None
         assert self._clean_mask is not None
         # Everything below runs on a crop around the fish (full-frame dilations are slow).
-        x0, y0, x1, y1 = self._roi(gray_full.shape)
+        x0, y0, x1, y1 = roi
         gray = gray_full[y0:y1, x0:x1]
         labels, comps = find_components(fg_full[y0:y1, x0:x1], min_area=self.min_area)
         prev = self._mask[y0:y1, x0:x1]
@@ -355,7 +393,7 @@ class FishTracker:
             sx, sy = (int(round(v * age)) for v in self._velocity)
             clean = cv2.dilate(_shift(clean_prev, sx, sy), slack)
             blob &= clean > 0
-            mask, contrast, moved = self._segment_near(gray, blob, clean, clean)
+            mask, contrast, moved = self._segment_near(gray, blob, clean, clean, colour=False)
         area = int(np.count_nonzero(mask))
         ok = (
             area > 0
@@ -373,7 +411,13 @@ class FishTracker:
         return self._commit(full, state, len(comps), merged=merged)
 
     def _segment_near(
-        self, gray: np.ndarray, blob: np.ndarray, pred: np.ndarray, allowed_still: np.ndarray
+        self,
+        gray: np.ndarray,
+        blob: np.ndarray,
+        pred: np.ndarray,
+        allowed_still: np.ndarray,
+        *,
+        colour: bool = True,
     ) -> tuple[np.ndarray, float, bool]:
         """Otsu segmentation seeded by the moving blob and the predicted shape; growth is
         kept to the moving pixels and ``allowed_still`` (still parts of a fish lie in its
@@ -383,6 +427,9 @@ class FishTracker:
         seed = cv2.bitwise_or(support, pred)
         mask, contrast = self._segment(gray, seed, self._polarity, support)
         allowed = cv2.bitwise_or(cv2.dilate(support, _disc(1)), allowed_still)
+        if colour and self._classes is not None and self._polarity == "dark":
+            # A colour difference from the background is as good as a grey one (faint fins).
+            allowed[self._classes == COLOUR_OBJECT] = 255
         mask = cv2.bitwise_and(mask, allowed)
         n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if n > 2:
