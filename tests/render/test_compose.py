@@ -148,8 +148,6 @@ def test_integer_over_is_exactly_rounded() -> None:
     for bg in [(0, 0, 0), (255, 255, 255), (17, 128, 254)]:
         out = over_background(src, bg)
         want = np.floor(
-            (src[..., :3].astype(np.int64) * a[..., None] + np.asarray(bg) * (255 - a[..., None]))
-            / 255
-            + 0.5
+            (src[..., :3].astype(np.int64) * a[..., None] + np.asarray(bg) * (255 - a[..., None])) / 255 + 0.5
         )
         np.testing.assert_array_equal(out, want)

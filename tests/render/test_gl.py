@@ -70,9 +70,7 @@ def grid_picture_model(texture: np.ndarray, n: int = 12) -> TargetModel:
     )
 
 
-def mesh3d_model(
-    vertices: np.ndarray, faces: np.ndarray, *, colors: np.ndarray | None = None
-) -> TargetModel:
+def mesh3d_model(vertices: np.ndarray, faces: np.ndarray, *, colors: np.ndarray | None = None) -> TargetModel:
     """A 3D model in its own frame (vertices as given), with a nominal rest pose."""
     v = np.asarray(vertices, dtype=np.float64)
     c = v[:, :2].mean(axis=0)
@@ -114,9 +112,7 @@ def test_world_rectangle_maps_onto_output_y_down(backend: str) -> None:
     model = grid_picture_model(tex, n=2)
     # world 200x100 → output 400x200 (2 px per unit); put the picture at x 40..136, y 20..84
     verts = model.vertices + (40, 20)
-    r = Renderer(
-        model, size=(400, 200), world_size=(200, 100), background=(0, 0, 0), backend=backend
-    )
+    r = Renderer(model, size=(400, 200), world_size=(200, 100), background=(0, 0, 0), backend=backend)
     img = r.render(verts)
     assert img.shape == (200, 400, 4) and img.dtype == np.uint8
     # quadrant centres in output px: x = 2 * (40 + 24 | 40 + 72), y = 2 * (20 + 16 | 20 + 48)
@@ -166,9 +162,7 @@ def test_background_image_per_frame(backend: str, rng) -> None:
     tex = quadrant_texture(16, 16)
     model = grid_picture_model(tex, n=1)
     bg = rng.integers(0, 256, size=(60, 90, 3), dtype=np.uint8)
-    r = Renderer(
-        model, size=(90, 60), world_size=(90, 60), background=(1.0, 1.0, 1.0), backend=backend
-    )
+    r = Renderer(model, size=(90, 60), world_size=(90, 60), background=(1.0, 1.0, 1.0), backend=backend)
     img = r.render(model.vertices + (50, 30), background_image=bg)
     assert (img[..., 3] == 255).all()
     np.testing.assert_array_equal(img[:30, :, :3], bg[:30])  # above the picture: the frame
@@ -183,9 +177,7 @@ def test_colour_conventions_and_bad_input() -> None:
     model = grid_picture_model(quadrant_texture(8, 8), n=1)
     r = Renderer(model, size=(8, 8), world_size=(8, 8), background=(0, 128, 255), backend="cpu")
     assert tuple(r.render(model.vertices + 100)[0, 0]) == (0, 128, 255, 255)  # ints: 0..255
-    r = Renderer(
-        model, size=(8, 8), world_size=(8, 8), background=(0.0, 0.5, 1.0, 1.0), backend="cpu"
-    )
+    r = Renderer(model, size=(8, 8), world_size=(8, 8), background=(0.0, 0.5, 1.0, 1.0), backend="cpu")
     assert tuple(r.render(model.vertices + 100)[0, 0]) == (0, 128, 255, 255)  # floats: 0..1
     with pytest.raises(RenderError, match="vertices"):
         r.render(np.zeros((3, 2)))
@@ -233,14 +225,10 @@ def test_lambert_shading_follows_the_deformed_normals(backend: str) -> None:
     # must its brightness, since normals are recomputed from the deformed vertices
     verts = np.array([[0, 0, 0], [40, 0, 0], [0, 40, 0], [40, 40, 0]], float)
     model = mesh3d_model(verts, np.array([[0, 1, 3], [0, 3, 2]]))
-    r = Renderer(
-        model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend
-    )
+    r = Renderer(model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend)
     base = np.asarray(DEFAULT_MESH_COLOR[:3]) * 255
     flat = r.render(verts + (30, 30, 0))
-    np.testing.assert_allclose(
-        flat[50, 50, :3], base * _expected_shade(np.array([0, 0, 1.0])), atol=2
-    )
+    np.testing.assert_allclose(flat[50, 50, :3], base * _expected_shade(np.array([0, 0, 1.0])), atol=2)
     tilted = verts + (30, 30, 0)
     tilted[:, 2] = -0.8 * (tilted[:, 0] - 30)
     img = r.render(tilted)
@@ -261,9 +249,7 @@ def test_depth_test_shows_the_nearer_surface(backend: str) -> None:
     colors[: len(v1), 0] = 255
     colors[len(v1) :, 2] = 255
     model = mesh3d_model(verts, faces, colors=colors)
-    r = Renderer(
-        model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend
-    )
+    r = Renderer(model, size=(100, 100), world_size=(100, 100), background=(0, 0, 0), backend=backend)
     img = r.render(verts)
     assert img[50, 55, 0] > 100 and img[50, 55, 2] == 0  # overlap: red wins
     assert img[50, 76, 2] > 60 and img[50, 76, 0] == 0  # only the blue one there
@@ -337,9 +323,7 @@ def test_twemoji_picture_and_blub(shared_data, tmp_path) -> None:
     import trimesh
     from PIL import Image
 
-    tex = np.asarray(
-        Image.open(shared_data / "pictures" / "twemoji-1f41f_fish.png").convert("RGBA")
-    )
+    tex = np.asarray(Image.open(shared_data / "pictures" / "twemoji-1f41f_fish.png").convert("RGBA"))
     model = grid_picture_model(tex, n=20)
     r = Renderer(model, size=(512, 512), world_size=(512, 512))
     img = r.render(model.vertices)
@@ -347,15 +331,11 @@ def test_twemoji_picture_and_blub(shared_data, tmp_path) -> None:
     assert np.abs(img.astype(int) - tex.astype(int))[tex[..., 3] == 255].mean() < 1.0
     assert abs((img[..., 3] > 127).mean() - (tex[..., 3] > 127).mean()) < 0.002
 
-    mesh = trimesh.load(
-        shared_data / "models3d" / "blub" / "fish_low_resolution.obj", process=False
-    )
+    mesh = trimesh.load(shared_data / "models3d" / "blub" / "fish_low_resolution.obj", process=False)
     v = np.asarray(mesh.vertices)
     v = (v - v.mean(axis=0)) * (200 / np.ptp(v, axis=0).max()) + (160, 120, 0)
     blub = mesh3d_model(v, np.asarray(mesh.faces))
-    out = Renderer(blub, size=(320, 240), world_size=(320, 240), background=(1.0, 1.0, 1.0)).render(
-        v
-    )
+    out = Renderer(blub, size=(320, 240), world_size=(320, 240), background=(1.0, 1.0, 1.0)).render(v)
     body = (out[..., :3] != 255).any(axis=2)
     assert body.mean() > 0.05
     lum = out[..., :3].mean(axis=2)[body]

@@ -7,6 +7,8 @@ Optionally on the source video, or side by side with the source and its capture 
 from __future__ import annotations
 
 import os
+import queue
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -70,6 +72,49 @@ def _source_frames(path: str, indices: np.ndarray) -> Iterator[np.ndarray]:
             yield current
 
 
+class _BackgroundWriter:
+    """Feed a :class:`~fishmocap.render.writers.FrameWriter` from a worker thread.
+
+    Encoding (x264 releases the GIL) then overlaps rendering and composing the next frame.
+    Frames passed to :meth:`write` must not be modified afterwards. An error in the worker
+    is raised by the next :meth:`write` or at exit; leaving the block with an exception
+    stops the worker without writing the rest (the caller's ``with`` aborts the writer).
+    """
+
+    def __init__(self, writer: Any, depth: int = 2) -> None:
+        self._writer = writer
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="fishmocap-encode", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            frame = self._q.get()
+            if frame is None:
+                return
+            if self._error is not None:
+                continue  # drain after a failure
+            try:
+                self._writer.write(frame)
+            except BaseException as exc:  # noqa: BLE001 - handed to the producer
+                self._error = exc
+
+    def write(self, frame: np.ndarray) -> None:
+        if self._error is not None:
+            raise self._error
+        self._q.put(frame)
+
+    def __enter__(self) -> _BackgroundWriter:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        self._q.put(None)
+        self._thread.join()
+        if exc_type is None and self._error is not None:
+            raise self._error
+
+
 def render_animation(
     model: TargetModel,
     anim: Any,
@@ -124,24 +169,33 @@ def render_animation(
         from .compose import side_by_side as compose
         from .overlay import draw_overlay
 
-        probe = compose(
-            np.zeros((size[1], size[0], 3), np.uint8), np.zeros((size[1], size[0], 4), np.uint8)
-        )
+        probe = compose(np.zeros((size[1], size[0], 3), np.uint8), np.zeros((size[1], size[0], 4), np.uint8))
         out_size = (probe.shape[1], probe.shape[0])
+    rgba_buf = np.empty((size[1], size[0], 4), np.uint8)  # composed at once: reusable
+    left_key: tuple[int, int] | None = None
+    left: np.ndarray | None = None
     with open_writer(output, fps=float(anim.fps), size=out_size) as writer:
-        for i in tqdm(range(n), desc="rendering", unit="frame", disable=not progress):
-            src_frame = next(frames_iter)
-            bg_img = None
-            if kind == "video" and src_frame is not None:
-                bg_img = cv2.resize(src_frame, size, interpolation=cv2.INTER_AREA)
-            elif kind == "image":
-                bg_img = value
-            rgba = renderer.render(anim.vertices[i], background_image=bg_img)
-            if compose is not None and src_frame is not None:
-                left = draw_overlay(src_frame, poses.get(int(src_idx[i])))
-                writer.write(compose(left, rgba))
-            else:
-                writer.write(rgba)
+        with _BackgroundWriter(writer) as bg_writer:
+            for i in tqdm(range(n), desc="rendering", unit="frame", disable=not progress):
+                src_frame = next(frames_iter)
+                bg_img = None
+                if kind == "video" and src_frame is not None:
+                    bg_img = src_frame
+                    if (src_frame.shape[1], src_frame.shape[0]) != size:
+                        bg_img = cv2.resize(src_frame, size, interpolation=cv2.INTER_AREA)
+                elif kind == "image":
+                    bg_img = value
+                if compose is not None and src_frame is not None:
+                    rgba = renderer.render(anim.vertices[i], background_image=bg_img, out=rgba_buf)
+                    # several output frames share a source frame (interpolated frames):
+                    # draw its capture overlay once
+                    key = (id(src_frame), int(src_idx[i]))
+                    if key != left_key or left is None:
+                        left = draw_overlay(src_frame, poses.get(int(src_idx[i])))
+                        left_key = key
+                    bg_writer.write(compose(left, rgba))
+                else:  # the writer thread may still hold the previous frame: a new array
+                    bg_writer.write(renderer.render(anim.vertices[i], background_image=bg_img))
     close = getattr(renderer, "close", None)
     if close:
         close()

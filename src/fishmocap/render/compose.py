@@ -100,9 +100,7 @@ def _caption(img: np.ndarray, text: str) -> None:
     x1, y1 = min(img.shape[1], tw + 3 * pad), min(h, th + base + 2 * pad)
     box = img[:y1, :x1].astype(np.float32)
     img[:y1, :x1] = (box * 0.45).astype(np.uint8)
-    cv2.putText(
-        img, text, (pad + pad // 2, pad + th), font, scale, (255, 255, 255), thick, cv2.LINE_AA
-    )
+    cv2.putText(img, text, (pad + pad // 2, pad + th), font, scale, (255, 255, 255), thick, cv2.LINE_AA)
 
 
 def side_by_side(

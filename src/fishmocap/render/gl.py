@@ -336,9 +336,7 @@ class _GLBackend:
                     depth_attachment=keep(ctx.depth_renderbuffer(size, samples=samples)),
                 )
             )
-            self.resolve_fbo = keep(
-                ctx.framebuffer(color_attachments=[keep(ctx.renderbuffer(size, 4))])
-            )
+            self.resolve_fbo = keep(ctx.framebuffer(color_attachments=[keep(ctx.renderbuffer(size, 4))]))
         else:
             self.fbo = keep(
                 ctx.framebuffer(
@@ -634,16 +632,12 @@ class Renderer:
         if model.texture is not None and model.uvs is not None:
             tex = np.asarray(model.texture)
             if tex.dtype != np.uint8 or tex.ndim != 3 or tex.shape[2] not in (3, 4):
-                raise RenderError(
-                    f"model.texture: expected RGBA uint8, got {tex.dtype} {tex.shape}"
-                )
+                raise RenderError(f"model.texture: expected RGBA uint8, got {tex.dtype} {tex.shape}")
             if tex.shape[2] == 3:
                 tex = np.concatenate([tex, np.full(tex.shape[:2] + (1,), 255, np.uint8)], axis=2)
             texture = np.ascontiguousarray(premultiply(tex))
         uvs = (
-            np.asarray(model.uvs, dtype=np.float32)
-            if model.uvs is not None
-            else np.zeros((n, 2), np.float32)
+            np.asarray(model.uvs, dtype=np.float32) if model.uvs is not None else np.zeros((n, 2), np.float32)
         )
         if model.colors is not None:
             col = np.asarray(model.colors, dtype=np.float32)

@@ -272,9 +272,7 @@ class Mp4Writer(FrameWriter):
         if self.codec in ("libx264", "h264"):
             stream.options = {"crf": str(self.crf), "preset": self.preset}
         else:
-            stream.bit_rate = max(
-                int(2.0 * stream.width * stream.height * float(self._rate)), 400_000
-            )
+            stream.bit_rate = max(int(2.0 * stream.width * stream.height * float(self._rate)), 400_000)
         self._stream = stream
         self._time_base = 1 / self._rate
         # per-frame buffers, allocated once: the padded RGB frame and its I420 planes
