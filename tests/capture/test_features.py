@@ -21,6 +21,8 @@ from fishmocap.capture.efd import efd_smooth
 from fishmocap.capture.features import extract_features
 from fishmocap.errors import FeatureError
 from fishmocap.motion import POINT_NAMES, FishPose
+from fishmocap.synth.body import FinState, FishBody, FishShape, Midline, truth_pose
+from fishmocap.synth.swim import SwimParams, swim
 
 L = 300.0  # body length (head to caudal peduncle), px
 
@@ -323,9 +325,7 @@ def test_rigid_motion_moves_the_features(bend, angle, dx, dy, reverse, roll):
     expect = p0.transformed(np.c_[rot, [dx, dy]])
     tol = 1e-6 if not reverse and roll == 0 else 0.5  # the two sides swap roles in Eq. 1
     for name in POINT_NAMES:
-        np.testing.assert_allclose(
-            p1.point(name), expect.point(name), atol=max(tol, 1e-6), err_msg=name
-        )
+        np.testing.assert_allclose(p1.point(name), expect.point(name), atol=max(tol, 1e-6), err_msg=name)
     np.testing.assert_allclose(p1.m_dir, expect.m_dir, atol=1e-6)
     np.testing.assert_allclose(p1.up_axis, expect.up_axis, atol=tol)
     np.testing.assert_allclose(p1.low_axis, expect.low_axis, atol=tol)
@@ -338,8 +338,6 @@ def test_rigid_motion_moves_the_features(bend, angle, dx, dy, reverse, roll):
 # The generator's fish (fishmocap.synth.body): fan-shaped pectoral fins whose edges bow
 # outward, a forked caudal fin with thin lobes; its truth junctions are the fins' front /
 # back attachment points (Fig. 4).
-from fishmocap.synth.body import FinState, FishBody, FishShape, Midline, truth_pose  # noqa: E402
-from fishmocap.synth.swim import SwimParams, swim  # noqa: E402
 
 BL = 211.2  # the generator's default body length on a 960 px wide frame
 JUNCTIONS = ("jun_tl", "jun_tr", "jun_bl", "jun_br")

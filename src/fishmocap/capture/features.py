@@ -61,17 +61,13 @@ def _validate(contour: Any) -> np.ndarray:
     try:
         c = np.array(contour, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise FeatureError(
-            f"contour: expected a (K, 2) float array, got {type(contour).__name__}"
-        ) from exc
+        raise FeatureError(f"contour: expected a (K, 2) float array, got {type(contour).__name__}") from exc
     if c.ndim == 3 and c.shape[1:] == (1, 2):  # OpenCV's (K, 1, 2) contour layout
         c = c[:, 0, :]
     if c.ndim != 2 or c.shape[1] != 2:
         raise FeatureError(f"contour: expected a (K, 2) array, got shape {c.shape}")
     if c.shape[0] < MIN_CONTOUR_POINTS:
-        raise FeatureError(
-            f"contour: expected at least {MIN_CONTOUR_POINTS} points, got {c.shape[0]}"
-        )
+        raise FeatureError(f"contour: expected at least {MIN_CONTOUR_POINTS} points, got {c.shape[0]}")
     if not np.all(np.isfinite(c)):
         raise FeatureError("contour: contains non-finite coordinates")
     return c
@@ -155,9 +151,7 @@ def _project_kernel(
     return closest, dist, along
 
 
-def _project(
-    pts: np.ndarray, poly: np.ndarray, cum: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _project(pts: np.ndarray, poly: np.ndarray, cum: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closest points of ``pts`` (N, 2) on the polyline ``poly`` (M, 2), M >= 2.
 
     Returns (closest (N, 2), distance (N,), arc length along the polyline (N,)).
@@ -252,9 +246,7 @@ def _local_centre(cc: np.ndarray, ext: np.ndarray, e: int, reach: float) -> np.n
     return 0.5 * (_at_length(cc, ext, w).sum(axis=0))
 
 
-def _refine_end(
-    c: np.ndarray, s: np.ndarray, total: float, e: int, centre: np.ndarray, reach: float
-) -> int:
+def _refine_end(c: np.ndarray, s: np.ndarray, total: float, e: int, centre: np.ndarray, reach: float) -> int:
     """Re-pick an end as the point farthest from a local centre near it.
 
     For a bent fish the global barycentre sits off the axis and its farthest point slides
@@ -455,9 +447,7 @@ def _junction(
     return c[path[r]].copy()
 
 
-def _fin(
-    c: np.ndarray, side: np.ndarray, axis_q: np.ndarray, cum_q: np.ndarray, length: float
-) -> int:
+def _fin(c: np.ndarray, side: np.ndarray, axis_q: np.ndarray, cum_q: np.ndarray, length: float) -> int:
     """§IV D: position in ``side`` of the point farthest from the medial axis.
 
     Only the front ``_FIN_ZONE`` of the axis is searched: pectoral fins sit behind the
@@ -525,9 +515,7 @@ def extract_features(
     if prev_m_dir is not None:
         prev = np.asarray(prev_m_dir, dtype=np.float64).reshape(-1)
         if prev.shape != (2,) or not np.all(np.isfinite(prev)) or not np.hypot(*prev) > 0.0:
-            raise ValueError(
-                f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}"
-            )
+            raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
 
     smooth = efd_smooth(c, harmonics=harmonics)  # §IV C, Eqs. 2–6
 
