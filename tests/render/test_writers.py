@@ -224,3 +224,25 @@ def test_mp4_keeps_colours_bt601_limited_range(tmp_path) -> None:
         y, x = divmod(i, 4)
         patch = out[2][y * 21 + 5 : (y + 1) * 21 - 5, x * 24 + 5 : (x + 1) * 24 - 5]
         np.testing.assert_allclose(patch.reshape(-1, 3).mean(axis=0), c, atol=3)
+
+
+def test_background_writer_encodes_in_order_and_reports_errors(tmp_path) -> None:
+    from fishmocap.render.animate import _BackgroundWriter
+
+    src = frames(10)
+    with open_writer(tmp_path / "a.mp4", fps=25, size=(W, H)) as w, _BackgroundWriter(w) as bw:
+        for f in src:
+            bw.write(f)
+    out, _ = _decode_mp4(tmp_path / "a.mp4")
+    assert len(out) == 10
+    for a, b in zip(out, src, strict=True):
+        assert np.abs(a.astype(int) - b).mean() < 4
+    # a bad frame fails in the worker; the error reaches the producer, nothing is written
+    with pytest.raises(WriterError, match="size"):
+        with open_writer(tmp_path / "b.mp4", fps=25, size=(W, H)) as w:
+            with _BackgroundWriter(w) as bw:
+                bw.write(np.zeros((H + 2, W, 3), np.uint8))
+                for f in src:
+                    bw.write(f)
+    assert not (tmp_path / "b.mp4").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.mp4"]
