@@ -14,7 +14,8 @@ D. fins: on each side, the contour point farthest from the medial axis; junction
 
 Where the paper leaves a choice open, the choice made here is documented at its code:
 polygon area moments instead of pixel counts (A), the shape cue for head vs tail (B),
-arc-length matching in Eq. 1 (C), and the fin search zone and junction tie-break (D).
+arc-length matching in Eq. 1 (C), the fin search zone, the junction tie-break and the
+junction of a fin whose edge bows outward (D), and the caudal fork from the convex hull (B).
 """
 
 from __future__ import annotations
