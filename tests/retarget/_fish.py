@@ -196,9 +196,7 @@ def swim_motion(
         c = (start[0] + velocity[0] * i, start[1] + velocity[1] * i)
         pose = None
         if i not in untracked:
-            pose = swim_pose(
-                i / fps, center=c, heading=0.3 + turn * i, rng=rng, jitter=jitter, **kw
-            )
+            pose = swim_pose(i / fps, center=c, heading=0.3 + turn * i, rng=rng, jitter=jitter, **kw)
         frames.append(MotionFrame(index=i, time=i / fps, pose=pose))
     src = SourceInfo(path="synthetic", width=640, height=480, fps=fps, frame_count=n)
     return Motion(source=src, params={"u_num": 3, "l_num": 15}, frames=frames)
@@ -207,6 +205,4 @@ def swim_motion(
 def signed_areas(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Signed area of each triangle, ``(T,)``, of 2D vertices ``v``."""
     a, b, c = v[tris[:, 0], :2], v[tris[:, 1], :2], v[tris[:, 2], :2]
-    return 0.5 * (
-        (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    )
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))

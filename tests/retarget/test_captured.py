@@ -41,9 +41,7 @@ def test_captured_motion_retargets_with_exact_bones_and_angles(captured):
     worst_angle = 0.0
     for i, f in enumerate(motion.frames):
         if f.pose is not None:
-            worst_angle = max(
-                worst_angle, _check_bones_and_angles(anim.frame_controls(i), f.pose, model)
-            )
+            worst_angle = max(worst_angle, _check_bones_and_angles(anim.frame_controls(i), f.pose, model))
             _check_bones_and_angles(held.frame_controls(i), f.pose, model, fins=False)
     # Eq. 11: the model's centre is k times the captured centre
     k = model.skeleton.body_len / compute_skeleton(motion.tracked_frames[0].pose).body_len

@@ -58,9 +58,7 @@ def test_capture_edit_of_an_axis_sample():
     p = motion.frames[2].pose.low_axis[7] + [0.0, 3.0]
     edited = apply_capture_edits(motion, [PoseEdit(2, "low_axis[7]", tuple(p), span=0)])
     np.testing.assert_allclose(edited.frames[2].pose.low_axis[7], p)
-    np.testing.assert_array_equal(
-        edited.frames[2].pose.low_axis[6], motion.frames[2].pose.low_axis[6]
-    )
+    np.testing.assert_array_equal(edited.frames[2].pose.low_axis[6], motion.frames[2].pose.low_axis[6])
     with pytest.raises(FormatError, match="only 15 low_axis"):
         apply_capture_edits(motion, [PoseEdit(2, "low_axis[15]", (0, 0))])
 
@@ -71,9 +69,7 @@ def test_retarget_with_capture_edit_changes_only_the_span():
     base = retarget_motion(motion, MODEL, interp=1, smooth="none", progress=False, **paper)
     pose = motion.frames[8].pose
     e = PoseEdit(frame=8, point="r_fin", target=tuple(pose.r_fin + [5.0, 5.0]), span=3)
-    anim = retarget_motion(
-        motion, MODEL, interp=1, smooth="none", edits=[e], progress=False, **paper
-    )
+    anim = retarget_motion(motion, MODEL, interp=1, smooth="none", edits=[e], progress=False, **paper)
     changed = np.abs(anim.vertices - base.vertices).reshape(anim.n_frames, -1).max(1) > 1e-6
     inside = np.abs(anim.source_index - 8) < 3
     np.testing.assert_array_equal(changed, inside)
@@ -104,9 +100,7 @@ def test_model_edit_lands_on_target_at_key_and_fades():
     j_half = j_key + 2 * 3
     assert off[j_half] == pytest.approx(0.5 * np.hypot(12.0, 7.0), rel=1e-9)
     with pytest.raises(RetargetError, match="outside the motion"):
-        retarget_motion(
-            motion, MODEL, edits=[PoseEdit(99, "head", (0, 0), space="model")], progress=False
-        )
+        retarget_motion(motion, MODEL, edits=[PoseEdit(99, "head", (0, 0), space="model")], progress=False)
 
 
 def test_json_round_trip(tmp_path):

@@ -12,9 +12,7 @@ from fishmocap.retarget.mls import DeformationError, MLSDeformer, mls_deform
 KINDS = ("affine", "similarity", "rigid")
 
 
-def reference_mls(
-    v: np.ndarray, p: np.ndarray, q: np.ndarray, kind: str, alpha: float = 1.0
-) -> np.ndarray:
+def reference_mls(v: np.ndarray, p: np.ndarray, q: np.ndarray, kind: str, alpha: float = 1.0) -> np.ndarray:
     """Per point: solve the weighted least-squares problem of Schaefer et al. directly.
 
     Independent of the closed forms in mls.py: the transform (with its translation as an

@@ -66,9 +66,7 @@ def test_streaming_filter_equals_batch(rng):
     z = rng.normal(size=(30, 4)).cumsum(0)
     kf = ConstantVelocityKalman(4, dt=0.04, process_noise=3.0, measurement_noise=0.7)
     stream = np.array([kf.step(row) for row in z])
-    np.testing.assert_allclose(
-        stream, kalman_smooth(z, dt=0.04, process_noise=3.0, measurement_noise=0.7)
-    )
+    np.testing.assert_allclose(stream, kalman_smooth(z, dt=0.04, process_noise=3.0, measurement_noise=0.7))
 
 
 def test_bridge_interpolates_short_gaps_and_holds_long_ones():

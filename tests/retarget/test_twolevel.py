@@ -299,9 +299,7 @@ def test_untracked_frames_are_bridged_or_held_never_zero():
     # a long interior gap holds the last pose
     motion2 = swim_motion(20, velocity=(2.0, 0.0), untracked=tuple(range(5, 15)))
     a2 = retarget_motion(motion2, PICTURE, interp=0, smooth="none", max_gap=3, progress=False)
-    np.testing.assert_allclose(
-        a2.controls["center"][5:15], np.tile(a2.controls["center"][4], (10, 1))
-    )
+    np.testing.assert_allclose(a2.controls["center"][5:15], np.tile(a2.controls["center"][4], (10, 1)))
 
 
 def test_pose_parameters_of_a_straight_fish_are_zero():
