@@ -327,6 +327,7 @@ class MedianBackground(BackgroundModel):
         self.threshold = int(threshold)
         self.rate = int(rate)
         self._bg: np.ndarray | None = None
+        self._buf: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def _seed(self, median: np.ndarray, frames: list[np.ndarray]) -> None:
         self._bg = median.copy()
@@ -334,22 +335,28 @@ class MedianBackground(BackgroundModel):
     def _apply(self, gray: np.ndarray, freeze: np.ndarray | None) -> np.ndarray:
         assert self._bg is not None  # set by seed()
         bg = self._bg
-        mask = cv2.absdiff(gray, bg)
-        cv2.threshold(mask, self.threshold, 255, cv2.THRESH_BINARY, dst=mask)
+        if self._buf is None or self._buf[0].shape != bg.shape:
+            self._buf = tuple(np.empty_like(bg) for _ in range(3))
+        diff, up, down = self._buf
+        cv2.absdiff(gray, bg, dst=diff)
+        mask = cv2.threshold(diff, self.threshold, 255, cv2.THRESH_BINARY)[1]
         if self.rate:
-            # Approximate median: step toward the frame, saturating uint8 arithmetic.
-            up = cv2.compare(gray, bg, cv2.CMP_GT)
-            down = cv2.compare(gray, bg, cv2.CMP_LT)
+            # Approximate median: step toward the frame, saturating uint8 arithmetic, every
+            # operation into preallocated buffers (full-frame passes are the cost here).
+            cv2.compare(gray, bg, cv2.CMP_GT, dst=up)
+            cv2.compare(gray, bg, cv2.CMP_LT, dst=down)
             if freeze is not None:
-                keep = np.where(freeze == 0, np.uint8(255), np.uint8(0))
-                cv2.bitwise_and(up, keep, dst=up)
-                cv2.bitwise_and(down, keep, dst=down)
-            step = np.full_like(bg, self.rate)
+                # 255 - 255 saturates to 0: no update under the frozen (tracked) pixels.
+                cv2.subtract(up, freeze, dst=up)
+                cv2.subtract(down, freeze, dst=down)
             # Never overshoot the frame: min(rate, |frame - bg|).
-            diff = cv2.absdiff(gray, bg)
-            cv2.min(step, diff, dst=step)
-            cv2.add(bg, step, dst=bg, mask=up)
-            cv2.subtract(bg, step, dst=bg, mask=down)
+            step = cv2.min(diff, self.rate, dst=diff) if self.rate > 1 else None
+            if step is None:
+                cv2.add(bg, 1, dst=bg, mask=up)
+                cv2.subtract(bg, 1, dst=bg, mask=down)
+            else:
+                cv2.add(bg, step, dst=bg, mask=up)
+                cv2.subtract(bg, step, dst=bg, mask=down)
         return mask
 
     def background_image(self) -> np.ndarray:

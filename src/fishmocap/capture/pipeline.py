@@ -323,7 +323,9 @@ class CaptureSession:
         else:
             tr = self._tracker.update(gray, fg, index)
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
-        contour = mask_contour(tr.mask) if tr.mask is not None else None
+        contour = None
+        if tr.mask is not None:
+            contour = self._contour(tr.mask, tr.box)
         t2 = _time.perf_counter()
         pose: FishPose | None = None
         error: str | None = None
@@ -365,6 +367,16 @@ class CaptureSession:
             state=tr.state,
             error=error,
         )
+
+    @staticmethod
+    def _contour(mask: np.ndarray, box: tuple[int, int, int, int] | None) -> np.ndarray | None:
+        if box is None:
+            return mask_contour(mask)
+        # On the fish's box (1 pixel of margin), not the whole frame.
+        x, y, w, h = box
+        x0, y0 = max(x - 1, 0), max(y - 1, 0)
+        c = mask_contour(mask[y0 : y + h + 1, x0 : x + w + 1])
+        return None if c is None else c + np.array([x0, y0], np.float64)
 
     def _live_seed(self, gray: np.ndarray) -> None:
         n = self._n

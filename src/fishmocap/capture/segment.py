@@ -164,6 +164,42 @@ def otsu_threshold(values: np.ndarray) -> tuple[int, float]:
     return t, eta
 
 
+def _median_u8(values: np.ndarray) -> float:
+    """np.median of uint8 values from their histogram (no sort: a few times faster)."""
+    n = int(values.size)
+    c = np.cumsum(np.bincount(values.ravel(), minlength=256))
+    k = (n - 1) // 2
+    lo = int(np.searchsorted(c, k + 1))
+    if n % 2:
+        return float(lo)
+    return 0.5 * (lo + int(np.searchsorted(c, k + 2)))
+
+
+def largest_component(mask: np.ndarray) -> np.ndarray | None:
+    """The largest 8-connected component of ``mask`` as a bool array (None if empty).
+
+    ``connectedComponents`` and a histogram of the labels: several times faster than
+    ``connectedComponentsWithStats``, whose centroids and boxes are not needed here.
+    """
+    n, labels = cv2.connectedComponents(mask.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    if n <= 1:
+        return None
+    if n == 2:
+        return labels == 1
+    areas = np.bincount(labels.ravel(), minlength=n)
+    areas[0] = 0
+    return labels == int(np.argmax(areas))
+
+
+def labels_touching(labels: np.ndarray, where: np.ndarray, n: int) -> np.ndarray:
+    """Bool mask of the components of ``labels`` (n labels, 0 = none) that have a pixel in
+    ``where`` (a lookup table instead of ``np.isin``)."""
+    lut = np.zeros(n, bool)
+    lut[labels[where]] = True
+    lut[0] = False
+    return lut[labels]
+
+
 def fill_holes(mask: np.ndarray) -> np.ndarray:
     """Fill the holes of a binary mask (regions of 0 not connected to the border)."""
     m = (mask > 0).astype(np.uint8)
@@ -189,8 +225,8 @@ def estimate_polarity(gray: np.ndarray, mask: np.ndarray, *, ring: int = 5) -> P
         raise SegmentError("estimate_polarity: the mask is empty")
     around = cv2.dilate(m.astype(np.uint8), _kernel(ring)) > 0
     band = around & ~m
-    inner = float(np.median(gray[m]))
-    outer = float(np.median(gray[band])) if band.any() else float(np.median(gray))
+    inner = _median_u8(gray[m])
+    outer = _median_u8(gray[band]) if band.any() else _median_u8(gray)
     return "dark" if inner <= outer else "bright"
 
 
@@ -362,16 +398,14 @@ def segment_object(
     vals_obj, vals_bg = g[region & obj], g[region & ~obj]
     if vals_obj.size == 0 or vals_bg.size == 0:
         return out, 0.0
-    bg_level = float(np.median(vals_bg))
-    contrast = abs(float(np.median(vals_obj)) - bg_level)
+    bg_level = _median_u8(vals_bg)
+    contrast = abs(_median_u8(vals_obj) - bg_level)
 
     # Step 1: grow along the object side from the seed (only inside the crop).
-    n, labels = cv2.connectedComponents(obj.astype(np.uint8), connectivity=8)
-    touched = np.unique(labels[(s > 0) & obj])
-    touched = touched[touched > 0]
-    if touched.size == 0:
+    n, labels = cv2.connectedComponents(obj.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    grown = labels_touching(labels, (s > 0) & obj, n)
+    if not grown.any():
         return out, contrast
-    grown = np.isin(labels, touched)
     if grown.sum() > max_growth * max(int(s.sum()), 1):
         grown = obj & region
     if support is not None:
@@ -398,8 +432,8 @@ def segment_object(
         n_light = int((m > 0).sum()) - n_fish
         drop = shadow is True
         if shadow == "auto" and n_fish > 0 and n_light > 0:
-            fish_level = float(np.median(g[fish_side]))
-            light_level = float(np.median(g[(m > 0) & ~fish_side]))
+            fish_level = _median_u8(g[fish_side])
+            light_level = _median_u8(g[(m > 0) & ~fish_side])
             drop = (
                 eta2 >= shadow_eta
                 and n_light >= 0.2 * (n_fish + n_light)
@@ -409,11 +443,10 @@ def segment_object(
             m = fish_side.astype(np.uint8) * np.uint8(255)
 
     # Step 3: the largest component, holes filled.
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-    if n <= 1:
+    big = largest_component(m)
+    if big is None:
         return out, contrast
-    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    m = fill_holes((labels == best).astype(np.uint8))
+    m = fill_holes(big.view(np.uint8))
     out[y0:y1, x0:x1] = m
     return out, contrast
 

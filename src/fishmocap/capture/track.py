@@ -37,6 +37,8 @@ from .segment import (
     colour_classes,
     estimate_polarity,
     find_components,
+    labels_touching,
+    largest_component,
     segment_object,
 )
 
@@ -58,12 +60,15 @@ class TrackResult:
         searching, the region around the fish while tracking).
     state : {"acquired", "tracked", "held", "lost", "searching"}
         ``held``: no motion, kept by Otsu segmentation in the last region.
+    box : (x, y, w, h) or None
+        The mask's bounding box (so later steps can work on a crop).
     """
 
     mask: np.ndarray | None
     freeze: np.ndarray | None
     components: int
     state: str
+    box: tuple[int, int, int, int] | None = None
 
 
 def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
@@ -167,10 +172,18 @@ class FishTracker:
         return int(np.ceil(max(3.0, 0.25 * size + float(np.hypot(*self._velocity)))))
 
     def _commit(
-        self, mask: np.ndarray, state: str, n_comp: int, *, merged: bool = False
+        self,
+        mask: np.ndarray,
+        state: str,
+        n_comp: int,
+        *,
+        merged: bool = False,
+        within: tuple[int, int, int, int] | None = None,
     ) -> TrackResult:
-        box = cv2.boundingRect(cv2.findNonZero(mask))
-        bx, by, bw, bh = box
+        # ``within``: a region (x0, y0, x1, y1) known to hold the whole mask (no full scan).
+        wx0, wy0, wx1, wy1 = within if within is not None else (0, 0, mask.shape[1], mask.shape[0])
+        bx, by, bw, bh = cv2.boundingRect(cv2.findNonZero(mask[wy0:wy1, wx0:wx1]))
+        bx, by = bx + wx0, by + wy0
         pad = self._margin() + 1
         h, w = mask.shape
         fx0, fy0 = max(bx - pad, 0), max(by - pad, 0)
@@ -203,7 +216,9 @@ class FishTracker:
         self._ever = True
         freeze = np.zeros_like(mask)
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(self._margin()))
-        return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state)
+        return TrackResult(
+            mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box
+        )
 
     def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
         self._missing += 1
@@ -371,7 +386,12 @@ class FishTracker:
         # Everything below runs on a crop around the fish (full-frame dilations are slow).
         x0, y0, x1, y1 = roi
         gray = gray_full[y0:y1, x0:x1]
-        labels, comps = find_components(fg_full[y0:y1, x0:x1], min_area=self.min_area)
+        # Components of the crop's foreground (labels and areas only: no stats needed).
+        n_lab, labels = cv2.connectedComponents(fg_full[y0:y1, x0:x1], connectivity=8, ltype=cv2.CV_32S)
+        areas = np.bincount(labels.ravel(), minlength=n_lab)
+        areas[0] = 0
+        salient = areas >= self.min_area
+        n_comp = int(salient.sum())
         prev = self._mask[y0:y1, x0:x1]
         clean_prev = self._clean_mask[y0:y1, x0:x1]
         dx, dy = (int(round(v)) for v in self._velocity)
@@ -379,9 +399,9 @@ class FishTracker:
         gate = cv2.dilate(pred, _disc(self._margin()))
         # The previous shape, dilated only by what the prediction may be off.
         slack = _disc(int(np.ceil(np.hypot(*self._velocity))) + 2)
-        near = set(np.unique(labels[gate > 0]).tolist())
-        keep = [c.label for c in comps if c.label in near]
-        blob = np.isin(labels, keep) if keep else np.zeros(gray.shape, bool)
+        blob = labels_touching(labels, gate > 0, n_lab)
+        if not salient.all():
+            blob &= salient[labels]
         # Entering through the border the fish grows legitimately: no merge test then.
         limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
         mask, contrast, moved = self._segment_near(gray, blob, pred, cv2.dilate(pred, slack))
@@ -404,11 +424,11 @@ class FishTracker:
         if not ok:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
-            return self._lose(len(comps))
+            return self._lose(n_comp)
         full = np.zeros_like(gray_full)
         full[y0:y1, x0:x1] = mask
         state = "tracked" if moved else "held"
-        return self._commit(full, state, len(comps), merged=merged)
+        return self._commit(full, state, n_comp, merged=merged, within=roi)
 
     def _segment_near(
         self,
@@ -431,8 +451,7 @@ class FishTracker:
             # A colour difference from the background is as good as a grey one (faint fins).
             allowed[self._classes == COLOUR_OBJECT] = 255
         mask = cv2.bitwise_and(mask, allowed)
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if n > 2:
-            best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-            mask = (lab == best).astype(np.uint8) * np.uint8(255)
+        big = largest_component(mask)
+        if big is not None:
+            mask = big.view(np.uint8) * np.uint8(255)
         return mask, contrast, bool(blob.any())
