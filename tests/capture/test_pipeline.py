@@ -137,3 +137,15 @@ def test_bad_frame_rejected(synth: tuple) -> None:
     s = CaptureSession(W, H, CaptureParams(), seed_frames=images[:1])
     with pytest.raises(pl.FishmocapError, match="expected 256x160"):
         s.process(np.zeros((10, 10, 3), np.uint8), 0, 0.0)
+
+
+def test_reader_thread_passes_source_errors_on(synth: tuple) -> None:
+    images, _ = synth
+
+    class Broken(MemorySource):
+        def __iter__(self) -> Iterator[Frame]:
+            yield from list(super().__iter__())[:5]
+            raise pl.FishmocapError("video memory: decode error at frame 5")
+
+    with pytest.raises(pl.FishmocapError, match="decode error at frame 5"):
+        capture_video(Broken(images), CaptureParams(), progress=False)

@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 
 from fishmocap.capture.segment import (
+    COLOUR_OBJECT,
+    COLOUR_SHADOW,
     SegmentError,
+    colour_classes,
     estimate_polarity,
     fill_holes,
     find_components,
@@ -145,3 +148,15 @@ def test_contour_is_every_boundary_pixel() -> None:
     assert c[:, 0].min() == 10 and c[:, 0].max() == 29 and c[:, 1].min() == 5 and c[:, 1].max() == 14
     assert not np.array_equal(c[0], c[-1])
     assert mask_contour(np.zeros((5, 5), np.uint8)) is None
+
+
+def test_colour_separates_shadow_from_fins() -> None:
+    floor = np.zeros((4, 4, 3), np.uint8)
+    floor[:] = (190, 176, 153)  # sand
+    frame = floor.copy()
+    frame[0, 0] = (np.array([190, 176, 153]) * 0.7).astype(np.uint8)  # shadow: same colour, darker
+    frame[1, 1] = (110, 120, 135)  # a blue-grey fin over it, about as dark
+    frame[2, 2] = (60, 62, 66)  # the body
+    cls = colour_classes(frame, floor)
+    assert cls[0, 0] == COLOUR_SHADOW and cls[1, 1] == COLOUR_OBJECT and cls[2, 2] == COLOUR_OBJECT
+    assert cls[3, 3] == 0

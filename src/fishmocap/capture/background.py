@@ -64,9 +64,7 @@ def _check_gray(gray: np.ndarray, shape: tuple[int, int] | None) -> np.ndarray:
         got = getattr(gray, "shape", type(gray).__name__), getattr(gray, "dtype", "")
         raise BackgroundError(f"background: expected a grey (H, W) uint8 frame, got {got}")
     if shape is not None and gray.shape != shape:
-        raise BackgroundError(
-            f"background: expected frames of shape {shape}, got {gray.shape}"
-        )
+        raise BackgroundError(f"background: expected frames of shape {shape}, got {gray.shape}")
     return np.ascontiguousarray(gray)
 
 
@@ -123,9 +121,7 @@ class BackgroundModel(ABC):
         if freeze is not None:
             fr = np.ascontiguousarray(freeze, dtype=np.uint8)
             if fr.shape != g.shape:
-                raise BackgroundError(
-                    f"background: freeze mask must have shape {g.shape}, got {fr.shape}"
-                )
+                raise BackgroundError(f"background: freeze mask must have shape {g.shape}, got {fr.shape}")
         return self._apply(g, fr)
 
     @abstractmethod
@@ -262,9 +258,7 @@ class ViBeBackground(BackgroundModel):
             if not isinstance(val, int | np.integer) or val < lo:
                 raise BackgroundError(f"vibe: {nm} must be an integer >= {lo}, got {val!r}")
         if min_matches > n_samples:
-            raise BackgroundError(
-                f"vibe: min_matches ({min_matches}) cannot exceed n_samples ({n_samples})"
-            )
+            raise BackgroundError(f"vibe: min_matches ({min_matches}) cannot exceed n_samples ({n_samples})")
         self.n_samples = int(n_samples)
         self.radius = int(radius)
         self.min_matches = int(min_matches)

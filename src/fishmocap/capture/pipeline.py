@@ -18,8 +18,10 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import time as _time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -250,8 +252,7 @@ class CaptureSession:
             )
         if image.shape[:2] != (self.height, self.width):
             raise FishmocapError(
-                f"capture: expected {self.width}x{self.height} frames, got "
-                f"{image.shape[1]}x{image.shape[0]}"
+                f"capture: expected {self.width}x{self.height} frames, got {image.shape[1]}x{image.shape[0]}"
             )
         return _to_gray(image, self.proc_size)
 
@@ -317,9 +318,7 @@ class CaptureSession:
         t1 = _time.perf_counter()
         fg = open_mask(fg, radius=self.params.opening)  # §IV: opening against salt and pepper
         if self._bg_rgb is not None:
-            tr = self._tracker.update(
-                gray, fg, index, rgb=self._rgb(image), rgb_background=self._bg_rgb
-            )
+            tr = self._tracker.update(gray, fg, index, rgb=self._rgb(image), rgb_background=self._bg_rgb)
         else:
             tr = self._tracker.update(gray, fg, index)
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
@@ -391,6 +390,77 @@ class CaptureSession:
             self._live = False
 
 
+#: Files with at most this many frames are seeded from one sequential pass (decoding
+#: every frame once) rather than ``seed_count`` seeks, each of which decodes from the
+#: previous keyframe (x264 puts one every 250 frames: 15 seeks in a short clip decode it
+#: several times over).
+SEQUENTIAL_SEED_MAX = 1500
+
+#: Frames decoded ahead of the capture by the reader thread.
+READ_AHEAD = 8
+
+
+def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
+    """``n`` frames spread through a file: one sequential pass for short video files
+    (cheaper than seeking, see :data:`SEQUENTIAL_SEED_MAX`), else the source's seeks."""
+    from ..io.sources import VideoFileSource
+
+    count = src.frame_count
+    if not (isinstance(src, VideoFileSource) and count is not None and count <= SEQUENTIAL_SEED_MAX):
+        return src.sample_frames(n)
+    if count <= 0:
+        return []
+    targets = set(np.linspace(0, count - 1, min(n, count)).round().astype(int).tolist())
+    last = max(targets)
+    out: list[np.ndarray] = []
+    for fr in src:
+        if fr.index in targets:
+            out.append(fr.image)
+        if fr.index >= last:
+            break
+    return out
+
+
+def _read_ahead(src: Any, stop: threading.Event) -> Iterator[Any]:
+    """Iterate ``src`` in a thread, :data:`READ_AHEAD` frames ahead: decoding (PyAV and
+    OpenCV release the GIL) overlaps the capture, so the wall time approaches
+    max(decode, capture) rather than their sum. Errors are re-raised in the caller."""
+    q: queue.Queue[Any] = queue.Queue(maxsize=READ_AHEAD)
+    done = object()
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def reader() -> None:
+        try:
+            for fr in src:
+                if not put(fr):
+                    return
+            put(done)
+        except BaseException as exc:  # handed to the consumer
+            put(exc)
+
+    th = threading.Thread(target=reader, name="capture-reader", daemon=True)
+    th.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        th.join()
+
+
 def capture_video(
     source: Any,
     params: CaptureParams,
@@ -430,14 +500,15 @@ def capture_video(
     own = not isinstance(source, FrameSource)
     src: FrameSource = open_source(source) if own else source
     try:
-        seed = [] if src.is_live else src.sample_frames(params.seed_count)
+        seed = [] if src.is_live else _seed_frames(src, params.seed_count)
         session = CaptureSession(src.width, src.height, params, seed_frames=seed or None)
         total = None if src.frame_count is None else max(src.frame_count - params.start, 0)
         frames: list[MotionFrame] = []
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
+        frames_in = src if src.is_live else _read_ahead(src, threading.Event())
         try:
-            for fr in src:
+            for fr in frames_in:
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
@@ -449,6 +520,8 @@ def capture_video(
                 if res.pose is not None:
                     bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
         finally:
+            if not src.is_live:
+                frames_in.close()  # type: ignore[union-attr]  # stops and joins the reader
             bar.close()
     finally:
         if own:

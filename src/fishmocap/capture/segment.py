@@ -460,9 +460,7 @@ def mask_contour(mask: np.ndarray) -> np.ndarray | None:
         Closed contour, (x, y) pixels, every boundary pixel (``CHAIN_APPROX_NONE``), the
         first point not repeated at the end; None when the mask is empty or too small.
     """
-    contours, _ = cv2.findContours(
-        (mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
-    )
+    contours, _ = cv2.findContours((mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
     c = max(contours, key=cv2.contourArea)

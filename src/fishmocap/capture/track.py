@@ -30,9 +30,9 @@ import numpy as np
 
 from ..errors import NoFishError
 from .segment import (
+    COLOUR_OBJECT,
     Component,
     Polarity,
-    COLOUR_OBJECT,
     SegmentError,
     colour_classes,
     estimate_polarity,
@@ -160,8 +160,13 @@ class FishTracker:
         support: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
         return segment_object(
-            gray, seed, polarity=polarity, support=support, shadow=self.shadow,
-            classes=self._classes, background=self._bg_gray_crop,
+            gray,
+            seed,
+            polarity=polarity,
+            support=support,
+            shadow=self.shadow,
+            classes=self._classes,
+            background=self._bg_gray_crop,
         )
 
     def _accept(self, mask: np.ndarray, contrast: float) -> bool:
@@ -216,9 +221,7 @@ class FishTracker:
         self._ever = True
         freeze = np.zeros_like(mask)
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(self._margin()))
-        return TrackResult(
-            mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box
-        )
+        return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box)
 
     def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
         self._missing += 1
@@ -317,9 +320,7 @@ class FishTracker:
         h, w = gray.shape
         x, y = float(self.select[0]), float(self.select[1])
         if not (0 <= x < w and 0 <= y < h):
-            raise NoFishError(
-                f"select point ({x:g}, {y:g}) is outside the {w}x{h} frame {index}"
-            )
+            raise NoFishError(f"select point ({x:g}, {y:g}) is outside the {w}x{h} frame {index}")
         xi, yi = int(x), int(y)
         # The component under the point, or within 3 pixels of it.
         win = labels[max(yi - 3, 0) : yi + 4, max(xi - 3, 0) : xi + 4]
@@ -348,9 +349,7 @@ class FishTracker:
         self._polarity = pol
         return self._commit(mask, "acquired", len(comps))
 
-    def _reacquire(
-        self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]
-    ) -> TrackResult:
+    def _reacquire(self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]) -> TrackResult:
         if not comps:
             return self._lose(0, "searching" if not self._ever else "lost")
         if self._ever and self._centroid is not None:
