@@ -225,7 +225,7 @@ def cmd_live(args: argparse.Namespace) -> int:
         scale=args.scale,
     )
     print(stats.summary())
-    return 0
+    return 1 if stats.source_error else 0  # e.g. the camera disconnected (recording kept)
 
 
 def cmd_edit(args: argparse.Namespace) -> int:
@@ -389,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--select", type=_point, help="X,Y: a point on the fish")
     lv.add_argument("--record", help="record the side-by-side view (.mp4)")
     lv.add_argument("--headless", action="store_true", help="no window")
-    lv.add_argument("--frames", type=_int_range(1, 10**9), help="stop after N frames")
+    lv.add_argument("--frames", type=_int_range(1, 10**9), help="stop after N source frames")
     lv.add_argument("--stats", help="write per-stage timing statistics (.json)")
     lv.add_argument("--scale", type=_float_range(0.0, 4.0), default=1.0, help="processing scale")
     lv.set_defaults(func=cmd_live)
