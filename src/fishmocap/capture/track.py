@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import NoFishError
 from .segment import (
     COLOUR_OBJECT,
+    COLOUR_SHADOW,
     Component,
     Polarity,
     SegmentError,
@@ -404,7 +405,11 @@ class FishTracker:
         # Entering through the border the fish grows legitimately: no merge test then.
         limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
         mask, contrast, moved = self._segment_near(gray, blob, pred, cv2.dilate(pred, slack))
-        merged = bool(blob.sum() > limit or np.count_nonzero(mask) > limit)
+        blob_size = int(np.count_nonzero(blob))
+        if self._classes is not None and self._polarity == "dark":
+            # The moving blob holds the shadow, the fish's mask does not: compare like with like.
+            blob_size -= int(np.count_nonzero(blob & (self._classes == COLOUR_SHADOW)))
+        merged = bool(blob_size > limit or np.count_nonzero(mask) > limit)
         if merged:
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity (brief contacts), until the two separate again.
