@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import cv2
 import numba
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError  # type: ignore[import-untyped]
@@ -51,7 +52,11 @@ _FORK_WEIGHT = 0.4  # a fork at one end only adds this to the score toward "that
 _PREV_CONF = 0.3  # |cos| between prev_m_dir and the head-tail heading needed to trust it
 _HEADING_BACK = 0.3  # heading at an end: from the axis point this×L back to the end
 # §IV D
-_FIN_ZONE = 0.6  # pectoral fin tips are searched in the front 60 % of the axis
+_FIN_ZONE = (0.0, 0.6)  # video default: pectoral fin tips lie in the front 60 % of the axis
+_PEDUNCLE_SEARCH = (0.5, 0.97)  # fin_zone="body": the caudal peduncle is searched here (×L)
+_PEDUNCLE_BINS = 48  # ... as the narrowest of this many slices of the axis
+_FIN_OUTSIDE = 0.01  # fin_zone="body": a fin point lies this×L outside the smooth contour
+_END_TRIM = 0.1  # Eq. 1 midpoints within this×L of an end must approach it (no hook)
 _AXIS_QUERY_POINTS = 64  # the axis is resampled to this many points for distance queries
 _ANGLE_TOL_PX = 0.75  # Fig. 4: angles within this many pixels (at the distance) are ties
 _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this×L deep
@@ -171,6 +176,29 @@ def _resample(poly: np.ndarray, cum: np.ndarray, n: int) -> tuple[np.ndarray, np
     return _at_length(poly, cum, w), w
 
 
+def _approach(m: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Eq. 1's midpoints ``m`` (M, 2), ordered toward ``end``, without a hook at it.
+
+    Near an end the two sides meet where the smooth contour is split, which for a forked
+    caudal fin (split at the notch, the tail at the tips' midpoint) or a blunt end can lie
+    off to one side of the end point: the axis would curl there and back. Within
+    ``_END_TRIM``×(axis length) of the end (the last such stretch) each kept midpoint is
+    nearer the end than every one before it.
+    """
+    if len(m) < 2:
+        return m
+    d = np.hypot(*(m - end).T)
+    reach = _END_TRIM * float(np.hypot(*np.diff(m, axis=0).T).sum() + d[-1])
+    far = np.flatnonzero(d > reach)
+    start = int(far[-1]) + 1 if len(far) else 0
+    if start >= len(m):
+        return m
+    tail_d = d[start:]
+    prior = np.minimum.accumulate(np.concatenate([[np.inf], tail_d[:-1]]))
+    keep = np.concatenate([np.ones(start, dtype=bool), tail_d < prior])
+    return m[keep]
+
+
 class _Axis:
     """Eq. 1 between contour indices ``h`` (head end) and ``t`` (tail end)."""
 
@@ -212,6 +240,7 @@ class _Axis:
         self.frac = f
         # The smoothed contour's ends are retracted by the low-pass filter; the axis runs
         # on to the actual head and tail points.
+        m = _approach(_approach(m, tail_pt)[::-1], head_pt)[::-1]
         self.poly = np.vstack([head_pt, m, tail_pt])
         self.cum = _cumlen(self.poly)
         self.length = float(self.cum[-1])
@@ -448,18 +477,57 @@ def _junction(
     return c[path[r]].copy()
 
 
-def _fin(c: np.ndarray, side: np.ndarray, axis_q: np.ndarray, cum_q: np.ndarray, length: float) -> int:
-    """§IV D: position in ``side`` of the point farthest from the medial axis.
+def _peduncle(dist: np.ndarray, along: np.ndarray, left: np.ndarray, length: float) -> float:
+    """Arc length along the axis of the caudal peduncle: the narrowest slice of the rear.
 
-    Only the front ``_FIN_ZONE`` of the axis is searched: pectoral fins sit behind the
-    head, and a wide caudal fin would otherwise win.
+    ``dist`` / ``along`` are every contour point's distance from the axis and its
+    projection's arc length, ``left`` marks one side. The width of a slice is the sum of
+    the two sides' largest distances in it (their outline envelope), so a fin in the
+    slice counts as width and the caudal lobes, which project onto the axis's end, lie
+    beyond the minimum.
     """
-    pts = c[side]
-    _, dist, along = _project(pts, axis_q, cum_q)
-    zone = along <= _FIN_ZONE * length
-    if not np.any(zone):
-        zone[:] = True
-    return int(np.argmax(np.where(zone, dist, -1.0)))
+    lo, hi = (f * length for f in _PEDUNCLE_SEARCH)
+    edges = np.linspace(lo, hi, _PEDUNCLE_BINS + 1)
+    b = np.digitize(along, edges) - 1
+    ok = (b >= 0) & (b < _PEDUNCLE_BINS)
+    env = np.full((2, _PEDUNCLE_BINS), np.nan)
+    for k, m in enumerate((left, ~left)):
+        sel = ok & m
+        if np.any(sel):
+            acc = np.full(_PEDUNCLE_BINS, -np.inf)
+            np.maximum.at(acc, b[sel], dist[sel])
+            env[k] = np.where(np.isfinite(acc), acc, np.nan)
+    width = env.sum(axis=0)
+    if not np.any(np.isfinite(width)):
+        return hi
+    i = int(np.nanargmin(width))
+    return float(0.5 * (edges[i] + edges[i + 1]))
+
+
+def _outside(c: np.ndarray, smooth: np.ndarray) -> np.ndarray:
+    """(K,) distance of each contour point outside the smooth contour (0 inside it)."""
+    poly = np.ascontiguousarray(smooth, dtype=np.float32).reshape(-1, 1, 2)
+    d = np.array([cv2.pointPolygonTest(poly, (float(x), float(y)), True) for x, y in c])
+    return np.maximum(-d, 0.0)
+
+
+def _fin(
+    dist: np.ndarray,
+    along: np.ndarray,
+    zone: tuple[float, float],
+    candidate: np.ndarray | None = None,
+) -> int:
+    """§IV D: position of the point farthest from the medial axis among one side's points
+    (their distances ``dist`` and axis arc lengths ``along``), searched where ``along`` is
+    within ``zone`` (px along the axis from the head) and, if given, ``candidate`` holds;
+    without the candidates if none is left, the whole side if none is in the zone.
+    """
+    inside = (along >= zone[0]) & (along <= zone[1])
+    if not np.any(inside):
+        inside[:] = True
+    if candidate is not None and np.any(inside & candidate):
+        inside &= candidate
+    return int(np.argmax(np.where(inside, dist, -1.0)))
 
 
 # ----------------------------------------------------------------------------- public
@@ -470,6 +538,7 @@ def extract_features(
     l_num: int = 15,
     harmonics: int = 5,
     prev_m_dir: np.ndarray | None = None,
+    fin_zone: tuple[float, float] | str = _FIN_ZONE,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -486,6 +555,12 @@ def extract_features(
         The previous frame's ``m_dir``. When given, it decides which end is the head
         (§IV A: orientations of consecutive frames stay within π/2) unless the shape says
         otherwise with strong evidence; when absent, the shape decides.
+    fin_zone : (start, end) fractions of the medial axis from the head, or ``"body"``
+        Where the fin tips (§IV D) are searched. The default, the front 60 %, is where a
+        top view shows the pectoral fins (behind it a wide caudal fin would win).
+        ``"body"``: from the head to the caudal peduncle (the narrowest slice of the rear
+        half), for pictures whose fins are anywhere along the body, such as the dorsal
+        and ventral fins of a cartoon fish seen from the side.
 
     Returns
     -------
@@ -504,6 +579,18 @@ def extract_features(
         raise ValueError(
             f"u_num, l_num, harmonics: expected integers >= 1, got {u_num}, {l_num}, {harmonics}"
         )
+    zone_frac: tuple[float, float] | None = None
+    if isinstance(fin_zone, str):
+        if fin_zone != "body":
+            raise ValueError(f"fin_zone: expected (start, end) fractions or 'body', got {fin_zone!r}")
+    else:
+        try:
+            z0, z1 = (float(f) for f in fin_zone)
+        except (TypeError, ValueError):
+            raise ValueError(f"fin_zone: expected (start, end) fractions or 'body', got {fin_zone!r}") from None
+        if not 0.0 <= z0 < z1 <= 1.0:
+            raise ValueError(f"fin_zone: expected 0 <= start < end <= 1, got {fin_zone!r}")
+        zone_frac = (z0, z1)
     c = _validate(contour)
     k = len(c)
     s = _cumlen(np.vstack([c, c[:1]]))
@@ -617,8 +704,20 @@ def extract_features(
     orient = 1.0 if area > 0.0 else -1.0
     notch = max(_ANGLE_TOL_PX, _JUNCTION_NOTCH * ax.length)
     hull_depth = _hull_depth(c)
+    _, dist, along = _project(c, axis_q, cum_q)
+    fin_like: np.ndarray | None = None
+    if zone_frac is None:
+        is_left = np.zeros(k, dtype=bool)
+        is_left[left] = True
+        zone = (0.0, _peduncle(dist, along, is_left, ax.length))
+        # A fat body's belly can lie farther from the axis than a small fin's tip: the
+        # tip is searched among the points that stand out of the body, the outline
+        # smoothed by Eqs. 2-6 (where a fin is cut off).
+        fin_like = _outside(c, smooth) >= _FIN_OUTSIDE * ax.length
+    else:
+        zone = (zone_frac[0] * ax.length, zone_frac[1] * ax.length)
     for name, side in (("l", left), ("r", right)):
-        j = _fin(c, side, axis_q, cum_q, ax.length)
+        j = _fin(dist[side], along[side], zone, None if fin_like is None else fin_like[side])
         tip = c[side[j]]
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = tip.copy()

@@ -31,7 +31,13 @@ from .mesh2d import mesh_quality, triangulate_silhouette
 from .mesh3d import MESH_SUFFIXES, align_mesh, load_mesh, rotate_half_turn, top_view_snapshot
 from .picture import PICTURE_SUFFIXES, extract_silhouette, load_picture, main_contour
 
-__all__ = ["BODY_CONTROL_NAMES", "FIN_CONTROL_NAMES", "apply_points", "build_model"]
+__all__ = [
+    "BODY_CONTROL_NAMES",
+    "FIN_CONTROL_NAMES",
+    "PICTURE_FIN_ZONE",
+    "apply_points",
+    "build_model",
+]
 
 #: I.C of Eq. 8: the body control points (the implicit model's).
 BODY_CONTROL_NAMES: tuple[str, ...] = ("center", "head", "tail", "up_axis", "low_axis")
@@ -40,20 +46,39 @@ FIN_CONTROL_NAMES: tuple[str, ...] = (*JUNCTION_NAMES, *FIN_NAMES)
 _LIST_NAMES = ("up_axis", "low_axis")
 
 
-def _extract(contour: np.ndarray, *, u_num: int, l_num: int, harmonics: int) -> FishPose:
+#: Where pictures' fin tips are searched (``extract_features(fin_zone=)``): the whole
+#: body up to the caudal peduncle. A picture may be a side view (a cartoon fish's "fins"
+#: are its dorsal and ventral fins, anywhere along the back and belly) as well as a top
+#: view (pectoral fins, which still stand out farthest ahead of the peduncle). 3D models
+#: are seen from the top (§V), so their snapshots keep the video's front zone.
+PICTURE_FIN_ZONE = "body"
+
+
+def _extract(
+    contour: np.ndarray, *, u_num: int, l_num: int, harmonics: int, fin_zone: Any = None
+) -> FishPose:
     from ..capture.features import extract_features  # the project's one extractor (§IV)
 
-    return extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics)
+    kw = {} if fin_zone is None else {"fin_zone": fin_zone}
+    return extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics, **kw)
 
 
 def _extract_flipped(
-    contour: np.ndarray, pose: FishPose, *, u_num: int, l_num: int, harmonics: int, name: str
+    contour: np.ndarray,
+    pose: FishPose,
+    *,
+    u_num: int,
+    l_num: int,
+    harmonics: int,
+    name: str,
+    fin_zone: Any = None,
 ) -> FishPose:
     """Ask the extractor for the other end as head (§IV A's calibration by prev_m_dir)."""
     from ..capture.features import extract_features
 
+    kw = {} if fin_zone is None else {"fin_zone": fin_zone}
     flipped = extract_features(
-        contour, u_num=u_num, l_num=l_num, harmonics=harmonics, prev_m_dir=-pose.m_dir
+        contour, u_num=u_num, l_num=l_num, harmonics=harmonics, prev_m_dir=-pose.m_dir, **kw
     )
     if np.linalg.norm(flipped.head - pose.head) < 1e-9:
         warnings.warn(
@@ -216,13 +241,20 @@ def _extract_or_none(
     l_num: int,
     harmonics: int,
     name: str,
+    fin_zone: Any = None,
 ) -> FishPose | None:
     """The extracted pose; None when extraction fails but hand-set points may stand in."""
     try:
-        pose = _extract(contour, u_num=u_num, l_num=l_num, harmonics=harmonics)
+        pose = _extract(contour, u_num=u_num, l_num=l_num, harmonics=harmonics, fin_zone=fin_zone)
         if flip:
             pose = _extract_flipped(
-                contour, pose, u_num=u_num, l_num=l_num, harmonics=harmonics, name=name
+                contour,
+                pose,
+                u_num=u_num,
+                l_num=l_num,
+                harmonics=harmonics,
+                name=name,
+                fin_zone=fin_zone,
             )
     except FeatureError as exc:
         if not have_points:
@@ -332,6 +364,7 @@ def _build_picture(
             l_num=l_num,
             harmonics=harmonics,
             name=p.name,
+            fin_zone=PICTURE_FIN_ZONE,
         )  # §IV A–D on the picture's contour
         manual: tuple[str, ...] = ()
         if points:
