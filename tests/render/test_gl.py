@@ -423,3 +423,17 @@ def test_out_argument_is_checked_and_filled_on_the_cpu_backend() -> None:
     np.testing.assert_array_equal(out, r.render(model.vertices))
     with pytest.raises(RenderError, match="out"):
         r.render(model.vertices, out=np.empty((8, 8, 3), np.uint8))
+
+
+@needs_gl
+@pytest.mark.parametrize("samples", [0, 4])
+def test_first_bbox_render_at_the_origin_is_right(samples: int) -> None:
+    # the first box render of a colour finds its RGBA8 value by clearing a pixel: that
+    # must not touch a model drawn over pixel (0, 0)
+    model = _alpha_ramp_model()
+    v = _swim_picture(model, (320.0, 180.0)) - (150, 80)
+    kw = dict(size=(320, 180), world_size=(320.0, 180.0), background=(0.3, 0.2, 0.1))
+    box = Renderer(model, **kw, samples=samples).render(v)
+    full = Renderer(model, **kw, samples=samples).render(v, full_frame=True)
+    assert full[0, 0, 3] == 255 and tuple(full[0, 0, :3]) != (77, 51, 26)  # the model
+    np.testing.assert_array_equal(box, full)

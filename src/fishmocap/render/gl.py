@@ -471,6 +471,10 @@ class _GLBackend:
             rect = self._bbox(positions)
         rx, ry, rw, rh = rect
         full = rect == (0, 0, w, h)
+        fill = 0
+        if not full and bg is None and readback:
+            # before drawing: finding the value the first time clears a pixel of the fbo
+            fill = self._clear_pixel(clear_color, straight)
 
         if rw > 0 and rh > 0:
             self.pos_buf.write(positions)
@@ -511,7 +515,7 @@ class _GLBackend:
             out = np.empty((h, w, 4), dtype=np.uint8)
         if not full:  # the CPU side of the frame: what the GL would have left there
             if bg is None:
-                out.view(np.uint32).fill(self._clear_pixel(clear_color, straight))
+                out.view(np.uint32).fill(fill)
             else:
                 cv2.cvtColor(bg, cv2.COLOR_RGB2RGBA, dst=out)
         if rw > 0 and rh > 0:
