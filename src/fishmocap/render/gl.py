@@ -52,17 +52,22 @@ class RenderError(FishmocapError):
 # --------------------------------------------------------------------------------------
 
 _ctx_lock = threading.Lock()
-_ctx: Any = None
+_ctx_local = threading.local()  # one context per thread: an EGL context is current in one thread only
 _ctx_error: str | None = None
 _warned_fallback = False
 
 
 def _shared_context() -> Any:
-    """The process-wide moderngl standalone EGL context (created once), or raise RenderError."""
-    global _ctx, _ctx_error
+    """This thread's moderngl standalone EGL context (created once per thread), or raise RenderError.
+
+    An EGL context can be current in only one thread, so a Renderer made in another thread
+    (the editor's export worker, the live loop's render stage) gets a context of its own.
+    """
+    global _ctx_error
+    ctx = getattr(_ctx_local, "ctx", None)
+    if ctx is not None:
+        return ctx
     with _ctx_lock:
-        if _ctx is not None:
-            return _ctx
         if _ctx_error is not None:
             raise RenderError(_ctx_error)
         try:
@@ -71,12 +76,13 @@ def _shared_context() -> Any:
             _ctx_error = f"OpenGL rendering needs moderngl ({exc})"
             raise MissingDependencyError(_ctx_error) from exc
         try:
-            _ctx = moderngl.create_standalone_context(backend="egl", require=330)
+            ctx = moderngl.create_standalone_context(backend="egl", require=330)
         except Exception as exc:  # noqa: BLE001 - any EGL/driver failure means "no GL here"
             msg = " ".join(str(exc).split()) or type(exc).__name__
             _ctx_error = f"cannot create an OpenGL 3.3 EGL context: {msg}"
             raise RenderError(_ctx_error) from exc
-        return _ctx
+        _ctx_local.ctx = ctx
+        return ctx
 
 
 def gl_available() -> bool:
