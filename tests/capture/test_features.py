@@ -433,3 +433,96 @@ def test_swimming_sequence_on_perfect_masks():
     assert max(head) < 0.02 and max(tail) < 0.02
     assert np.median(junc) < 0.01
     assert np.mean(axis) < 0.01
+
+
+# ----------------------------------------------------------------------------- fin zone
+def _side_view_fish(angle: float = 0.4, shift=(420.0, 330.0)) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A cartoon fish seen from the side: a fat body (head at x = 0, peduncle at x = L),
+    a dorsal fin (bases at 0.30 / 0.50 L) on top, a ventral fin (bases 0.55 / 0.68 L,
+    its tip behind 0.6 L, outside the video's pectoral zone) below, a forked tail."""
+    w = lambda u: 0.22 * L * np.sqrt(u) * (1 - 0.8 * u)  # noqa: E731
+    top = lambda u: np.c_[u * L, -w(u)]  # noqa: E731  (y down: the back is -y)
+    bot = lambda u: np.c_[u * L, w(u)]  # noqa: E731
+    g = lambda a, b: np.linspace(a, b, 200)  # noqa: E731
+    truth = {
+        "d_tip": np.array([0.45 * L, -(w(0.4) + 0.2 * L)]),
+        "d_front": top(np.array([0.30]))[0],
+        "d_rear": top(np.array([0.50]))[0],
+        "v_tip": np.array([0.70 * L, w(0.62) + 0.14 * L]),
+        "v_front": bot(np.array([0.55]))[0],
+        "v_rear": bot(np.array([0.68]))[0],
+        "tail": np.array([1.28 * L, 0.0]),
+        "head": np.array([0.0, 0.0]),
+    }
+    lobe = 0.17 * L
+    pieces = [
+        top(g(0.0, 0.30)),
+        truth["d_tip"][None],
+        top(g(0.50, 1.0)),
+        np.array([[1.28 * L, -lobe], [1.12 * L, 0.0], [1.28 * L, lobe]]),
+        bot(g(1.0, 0.68)),
+        truth["v_tip"][None],
+        bot(g(0.55, 0.0))[:-1],
+    ]
+    poly = np.vstack(pieces)
+    closed = np.vstack([poly, poly[:1]])
+    out = []
+    for a, b in zip(closed[:-1], closed[1:], strict=True):
+        n = max(1, int(np.ceil(np.hypot(*(b - a)))))
+        out.append(a + (b - a) * np.arange(n)[:, None] / n)
+    c = np.vstack(out)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    move = lambda p: p @ rot.T + shift  # noqa: E731
+    return move(c), {k: move(v) for k, v in truth.items()}
+
+
+@pytest.mark.parametrize("angle", [0.4, 2.5, -1.2])
+def test_body_fin_zone_finds_dorsal_and_ventral_fins(angle):
+    c, t = _side_view_fish(angle)
+    pose = extract_features(c, fin_zone="body")
+    bl = 1.28 * L
+    assert np.hypot(*(pose.head - t["head"])) < 0.02 * bl
+    assert np.hypot(*(pose.tail - t["tail"])) < 0.02 * bl
+    # which of l/r is the dorsal fin depends on the picture's handedness
+    names = {"d": None, "v": None}
+    for side in ("l", "r"):
+        tip = pose.point(f"{side}_fin")
+        k = min(("d", "v"), key=lambda f: np.hypot(*(tip - t[f"{f}_tip"])))
+        names[k] = side
+    assert set(names.values()) == {"l", "r"}
+    for f, side in names.items():
+        assert np.hypot(*(pose.point(f"{side}_fin") - t[f"{f}_tip"])) < 0.02 * bl, f
+        # Fig. 4: the junctions are the fins' front (nearer the head) and rear bases
+        assert np.hypot(*(pose.point(f"jun_t{side}") - t[f"{f}_front"])) < 0.03 * bl, f
+        assert np.hypot(*(pose.point(f"jun_b{side}") - t[f"{f}_rear"])) < 0.03 * bl, f
+
+
+def test_fin_zone_fractions_bound_the_search():
+    c, t = _side_view_fish()
+    bl = 1.28 * L
+    # the ventral tip lies ~0.55 of the axis from the head: outside a front 40 % zone
+    pose = extract_features(c, fin_zone=(0.0, 0.4))
+    assert min(np.hypot(*(p - t["v_tip"])) for p in (pose.l_fin, pose.r_fin)) > 0.05 * bl
+    pose = extract_features(c, fin_zone=(0.0, 0.6))
+    assert min(np.hypot(*(p - t["v_tip"])) for p in (pose.l_fin, pose.r_fin)) < 0.02 * bl
+
+
+def test_bad_fin_zone_raises_value_error():
+    for bad in ("tail", (0.5, 0.2), (0.0, 1.5), 3.0):
+        with pytest.raises(ValueError):
+            extract_features(_ellipse(), fin_zone=bad)
+
+
+@pytest.mark.parametrize("bend", [0.0, 0.8])
+def test_axis_approaches_a_forked_tail_without_a_hook(bend):
+    fish = make_fish(bend=bend)
+    pose = extract_features(fish.contour)
+    ax = pose.medial_axis
+    length = float(np.hypot(*np.diff(ax, axis=0).T).sum())
+    d = np.hypot(*(ax - pose.tail).T)
+    near = d < 0.1 * length
+    start = int(np.flatnonzero(~near)[-1]) + 1
+    assert np.all(np.diff(d[start:]) <= 1e-9)
+    d = np.hypot(*(ax - pose.head).T)[::-1]
+    start = int(np.flatnonzero(~(d < 0.1 * length))[-1]) + 1
+    assert np.all(np.diff(d[start:]) <= 1e-9)

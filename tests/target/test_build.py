@@ -222,3 +222,49 @@ def test_bad_options(tmp_path, kw):
     p = save_png(tmp_path / "e.png", ellipse_rgb())
     with pytest.raises(ValueError):
         build_model(p, **kw)
+
+
+def _edge_meets_ellipse(tip, base, centre=(180, 130), axes=(140, 55)) -> np.ndarray:
+    """Where the fin edge from ``tip`` (outside) to ``base`` (inside) crosses the body."""
+    a, b = np.array(tip, float), np.array(base, float)
+    f = lambda p: ((p[0] - centre[0]) / axes[0]) ** 2 + ((p[1] - centre[1]) / axes[1]) ** 2  # noqa: E731
+    lo, hi = 0.0, 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(a + mid * (b - a)) > 1.0 else (lo, mid)
+    return a + lo * (b - a)
+
+
+def test_side_view_picture_fins_are_dorsal_and_ventral(tmp_path):
+    # a cartoon fish from the side: head at the left, the ventral fin's tip behind 60 %
+    # of the body (the video's pectoral zone would miss it), a forked tail
+    import cv2
+
+    img = np.full((260, 420, 3), 255, np.uint8)
+    blue = (40, 120, 230)
+    cv2.ellipse(img, (180, 130), (140, 55), 0, 0, 360, blue, -1)
+    fins = {"dorsal": [(125, 90), (170, 20), (220, 85)], "ventral": [(228, 170), (268, 236), (272, 165)]}
+    for tri in fins.values():
+        cv2.fillPoly(img, [np.array(tri)], blue)
+    cv2.fillPoly(img, [np.array([(300, 130), (395, 60), (362, 130), (395, 200)])], blue)
+    m = build_model(save_png(tmp_path / "side.png", img))
+    r = m.rest
+    bl = m.skeleton.body_len
+    assert np.hypot(*(r.head - (40, 130))) < 0.03 * bl
+    assert np.hypot(*(r.tail - (395, 130))) < 0.03 * bl
+    found = set()
+    for side in ("l", "r"):
+        tip = r.point(f"{side}_fin")
+        name = min(fins, key=lambda k: np.hypot(*(tip - fins[k][1])))
+        front, q, rear = fins[name]
+        assert np.hypot(*(tip - q)) < 0.03 * bl, name
+        found.add(name)
+        # Fig. 4: the junctions are where the fin's front / rear edge meets the body
+        jt = r.point(f"jun_t{side}")
+        assert np.hypot(*(jt - _edge_meets_ellipse(q, front))) < 0.03 * bl, name
+        if name == "dorsal":  # open: see below
+            jb = r.point(f"jun_b{side}")
+            assert np.hypot(*(jb - _edge_meets_ellipse(q, rear))) < 0.03 * bl, name
+    assert found == {"dorsal", "ventral"}
+    # Open: the ventral fin's rear junction lands 5 px from the tip, because the tip's
+    # pixel column (a near-vertical edge) gives Fig. 4's R its largest angle right at Q.

@@ -587,7 +587,9 @@ def extract_features(
         try:
             z0, z1 = (float(f) for f in fin_zone)
         except (TypeError, ValueError):
-            raise ValueError(f"fin_zone: expected (start, end) fractions or 'body', got {fin_zone!r}") from None
+            raise ValueError(
+                f"fin_zone: expected (start, end) fractions or 'body', got {fin_zone!r}"
+            ) from None
         if not 0.0 <= z0 < z1 <= 1.0:
             raise ValueError(f"fin_zone: expected 0 <= start < end <= 1, got {fin_zone!r}")
         zone_frac = (z0, z1)

@@ -24,7 +24,8 @@ _BODY = (30, 90, 230)
 _AXIS = (220, 30, 30)
 _JUNCTION = (245, 140, 0)
 _FIN = (20, 170, 60)
-_WIRE = (30, 30, 30)
+_WIRE = (40, 40, 40)
+_WIRE_SPACING = 16.0  # on-screen edge length (px) at which the wire gets its full alpha
 
 
 def _checker(h: int, w: int, cell: int = 16) -> np.ndarray:
@@ -46,16 +47,40 @@ def _edges(tris: np.ndarray) -> np.ndarray:
 
 
 def _draw_wire(img: np.ndarray, px: np.ndarray, tris: np.ndarray, *, alpha: float) -> None:
+    """Hairline edges, fainter the denser the mesh is on screen (a 3 k-vertex mesh in a
+    900 px preview has edges of ~8 px, which at full strength hide the texture)."""
+    edges = _edges(tris)
+    if len(edges) == 0:
+        return
+    seg_px = px[edges]
+    mean_len = float(np.median(np.hypot(*(seg_px[:, 1] - seg_px[:, 0]).T)))
+    a = alpha * float(np.clip(mean_len / _WIRE_SPACING, 0.3, 1.0))
     layer = img.copy()
-    seg = np.round(px[_edges(tris)] * 16).astype(np.int32)
+    seg = np.round(seg_px * 16).astype(np.int32)
     cv2.polylines(layer, list(seg), False, _WIRE, 1, cv2.LINE_AA, shift=4)
-    cv2.addWeighted(layer, alpha, img, 1.0 - alpha, 0.0, dst=img)
+    cv2.addWeighted(layer, a, img, 1.0 - a, 0.0, dst=img)
 
 
-def _label(img: np.ndarray, text: str, at: tuple[int, int], colour: tuple[int, int, int]) -> None:
-    org = (at[0] + 6, at[1] - 6)
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 3, cv2.LINE_AA)
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
+def _label(
+    img: np.ndarray,
+    text: str,
+    at: tuple[int, int],
+    colour: tuple[int, int, int],
+    *,
+    below: bool = False,
+) -> None:
+    """Text on a light box beside the point (above right, or below left), kept inside."""
+    font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1
+    (tw, th), base = cv2.getTextSize(text, font, scale, thick)
+    h, w = img.shape[:2]
+    ox, oy = (-tw - 7, th + 9) if below else (7, -7)
+    x = int(np.clip(at[0] + ox, 1, max(1, w - tw - 3)))
+    y = int(np.clip(at[1] + oy, th + 3, max(th + 3, h - base - 2)))
+    x0, y0, x1, y1 = x - 2, y - th - 2, x + tw + 2, y + base
+    box = img[max(y0, 0) : y1, max(x0, 0) : x1]
+    box[:] = (0.25 * box + 0.75 * 255).astype(np.uint8)
+    dark = tuple(int(0.7 * c) for c in colour)
+    cv2.putText(img, text, (x, y), font, scale, dark, thick, cv2.LINE_AA)
 
 
 def _draw_points(img: np.ndarray, model: TargetModel, to_px: np.ndarray) -> None:
@@ -73,7 +98,7 @@ def _draw_points(img: np.ndarray, model: TargetModel, to_px: np.ndarray) -> None
             cv2.circle(img, px(p), 3, _AXIS, -1, cv2.LINE_AA)
             if i == len(getattr(rest, base)) - 1 or base in manual or f"{base}[{i}]" in manual:
                 star = "*" if base in manual or f"{base}[{i}]" in manual else ""
-                _label(img, f"{base}[{i}]{star}", px(p), _AXIS)
+                _label(img, f"{base}[{i}]{star}", px(p), _AXIS, below=True)
     groups = (
         (("center", "head", "tail"), _BODY),
         (JUNCTION_NAMES, _JUNCTION),
@@ -108,7 +133,7 @@ def _picture_preview(model: TargetModel, long_side: int) -> np.ndarray:
     # pixel centres at integer coordinates: pixel i spans [i - ½, i + ½] → scaled
     to_px = np.array([[s, 0.0, 0.5 * s - 0.5], [0.0, s, 0.5 * s - 0.5]])
     px = model.vertices[:, :2] @ to_px[:, :2].T + to_px[:, 2]
-    _draw_wire(img, px, model.triangles, alpha=0.45)
+    _draw_wire(img, px, model.triangles, alpha=0.4)
     _draw_points(img, model, to_px)
     return img
 
