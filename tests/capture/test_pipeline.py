@@ -121,6 +121,31 @@ def test_feature_failure_is_an_untracked_frame(synth: tuple, monkeypatch: pytest
     assert res.pose is None and res.contour is not None and "head and tail" in (res.error or "")
 
 
+def test_unexpected_extractor_exception_never_aborts(synth: tuple, monkeypatch: pytest.MonkeyPatch) -> None:
+    images, _ = synth
+    s = CaptureSession(W, H, CaptureParams(), seed_frames=images[::5])
+    calls = []
+
+    def buggy(contour: np.ndarray, **kw: object) -> None:
+        calls.append(1)
+        if len(calls) % 2:
+            raise IndexError("index 7 is out of bounds")
+        raise KeyError("fin")
+
+    monkeypatch.setattr(s, "_extract", buggy)
+    res = [s.process(im, i, i / 30) for i, im in enumerate(images[:6])]
+    assert all(r.pose is None for r in res) and len(calls) >= 4
+    errs = [r.error for r in res if r.error is not None]
+    assert len(errs) == len(calls) == s.unexpected_errors
+    assert "IndexError" in errs[0] and "out of bounds" in errs[0] and "KeyError" in errs[1]
+    import fishmocap.capture.features as features
+
+    monkeypatch.setattr(features, "extract_features", buggy)
+    with pytest.warns(RuntimeWarning, match="unexpected IndexError|unexpected KeyError"):
+        with pytest.raises(NoFishError):  # every frame failed: still no crash mid-way
+            capture_video(MemorySource(images[:8]), CaptureParams(), progress=False)
+
+
 def test_live_session_without_seed() -> None:
     data = list(render_fish_frames(width=W, height=H, fps=30, seconds=2.0, seed=5, shadow=False))
     s = CaptureSession(W, H, CaptureParams())  # no seed frames: live

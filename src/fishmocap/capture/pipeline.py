@@ -21,6 +21,7 @@ import math
 import queue
 import threading
 import time as _time
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
@@ -241,6 +242,10 @@ class CaptureSession:
         self._freeze: np.ndarray | None = None
         self._prev_m_dir: np.ndarray | None = None
         self._n = 0
+        #: Frames whose feature extraction raised something other than the expected
+        #: FeatureError / ValueError / LinAlgError (a bug; the frames are untracked).
+        self.unexpected_errors = 0
+        self.first_unexpected: str | None = None
 
     # ----------------------------------------------------------------- helpers
 
@@ -340,6 +345,15 @@ class CaptureSession:
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.
                 error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                pose = None
+            except Exception as exc:  # noqa: BLE001 - one frame never aborts a long capture
+                # An unexpected extractor failure (a bug): counted, named in ``error`` with
+                # its type so it shows in tests and reports, and the frame is untracked.
+                self.unexpected_errors += 1
+                msg = str(exc).splitlines()[0] if str(exc) else ""
+                error = f"unexpected {type(exc).__name__} in feature extraction" + (f": {msg}" if msg else "")
+                if self.first_unexpected is None:
+                    self.first_unexpected = f"frame {index}: {error}"
                 pose = None
         t3 = _time.perf_counter()
         if pose is not None:
@@ -526,6 +540,13 @@ def capture_video(
     finally:
         if own:
             src.close()
+    if session.unexpected_errors:
+        warnings.warn(
+            f"capture {src.path}: {session.unexpected_errors} frame(s) untracked by an unexpected "
+            f"feature-extraction error (first: {session.first_unexpected})",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     if not frames:
         raise NoFishError(f"video {src.path}: no frames at or after start frame {params.start}")
     if not any(f.pose is not None for f in frames):
