@@ -118,3 +118,59 @@ def test_model_from_empty_picture(tmp_path: Path) -> None:
     line = _one_line_error(run_cli("model", str(pic), "-o", str(out)))
     assert "blank.png" in line
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def small_job(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A tiny captured motion and two models: one that matches it, one that does not."""
+    from importlib import resources
+
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.synth import generate_fish_video
+    from fishmocap.workflows import capture_to_files, model_to_files
+
+    d = tmp_path_factory.mktemp("job")
+    video = generate_fish_video(d / "v.mp4", width=320, height=192, seconds=1.5, seed=2)
+    capture_to_files(video.path, CaptureParams(), d / "m.motion.json", progress=False)
+    with resources.as_file(resources.files("fishmocap") / "data" / "cartoon_fish.png") as pic:
+        model_to_files(pic, d / "ok.fishmodel", density=0.3)
+        model_to_files(pic, d / "l25.fishmodel", density=0.3, l_num=25, harmonics=8)
+    return {"dir": d, "motion": d / "m.motion.json", "ok": d / "ok.fishmodel", "l25": d / "l25.fishmodel"}
+
+
+def test_retarget_motion_and_model_that_do_not_belong_together(small_job: dict[str, Path]) -> None:
+    out = small_job["dir"] / "x.mp4"
+    line = _one_line_error(run_cli("retarget", str(small_job["motion"]), str(small_job["l25"]), "-o", str(out)))
+    assert "l_num" in line or "15" in line
+    assert not out.exists()
+
+
+def test_retarget_empty_motion(small_job: dict[str, Path]) -> None:
+    from fishmocap.io.motionfile import load_motion, save_motion
+    from fishmocap.motion import Motion, MotionFrame
+
+    m = load_motion(small_job["motion"])
+    empty = Motion(source=m.source, params=m.params, frames=[MotionFrame(f.index, f.time) for f in m.frames])
+    path = small_job["dir"] / "empty.motion.json"
+    save_motion(empty, path)
+    out = small_job["dir"] / "e.json"
+    line = _one_line_error(run_cli("retarget", str(path), str(small_job["ok"]), "-o", str(out)))
+    assert "track" in line.lower()
+    assert not out.exists()
+
+
+def test_retarget_writes_every_format(small_job: dict[str, Path]) -> None:
+    import json
+
+    d = small_job["dir"]
+    for name in ("a.json", "a.glb", "a.gif"):
+        proc = run_cli("retarget", str(small_job["motion"]), str(small_job["ok"]), "-o", str(d / name),
+                       "--interp", "1", "--no-progress")
+        assert proc.returncode == 0, proc.stderr
+        assert (d / name).stat().st_size > 0
+    doc = json.loads((d / "a.json").read_text())
+    assert doc["format"] == "fishmocap.controls"
+    n_src = len(json.loads(small_job["motion"].read_text())["frames"])
+    assert len(doc["frames"]) == (n_src - 1) * 2 + 1  # --interp 1: one frame between each pair
+    assert {"center", "head", "tail", "l_fin", "r_fin", "jun_tl", "up_axis", "low_axis"} <= set(doc["frames"][0])
+    assert len(doc["frames"][0]["low_axis"]) == 15
