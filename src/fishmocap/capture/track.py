@@ -45,6 +45,14 @@ from .segment import (
 
 __all__ = ["FishTracker", "TrackResult"]
 
+#: Hysteresis of the colour step (thin lobe tips): a pixel darker than the background
+#: (colour class shadow or object) *and* darker by this many grey levels than the mean of
+#: its ``HYSTERESIS_WINDOW`` square joins the fish where it connects to it. A shadow pixel
+#: next to the fish is lighter than its neighbourhood (the fish darkens the mean), a thin
+#: dark lobe tip is darker; the smooth soft shadow is about as light as its mean.
+HYSTERESIS_DROP = 6.0
+HYSTERESIS_WINDOW = 7
+
 
 @dataclass(frozen=True, eq=False)
 class TrackResult:
@@ -458,4 +466,13 @@ class FishTracker:
         big = largest_component(mask)
         if big is not None:
             mask = big.view(np.uint8) * np.uint8(255)
+            if colour and self._classes is not None and self._polarity == "dark":
+                # Hysteresis: weak, locally dark pixels connected to the fish (lobe tips
+                # faded by 4:2:0 chroma subsampling); the shadow stays out (see constants).
+                g = gray.astype(np.float32)
+                loc = g - cv2.blur(g, (HYSTERESIS_WINDOW, HYSTERESIS_WINDOW))
+                weak = (self._classes != 0) & (loc < -HYSTERESIS_DROP)
+                cand = (mask > 0) | weak
+                n, lab = cv2.connectedComponents(cand.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+                mask = labels_touching(lab, mask > 0, n).view(np.uint8) * np.uint8(255)
         return mask, contrast, bool(blob.any())
