@@ -10,8 +10,10 @@ from fishmocap.capture.background import (
     BACKGROUND_METHODS,
     BackgroundError,
     ViBeBackground,
+    MedianBackground,
     make_background,
     median_image,
+    stack_median,
 )
 
 H, W, SIDE = 72, 96, 14
@@ -130,3 +132,24 @@ def test_bad_input_and_options() -> None:
         bg.apply(np.zeros((9, 8), np.uint8))
     with pytest.raises(BackgroundError, match="at least one frame"):
         median_image([])
+
+
+def test_stack_median_matches_numpy(rng: np.random.Generator) -> None:
+    for n in (1, 2, 3, 4, 7, 15, 16, 32):
+        for shape in ((5, 7), (4, 6, 3)):
+            frames = [rng.integers(0, 256, shape).astype(np.uint8) for _ in range(n)]
+            want = np.median(np.stack(frames), axis=0).round().astype(np.uint8)
+            np.testing.assert_array_equal(stack_median(frames), want)
+
+
+def test_median_update_steps_toward_the_frame() -> None:
+    bg = np.full((4, 5), 100, np.uint8)
+    m = MedianBackground(threshold=25, rate=3)
+    m.seed([bg])
+    frame = np.array([[100, 101, 90, 200, 0]] * 4, np.uint8)
+    freeze = np.zeros_like(bg)
+    freeze[0] = 255
+    fg = m.apply(frame, freeze=freeze)
+    np.testing.assert_array_equal(fg[1], [0, 0, 0, 255, 255])
+    np.testing.assert_array_equal(m.background_image()[1], [100, 101, 97, 103, 97])
+    np.testing.assert_array_equal(m.background_image()[0], bg[0])  # frozen: not updated

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import FeatureError, FishmocapError, NoFishError
 from ..motion import FishPose, Motion, MotionFrame, SourceInfo
-from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background
+from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background, stack_median
 from .segment import mask_contour, open_mask
 from .track import FishTracker
 
@@ -275,8 +275,7 @@ class CaptureSession:
         sub = first[::8, ::8, :3].astype(np.int16)
         if np.abs(np.diff(sub, axis=2)).mean() < 1.0:
             return None  # grey video stored as RGB: colour cannot tell anything apart
-        stack = np.stack([self._rgb(f) for f in frames])
-        return np.median(stack, axis=0).round().astype(np.uint8)
+        return stack_median([self._rgb(f) for f in frames])
 
     def _new_tracker(self, select: tuple[float, float] | None) -> FishTracker:
         sel = None
