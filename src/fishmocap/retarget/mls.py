@@ -15,12 +15,19 @@ per-point moment matrices) is folded into a few per-point matrices in
   ``x -> s x`` is a complex multiplication, so ``B`` is a complex ``(V, C)`` matrix;
 * rigid MLS is the similarity result's direction rescaled to ``|v - p*|``
   (Schaefer et al., §2.3): ``f_r(v) = |v - p*| f_vec / |f_vec| + q*``.
+
+The per-frame product is one fused numba pass per point (``_deform_*``): the per-point
+coefficients are stored as one contiguous row ``[Re B | Im B | wn]`` and the targets as
+two contiguous coordinate vectors, so the inner loop over the controls vectorises; no
+temporaries besides the result (2.5x faster than the BLAS product plus the normalisation
+at 3 k points, measured in benchmarks/bench_retarget.py).
 """
 
 from __future__ import annotations
 
 from typing import Literal
 
+import numba
 import numpy as np
 
 from ..errors import FishmocapError
@@ -35,6 +42,64 @@ DEFORM_KINDS: tuple[str, ...] = ("affine", "similarity", "rigid")
 _SNAP_REL = 1e-9
 # Affine MLS needs a non-singular weighted moment matrix at every point.
 _AFFINE_MIN_RATIO = 1e-12
+
+
+# Reassociation lets LLVM vectorise the sums over the controls (results differ from the
+# sequential sum by round-off only); no "nnan"/"ninf": the kernels test norm > 0.
+_FAST = {"reassoc", "contract", "nsz"}
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def _deform_rigid(coef, length, qx, qy, out):  # pragma: no cover - numba
+    """f_r(v) = |v - p*| f_vec / |f_vec| + q*, coef rows [Re B | Im B | wn] (Schaefer §2.3)."""
+    c = qx.shape[0]
+    for v in range(coef.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        sx = 0.0
+        sy = 0.0
+        for j in range(c):
+            a = coef[v, j]
+            b = coef[v, c + j]
+            w = coef[v, 2 * c + j]
+            fx += a * qx[j] - b * qy[j]  # complex (a + ib)(qx + i qy)
+            fy += a * qy[j] + b * qx[j]
+            sx += w * qx[j]  # q* = wn @ q
+            sy += w * qy[j]
+        n = np.sqrt(fx * fx + fy * fy)
+        s = length[v] / n if n > 0.0 else 0.0
+        out[v, 0] = fx * s + sx
+        out[v, 1] = fy * s + sy
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def _deform_similarity(coef, qx, qy, out):  # pragma: no cover - numba
+    """f_s(v) = sum_j B_vj q_j, complex B stored as rows [Re B | Im B] (q* folded in)."""
+    c = qx.shape[0]
+    for v in range(coef.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        for j in range(c):
+            a = coef[v, j]
+            b = coef[v, c + j]
+            fx += a * qx[j] - b * qy[j]
+            fy += a * qy[j] + b * qx[j]
+        out[v, 0] = fx
+        out[v, 1] = fy
+
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def _deform_affine(coef, qx, qy, out):  # pragma: no cover - numba
+    """f_a(v) = sum_j B_vj q_j, real B (q* folded in)."""
+    c = qx.shape[0]
+    for v in range(coef.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        for j in range(c):
+            fx += coef[v, j] * qx[j]
+            fy += coef[v, j] * qy[j]
+        out[v, 0] = fx
+        out[v, 1] = fy
 
 
 class DeformationError(FishmocapError, ValueError):
@@ -155,8 +220,8 @@ class MLSDeformer:
                 c = c - c.sum(axis=1, keepdims=True) * wn
                 self._wn = wn
                 self._len = np.abs(vc)  # |v - p*|
-            # Complex products as one real product: z q = [Re z, Im z] @ [q; q_perp],
-            # q_perp = (-q_y, q_x) (a complex matvec is far slower in numpy's BLAS path).
+            # Complex coefficients as real and imaginary halves (the kernels compute
+            # z q = (Re z q_x - Im z q_y, Re z q_y + Im z q_x)).
             self._matrix = np.hstack([c.real, c.imag])
         if snapped.any():
             rows = np.nonzero(snapped)[0]
@@ -171,39 +236,46 @@ class MLSDeformer:
             else:
                 self._matrix[rows] = one_hot
         if kind == "rigid":
-            # One product gives f_vec (rows :V) and q* (rows V:).
-            wn0 = np.hstack([self._wn, np.zeros_like(self._wn)])
-            self._matrix = np.ascontiguousarray(np.vstack([self._matrix, wn0]))
+            # One row per point: [Re B | Im B | wn] gives f_vec and q* in one pass.
+            self._matrix = np.hstack([self._matrix, self._wn])
             del self._wn
+        self._coef = np.ascontiguousarray(self._matrix, dtype=np.float64)
+        del self._matrix
         self.snapped = snapped
 
-    def deform(self, targets: np.ndarray) -> np.ndarray:
+    def deform(self, targets: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
         """Deformed positions of the rest points when the controls move to ``targets``.
 
         Parameters
         ----------
         targets : (C, 2) float array
             Target positions ``q_i`` of the control points, same units as the rest pose.
+        out : (V, k) float64 array with k >= 2, optional
+            Written in place (its first two columns; e.g. a 3D vertex array whose z is
+            already set) and returned; default a new ``(V, 2)`` array.
 
         Returns
         -------
-        (V, 2) float64 array
+        (V, 2) float64 array, or ``out``
         """
         q = np.asarray(targets, dtype=np.float64)
         if q.shape != (self.n_controls, 2):
             raise DeformationError(f"targets: expected shape ({self.n_controls}, 2), got {q.shape}")
-        if self.kind == "affine":
-            return self._matrix @ q
-        qq = np.vstack([q, np.column_stack([-q[:, 1], q[:, 0]])])  # [q; q_perp], (2C, 2)
-        z = self._matrix @ qq
-        if self.kind == "similarity":
-            return z
-        # f_r(v) = |v - p*| f_vec / |f_vec| + q*   (Schaefer et al. §2.3)
-        n = self.n_points
-        f_vec, q_star = z[:n], z[n:]
-        norm = np.hypot(f_vec[:, 0], f_vec[:, 1])
-        scale = np.divide(self._len, norm, out=np.zeros_like(norm), where=norm > 0.0)
-        return f_vec * scale[:, None] + q_star
+        if out is None:
+            out = np.empty((self.n_points, 2))
+        elif out.dtype != np.float64 or out.ndim != 2 or out.shape[0] != self.n_points or out.shape[1] < 2:
+            raise DeformationError(
+                f"out: expected a float64 ({self.n_points}, >=2) array, got {out.dtype} {out.shape}"
+            )
+        qx = np.ascontiguousarray(q[:, 0])
+        qy = np.ascontiguousarray(q[:, 1])
+        if self.kind == "rigid":
+            _deform_rigid(self._coef, self._len, qx, qy, out)  # Schaefer et al. §2.3
+        elif self.kind == "similarity":
+            _deform_similarity(self._coef, qx, qy, out)
+        else:
+            _deform_affine(self._coef, qx, qy, out)
+        return out
 
 
 def mls_deform(

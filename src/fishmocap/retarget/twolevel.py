@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numba
 import numpy as np
 
 from ..animation import Animation
@@ -122,13 +123,28 @@ class FoldGuard:
 
     MLS (ref. [25]) cannot stop a triangle from inverting where the requested shape
     overlaps itself (a fat model bent as hard as a thin fish, a fin pressed onto the
-    body). After each deformation the signed areas are compared with the rest pose's;
-    where a triangle has turned over (or shrunk below ``min_ratio`` of its rest area),
-    the vertices around it (``rings`` rings) are relaxed toward the mean of their
-    neighbours — outline vertices along the outline only — with everything else held,
-    until no triangle there is folded or ``max_iter`` sweeps are done. Vertices only
-    move inside small folded regions; control points are not vertices, so bone lengths
-    and angles are untouched.
+    body). After each deformation the signed areas are compared with the rest pose's
+    (one numba pass over the triangles, ~10 µs at 6 k triangles: all it costs when
+    nothing is folded); where a triangle has turned over (or shrunk below ``min_ratio``
+    of its rest area), the interior vertices within ``rings`` rings of it are relaxed
+    toward the mean of their neighbours (Gauss-Seidel sweeps, ``omega`` > 1 over-relaxes;
+    precomputed CSR adjacency; outline vertices stay) until no triangle there is
+    folded. The region grows by two rings when that is not enough (``grows`` stages).
+    Control points are not vertices, so bone lengths and angles are untouched.
+
+    Bounded cost: every ``check_every`` sweeps the folded triangles around the region
+    are counted; relaxing stops when the count has not improved for ``patience`` checks
+    (a fold whose outline itself crosses cannot be untangled with the outline held) or
+    when ``budget`` neighbour reads have been spent, and the region is left at the
+    state with the fewest folded triangles seen, never worse than MLS gave. 150 k reads
+    are about 0.3 ms; on the models of docs/retargeting.md the frames left with a fold
+    are the same as when relaxing without limits (the earlier Jacobi version, 4–9 ms
+    per folded frame), the folded triangles left 0–20 % more (``omega`` 1.5: fewer
+    on the tropical fish, but more hibiscus frames keep a fold).
+
+    Note ``min_ratio`` compares areas in the units of ``rest`` and of the points checked:
+    :class:`Retargeter` checks world points against the local rest pose, so its effective
+    threshold is ``min_ratio / scale_k**2``.
 
     Parameters
     ----------
@@ -145,33 +161,38 @@ class FoldGuard:
         min_ratio: float = 0.02,
         rings: int = 2,
         max_iter: int = 60,
+        grows: int = 3,
+        check_every: int = 5,
+        patience: int = 1,
+        budget: int = 150_000,
+        omega: float = 1.0,
     ) -> None:
-        from scipy import sparse
-
-        self.tris = np.asarray(triangles, dtype=np.int64)
+        self.tris = np.ascontiguousarray(triangles, dtype=np.int64)
+        rest = np.asarray(rest, dtype=np.float64)[:, :2]
         n = len(rest)
         area = _signed_areas(rest, self.tris)
         # Degenerate rest triangles have no orientation to keep: never count them.
         tiny = np.abs(area) <= 1e-12 * max(float(np.abs(area).max(initial=0.0)), 1e-300)
         self.rest_area = np.where(tiny, np.inf, area)
+        self._inv_rest = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, area))  # 0: never folded
         self.min_ratio, self.rings, self.max_iter = float(min_ratio), int(rings), int(max_iter)
+        self.grows, self.check_every, self.patience = int(grows), int(check_every), int(patience)
+        self.budget = int(budget)
+        self.omega = float(omega)
+        # Precomputed adjacency (CSR): vertex → neighbours, vertex → incident triangles.
         e = np.vstack([self.tris[:, [0, 1]], self.tris[:, [1, 2]], self.tris[:, [2, 0]]])
         key = np.sort(e, axis=1)
         uniq, count = np.unique(key, axis=0, return_counts=True)
         on_outline = np.zeros(n, dtype=bool)
-        outline_edges = uniq[count == 1]
-        on_outline[outline_edges.ravel()] = True
+        on_outline[uniq[count == 1].ravel()] = True
         self._on_outline = on_outline
-        a = sparse.coo_matrix((np.ones(len(uniq)), (uniq[:, 0], uniq[:, 1])), shape=(n, n))
-        a = (a + a.T).tocsr()
-        self._adj = a
-        self._ring = (a + sparse.identity(n)).tocsr().astype(bool)
-        deg = np.asarray(a.sum(axis=1)).ravel()
-        self._deg = np.maximum(deg, 1.0)
-        self._vt = sparse.coo_matrix(  # vertex → triangle incidence
-            (np.ones(3 * len(self.tris)), (self.tris.ravel(), np.repeat(np.arange(len(self.tris)), 3))),
-            shape=(n, len(self.tris)),
-        ).tocsr()
+        self._interior = ~on_outline
+        both = np.vstack([uniq, uniq[:, ::-1]])
+        self._adj_ptr, self._adj_idx = _csr(both[:, 0], both[:, 1], n)
+        self._inv_deg = 1.0 / np.maximum(np.diff(self._adj_ptr), 1).astype(np.float64)
+        self._vt_ptr, self._vt_idx = _csr(
+            self.tris.ravel(), np.repeat(np.arange(len(self.tris), dtype=np.int64), 3), n
+        )
 
     def ratios(self, xy: np.ndarray) -> np.ndarray:
         """Signed area / rest signed area per triangle, ``(T,)`` (< 0: inverted)."""
@@ -179,40 +200,197 @@ class FoldGuard:
 
     @property
     def usable(self) -> np.ndarray:
-        return np.abs(self.rest_area) > 0
+        return np.abs(self.rest_area) < np.inf
 
-    def fix(self, xy: np.ndarray) -> tuple[np.ndarray, int]:
-        """Untangle ``xy`` (V, 2); returns (fixed copy or ``xy`` itself, folded triangles found)."""
-        bad = self.ratios(xy) < self.min_ratio
-        n_bad = int(bad.sum())
+    def count(self, xy: np.ndarray) -> int:
+        """Triangles (with a rest orientation) turned over or below ``min_ratio``."""
+        return int(_count_folded(_as_f64_xy(xy), self.tris, self._inv_rest, self.min_ratio))
+
+    def fix(self, xy: np.ndarray, *, inplace: bool = False) -> tuple[np.ndarray, int]:
+        """Untangle ``xy`` (V, 2); returns (fixed copy, or ``xy`` itself when nothing is
+        folded or ``inplace``; folded triangles found)."""
+        v = _as_f64_xy(xy)
+        n_bad = int(_count_folded(v, self.tris, self._inv_rest, self.min_ratio))
         if not n_bad:
             return xy, 0
-        out = np.array(xy, dtype=np.float64, copy=True)
-        for grow in range(3):  # a stubborn fold: relax a wider region
-            region = np.zeros(len(out), dtype=bool)
-            region[self.tris[bad].ravel()] = True
-            for _ in range(self.rings + 2 * grow):
-                region = np.asarray(self._ring @ region).ravel() > 0
-            idx = np.nonzero(region & ~self._on_outline)[0]
-            if not len(idx):
-                break
-            sub = self._adj[idx]
-            near_t = np.unique(self._vt[idx].indices)
-            for it in range(self.max_iter):
-                out[idx] = (sub @ out) / self._deg[idx, None]
-                if it % 5 == 4:
-                    r = _signed_areas(out, self.tris[near_t]) / self.rest_area[near_t]
-                    if np.all(r >= self.min_ratio):
-                        return out, n_bad
-            bad = self.ratios(out) < self.min_ratio
-            if not bad.any():
-                break
+        out = v if inplace and v is xy else np.array(v, dtype=np.float64, copy=True)
+        _untangle(
+            out,
+            self.tris,
+            self._inv_rest,
+            self.min_ratio,
+            self._adj_ptr,
+            self._adj_idx,
+            self._vt_ptr,
+            self._vt_idx,
+            self._interior,
+            self._inv_deg,
+            self.rings,
+            self.max_iter,
+            self.grows,
+            self.check_every,
+            self.patience,
+            self.budget,
+            self.omega,
+        )
+        if inplace and out is not xy:
+            xy[:, :2] = out
+            return xy, n_bad
         return out, n_bad
 
 
 def _signed_areas(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
     a, b, c = v[tris[:, 0], :2], v[tris[:, 1], :2], v[tris[:, 2], :2]
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def _as_f64_xy(xy: np.ndarray) -> np.ndarray:
+    """``xy`` itself when it is already a float64 (V, 2) array, else a float64 copy."""
+    v = np.asarray(xy)
+    if v.dtype != np.float64 or v.ndim != 2 or v.shape[1] != 2:
+        v = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[:, :2])
+    return v
+
+
+def _csr(rows: np.ndarray, cols: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Compressed rows: ``cols[ptr[i]:ptr[i + 1]]`` are the entries of row i."""
+    order = np.argsort(rows, kind="stable")
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=ptr[1:])
+    return ptr, np.ascontiguousarray(cols[order], dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _is_folded(xy, tris, inv_rest, min_ratio, t):  # pragma: no cover - numba
+    inv = inv_rest[t]
+    if inv == 0.0:
+        return False
+    a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
+    ax, ay = xy[a, 0], xy[a, 1]
+    area = 0.5 * ((xy[b, 0] - ax) * (xy[c, 1] - ay) - (xy[b, 1] - ay) * (xy[c, 0] - ax))
+    return area * inv < min_ratio
+
+
+@numba.njit(cache=True, nogil=True)
+def _count_folded(xy, tris, inv_rest, min_ratio):  # pragma: no cover - numba
+    n = 0
+    for t in range(tris.shape[0]):
+        if _is_folded(xy, tris, inv_rest, min_ratio, t):
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _count_folded_in(xy, tris, inv_rest, min_ratio, tlist, nt):  # pragma: no cover - numba
+    n = 0
+    for k in range(nt):
+        if _is_folded(xy, tris, inv_rest, min_ratio, tlist[k]):
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _untangle(
+    out, tris, inv_rest, min_ratio, adj_ptr, adj_idx, vt_ptr, vt_idx, interior,
+    inv_deg, rings, max_iter, grows, check_every, patience, budget, omega,
+):  # pragma: no cover - numba
+    """FoldGuard's relaxation in place on ``out``; returns the folded triangles left."""
+    nv, nt_all = out.shape[0], tris.shape[0]
+    bad = np.empty(nt_all, np.int64)
+    nb = 0
+    for t in range(nt_all):
+        if _is_folded(out, tris, inv_rest, min_ratio, t):
+            bad[nb] = t
+            nb += 1
+    region = np.zeros(nv, np.bool_)
+    tmark = np.zeros(nt_all, np.bool_)
+    level = np.empty(nv, np.int64)
+    nxt = np.empty(nv, np.int64)
+    idx = np.empty(nv, np.int64)
+    near = np.empty(nt_all, np.int64)
+    best = np.empty((nv, 2))
+    work = 0
+    for stage in range(grows):
+        if nb == 0 or work >= budget:
+            break
+        region[:] = False
+        nl = 0
+        for k in range(nb):
+            for c in range(3):
+                v = tris[bad[k], c]
+                if not region[v]:
+                    region[v] = True
+                    level[nl] = v
+                    nl += 1
+        for _ in range(rings + 2 * stage):  # a stubborn fold: relax a wider region
+            nn = 0
+            for k in range(nl):
+                v = level[k]
+                for e in range(adj_ptr[v], adj_ptr[v + 1]):
+                    u = adj_idx[e]
+                    if not region[u]:
+                        region[u] = True
+                        nxt[nn] = u
+                        nn += 1
+            level, nxt = nxt, level
+            nl = nn
+        ni = 0
+        sweep = 0
+        for v in range(nv):
+            if region[v] and interior[v]:
+                idx[ni] = v
+                ni += 1
+                sweep += adj_ptr[v + 1] - adj_ptr[v]
+        if ni == 0:
+            break
+        tmark[:] = False
+        nt = 0
+        for k in range(ni):
+            v = idx[k]
+            for e in range(vt_ptr[v], vt_ptr[v + 1]):
+                t = vt_idx[e]
+                if not tmark[t]:
+                    tmark[t] = True
+                    near[nt] = t
+                    nt += 1
+        best_n = _count_folded_in(out, tris, inv_rest, min_ratio, near, nt)
+        for k in range(ni):
+            best[k, 0] = out[idx[k], 0]
+            best[k, 1] = out[idx[k], 1]
+        stale = 0
+        for it in range(max_iter):
+            for k in range(ni):  # Gauss-Seidel sweep, over-relaxed toward the neighbours' mean
+                v = idx[k]
+                sx = 0.0
+                sy = 0.0
+                for e in range(adj_ptr[v], adj_ptr[v + 1]):
+                    u = adj_idx[e]
+                    sx += out[u, 0]
+                    sy += out[u, 1]
+                out[v, 0] += omega * (sx * inv_deg[v] - out[v, 0])
+                out[v, 1] += omega * (sy * inv_deg[v] - out[v, 1])
+            work += sweep
+            if (it + 1) % check_every == 0 or it == max_iter - 1 or work >= budget:
+                n_here = _count_folded_in(out, tris, inv_rest, min_ratio, near, nt)
+                if n_here < best_n:
+                    best_n = n_here
+                    stale = 0
+                    for k in range(ni):
+                        best[k, 0] = out[idx[k], 0]
+                        best[k, 1] = out[idx[k], 1]
+                else:
+                    stale += 1
+                if n_here == 0 or stale >= patience or work >= budget:
+                    break
+        for k in range(ni):  # the best state seen (never worse than the input)
+            out[idx[k], 0] = best[k, 0]
+            out[idx[k], 1] = best[k, 1]
+        nb = 0
+        for t in range(nt_all):
+            if _is_folded(out, tris, inv_rest, min_ratio, t):
+                bad[nb] = t
+                nb += 1
+    return nb
 
 
 class Retargeter:
@@ -476,14 +654,16 @@ class Retargeter:
                 targets[self._override_index(name)] = p
         # MLS commutes with rigid motions of the targets, so deforming the local rest pose
         # straight onto world targets is Alg. 3 line 7 followed by §V C in one product.
+        if self._z is not None:  # 3D: x, y from MLS written next to the kept z
+            verts = np.empty((len(self._z), 3))
+            verts[:, 2] = self._z
+            return self._explicit_mls.deform(targets, out=verts), targets
         xy = self._explicit_mls.deform(targets)
         if self.guard is not None:
-            xy, n_bad = self.guard.fix(xy)
+            xy, n_bad = self.guard.fix(xy, inplace=True)
             if n_bad:
                 self.folds_found += n_bad
                 self.frames_untangled += 1
-        if self._z is not None:
-            return np.column_stack([xy, self._z]), targets
         return xy, targets
 
     def controls_dict(self, controls: np.ndarray) -> dict[str, np.ndarray]:
