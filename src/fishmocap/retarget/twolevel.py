@@ -136,8 +136,8 @@ class FoldGuard:
     are counted; relaxing stops when the count has not improved for ``patience`` checks
     (a fold whose outline itself crosses cannot be untangled with the outline held) or
     when ``budget`` neighbour reads have been spent, and the region is left at the
-    state with the fewest folded triangles seen, never worse than MLS gave. 150 k reads
-    are about 0.3 ms; on the models of docs/retargeting.md the frames left with a fold
+    state with the fewest folded triangles seen, never worse than MLS gave. 100 k reads
+    are about 0.2 ms; on the models of docs/retargeting.md the frames left with a fold
     are the same as when relaxing without limits (the earlier Jacobi version, 4–9 ms
     per folded frame), the folded triangles left 0–20 % more (``omega`` 1.5: fewer
     on the tropical fish, but more hibiscus frames keep a fold).
@@ -164,7 +164,7 @@ class FoldGuard:
         grows: int = 3,
         check_every: int = 5,
         patience: int = 1,
-        budget: int = 150_000,
+        budget: int = 100_000,
         omega: float = 1.0,
     ) -> None:
         self.tris = np.ascontiguousarray(triangles, dtype=np.int64)
