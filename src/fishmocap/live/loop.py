@@ -279,21 +279,6 @@ class _Composer:
         return out
 
 
-def _kalman_noise(pose0: FishPose, init_len: float) -> tuple[np.ndarray, np.ndarray]:
-    """Process / measurement noise of the causal Kalman filter on the motion parameters,
-    as :func:`~fishmocap.retarget.twolevel.retarget_motion` sets it (§V C)."""
-    from ..retarget.smoothing import KalmanParams
-
-    kp = KalmanParams()
-    sk0 = compute_skeleton(pose0)
-    seg = np.r_[sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len, sk0.r_fin_len]
-    pos_sd = kp.position_noise * init_len
-    meas = np.r_[pos_sd, pos_sd, kp.angle_noise,
-                 np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9))]
-    proc = np.r_[np.full(2, kp.position_accel * init_len), np.full(len(seg) + 1, kp.angle_accel)]
-    return proc, meas
-
-
 class LivePipeline:
     """The live loop over an open :class:`~fishmocap.io.sources.FrameSource`.
 
@@ -506,7 +491,7 @@ class LivePipeline:
 
     def _retarget(self, pose: FishPose, index: int) -> np.ndarray:
         from ..retarget.smoothing import ConstantVelocityKalman
-        from ..retarget.twolevel import Retargeter, pose_parameters
+        from ..retarget.twolevel import Retargeter, kalman_noise, pose_parameters
 
         if self._rt is None:
             init_len = compute_skeleton(pose).body_len  # Eq. 11: the first tracking frame
@@ -525,7 +510,7 @@ class LivePipeline:
         self._last_tracked_index = index
         if self.smooth:
             if self._kf is None:
-                proc, meas = _kalman_noise(pose, self._rt.init_len)
+                proc, meas = kalman_noise(pose, self._rt.init_len)  # as retarget_motion
                 self._kf = ConstantVelocityKalman(len(z), dt=1.0 / self.fps,
                                                   process_noise=proc, measurement_noise=meas)
             elif gap is not None:

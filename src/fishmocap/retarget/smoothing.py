@@ -20,6 +20,7 @@ __all__ = [
     "SmoothingError",
     "bridge_untracked",
     "interpolate_frames",
+    "kalman_noise",
     "kalman_smooth",
 ]
 
@@ -59,6 +60,38 @@ class KalmanParams:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise SmoothingError(f"KalmanParams.{name}: expected a number >= 0, got {v!r}")
+
+
+def kalman_noise(
+    segment_lengths: np.ndarray, init_len: float, params: KalmanParams | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Process and measurement noise std per motion parameter (§V C), as documented.
+
+    Parameters
+    ----------
+    segment_lengths : (u + l + 4,) float
+        Captured length of each segment, in the motion-parameter order (up, low, head,
+        tail, left fin, right fin), source px.
+    init_len : float
+        The fish's body length (Eq. 11's init_len), source px.
+    params : KalmanParams, optional
+
+    Returns
+    -------
+    process_noise, measurement_noise : (3 + u + l + 4,) float
+        For ``[centre x, centre y, heading, segment angles...]``.
+    """
+    kp = params or KalmanParams()
+    seg = np.asarray(segment_lengths, dtype=np.float64)
+    pos_sd = kp.position_noise * init_len
+    meas = np.r_[
+        pos_sd,
+        pos_sd,
+        kp.angle_noise,
+        np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9)),
+    ]
+    proc = np.r_[np.full(2, kp.position_accel * init_len), np.full(len(seg) + 1, kp.angle_accel)]
+    return proc, meas
 
 
 def _as_values(values: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ __all__ = [
     "RetargetError",
     "Retargeter",
     "control_names",
+    "kalman_noise",
     "param_size",
     "pose_parameters",
     "retarget_motion",
@@ -713,6 +714,19 @@ class Retargeter:
         return self._implicit_mls.deform(self._body_local(params) @ r.T + t)
 
 
+def kalman_noise(
+    pose0: FishPose, init_len: float, params: smoothing.KalmanParams | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Process / measurement noise of the Kalman filter on the motion parameters (§V C).
+
+    From the segment lengths of the first tracking frame's pose (source px) and Eq. 11's
+    ``init_len``; :func:`retarget_motion` and the live loop both use it.
+    """
+    sk0 = compute_skeleton(pose0)
+    seg = np.r_[sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len, sk0.r_fin_len]
+    return smoothing.kalman_noise(seg, init_len, params)  # parameter order
+
+
 def _first_tracked(motion: Motion, first_frame: int | None) -> FishPose:
     if first_frame is None:
         return motion.tracked_frames[0].pose  # type: ignore[return-value]
@@ -830,19 +844,7 @@ def retarget_motion(
     params = smoothing.bridge_untracked(params, tracked, max_gap=max_gap)
     fps = float(motion.source.fps)
     if smooth != "none":
-        kp = kalman or smoothing.KalmanParams()
-        sk0 = compute_skeleton(_first_tracked(motion, first_frame))
-        seg = np.r_[
-            sk0.up_len, sk0.low_len, sk0.head_len, sk0.tail_len, sk0.l_fin_len, sk0.r_fin_len
-        ]  # captured segment lengths, in parameter order
-        pos_sd = kp.position_noise * init_len
-        meas = np.r_[
-            pos_sd,
-            pos_sd,
-            kp.angle_noise,
-            np.maximum(kp.angle_noise, np.sqrt(2) * pos_sd / np.maximum(seg, 1e-9)),
-        ]
-        proc = np.r_[np.full(2, kp.position_accel * init_len), np.full(params.shape[1] - 2, kp.angle_accel)]
+        proc, meas = kalman_noise(_first_tracked(motion, first_frame), init_len, kalman)
         params = smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
             params,
             dt=1.0 / fps,
