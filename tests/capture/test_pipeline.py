@@ -174,3 +174,22 @@ def test_reader_thread_passes_source_errors_on(synth: tuple) -> None:
 
     with pytest.raises(pl.FishmocapError, match="decode error at frame 5"):
         capture_video(Broken(images), CaptureParams(), progress=False)
+
+
+@pytest.mark.parametrize("grey", [False, True])
+def test_fused_tracked_path_matches_the_reference(grey: bool) -> None:
+    # The numba kernels (segment_tracked) against the numpy/OpenCV steps they replace.
+    data = [d[0] for d in render_fish_frames(width=W, height=H, fps=30, seconds=1.0, seed=3)]
+    if grey:
+        data = [np.repeat(im.mean(axis=2, keepdims=True).astype(np.uint8), 3, axis=2) for im in data]
+    fused = CaptureSession(W, H, CaptureParams(), seed_frames=data[::3])
+    ref = CaptureSession(W, H, CaptureParams(), seed_frames=data[::3])
+    ref._tracker.fused = False
+    ious = []
+    for i, im in enumerate(data):
+        a, b = fused.process(im, i, i / 30), ref.process(im, i, i / 30)
+        assert a.state == b.state
+        if a.fish_mask is not None:
+            inter = np.count_nonzero((a.fish_mask > 0) & (b.fish_mask > 0))
+            ious.append(inter / max(np.count_nonzero((a.fish_mask > 0) | (b.fish_mask > 0)), 1))
+    assert len(ious) > 0.9 * len(data) and min(ious) > 0.99

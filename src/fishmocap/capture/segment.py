@@ -467,3 +467,551 @@ def mask_contour(mask: np.ndarray) -> np.ndarray | None:
     if len(c) < 3:
         return None
     return c[:, 0, :].astype(np.float64)
+
+
+# ------------------------------------------------------------ fused tracked-frame kernels
+#
+# The tracker's per-frame work (components of the foreground near the fish, Otsu, growth,
+# colour, holes, the allowed-growth cut and the hysteresis) as two numba passes over the
+# crop around the fish instead of ~30 numpy/OpenCV passes. Same steps and order as
+# :func:`segment_object` followed by ``FishTracker._segment_near``; the colour classes are
+# computed only for the pixels the region growing visits (the fish and a one-pixel ring),
+# so an object-coloured region that touches nothing grown from the seed is not considered
+# (the reference path would take it if it were larger than the fish: never seen).
+
+_NB = (-1, -1, -1, 0, -1, 1, 0, -1, 0, 1, 1, -1, 1, 0, 1, 1)  # 8-neighbour offsets (dy, dx)
+
+
+@njit(cache=True, nogil=True)
+def _blob_kernel(fg, gate, min_area, blob, queue):
+    """8-connected components of ``fg``: ``blob`` = the salient ones (>= min_area) with a
+    pixel in ``gate``. Returns (salient components, blob pixels)."""
+    h, w = fg.shape
+    seen = np.zeros((h, w), np.uint8)
+    n_salient = 0
+    n_blob = 0
+    for y0 in range(h):
+        for x0 in range(w):
+            blob[y0, x0] = 0
+    for y0 in range(h):
+        for x0 in range(w):
+            if fg[y0, x0] == 0 or seen[y0, x0]:
+                continue
+            seen[y0, x0] = 1
+            head, tail = 0, 1
+            queue[0] = y0 * w + x0
+            touch = False
+            while head < tail:
+                p = queue[head]
+                head += 1
+                y, x = p // w, p % w
+                if gate[y, x] != 0:
+                    touch = True
+                for k in range(8):
+                    yy, xx = y + _NB[2 * k], x + _NB[2 * k + 1]
+                    if 0 <= yy < h and 0 <= xx < w and fg[yy, xx] != 0 and not seen[yy, xx]:
+                        seen[yy, xx] = 1
+                        queue[tail] = yy * w + xx
+                        tail += 1
+            if tail >= min_area:
+                n_salient += 1
+                if touch:
+                    n_blob += tail
+                    for i in range(tail):
+                        blob[queue[i] // w, queue[i] % w] = 255
+    return n_salient, n_blob
+
+
+@njit(cache=True, nogil=True)
+def _cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change):
+    # As _colour_classes (Horprasert et al. 1999), one pixel. Scalars only: array
+    # arguments would cost reference counting on every call.
+    r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
+    br, bgg, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
+    nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
+    a = (r * br + g * bgg + b * bb) / nb
+    dr, dg, db = r - a * br, g - a * bgg, b - a * bb
+    cd = (dr * dr + dg * dg + db * db) / nb
+    if a < shadow_ratio or (cd > c2 and a < 1.0 - min_change):
+        return np.uint8(2)
+    if a < 1.0 - min_change:
+        return np.uint8(1)
+    return np.uint8(0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _reflect(i, n):
+    # BORDER_REFLECT_101, as cv2.blur.
+    if n == 1:
+        return 0
+    while i < 0 or i >= n:
+        if i < 0:
+            i = -i
+        if i >= n:
+            i = 2 * n - 2 - i
+    return i
+
+
+@njit(cache=True, nogil=True)
+def _median_of_hist(hist, lo, hi):
+    # np.median of the values whose histogram is hist[lo:hi+1] (as _median_u8).
+    n = 0
+    for v in range(lo, hi + 1):
+        n += hist[v]
+    k = (n - 1) // 2
+    c = 0
+    first = -1
+    for v in range(lo, hi + 1):
+        c += hist[v]
+        if first < 0 and c >= k + 1:
+            first = v
+            if n % 2 == 1:
+                return float(v)
+        if first >= 0 and c >= k + 2:
+            return 0.5 * (first + v)
+    return float(first)
+
+
+@njit(cache=True, nogil=True)
+def _otsu_hist(hist):
+    # otsu_threshold's t from a histogram (Eqs. 6, 7, 18, 19; plateau middle).
+    n = 0
+    for v in range(256):
+        n += hist[v]
+    if n == 0:
+        return 0
+    sb = np.zeros(256)
+    mu_t = 0.0
+    for v in range(256):
+        mu_t += v * hist[v] / n
+    om = 0.0
+    mu = 0.0
+    best = 0.0
+    for v in range(256):
+        p = hist[v] / n
+        om += p
+        mu += p * v
+        d = om * (1.0 - om)
+        s = (mu_t * om - mu) ** 2 / d if d > 1e-12 else 0.0
+        sb[v] = s
+        if s > best:
+            best = s
+    lim = best * (1.0 - 1e-9)
+    start = -1
+    end = -1
+    for v in range(256):
+        if sb[v] >= lim:
+            if start < 0:
+                start = v
+                end = v
+            elif v == end + 1:
+                end = v
+            else:
+                break
+    return (start + end) // 2
+
+
+@njit(cache=True, nogil=True)
+def _tracked_kernel(
+    g, seed, region, sup, still, gate, box, sbox, dark, ring, max_growth,
+    use_cls, rgb, bgc, bgg, colour_allowed, shadow_ratio, c2, min_change,
+    hyst_drop, hyst_win, out, stats,
+):
+    """Otsu segmentation around ``seed`` inside ``box`` (x0, y0, x1, y1 of the crop) and
+    the tracker's cut, into ``out`` (crop-sized, 0/255). ``stats``: area, bbox x0 y0 x1 y1,
+    sum x, sum y, contrast, pixels in gate, blob pixels of the shadow colour."""
+    h, w = g.shape
+    bx0, by0, bx1, by1 = box[0], box[1], box[2], box[3]
+    # The seed's box, and the dilated region's (every seed / region / sup pixel is there).
+    sx0, sy0, sx1, sy1 = sbox[0], sbox[1], sbox[2], sbox[3]
+    rx0, ry0 = max(sx0 - ring, 0), max(sy0 - ring, 0)
+    rx1, ry1 = min(sx1 + ring, w), min(sy1 + ring, h)
+    for i in range(stats.shape[0]):
+        stats[i] = 0.0
+    dys = np.array((-1, -1, -1, 0, 0, 1, 1, 1), np.int64)
+    dxs = np.array((-1, 0, 1, -1, 1, -1, 0, 1), np.int64)
+    cls = np.full((h, w), 255, np.uint8)
+    # Blob pixels of the floor's (shadow) colour: the merge test leaves them out.
+    if use_cls and dark:
+        ns = 0
+        for y in range(sy0, sy1):
+            for x in range(sx0, sx1):
+                if sup[y, x] != 0:
+                    c = cls[y, x]
+                    if c == 255:
+                        c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                        cls[y, x] = c
+                    if c == 1:
+                        ns += 1
+        stats[9] = ns
+    # Otsu [26] over the seed's dilated region (segment_object step 1).
+    hist = np.zeros(256, np.int64)
+    n_seed = 0
+    for y in range(ry0, ry1):
+        for x in range(rx0, rx1):
+            if region[y, x] != 0:
+                hist[g[y, x]] += 1
+            if seed[y, x] != 0:
+                n_seed += 1
+    t = _otsu_hist(hist)
+    if dark:
+        n_obj = 0
+        for v in range(0, t + 1):
+            n_obj += hist[v]
+        n_bg = 0
+        for v in range(t + 1, 256):
+            n_bg += hist[v]
+        if n_obj == 0 or n_bg == 0:
+            return
+        bg_level = _median_of_hist(hist, t + 1, 255)
+        contrast = abs(_median_of_hist(hist, 0, t) - bg_level)
+    else:
+        n_obj = 0
+        for v in range(t + 1, 256):
+            n_obj += hist[v]
+        n_bg = 0
+        for v in range(0, t + 1):
+            n_bg += hist[v]
+        if n_obj == 0 or n_bg == 0:
+            return
+        bg_level = _median_of_hist(hist, 0, t)
+        contrast = abs(_median_of_hist(hist, t + 1, 255) - bg_level)
+    stats[7] = contrast
+    # Grow along the object side from the seed (within box).
+    lab = np.zeros((h, w), np.uint8)  # 1 grown, 2 in the candidate, 3/4 component marks
+    queue = np.empty(h * w, np.int32)
+    tail = 0
+    for y in range(sy0, sy1):
+        for x in range(sx0, sx1):
+            v = g[y, x]
+            if seed[y, x] != 0 and ((v <= t) if dark else (v > t)):
+                lab[y, x] = 1
+                queue[tail] = y * w + x
+                tail += 1
+    if tail == 0:
+        return
+    head = 0
+    limit = max_growth * max(n_seed, 1)
+    while head < tail and tail <= limit:
+        p = queue[head]
+        head += 1
+        y, x = p // w, p % w
+        for k in range(8):
+            yy, xx = y + dys[k], x + dxs[k]
+            if by0 <= yy < by1 and bx0 <= xx < bx1 and lab[yy, xx] == 0:
+                v = g[yy, xx]
+                if (v <= t) if dark else (v > t):
+                    lab[yy, xx] = 1
+                    queue[tail] = yy * w + xx
+                    tail += 1
+    if tail > limit:
+        # A textured background: only the object side inside the dilated seed.
+        for i in range(tail):
+            lab[queue[i] // w, queue[i] % w] = 0
+        tail = 0
+        for y in range(ry0, ry1):
+            for x in range(rx0, rx1):
+                v = g[y, x]
+                if region[y, x] != 0 and ((v <= t) if dark else (v > t)):
+                    lab[y, x] = 1
+                    queue[tail] = y * w + x
+                    tail += 1
+    delta = max(3.0, 0.1 * contrast)
+    # Candidate pixels: grown | faint moving | object colour, minus the shadow colour.
+    # lab: 1 = grown, 2 = candidate start (listed in ``starts``).
+    col = use_cls and dark
+    starts = np.empty(h * w, np.int32)
+    n_starts = 0
+    for i in range(tail):
+        p = queue[i]
+        y, x = p // w, p % w
+        keep = True
+        if col:
+            c = cls[y, x]
+            if c == 255:
+                c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                cls[y, x] = c
+            if c == 1 and bgg[y, x] > t:
+                keep = False
+        lab[y, x] = 2 if keep else 0
+        if keep:
+            starts[n_starts] = p
+            n_starts += 1
+    for y in range(sy0, sy1):
+        for x in range(sx0, sx1):
+            if sup[y, x] == 0 or lab[y, x] != 0 or not (by0 <= y < by1 and bx0 <= x < bx1):
+                continue
+            v = g[y, x]
+            if not ((v < bg_level - delta) if dark else (v > bg_level + delta)):
+                continue
+            if col:
+                c = cls[y, x]
+                if c == 255:
+                    c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                    cls[y, x] = c
+                if c == 1 and bgg[y, x] > t:
+                    continue
+            lab[y, x] = 2
+            starts[n_starts] = y * w + x
+            n_starts += 1
+    # Largest 8-connected component of the candidate, grown from its starts (lab 2);
+    # object-coloured pixels join on the way. Marks: 3 = visited.
+    best_start, best_len = 0, 0
+    tail = 0
+    for si in range(n_starts):
+        y0, x0 = starts[si] // w, starts[si] % w
+        if True:
+            if lab[y0, x0] != 2:
+                continue
+            start = tail
+            lab[y0, x0] = 3
+            queue[tail] = y0 * w + x0
+            tail += 1
+            head = start
+            while head < tail:
+                p = queue[head]
+                head += 1
+                y, x = p // w, p % w
+                for k in range(8):
+                    yy, xx = y + dys[k], x + dxs[k]
+                    if not (by0 <= yy < by1 and bx0 <= xx < bx1):
+                        continue
+                    m = lab[yy, xx]
+                    if m == 3:
+                        continue
+                    ok = m == 2
+                    if not ok and col:
+                        c = cls[yy, xx]
+                        if c == 255:
+                            c = _cls_val(rgb[yy, xx, 0], rgb[yy, xx, 1], rgb[yy, xx, 2], bgc[yy, xx, 0], bgc[yy, xx, 1], bgc[yy, xx, 2], shadow_ratio, c2, min_change)
+                            cls[yy, xx] = c
+                        ok = c == 2
+                    if ok:
+                        lab[yy, xx] = 3
+                        queue[tail] = yy * w + xx
+                        tail += 1
+            if tail - start > best_len:
+                best_start, best_len = start, tail - start
+    if best_len == 0:
+        return
+    # M1 into out (255), its bounding box.
+    mx0, my0, mx1, my1 = w, h, -1, -1
+    for i in range(best_start, best_start + best_len):
+        p = queue[i]
+        y, x = p // w, p % w
+        out[y, x] = 255
+        mx0, my0, mx1, my1 = min(mx0, x), min(my0, y), max(mx1, x), max(my1, y)
+    # Fill holes: background 4-connected to the ring around M1's box stays, the rest is
+    # filled. fl: 1 = reached from outside.
+    fx0, fy0, fx1, fy1 = mx0 - 1, my0 - 1, mx1 + 1, my1 + 1
+    fl = np.zeros((fy1 - fy0 + 1, fx1 - fx0 + 1), np.uint8)
+    fh, fw = fl.shape
+    tail = 0
+    for yy in range(fh):
+        for xx in range(fw):
+            if yy == 0 or xx == 0 or yy == fh - 1 or xx == fw - 1:
+                fl[yy, xx] = 1
+                queue[tail] = yy * fw + xx
+                tail += 1
+    head = 0
+    while head < tail:
+        p = queue[head]
+        head += 1
+        yy, xx = p // fw, p % fw
+        for k in (1, 3, 4, 6):
+            ny, nx = yy + dys[k], xx + dxs[k]
+            if 0 <= ny < fh and 0 <= nx < fw and fl[ny, nx] == 0 and out[fy0 + ny, fx0 + nx] == 0:
+                fl[ny, nx] = 1
+                queue[tail] = ny * fw + nx
+                tail += 1
+    # Filled & allowed (support dilated by a cross, the still region, object colour);
+    # then its largest component (lab 4 = candidate, 5 = visited).
+    for y in range(my0, my1 + 1):
+        for x in range(mx0, mx1 + 1):
+            if fl[y - fy0, x - fx0] != 0:
+                out[y, x] = 0
+                continue
+            ok = still[y, x] != 0 or sup[y, x] != 0
+            if not ok:
+                ok = (
+                    (y > 0 and sup[y - 1, x] != 0)
+                    or (y < h - 1 and sup[y + 1, x] != 0)
+                    or (x > 0 and sup[y, x - 1] != 0)
+                    or (x < w - 1 and sup[y, x + 1] != 0)
+                )
+            if not ok and col and colour_allowed:
+                c = cls[y, x]
+                if c == 255:
+                    c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                    cls[y, x] = c
+                ok = c == 2
+            out[y, x] = 255 if ok else 0
+            lab[y, x] = 4 if ok else 0
+    best_start, best_len = 0, 0
+    tail = 0
+    for y0 in range(my0, my1 + 1):
+        for x0 in range(mx0, mx1 + 1):
+            if lab[y0, x0] != 4:
+                continue
+            start = tail
+            lab[y0, x0] = 5
+            queue[tail] = y0 * w + x0
+            tail += 1
+            head = start
+            while head < tail:
+                p = queue[head]
+                head += 1
+                y, x = p // w, p % w
+                for k in range(8):
+                    yy, xx = y + dys[k], x + dxs[k]
+                    if 0 <= yy < h and 0 <= xx < w and lab[yy, xx] == 4:
+                        lab[yy, xx] = 5
+                        queue[tail] = yy * w + xx
+                        tail += 1
+            if tail - start > best_len:
+                best_start, best_len = start, tail - start
+    for y in range(my0, my1 + 1):
+        for x in range(mx0, mx1 + 1):
+            out[y, x] = 0
+    for i in range(best_start, best_start + best_len):
+        p = queue[i]
+        out[p // w, p % w] = 255
+    # Hysteresis (colour, dark fish): weak pixels (darker than the background's colour,
+    # and darker than their hyst_win-square mean by hyst_drop) connected to the fish.
+    tail = best_len
+    for i in range(best_len):
+        queue[i] = queue[best_start + i]
+    if col and colour_allowed and hyst_win > 0:
+        r = hyst_win // 2
+        lim = -hyst_drop * hyst_win * hyst_win
+        head = 0
+        while head < tail:
+            p = queue[head]
+            head += 1
+            y, x = p // w, p % w
+            for k in range(8):
+                yy, xx = y + dys[k], x + dxs[k]
+                if not (0 <= yy < h and 0 <= xx < w) or out[yy, xx] != 0 or lab[yy, xx] == 6:
+                    continue
+                lab[yy, xx] = 6  # tested
+                c = cls[yy, xx]
+                if c == 255:
+                    c = _cls_val(rgb[yy, xx, 0], rgb[yy, xx, 1], rgb[yy, xx, 2], bgc[yy, xx, 0], bgc[yy, xx, 1], bgc[yy, xx, 2], shadow_ratio, c2, min_change)
+                    cls[yy, xx] = c
+                if c == 0:
+                    continue
+                s = 0
+                if r <= yy < h - r and r <= xx < w - r:
+                    for ry in range(yy - r, yy + r + 1):
+                        for rx in range(xx - r, xx + r + 1):
+                            s += g[ry, rx]
+                else:
+                    for dy in range(-r, r + 1):
+                        ry = _reflect(yy + dy, h)
+                        for dx in range(-r, r + 1):
+                            s += g[ry, _reflect(xx + dx, w)]
+                if hyst_win * hyst_win * np.int64(g[yy, xx]) - s < lim:
+                    out[yy, xx] = 255
+                    queue[tail] = yy * w + xx
+                    tail += 1
+    # Stats of the result.
+    sx, sy, ng = 0.0, 0.0, 0
+    mx0, my0, mx1, my1 = w, h, -1, -1
+    for i in range(tail):
+        p = queue[i]
+        y, x = p // w, p % w
+        sx += x
+        sy += y
+        if gate[y, x] != 0:
+            ng += 1
+        mx0, my0, mx1, my1 = min(mx0, x), min(my0, y), max(mx1, x), max(my1, y)
+    stats[0] = tail
+    stats[1], stats[2], stats[3], stats[4] = mx0, my0, mx1 + 1, my1 + 1
+    stats[5], stats[6] = sx, sy
+    stats[8] = ng
+
+
+def tracked_blob(fg: np.ndarray, gate: np.ndarray, min_area: int) -> tuple[np.ndarray, int, int]:
+    """The salient (>= ``min_area``) 8-connected components of ``fg`` with a pixel in
+    ``gate``: (blob 0/255, number of salient components, blob pixels). One numba pass."""
+    h, w = fg.shape
+    blob = np.empty((h, w), np.uint8)
+    queue = np.empty(h * w, np.int32)
+    n_sal, n_blob = _blob_kernel(fg, gate, int(min_area), blob, queue)
+    return blob, int(n_sal), int(n_blob)
+
+
+def segment_tracked(
+    gray: np.ndarray,
+    seed: np.ndarray,
+    support: np.ndarray,
+    still: np.ndarray,
+    gate: np.ndarray,
+    *,
+    polarity: Polarity,
+    ring: int = 4,
+    max_growth: float = 30.0,
+    rgb: np.ndarray | None = None,
+    rgb_background: np.ndarray | None = None,
+    background: np.ndarray | None = None,
+    colour_allowed: bool = True,
+    hysteresis: tuple[float, int] = (6.0, 7),
+    shadow_ratio: float = 0.62,
+    chroma: float = 0.04,
+    min_change: float = 0.05,
+) -> tuple[np.ndarray, dict]:
+    """:func:`segment_object` (no grey shadow split) and the tracker's cut in one pass.
+
+    The mask is Otsu's object class grown from ``seed`` (as :func:`segment_object`, with
+    the colour classes of ``rgb`` against ``rgb_background`` when given, dark fish), its
+    largest component, holes filled, cut to the allowed growth (``support`` dilated by
+    one pixel, ``still``, and with ``colour_allowed`` object-coloured pixels), its largest
+    component, then (colour, ``colour_allowed``) the hysteresis: pixels darker than the
+    background's colour and by ``hysteresis[0]`` grey levels than the mean of their
+    ``hysteresis[1]`` square, connected to the fish, join it.
+
+    Returns
+    -------
+    mask : (H, W) uint8 {0, 255}
+    stats : dict
+        ``area``, ``box`` (x, y, w, h) or None, ``centroid`` (x, y) or None, ``contrast``,
+        ``in_gate`` (mask pixels in ``gate``), ``blob_shadow`` (``support`` pixels of the
+        shadow colour).
+    """
+    h, w = gray.shape
+    out = np.zeros((h, w), np.uint8)
+    stats = np.zeros(10)
+    pts = cv2.findNonZero(seed)
+    if pts is None:
+        out[:] = 0
+        return out, dict(area=0, box=None, centroid=None, contrast=0.0, in_gate=0, blob_shadow=0)
+    bx, by, bw, bh = cv2.boundingRect(pts)
+    pad = max(bw, bh) + ring + 2
+    box = np.array(
+        [max(bx - pad, 0), max(by - pad, 0), min(bx + bw + pad, w), min(by + bh + pad, h)], np.int64
+    )
+    region = cv2.dilate(seed, _kernel(ring))
+    use_cls = rgb is not None and rgb_background is not None and background is not None
+    dummy3 = np.zeros((1, 1, 3), np.uint8)
+    dummy2 = np.zeros((1, 1), np.uint8)
+    _tracked_kernel(
+        gray, seed, region, support, still, gate, box, np.array([bx, by, bx + bw, by + bh], np.int64),
+        polarity == "dark", int(ring), float(max_growth),
+        use_cls,
+        rgb if use_cls else dummy3,
+        rgb_background if use_cls else dummy3,
+        background if use_cls else dummy2,
+        bool(colour_allowed), float(shadow_ratio), float(chroma) ** 2, float(min_change),
+        float(hysteresis[0]), int(hysteresis[1]), out, stats,
+    )
+    area = int(stats[0])
+    box_out = None
+    cen = None
+    if area:
+        x0, y0, x1, y1 = (int(v) for v in stats[1:5])
+        box_out = (x0, y0, x1 - x0, y1 - y0)
+        cen = np.array([stats[5] / area, stats[6] / area])
+    return out, dict(
+        area=area, box=box_out, centroid=cen, contrast=float(stats[7]), in_gate=int(stats[8]),
+        blob_shadow=int(stats[9]),
+    )

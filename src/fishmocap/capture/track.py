@@ -41,6 +41,8 @@ from .segment import (
     labels_touching,
     largest_component,
     segment_object,
+    segment_tracked,
+    tracked_blob,
 )
 
 __all__ = ["FishTracker", "TrackResult"]
@@ -153,6 +155,9 @@ class FishTracker:
         self._bg_gray_crop: np.ndarray | None = None  # the background's grey, same region
         self._bg_src: np.ndarray | None = None
         self._bg_gray: np.ndarray | None = None
+        #: Tracked frames through the fused numba kernels (segment.segment_tracked); False:
+        #: the reference numpy/OpenCV path (same steps; kept for the grey shadow split).
+        self.fused = True
 
     @property
     def polarity(self) -> Polarity | None:
@@ -193,28 +198,39 @@ class FishTracker:
         *,
         merged: bool = False,
         within: tuple[int, int, int, int] | None = None,
+        box: tuple[int, int, int, int] | None = None,
+        centroid: np.ndarray | None = None,
+        area: int | None = None,
     ) -> TrackResult:
-        # ``within``: a region (x0, y0, x1, y1) known to hold the whole mask (no full scan).
-        wx0, wy0, wx1, wy1 = within if within is not None else (0, 0, mask.shape[1], mask.shape[0])
-        bx, by, bw, bh = cv2.boundingRect(cv2.findNonZero(mask[wy0:wy1, wx0:wx1]))
-        bx, by = bx + wx0, by + wy0
+        # ``within``: a region (x0, y0, x1, y1) known to hold the whole mask (no full scan);
+        # ``box``, ``centroid``, ``area``: the mask's, when known already.
+        if box is None:
+            wx0, wy0, wx1, wy1 = within if within is not None else (0, 0, mask.shape[1], mask.shape[0])
+            bx, by, bw, bh = cv2.boundingRect(cv2.findNonZero(mask[wy0:wy1, wx0:wx1]))
+            bx, by = bx + wx0, by + wy0
+        else:
+            bx, by, bw, bh = box
         pad = self._margin() + 1
         h, w = mask.shape
         fx0, fy0 = max(bx - pad, 0), max(by - pad, 0)
         fx1, fy1 = min(bx + bw + pad, w), min(by + bh + pad, h)
-        m = mask[fy0:fy1, fx0:fx1] > 0
         if merged:
             # Measurements are polluted: keep velocity, reference size and clean shape.
             self._merged_for += 1
         else:
-            ys, xs = np.nonzero(m)
-            c = np.array([xs.mean() + fx0, ys.mean() + fy0])
+            if centroid is None or area is None:
+                m = mask[fy0:fy1, fx0:fx1] > 0
+                ys, xs = np.nonzero(m)
+                c = np.array([xs.mean() + fx0, ys.mean() + fy0])
+                area = int(m.sum())
+            else:
+                c = np.asarray(centroid, np.float64)
             if self._centroid is not None and self._missing == 0 and state != "acquired":
                 self._velocity = 0.5 * self._velocity + 0.5 * (c - self._centroid)
             else:
                 self._velocity = np.zeros(2)
             self._centroid = c
-            self._area = int(m.sum())
+            self._area = int(area)
             # Slowly adapting reference size: a sudden growth is a merge, not the fish.
             border = bx == 0 or by == 0 or bx + bw == w or by + bh == h
             if state == "acquired" or self._at_border:
@@ -307,6 +323,8 @@ class FishTracker:
         if self._mask is not None and not (first and self.select is not None):
             self._classes = None
             roi = self._roi(gray.shape)
+            if self.fused and (self.shadow is False or (colour and self._polarity == "dark")):
+                return self._follow_fused(gray, foreground, roi, rgb if colour else None, rgb_background)
             if colour:
                 x0, y0, x1, y1 = roi
                 assert rgb is not None and rgb_background is not None
@@ -441,6 +459,70 @@ class FishTracker:
         full[y0:y1, x0:x1] = mask
         state = "tracked" if moved else "held"
         return self._commit(full, state, n_comp, merged=merged, within=roi)
+
+    def _follow_fused(
+        self,
+        gray_full: np.ndarray,
+        fg_full: np.ndarray,
+        roi: tuple[int, int, int, int],
+        rgb: np.ndarray | None,
+        rgb_background: np.ndarray | None,
+    ) -> TrackResult:
+        """:meth:`_follow` through two numba passes over the crop (tracked_blob,
+        segment_tracked): the same steps, colour classes only where the growth looks."""
+        assert self._mask is not None and self._polarity is not None
+        assert self._clean_mask is not None
+        x0, y0, x1, y1 = roi
+        gray = gray_full[y0:y1, x0:x1]
+        colour = {}
+        if rgb is not None and rgb_background is not None and self._polarity == "dark":
+            assert self._bg_gray is not None
+            colour = dict(
+                rgb=rgb[y0:y1, x0:x1], rgb_background=rgb_background[y0:y1, x0:x1],
+                background=self._bg_gray[y0:y1, x0:x1],
+            )
+        dx, dy = (int(round(v)) for v in self._velocity)
+        pred = _shift(self._mask[y0:y1, x0:x1], dx, dy)
+        gate = cv2.dilate(pred, _disc(self._margin()))
+        slack = _disc(int(np.ceil(np.hypot(*self._velocity))) + 2)
+        blob, n_comp, blob_px = tracked_blob(fg_full[y0:y1, x0:x1], gate, self.min_area)
+        still = cv2.dilate(pred, slack)
+        mask, st = segment_tracked(
+            gray, cv2.bitwise_or(blob, pred), blob, still, gate, polarity=self._polarity,
+            hysteresis=(HYSTERESIS_DROP, HYSTERESIS_WINDOW), **colour,
+        )
+        limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
+        merged = bool(blob_px - st["blob_shadow"] > limit or st["area"] > limit)
+        if merged:
+            # Touching debris or another fish: keep to the last clean shape, moved on at the
+            # last clean velocity, until the two separate again (as _follow).
+            age = self._merged_for + 1
+            sx, sy = (int(round(v * age)) for v in self._velocity)
+            clean = cv2.dilate(_shift(self._clean_mask[y0:y1, x0:x1], sx, sy), slack)
+            blob = cv2.bitwise_and(blob, clean)
+            mask, st = segment_tracked(
+                gray, cv2.bitwise_or(blob, clean), blob, clean, gate, polarity=self._polarity,
+                colour_allowed=False, **colour,
+            )
+        area = st["area"]
+        ok = (
+            area > 0
+            and st["contrast"] >= self.min_contrast
+            and area >= self.min_area
+            and area >= 0.35 * self._ref_area
+            and st["in_gate"] >= 0.5 * area
+        )
+        if not ok:
+            self._velocity = np.zeros(2)
+            return self._lose(n_comp)
+        full = np.zeros_like(gray_full)
+        full[y0:y1, x0:x1] = mask
+        bx, by, bw, bh = st["box"]
+        state = "tracked" if blob_px > 0 else "held"
+        return self._commit(
+            full, state, n_comp, merged=merged, box=(bx + x0, by + y0, bw, bh),
+            centroid=st["centroid"] + np.array([x0, y0]), area=area,
+        )
 
     def _segment_near(
         self,
