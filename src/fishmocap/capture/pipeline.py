@@ -160,7 +160,9 @@ class CaptureResult:
     pose : FishPose or None
         Source pixels; None when the fish is not tracked in this frame.
     mask : (h, w) uint8 {0, 255}
-        The opened foreground mask at processing scale (what the background method found).
+        The foreground mask at processing scale (what the background method found), opened
+        where the tracker looked: the whole frame while searching, the crop around the
+        fish while tracking (outside it as the background method gave it).
     contour : (K, 2) float64 or None
         The fish's closed contour, source pixels (also when feature extraction failed).
     timings : dict of str to float
@@ -320,7 +322,14 @@ class CaptureSession:
             self._live_seed(gray)
         fg = self._bg.apply(gray, freeze=self._freeze)
         t1 = _time.perf_counter()
-        fg = open_mask(fg, radius=self.params.opening)  # §IV: opening against salt and pepper
+        # §IV: opening against salt and pepper, only where the tracker looks (the crop
+        # around a tracked fish; the whole frame while searching).
+        roi = self._tracker.search_region(fg.shape)
+        if roi is None:
+            fg = open_mask(fg, radius=self.params.opening)
+        else:
+            x0, y0, x1, y1 = roi
+            fg[y0:y1, x0:x1] = open_mask(fg[y0:y1, x0:x1], radius=self.params.opening)
         if self._bg_rgb is not None:
             tr = self._tracker.update(gray, fg, index, rgb=self._rgb(image), rgb_background=self._bg_rgb)
         else:

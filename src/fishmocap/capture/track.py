@@ -396,6 +396,13 @@ class FishTracker:
                 return self._commit(mask, "acquired", len(comps))
         return self._lose(len(comps), "searching" if not self._ever else "lost")
 
+    def search_region(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
+        """(x0, y0, x1, y1) of the crop the next :meth:`update` looks at, or None when it
+        searches the whole frame (so the caller may prepare only that crop)."""
+        if self._mask is None or (self._first and self.select is not None):
+            return None
+        return self._roi(shape)
+
     def _roi(self, shape: tuple[int, int]) -> tuple[int, int, int, int]:
         """Region the fish can be in this frame: its last box, grown by speed and size."""
         assert self._box is not None
