@@ -9,8 +9,8 @@ import pytest
 from fishmocap.capture.background import (
     BACKGROUND_METHODS,
     BackgroundError,
-    ViBeBackground,
     MedianBackground,
+    ViBeBackground,
     make_background,
     median_image,
     stack_median,

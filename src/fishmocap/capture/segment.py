@@ -613,9 +613,29 @@ def _otsu_hist(hist):
 
 @njit(cache=True, nogil=True)
 def _tracked_kernel(
-    g, seed, region, sup, still, gate, box, sbox, dark, ring, max_growth,
-    use_cls, rgb, bgc, bgg, colour_allowed, shadow_ratio, c2, min_change,
-    hyst_drop, hyst_win, out, stats,
+    g,
+    seed,
+    region,
+    sup,
+    still,
+    gate,
+    box,
+    sbox,
+    dark,
+    ring,
+    max_growth,
+    use_cls,
+    rgb,
+    bgc,
+    bgg,
+    colour_allowed,
+    shadow_ratio,
+    c2,
+    min_change,
+    hyst_drop,
+    hyst_win,
+    out,
+    stats,
 ):
     """Otsu segmentation around ``seed`` inside ``box`` (x0, y0, x1, y1 of the crop) and
     the tracker's cut, into ``out`` (crop-sized, 0/255). ``stats``: area, bbox x0 y0 x1 y1,
@@ -639,7 +659,17 @@ def _tracked_kernel(
                 if sup[y, x] != 0:
                     c = cls[y, x]
                     if c == 255:
-                        c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                        c = _cls_val(
+                            rgb[y, x, 0],
+                            rgb[y, x, 1],
+                            rgb[y, x, 2],
+                            bgc[y, x, 0],
+                            bgc[y, x, 1],
+                            bgc[y, x, 2],
+                            shadow_ratio,
+                            c2,
+                            min_change,
+                        )
                         cls[y, x] = c
                     if c == 1:
                         ns += 1
@@ -729,7 +759,17 @@ def _tracked_kernel(
         if col:
             c = cls[y, x]
             if c == 255:
-                c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                c = _cls_val(
+                    rgb[y, x, 0],
+                    rgb[y, x, 1],
+                    rgb[y, x, 2],
+                    bgc[y, x, 0],
+                    bgc[y, x, 1],
+                    bgc[y, x, 2],
+                    shadow_ratio,
+                    c2,
+                    min_change,
+                )
                 cls[y, x] = c
             if c == 1 and bgg[y, x] > t:
                 keep = False
@@ -747,7 +787,17 @@ def _tracked_kernel(
             if col:
                 c = cls[y, x]
                 if c == 255:
-                    c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                    c = _cls_val(
+                        rgb[y, x, 0],
+                        rgb[y, x, 1],
+                        rgb[y, x, 2],
+                        bgc[y, x, 0],
+                        bgc[y, x, 1],
+                        bgc[y, x, 2],
+                        shadow_ratio,
+                        c2,
+                        min_change,
+                    )
                     cls[y, x] = c
                 if c == 1 and bgg[y, x] > t:
                     continue
@@ -783,7 +833,17 @@ def _tracked_kernel(
                     if not ok and col:
                         c = cls[yy, xx]
                         if c == 255:
-                            c = _cls_val(rgb[yy, xx, 0], rgb[yy, xx, 1], rgb[yy, xx, 2], bgc[yy, xx, 0], bgc[yy, xx, 1], bgc[yy, xx, 2], shadow_ratio, c2, min_change)
+                            c = _cls_val(
+                                rgb[yy, xx, 0],
+                                rgb[yy, xx, 1],
+                                rgb[yy, xx, 2],
+                                bgc[yy, xx, 0],
+                                bgc[yy, xx, 1],
+                                bgc[yy, xx, 2],
+                                shadow_ratio,
+                                c2,
+                                min_change,
+                            )
                             cls[yy, xx] = c
                         ok = c == 2
                     if ok:
@@ -842,7 +902,17 @@ def _tracked_kernel(
             if not ok and col and colour_allowed:
                 c = cls[y, x]
                 if c == 255:
-                    c = _cls_val(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bgc[y, x, 0], bgc[y, x, 1], bgc[y, x, 2], shadow_ratio, c2, min_change)
+                    c = _cls_val(
+                        rgb[y, x, 0],
+                        rgb[y, x, 1],
+                        rgb[y, x, 2],
+                        bgc[y, x, 0],
+                        bgc[y, x, 1],
+                        bgc[y, x, 2],
+                        shadow_ratio,
+                        c2,
+                        min_change,
+                    )
                     cls[y, x] = c
                 ok = c == 2
             out[y, x] = 255 if ok else 0
@@ -896,7 +966,17 @@ def _tracked_kernel(
                 lab[yy, xx] = 6  # tested
                 c = cls[yy, xx]
                 if c == 255:
-                    c = _cls_val(rgb[yy, xx, 0], rgb[yy, xx, 1], rgb[yy, xx, 2], bgc[yy, xx, 0], bgc[yy, xx, 1], bgc[yy, xx, 2], shadow_ratio, c2, min_change)
+                    c = _cls_val(
+                        rgb[yy, xx, 0],
+                        rgb[yy, xx, 1],
+                        rgb[yy, xx, 2],
+                        bgc[yy, xx, 0],
+                        bgc[yy, xx, 1],
+                        bgc[yy, xx, 2],
+                        shadow_ratio,
+                        c2,
+                        min_change,
+                    )
                     cls[yy, xx] = c
                 if c == 0:
                     continue
@@ -995,14 +1075,29 @@ def segment_tracked(
     dummy3 = np.zeros((1, 1, 3), np.uint8)
     dummy2 = np.zeros((1, 1), np.uint8)
     _tracked_kernel(
-        gray, seed, region, support, still, gate, box, np.array([bx, by, bx + bw, by + bh], np.int64),
-        polarity == "dark", int(ring), float(max_growth),
+        gray,
+        seed,
+        region,
+        support,
+        still,
+        gate,
+        box,
+        np.array([bx, by, bx + bw, by + bh], np.int64),
+        polarity == "dark",
+        int(ring),
+        float(max_growth),
         use_cls,
         rgb if use_cls else dummy3,
         rgb_background if use_cls else dummy3,
         background if use_cls else dummy2,
-        bool(colour_allowed), float(shadow_ratio), float(chroma) ** 2, float(min_change),
-        float(hysteresis[0]), int(hysteresis[1]), out, stats,
+        bool(colour_allowed),
+        float(shadow_ratio),
+        float(chroma) ** 2,
+        float(min_change),
+        float(hysteresis[0]),
+        int(hysteresis[1]),
+        out,
+        stats,
     )
     area = int(stats[0])
     box_out = None
@@ -1012,6 +1107,10 @@ def segment_tracked(
         box_out = (x0, y0, x1 - x0, y1 - y0)
         cen = np.array([stats[5] / area, stats[6] / area])
     return out, dict(
-        area=area, box=box_out, centroid=cen, contrast=float(stats[7]), in_gate=int(stats[8]),
+        area=area,
+        box=box_out,
+        centroid=cen,
+        contrast=float(stats[7]),
+        in_gate=int(stats[8]),
         blob_shadow=int(stats[9]),
     )

@@ -485,7 +485,8 @@ class FishTracker:
         if rgb is not None and rgb_background is not None and self._polarity == "dark":
             assert self._bg_gray is not None
             colour = dict(
-                rgb=rgb[y0:y1, x0:x1], rgb_background=rgb_background[y0:y1, x0:x1],
+                rgb=rgb[y0:y1, x0:x1],
+                rgb_background=rgb_background[y0:y1, x0:x1],
                 background=self._bg_gray[y0:y1, x0:x1],
             )
         dx, dy = (int(round(v)) for v in self._velocity)
@@ -495,8 +496,14 @@ class FishTracker:
         blob, n_comp, blob_px = tracked_blob(fg_full[y0:y1, x0:x1], gate, self.min_area)
         still = cv2.dilate(pred, slack)
         mask, st = segment_tracked(
-            gray, cv2.bitwise_or(blob, pred), blob, still, gate, polarity=self._polarity,
-            hysteresis=(HYSTERESIS_DROP, HYSTERESIS_WINDOW), **colour,
+            gray,
+            cv2.bitwise_or(blob, pred),
+            blob,
+            still,
+            gate,
+            polarity=self._polarity,
+            hysteresis=(HYSTERESIS_DROP, HYSTERESIS_WINDOW),
+            **colour,
         )
         limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
         merged = bool(blob_px - st["blob_shadow"] > limit or st["area"] > limit)
@@ -508,8 +515,14 @@ class FishTracker:
             clean = cv2.dilate(_shift(self._clean_mask[y0:y1, x0:x1], sx, sy), slack)
             blob = cv2.bitwise_and(blob, clean)
             mask, st = segment_tracked(
-                gray, cv2.bitwise_or(blob, clean), blob, clean, gate, polarity=self._polarity,
-                colour_allowed=False, **colour,
+                gray,
+                cv2.bitwise_or(blob, clean),
+                blob,
+                clean,
+                gate,
+                polarity=self._polarity,
+                colour_allowed=False,
+                **colour,
             )
         area = st["area"]
         ok = (
@@ -527,8 +540,13 @@ class FishTracker:
         bx, by, bw, bh = st["box"]
         state = "tracked" if blob_px > 0 else "held"
         return self._commit(
-            full, state, n_comp, merged=merged, box=(bx + x0, by + y0, bw, bh),
-            centroid=st["centroid"] + np.array([x0, y0]), area=area,
+            full,
+            state,
+            n_comp,
+            merged=merged,
+            box=(bx + x0, by + y0, bw, bh),
+            centroid=st["centroid"] + np.array([x0, y0]),
+            area=area,
         )
 
     def _segment_near(
