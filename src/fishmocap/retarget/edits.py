@@ -143,9 +143,7 @@ def edit_weight(edit: PoseEdit, frame: float | np.ndarray) -> float | np.ndarray
     if edit.span == 0.0:
         w = (d < 1e-9).astype(np.float64)
     elif edit.falloff == "cosine":
-        w = np.where(
-            d < edit.span, 0.5 * (1.0 + np.cos(np.pi * np.minimum(d / edit.span, 1.0))), 0.0
-        )
+        w = np.where(d < edit.span, 0.5 * (1.0 + np.cos(np.pi * np.minimum(d / edit.span, 1.0))), 0.0)
     else:
         w = np.clip(1.0 - d / edit.span, 0.0, 1.0)
     return float(w) if np.ndim(w) == 0 else w

@@ -109,9 +109,7 @@ class DeformationError(FishmocapError, ValueError):
 def _as_xy(name: str, value: object, *, min_len: int = 1) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < min_len:
-        raise DeformationError(
-            f"{name}: expected an (N, 2) array with N >= {min_len}, got shape {arr.shape}"
-        )
+        raise DeformationError(f"{name}: expected an (N, 2) array with N >= {min_len}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise DeformationError(f"{name}: contains non-finite coordinates")
     return arr
@@ -170,8 +168,7 @@ class MLSDeformer:
         extent = float(np.ptp(p, axis=0).max()) if len(p) > 1 else 0.0
         if extent <= 0.0:
             raise DeformationError(
-                f"rest_controls: expected at least 2 distinct control points, got {len(p)} "
-                "coinciding ones"
+                f"rest_controls: expected at least 2 distinct control points, got {len(p)} coinciding ones"
             )
         # Squared distances in units of the control extent: weights are scale-free and
         # stay far from overflow for any alpha used in practice.

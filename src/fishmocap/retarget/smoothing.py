@@ -203,9 +203,7 @@ class ConstantVelocityKalman:
         if np.any(~np.isfinite(a)) or np.any(a < 0) or np.any(~np.isfinite(r)) or np.any(r < 0):
             raise SmoothingError("process_noise, measurement_noise: expected numbers >= 0")
         self.dim, self.dt = dim, float(dt)
-        self._q = a[:, None, None] ** 2 * np.array(
-            [[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]]
-        )  # (D, 2, 2)
+        self._q = a[:, None, None] ** 2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])  # (D, 2, 2)
         self._r2 = r**2
         self._f = np.array([[1.0, dt], [0.0, 1.0]])
         self.x: np.ndarray | None = None  # (D, 2)
@@ -271,9 +269,7 @@ def kalman_smooth(
     """
     v = _as_values(values)
     n, d = v.shape
-    kf = ConstantVelocityKalman(
-        d, dt=dt, process_noise=process_noise, measurement_noise=measurement_noise
-    )
+    kf = ConstantVelocityKalman(d, dt=dt, process_noise=process_noise, measurement_noise=measurement_noise)
     out = np.empty_like(v)
     if not backward:
         for i in range(n):

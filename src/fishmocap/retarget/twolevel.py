@@ -292,8 +292,23 @@ def _count_folded_in(xy, tris, inv_rest, min_ratio, tlist, nt):  # pragma: no co
 
 @numba.njit(cache=True, nogil=True)
 def _untangle(
-    out, tris, inv_rest, min_ratio, adj_ptr, adj_idx, vt_ptr, vt_idx, interior,
-    inv_deg, rings, max_iter, grows, check_every, patience, budget, omega,
+    out,
+    tris,
+    inv_rest,
+    min_ratio,
+    adj_ptr,
+    adj_idx,
+    vt_ptr,
+    vt_idx,
+    interior,
+    inv_deg,
+    rings,
+    max_iter,
+    grows,
+    check_every,
+    patience,
+    budget,
+    omega,
 ):  # pragma: no cover - numba
     """FoldGuard's relaxation in place on ``out``; returns the folded triangles left."""
     nv, nt_all = out.shape[0], tris.shape[0]
