@@ -234,7 +234,7 @@ def export_glb(
     *,
     metres_per_unit: float = 1e-3,
     tolerance: float = 5e-4,
-    max_targets: int = 48,
+    max_targets: int = 96,
     name: str = "fish",
 ) -> GlbInfo:
     """Write ``model`` and its animation as one glTF 2.0 binary file (atomic).
