@@ -25,6 +25,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
+import numba
 import numpy as np
 
 from ..errors import FeatureError
@@ -166,6 +169,94 @@ def efd_reconstruct(
     return np.column_stack([x, y])
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _smooth_kernel(c: np.ndarray, harmonics: int) -> np.ndarray:  # pragma: no cover - compiled
+    """:func:`efd_coefficients` then :func:`efd_reconstruct` at the points' own parameters,
+    in one pass. ``c`` (K, 2) finite with a positive perimeter.
+
+    The phases at the segment ends are the reconstruction's phases too (point ``p`` sits
+    at ``t_{p-1}``), so one table of ``cos/sin(k ω t_p)`` serves Eqs. 4-5 and Eq. 2; only
+    the first harmonic calls cos/sin, ``k > 1`` follow by the angle-addition recurrence
+    (a few ulps from direct evaluation for the handful of harmonics used).
+    """
+    k_pts = c.shape[0]
+    s = harmonics
+    dx = np.empty(k_pts)
+    dy = np.empty(k_pts)
+    dt = np.empty(k_pts)
+    t_end = np.empty(k_pts)
+    acc = 0.0
+    # np.diff(c, append=c[:1]): segment p joins point p to p+1 (p = 0..K-1), p = K-1 closes
+    for p in range(k_pts):
+        q = p + 1 if p + 1 < k_pts else 0
+        dx[p] = c[q, 0] - c[p, 0]
+        dy[p] = c[q, 1] - c[p, 1]
+        dt[p] = math.hypot(dx[p], dy[p])
+        acc += dt[p]
+        t_end[p] = acc
+    T = t_end[k_pts - 1]
+    if not T > 0.0:
+        return np.full((k_pts, 2), np.nan)
+    w = 2.0 * np.pi / T
+    # cos/sin(k ω t) at t = 0, t_end[0], ..., t_end[K-1]; row 0 is t = 0.
+    cs = np.empty((k_pts + 1, s))
+    sn = np.empty((k_pts + 1, s))
+    for p in range(k_pts + 1):
+        ph = 0.0 if p == 0 else t_end[p - 1] * w
+        c1, s1 = math.cos(ph), math.sin(ph)
+        cs[p, 0], sn[p, 0] = c1, s1
+        for j in range(1, s):
+            cs[p, j] = cs[p, j - 1] * c1 - sn[p, j - 1] * s1
+            sn[p, j] = sn[p, j - 1] * c1 + cs[p, j - 1] * s1
+    sa = np.zeros(s)
+    sb = np.zeros(s)
+    sc = np.zeros(s)
+    sd = np.zeros(s)
+    a0 = 0.0
+    c0 = 0.0
+    cumx = 0.0
+    cumy = 0.0
+    for p in range(k_pts):
+        t1 = t_end[p]
+        t0 = t1 - dt[p]
+        if dt[p] > 0.0:
+            rx, ry = dx[p] / dt[p], dy[p] / dt[p]
+        else:
+            rx, ry = 0.0, 0.0
+        for j in range(s):
+            dc = cs[p + 1, j] - cs[p, j]
+            ds = sn[p + 1, j] - sn[p, j]
+            sa[j] += rx * dc
+            sb[j] += rx * ds
+            sc[j] += ry * dc
+            sd[j] += ry * ds
+        # Eq. 6 (ζ) and Eq. 3
+        zx = cumx - rx * t0
+        zy = cumy - ry * t0
+        a0 += rx / 2.0 * (t1 * t1 - t0 * t0) + zx * dt[p]
+        c0 += ry / 2.0 * (t1 * t1 - t0 * t0) + zy * dt[p]
+        cumx += dx[p]
+        cumy += dy[p]
+    a0 = a0 / T + c[0, 0]
+    c0 = c0 / T + c[0, 1]
+    for j in range(s):
+        kk = j + 1.0
+        scale = T / (2.0 * kk * kk * np.pi * np.pi)  # Eqs. 4, 5
+        sa[j] *= scale
+        sb[j] *= scale
+        sc[j] *= scale
+        sd[j] *= scale
+    out = np.empty((k_pts, 2))
+    for p in range(k_pts):  # Eq. 2 at t_p (row p of the table: t_0 = 0, t_p = t_end[p-1])
+        x, y = 0.0, 0.0
+        for j in range(s):
+            x += cs[p, j] * sa[j] + sn[p, j] * sb[j]
+            y += cs[p, j] * sc[j] + sn[p, j] * sd[j]
+        out[p, 0] = a0 + x
+        out[p, 1] = c0 + y
+    return out
+
+
 def efd_smooth(contour: np.ndarray, *, harmonics: int = 5) -> np.ndarray:
     """The smooth contour of §IV C: the first ``harmonics`` harmonics at the original points.
 
@@ -179,6 +270,14 @@ def efd_smooth(contour: np.ndarray, *, harmonics: int = 5) -> np.ndarray:
     Returns
     -------
     (K, 2) float64
-        Point ``i`` is the reconstruction at point ``i``'s arc-length parameter.
+        Point ``i`` is the reconstruction at point ``i``'s arc-length parameter; equal to
+        ``efd_reconstruct(efd_coefficients(contour, harmonics=S))`` to rounding (one
+        compiled pass, see :func:`_smooth_kernel`).
     """
-    return efd_reconstruct(efd_coefficients(contour, harmonics=harmonics))
+    if int(harmonics) < 1:
+        raise ValueError(f"harmonics: expected an integer >= 1, got {harmonics!r}")
+    c = np.ascontiguousarray(_check_contour(contour))
+    out = _smooth_kernel(c, int(harmonics))
+    if not np.isfinite(out[0, 0]):  # zero perimeter: T = 0
+        raise FeatureError("contour: has zero perimeter (all points coincide)")
+    return out
