@@ -20,16 +20,17 @@ junction of a fin whose edge bows outward (D), and the caudal fork from the conv
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any
+
+import math
 
 import cv2
 import numba
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError  # type: ignore[import-untyped]
 
 from ..errors import FeatureError
 from ..motion import FishPose
-from .efd import efd_smooth
+from .efd import _check_contour, _smooth_kernel
 
 __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 
@@ -79,55 +80,821 @@ def _validate(contour: Any) -> np.ndarray:
     return c
 
 
-def _polygon_pca(c: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+# ----------------------------------------------------------------------------- kernels
+#
+# Every per-point loop of the extraction is compiled (numba, nogil). Each kernel follows
+# the numpy expression it replaces operation for operation (same formulas and order, the
+# same first-maximum / last-tie rules, numpy's pairwise summation where a ``.sum()`` fed a
+# decision), so the results equal the former numpy code to rounding (see
+# benchmarks/bench_features.py, which runs the former implementation side by side).
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+@numba.njit(**_JIT)
+def _pw_block(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """numpy's pairwise-summation leaf (n <= 128): 8 interleaved accumulators."""
+    if n < 8:
+        r = -0.0
+        for i in range(lo, lo + n):
+            r += a[i]
+        return r
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    m = n - n % 8
+    while i < m:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@numba.njit(**_JIT)
+def _pw_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
+    """numpy's pairwise summation of ``a[lo:lo+n]`` (bitwise the same as ``ndarray.sum``):
+    halves (the first a multiple of 8) summed separately above 128 elements. Iterative (an
+    explicit stack: numba's cache does not keep recursive functions)."""
+    if n <= 128:
+        return _pw_block(a, lo, n)
+    t_lo = np.empty(192, np.int64)
+    t_n = np.empty(192, np.int64)
+    t_ph = np.empty(192, np.int64)
+    vals = np.empty(96)
+    nt = 1
+    nv = 0
+    t_lo[0], t_n[0], t_ph[0] = lo, n, 0
+    while nt > 0:
+        nt -= 1
+        tl, tn, ph = t_lo[nt], t_n[nt], t_ph[nt]
+        if tn <= 128:
+            vals[nv] = _pw_block(a, tl, tn)
+            nv += 1
+        elif ph == 1:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        else:
+            n2 = tn // 2
+            n2 -= n2 % 8
+            t_lo[nt], t_n[nt], t_ph[nt] = tl, tn, 1
+            t_lo[nt + 1], t_n[nt + 1], t_ph[nt + 1] = tl + n2, tn - n2, 0
+            t_lo[nt + 2], t_n[nt + 2], t_ph[nt + 2] = tl, n2, 0
+            nt += 3
+    return vals[0]
+
+
+@numba.njit(**_JIT)
+def _interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:  # pragma: no cover - compiled
+    """``np.interp(x, xp, fp)`` for one ``x`` (numpy's rules: the last ``xp[j] <= x``, exact
+    hits return ``fp[j]``, the NaN fallbacks)."""
+    n = xp.shape[0]
+    if x != x:
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if lo == n - 1 or xp[lo] == x:
+        return fp[lo]
+    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
+    r = slope * (x - xp[lo]) + fp[lo]
+    if r != r:
+        r = slope * (x - xp[lo + 1]) + fp[lo + 1]
+        if r != r and fp[lo] == fp[lo + 1]:
+            r = fp[lo]
+    return r
+
+
+@numba.njit(**_JIT)
+def _at_len(poly: np.ndarray, cum: np.ndarray, w: float) -> tuple[float, float]:  # pragma: no cover
+    return _interp(w, cum, poly[:, 0]), _interp(w, cum, poly[:, 1])
+
+
+@numba.njit(**_JIT)
+def _at_lengths(poly: np.ndarray, cum: np.ndarray, w: np.ndarray) -> np.ndarray:  # pragma: no cover
+    out = np.empty((w.shape[0], 2))
+    px = np.ascontiguousarray(poly[:, 0])
+    py = np.ascontiguousarray(poly[:, 1])
+    for i in range(w.shape[0]):
+        out[i, 0] = _interp(w[i], cum, px)
+        out[i, 1] = _interp(w[i], cum, py)
+    return out
+
+
+@numba.njit(**_JIT)
+def _cumlen_k(p: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    n = p.shape[0]
+    out = np.empty(n)
+    out[0] = 0.0
+    acc = 0.0
+    for i in range(1, n):
+        acc += math.hypot(p[i, 0] - p[i - 1, 0], p[i, 1] - p[i - 1, 1])
+        out[i] = acc
+    return out
+
+
+@numba.njit(**_JIT)
+def _contour_arc(c: np.ndarray) -> tuple[np.ndarray, float]:  # pragma: no cover - compiled
+    """Arc length ``s`` (K,) of each point along the closed contour, and the perimeter."""
+    k = c.shape[0]
+    s = np.empty(k)
+    s[0] = 0.0
+    acc = 0.0
+    for i in range(1, k):
+        acc += math.hypot(c[i, 0] - c[i - 1, 0], c[i, 1] - c[i - 1, 1])
+        s[i] = acc
+    total = acc + math.hypot(c[0, 0] - c[k - 1, 0], c[0, 1] - c[k - 1, 1])
+    return s, total
+
+
+@numba.njit(**_JIT)
+def _pca_kernel(c: np.ndarray) -> tuple[float, float, float, float]:  # pragma: no cover
     """§IV A with exact area moments of the polygon (Green's theorem).
 
     The paper takes PCA of the pixels inside the contour; the polygon's area moments are
     the same quantities without the pixel discretisation (they differ from pixel sums by
     O(1 px) on the mean and by the 1/12 px² variance of a unit pixel).
 
-    Returns the signed area (image coords, negative for head→left→tail→right), the
-    barycentre (2,) and the unit major eigenvector (2,).
+    Returns twice the signed area (image coords, negative for head→left→tail→right), the
+    barycentre (x, y) and the major eigenvector's angle θ (NaN for zero area).
     """
-    ref = c.mean(axis=0)
-    x, y = (c - ref).T
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cr = x * yn - xn * y
-    a2 = cr.sum()  # twice the signed area
+    k = c.shape[0]
+    rx, ry = 0.0, 0.0
+    for i in range(k):  # c.mean(axis=0): sequential over rows
+        rx += c[i, 0]
+        ry += c[i, 1]
+    rx /= k
+    ry /= k
+    x = np.empty(k)
+    y = np.empty(k)
+    for i in range(k):
+        x[i] = c[i, 0] - rx
+        y[i] = c[i, 1] - ry
+    cr = np.empty(k)
+    tx = np.empty(k)
+    ty = np.empty(k)
+    txx = np.empty(k)
+    tyy = np.empty(k)
+    txy = np.empty(k)
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        xi, yi, xn, yn = x[i], y[i], x[j], y[j]
+        r = xi * yn - xn * yi
+        cr[i] = r
+        tx[i] = (xi + xn) * r
+        ty[i] = (yi + yn) * r
+        txx[i] = (xi * xi + xi * xn + xn * xn) * r
+        tyy[i] = (yi * yi + yi * yn + yn * yn) * r
+        txy[i] = (xi * yn + 2.0 * xi * yi + 2.0 * xn * yn + xn * yi) * r
+    a2 = _pw_sum(cr, 0, k)
     if not abs(a2) > 0.0:
-        return 0.0, ref, np.array([1.0, 0.0])
-    cx = ((x + xn) * cr).sum() / (3.0 * a2)
-    cy = ((y + yn) * cr).sum() / (3.0 * a2)
-    sxx = ((x * x + x * xn + xn * xn) * cr).sum() / (6.0 * a2) - cx * cx
-    syy = ((y * y + y * yn + yn * yn) * cr).sum() / (6.0 * a2) - cy * cy
-    sxy = ((x * yn + 2.0 * x * y + 2.0 * xn * yn + xn * y) * cr).sum() / (12.0 * a2) - cx * cy
-    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # major eigenvector of the covariance
-    return 0.5 * float(a2), ref + np.array([cx, cy]), np.array([np.cos(theta), np.sin(theta)])
+        return 0.0, rx, ry, np.nan
+    cx = _pw_sum(tx, 0, k) / (3.0 * a2)
+    cy = _pw_sum(ty, 0, k) / (3.0 * a2)
+    sxx = _pw_sum(txx, 0, k) / (6.0 * a2) - cx * cx
+    syy = _pw_sum(tyy, 0, k) / (6.0 * a2) - cy * cy
+    sxy = _pw_sum(txy, 0, k) / (12.0 * a2) - cx * cy
+    return a2, rx + cx, ry + cy, 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+
+
+@numba.njit(**_JIT)
+def _local_centre_k(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float) -> tuple[float, float]:  # pragma: no cover
+    """Eq. 1 locally on the original contour: midpoint of the two points ``reach`` of arc
+    length either side of point ``e`` (on the body's sides, a point of the local midline).
+
+    ``s`` is each point's arc length along the closed contour of perimeter ``total``.
+    """
+    k = c.shape[0]
+    w0 = (s[e] - reach) % total
+    w1 = (s[e] + reach) % total
+    sx = 0.0
+    sy = 0.0
+    for it in range(2):
+        w = w0 if it == 0 else w1
+        # np.interp over the closed contour (K + 1 knots, the last = point 0 at ``total``)
+        if w < s[0]:
+            px, py = c[0, 0], c[0, 1]
+        elif w > total:
+            px, py = c[0, 0], c[0, 1]
+        else:
+            lo, hi = 0, k + 1
+            while hi - lo > 1:
+                mid = (lo + hi) >> 1
+                xm = s[mid] if mid < k else total
+                if xm <= w:
+                    lo = mid
+                else:
+                    hi = mid
+            if lo == k:
+                px, py = c[0, 0], c[0, 1]
+            elif s[lo] == w:
+                px, py = c[lo, 0], c[lo, 1]
+            else:
+                nx = lo + 1
+                x1 = s[nx] if nx < k else total
+                j1 = nx if nx < k else 0
+                d = x1 - s[lo]
+                sl = (c[j1, 0] - c[lo, 0]) / d
+                px = sl * (w - s[lo]) + c[lo, 0]
+                if px != px:
+                    px = sl * (w - x1) + c[j1, 0]
+                    if px != px and c[lo, 0] == c[j1, 0]:
+                        px = c[lo, 0]
+                sl = (c[j1, 1] - c[lo, 1]) / d
+                py = sl * (w - s[lo]) + c[lo, 1]
+                if py != py:
+                    py = sl * (w - x1) + c[j1, 1]
+                    if py != py and c[lo, 1] == c[j1, 1]:
+                        py = c[lo, 1]
+        if it == 0:
+            sx, sy = px, py
+        else:
+            sx, sy = sx + px, sy + py
+    return 0.5 * sx, 0.5 * sy
+
+
+@numba.njit(**_JIT)
+def _refine_end_k(c: np.ndarray, s: np.ndarray, total: float, e: int, cx: float, cy: float, reach: float) -> int:  # pragma: no cover
+    k = c.shape[0]
+    lim = _END_WINDOW * reach
+    best = -1.0
+    bi = -1
+    for i in range(k):
+        d = abs(s[i] - s[e])
+        d = min(d, total - d)
+        if d <= lim:
+            dx, dy = c[i, 0] - cx, c[i, 1] - cy
+            d2 = dx * dx + dy * dy
+            if bi < 0 or d2 > best:
+                best, bi = d2, i
+    return bi
+
+
+@numba.njit(**_JIT)
+def _walk_end(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float) -> int:  # pragma: no cover
+    """Re-pick an end as the point farthest from a local centre near it.
+
+    For a bent fish the global barycentre sits off the axis and its farthest point slides
+    round a blunt end (or stops short of a curled tail tip); a centre on the local midline
+    (:func:`_local_centre`) picks the tip along the local axis. The search stays within
+    ±reach/2 of contour arc length, where the sides are still nearer to the centre than
+    the tip; repeated, it walks to the tip.
+
+    At most ``_REFINE_PASSES`` passes; stops when the end stays put, or takes of two
+    points it hops between the one farther out from both their centres (order-free).
+    """
+    seen = np.empty(_REFINE_PASSES + 1, np.int64)
+    seen[0] = e
+    n_seen = 1
+    for _ in range(_REFINE_PASSES):
+        lx, ly = _local_centre_k(c, s, total, e, reach)
+        e_new = _refine_end_k(c, s, total, e, lx, ly, reach)
+        hit = False
+        for i in range(n_seen):
+            if seen[i] == e_new:
+                hit = True
+        if hit:  # settled, or hopping between two points: the one farther out
+            if e_new != e:
+                mx, my = _local_centre_k(c, s, total, e_new, reach)
+                mx, my = 0.5 * (lx + mx), 0.5 * (ly + my)
+                if math.hypot(c[e_new, 0] - mx, c[e_new, 1] - my) > math.hypot(c[e, 0] - mx, c[e, 1] - my):
+                    e = e_new
+            break
+        seen[n_seen] = e_new
+        n_seen += 1
+        e = e_new
+    return e
+
+
+@numba.njit(**_JIT)
+def _approach_keep(m: np.ndarray, order: np.ndarray, ex: float, ey: float) -> np.ndarray:  # pragma: no cover
+    """Eq. 1's midpoints ``m[order]``, ordered toward the end ``(ex, ey)``, without a hook
+    at it: the positions in ``order`` kept.
+
+    Near an end the two sides meet where the smooth contour is split, which for a forked
+    caudal fin (split at the notch, the tail at the tips' midpoint) or a blunt end can lie
+    off to one side of the end point: the axis would curl there and back. Within
+    ``_END_TRIM``×(axis length) of the end (the last such stretch) each kept midpoint is
+    nearer the end than every one before it.
+    """
+    n = order.shape[0]
+    if n < 2:
+        return order
+    d = np.empty(n)
+    for i in range(n):
+        d[i] = math.hypot(m[order[i], 0] - ex, m[order[i], 1] - ey)
+    seg = np.empty(n - 1)
+    for i in range(n - 1):
+        a, b = order[i], order[i + 1]
+        seg[i] = math.hypot(m[b, 0] - m[a, 0], m[b, 1] - m[a, 1])
+    reach = _END_TRIM * (_pw_sum(seg, 0, n - 1) + d[n - 1])
+    start = 0
+    for i in range(n):
+        if d[i] > reach:
+            start = i + 1
+    if start >= n:
+        return order
+    keep = np.empty(n, np.int64)
+    nk = 0
+    for i in range(start):
+        keep[nk] = order[i]
+        nk += 1
+    prior = np.inf
+    for i in range(start, n):
+        if d[i] < prior:
+            keep[nk] = order[i]
+            nk += 1
+        if d[i] < prior:
+            prior = d[i]
+    return keep[:nk]
+
+
+@numba.njit(**_JIT)
+def _axis_kernel(smooth: np.ndarray, h: int, t: int, head: np.ndarray, tail: np.ndarray):  # pragma: no cover
+    """Eq. 1 between smooth-contour indices ``h`` and ``t`` (see :class:`_Axis`).
+
+    Returns (poly (M, 2), cum (M,), width (l1,), frac (l1,), ok); ``ok`` is False when
+    head and tail coincide.
+    """
+    k = smooth.shape[0]
+    nf = (t - h) % k + 1
+    nb = (h - t) % k + 1
+    if nf <= nb:  # Eq. 1: l1 <= l2; p forward from h, q backward from h
+        n1, n2, s1, s2 = nf, nb, 1, -1
+    else:
+        n1, n2, s1, s2 = nb, nf, -1, 1
+    p = np.empty((n1, 2))
+    q = np.empty((n2, 2))
+    for i in range(n1):
+        j = (h + s1 * i) % k
+        p[i, 0], p[i, 1] = smooth[j, 0], smooth[j, 1]
+    for i in range(n2):
+        j = (h + s2 * i) % k
+        q[i, 0], q[i, 1] = smooth[j, 0], smooth[j, 1]
+    lp = _cumlen_k(p)
+    lq = _cumlen_k(q)
+    empty = np.empty((0, 2))
+    e1 = np.empty(0)
+    if not (lp[n1 - 1] > 0.0 and lq[n2 - 1] > 0.0):
+        return empty, e1, e1, e1, False
+    f = np.empty(n1)
+    for i in range(n1):
+        f[i] = lp[i] / lp[n1 - 1]
+    fq = np.empty(n2)
+    for i in range(n2):
+        fq[i] = lq[i] / lq[n2 - 1]
+    qx = np.ascontiguousarray(q[:, 0])
+    qy = np.ascontiguousarray(q[:, 1])
+    # Eq. 1 pairs p_i with q_⌊l2/l1·i⌋, i.e. at the same fraction of the point count;
+    # for the evenly spaced pixel contours of the paper that is the same fraction of
+    # arc length, which is what we match here (also right for unevenly spaced input).
+    m = np.empty((n1, 2))
+    width = np.empty(n1)  # body width at fraction f from the head
+    for i in range(n1):
+        ix = _interp(f[i], fq, qx)
+        iy = _interp(f[i], fq, qy)
+        m[i, 0] = 0.5 * (p[i, 0] + ix)  # Eq. 1
+        m[i, 1] = 0.5 * (p[i, 1] + iy)
+        width[i] = math.hypot(p[i, 0] - ix, p[i, 1] - iy)
+    # The smoothed contour's ends are retracted by the low-pass filter; the axis runs
+    # on to the actual head and tail points, approaching each without a hook.
+    order = np.arange(n1)
+    kept = _approach_keep(m, order, tail[0], tail[1])
+    kept = _approach_keep(m, kept[::-1].copy(), head[0], head[1])[::-1]
+    nm = kept.shape[0]
+    poly = np.empty((nm + 2, 2))
+    poly[0, 0], poly[0, 1] = head[0], head[1]
+    for i in range(nm):
+        poly[i + 1, 0], poly[i + 1, 1] = m[kept[i], 0], m[kept[i], 1]
+    poly[nm + 1, 0], poly[nm + 1, 1] = tail[0], tail[1]
+    cum = _cumlen_k(poly)
+    return poly, cum, width, f, cum[nm + 1] > 0.0
+
+
+@numba.njit(**_JIT)
+def _shape_score_k(width: np.ndarray, frac: np.ndarray) -> float:  # pragma: no cover
+    """> 0 when the head end is the wider (blunt) one: a fish tapers to its tail."""
+    n = width.shape[0]
+    za = np.empty(n)
+    zb = np.empty(n)
+    na = nb = 0
+    for i in range(n):
+        if frac[i] >= _WIDTH_ZONES[0][0] and frac[i] <= _WIDTH_ZONES[0][1]:
+            za[na] = width[i]
+            na += 1
+        if frac[i] >= _WIDTH_ZONES[1][0] and frac[i] <= _WIDTH_ZONES[1][1]:
+            zb[nb] = width[i]
+            nb += 1
+    if na == 0 or nb == 0:
+        return 0.0
+    wa = _pw_sum(za, 0, na) / na
+    wb = _pw_sum(zb, 0, nb) / nb
+    top = max(wa, wb)
+    return (wa - wb) / top if top > 0.0 else 0.0
+
+
+#: A point within this distance (px, squared) of a hull edge is not a vertex: Qhull's
+#: rounding tolerance, so that (nearly) collinear points are treated as Qhull treats them.
+_HULL_TOL2 = 1e-18
+
+
+@numba.njit(**_JIT)
+def _hull(p: np.ndarray, idx: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Convex hull vertices of the points ``p[idx]`` (Andrew's monotone chain), as sorted
+    positions into ``idx``; collinear (within ``_HULL_TOL2``) and repeated points are not
+    vertices, as in ``scipy.spatial.ConvexHull`` (Qhull).
+    Fewer than 3 positions: degenerate (no area)."""
+    n = idx.shape[0]
+    xs = np.empty(n)
+    for i in range(n):
+        xs[i] = p[idx[i], 0]
+    # sort by (x, y): stable sort on y, then stable on x
+    ys = np.empty(n)
+    for i in range(n):
+        ys[i] = p[idx[i], 1]
+    o = np.argsort(ys, kind="mergesort")
+    o = o[np.argsort(xs[o], kind="mergesort")]
+    st = np.empty(2 * n + 1, np.int64)
+    m = 0
+    for r in range(n):  # lower chain
+        i = o[r]
+        while m >= 2:
+            a, b = st[m - 2], st[m - 1]
+            ux, uy = xs[b] - xs[a], ys[b] - ys[a]
+            cr = ux * (ys[i] - ys[a]) - uy * (xs[i] - xs[a])
+            if cr > 0.0 and cr * cr > _HULL_TOL2 * (ux * ux + uy * uy):
+                break
+            m -= 1
+        st[m] = i
+        m += 1
+    lower = m
+    for r in range(n - 2, -1, -1):  # upper chain
+        i = o[r]
+        while m >= lower + 1:
+            a, b = st[m - 2], st[m - 1]
+            ux, uy = xs[b] - xs[a], ys[b] - ys[a]
+            cr = ux * (ys[i] - ys[a]) - uy * (xs[i] - xs[a])
+            if cr > 0.0 and cr * cr > _HULL_TOL2 * (ux * ux + uy * uy):
+                break
+            m -= 1
+        st[m] = i
+        m += 1
+    # Of repeated points, the first (lowest position) is the vertex, as Qhull picks it.
+    first = np.empty(n, np.int64)  # rank in ``o`` -> lowest position with its coordinates
+    rank = np.empty(n, np.int64)
+    for r in range(n):
+        rank[o[r]] = r
+        if r > 0 and xs[o[r]] == xs[o[r - 1]] and ys[o[r]] == ys[o[r - 1]]:
+            first[r] = first[r - 1]  # stable sort: equal points keep their order
+        else:
+            first[r] = o[r]
+    out = np.empty(max(m - 1, 0), np.int64)
+    for i in range(m - 1):
+        out[i] = first[rank[st[i]]]
+    out = np.unique(out)
+    if out.shape[0] < 3:
+        return out[:0]
+    return out
+
+
+@numba.njit(**_JIT)
+def _hull_depth_k(c: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """(K,) distance of each contour point inside its convex hull's edge (0 on vertices)."""
+    k = c.shape[0]
+    out = np.zeros(k)
+    hv = _hull(c, np.arange(k))
+    nv = hv.shape[0]
+    if nv == 0:
+        return out
+    for v in range(nv):
+        a = hv[v]
+        b = hv[(v + 1) % nv]
+        span = (b - a) % k
+        abx, aby = c[b, 0] - c[a, 0], c[b, 1] - c[a, 1]
+        nn = max(math.hypot(abx, aby), 1e-12)
+        for i in range(span):
+            j = (a + i) % k
+            rx, ry = c[j, 0] - c[a, 0], c[j, 1] - c[a, 1]
+            out[j] = abs(abx * ry - aby * rx) / nn
+    for v in range(nv):
+        out[hv[v]] = 0.0
+    return out
+
+
+@numba.njit(**_JIT)
+def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compiled
+    """§IV B forked caudal fin: "another local max-distance point near tail".
+
+    Near the end ``e`` (within ``_FORK_WINDOW`` of contour arc either side), the two
+    caudal tips are neighbouring vertices of the convex hull of that piece of outline,
+    with the fork's notch between them: a hull edge at ``e`` bridges a concavity at least
+    ``_FORK_NOTCH``×L deep. Hull vertices are extreme points whatever the distances are
+    measured from, so a lobe whose tip the mask blunted or thinned still yields its
+    outermost point, and the test does not depend on the axis (which ends at the first
+    tip, so any reference point on it lies off to that tip's side). The hull is local so
+    that the body of a bent fish does not hide the inner lobe. The hull edges tried are
+    those over ``e`` (it may have walked into the notch) or starting within
+    ``_FORK_LOBE``×T of it (a blunted tip has several hull vertices).
+
+    ``base`` is a point on the axis well inside the body; the notch must lie on its side
+    of the tips' chord. ``axial`` is the stricter test used as head/tail evidence: both
+    tips stand out beyond the notch along the direction from ``base`` to their midpoint,
+    and comparably far, which tells a caudal fork from a pectoral fin next to the snout
+    (whose tip lies beside or behind the notch at its base).
+
+    ``(bx, by)`` is ``base``. Returns (found, tip 0, tip 1, notch, axial).
+    """
+    k = c.shape[0]
+    w = _FORK_WINDOW * total
+    fwd = np.empty(k)
+    for i in range(k):
+        fwd[i] = (s[i] - s[e]) % total
+    near = np.empty(k, np.int64)
+    nn = 0
+    for i in range(k):
+        if fwd[i] <= w or total - fwd[i] <= w:
+            near[nn] = i
+            nn += 1
+    if nn < 4:
+        return False, -1, -1, -1, False
+    near = near[:nn]
+    key = np.empty(nn)
+    for i in range(nn):
+        key[i] = (fwd[near[i]] + w) % total
+    piece = near[np.argsort(key, kind="mergesort")]  # contour order, e - w → e + w
+    hv = _hull(c, piece)
+    if hv.shape[0] == 0:  # a degenerate (collinear) piece has no notch to bridge
+        return False, -1, -1, -1, False
+    rel = np.empty(nn)
+    for i in range(nn):
+        rel[i] = (fwd[piece[i]] + w) % total - w
+    tip = _FORK_LOBE * total
+    need = _FORK_NOTCH * axis_len
+    ext = _FORK_LOBE * total
+    found = False
+    b0 = b1 = bn = -1
+    b_ax = False
+    best_depth = -1.0
+    for v in range(hv.shape[0] - 1):
+        lo, hi = hv[v], hv[v + 1]
+        if not (rel[lo] <= tip and rel[hi] >= -tip):
+            continue
+        if hi - lo + 1 < 3:
+            continue
+        ia, ib = piece[lo], piece[hi]
+        chx, chy = c[ib, 0] - c[ia, 0], c[ib, 1] - c[ia, 1]
+        n_chord = math.hypot(chx, chy)
+        if not n_chord > 0.0:
+            continue
+        dmax = -1.0
+        i_n = -1
+        for r in range(lo, hi + 1):
+            j = piece[r]
+            rx, ry = c[j, 0] - c[ia, 0], c[j, 1] - c[ia, 1]
+            dd = abs(chx * ry - chy * rx) / n_chord
+            if i_n < 0 or dd > dmax:
+                dmax, i_n = dd, r
+        notch = piece[i_n]
+        mx, my = 0.5 * (c[ia, 0] + c[ib, 0]), 0.5 * (c[ia, 1] + c[ib, 1])
+        if dmax < need or (c[notch, 0] - mx) * (bx - mx) + (c[notch, 1] - my) * (by - my) <= 0.0:
+            continue
+        nx, ny = c[notch, 0], c[notch, 1]
+        tips = np.empty(2, np.int64)
+        nt = 0
+        for side in range(2):
+            vv = ia if side == 0 else ib
+            sgn = -1.0 if side == 0 else 1.0
+            t_v = -1
+            dbest = -1.0
+            for i in range(k):
+                if (sgn * (s[i] - s[vv])) % total <= ext:
+                    dn = math.hypot(c[i, 0] - nx, c[i, 1] - ny)
+                    if t_v < 0 or dn > dbest:
+                        dbest, t_v = dn, i
+            dmx = -np.inf
+            for i in range(k):
+                if (sgn * (s[i] - s[t_v])) % total <= ext:
+                    dn = math.hypot(c[i, 0] - nx, c[i, 1] - ny)
+                    if dn > dmx:
+                        dmx = dn
+            if dmx > _FORK_LOBE_TOL * dbest:
+                break
+            tips[nt] = t_v
+            nt += 1
+        if nt < 2:
+            continue
+        ta0, ta1 = c[tips[0], 0], c[tips[0], 1]
+        tb0, tb1 = c[tips[1], 0], c[tips[1], 1]
+        mx, my = 0.5 * (ta0 + tb0), 0.5 * (ta1 + tb1)
+        ox, oy = mx - bx, my - by
+        on = math.hypot(ox, oy)
+        if on > 0.0:
+            ox, oy = ox / on, oy / on
+        else:
+            ox, oy = 1.0, 0.0
+        h0 = (ta0 - nx) * ox + (ta1 - ny) * oy
+        h1 = (tb0 - nx) * ox + (tb1 - ny) * oy
+        a0, a1 = min(h0, h1), max(h0, h1)
+        axial = a0 >= need and a0 >= _FORK_TIP_RATIO * a1
+        if dmax > best_depth:
+            found, b0, b1, bn, b_ax, best_depth = True, tips[0], tips[1], notch, axial, dmax
+    return found, b0, b1, bn, b_ax
+
+
+@numba.njit(**_JIT)
+def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cover - compiled
+    """Fig. 4: ``path`` holds the contour indices from next to Q (fin tip, index ``q``)
+    toward P (head or tail).
+
+    R maximises ∠PQR; the junction is the point between Q and R farthest from line QR.
+    Angles within ``_ANGLE_TOL_PX`` pixels of the maximum (at R's distance) count as ties
+    and the last such R along the path wins, so a straight fin edge (all its points at
+    one angle) leads R to the fin base rather than to an arbitrary edge pixel.
+
+    Only points on the fish's side of line QR count (``inside`` is +1 where the fish lies
+    to the left of Q→R in the cross-product sense, −1 otherwise), at least ``need`` px
+    deep: the junction is the bottom of the notch between fin and body that line QR
+    bridges. The paper's fin has a straight edge. A fan-shaped fin's edge bows outward,
+    and then line QR bridges no notch: held out sideways, R is the fin base and the edge
+    between bulges away from the fish; folded back, R is next to Q on the bowed edge.
+    Then the junction is the bottom of the first notch along the path under the contour's
+    convex hull (``hull_depth``: each contour point's depth under it, 0 on its vertices),
+    where the hull steps from the fin's edge onto the body — the same point the paper
+    finds for a straight edge.
+
+    ``(px, py)`` is P. Returns the contour index of the junction.
+    """
+    n = path.shape[0]
+    if n == 0:
+        return q
+    qx, qy = c[q, 0], c[q, 1]
+    qpx, qpy = px - qx, py - qy
+    ang = np.empty(n)
+    dist = np.empty(n)
+    amax = -np.inf
+    for i in range(n):
+        rx, ry = c[path[i], 0] - qx, c[path[i], 1] - qy
+        # the dot from +0.0 as BLAS accumulates it: R = Q gives atan2(0, +0) = 0, not π
+        ang[i] = math.atan2(abs(qpx * ry - qpy * rx), 0.0 + rx * qpx + ry * qpy)
+        dist[i] = math.hypot(rx, ry)
+        if ang[i] > amax:
+            amax = ang[i]
+    r = 0
+    for i in range(n):
+        if ang[i] >= amax - _ANGLE_TOL_PX / max(dist[i], _ANGLE_TOL_PX):
+            r = i
+    if r > 0:
+        rrx, rry = c[path[r], 0] - qx, c[path[r], 1] - qy
+        den = max(dist[r], 1e-12)
+        jb = -1
+        ob = 0.0
+        for i in range(r):
+            bx, by = c[path[i], 0] - qx, c[path[i], 1] - qy
+            off = inside * (rrx * by - rry * bx) / den
+            if jb < 0 or off > ob:
+                ob, jb = off, i
+        if ob >= need:
+            return path[jb]  # the paper's S
+    if hull_depth[path[r]] >= need:
+        return path[r]  # R in a notch of the outline: the fin base itself
+    if hull_depth[q] < need:  # the hull's pockets along the path, from Q on
+        prev = -1  # positions in [q, *path]
+        for b in range(n + 1):
+            fb = q if b == 0 else path[b - 1]
+            if hull_depth[fb] != 0.0:
+                continue
+            a = prev
+            prev = b
+            if a < 0 or b - a < 2:
+                continue
+            fa = q if a == 0 else path[a - 1]
+            chx, chy = c[fb, 0] - c[fa, 0], c[fb, 1] - c[fa, 1]
+            nn = max(math.hypot(chx, chy), 1e-12)
+            jb = -1
+            ob = 0.0
+            for i in range(a + 1, b):
+                fi = path[i - 1]
+                rx, ry = c[fi, 0] - c[fa, 0], c[fi, 1] - c[fa, 1]
+                off = inside * (chx * ry - chy * rx) / nn
+                if jb < 0 or off > ob:
+                    ob, jb = off, fi
+            if ob >= need:
+                return jb
+    return path[r]
+
+
+@numba.njit(**_JIT)
+def _fin_k(dist, along, side, z0, z1, cand) -> int:  # pragma: no cover - compiled
+    """§IV D: position of the point farthest from the medial axis among one side's points
+    (contour indices ``side`` into the distances ``dist`` and axis arc lengths ``along``), searched where ``along`` is
+    within ``[z0, z1]`` (px along the axis from the head) and ``cand`` holds;
+    without the candidates if none is left, the whole side if none is in the zone.
+
+    Returns the position in ``side``.
+    """
+    n = side.shape[0]
+    anyin = False
+    for i in range(n):
+        a = along[side[i]]
+        if a >= z0 and a <= z1:
+            anyin = True
+            break
+    anyc = False
+    for i in range(n):
+        a = along[side[i]]
+        if (not anyin or (a >= z0 and a <= z1)) and cand[side[i]]:
+            anyc = True
+            break
+    best = -np.inf
+    bi = 0
+    for i in range(n):
+        a = along[side[i]]
+        ok = not anyin or (a >= z0 and a <= z1)
+        if anyc:
+            ok = ok and cand[side[i]]
+        v = dist[side[i]] if ok else -1.0
+        if v > best:
+            best, bi = v, i
+    return bi
+
+# The axis of Eq. 1 (``_axis_kernel``), in words: between contour indices ``h`` (head end)
+# and ``t`` (tail end) the smooth contour splits into two sides; the shorter one, ``p``,
+# is paired point by point with the other, ``q``, at equal fractions of arc length, and
+# their midpoints are the axis. ``width`` (the distance between paired points) at the
+# fraction ``frac`` from the head gives the head-vs-tail shape score.
+
+
+@numba.njit(**_JIT)
+def _far_points(c, s, total, bx, by) -> tuple[int, int]:  # pragma: no cover - compiled
+    """§IV B: the farthest point from the barycentre, and the farthest in the other half."""
+    k = c.shape[0]
+    d0 = np.empty(k)
+    ia = 0
+    for i in range(k):
+        d0[i] = math.hypot(c[i, 0] - bx, c[i, 1] - by)
+        if d0[i] > d0[ia]:
+            ia = i
+    ib = -1
+    best = -1.0
+    for i in range(k):
+        d = abs(s[i] - s[ia])
+        d = min(d, total - d)
+        v = d0[i] if d > 0.25 * total else -1.0
+        if ib < 0 or v > best:
+            best, ib = v, i
+    return ia, ib
+
+
+@numba.njit(**_JIT)
+def _samples(poly, cum, s_c, u_num, l_num):  # pragma: no cover - compiled
+    """§IV C: the centre (at ``s_c`` along the axis) and the uniform up / low samples."""
+    length = cum[cum.shape[0] - 1]
+    cx, cy = _at_len(poly, cum, s_c)
+    centre = np.array([cx, cy])
+    up = np.empty((u_num, 2))
+    for i in range(u_num):
+        up[i, 0], up[i, 1] = _at_len(poly, cum, s_c * (1.0 - (i + 1) / (u_num + 1)))
+    low = np.empty((l_num, 2))
+    for i in range(l_num):
+        low[i, 0], low[i, 1] = _at_len(poly, cum, s_c + (length - s_c) * (i + 1) / (l_num + 1))
+    return centre, up, low
+
+
+@numba.njit(**_JIT)
+def _resample_k(poly, cum, n):  # pragma: no cover - compiled
+    """The polyline resampled to ``n`` points evenly in arc length (itself when it has at
+    most ``n``), with the new arc lengths (``np.linspace``'s values)."""
+    if poly.shape[0] <= n:
+        return poly, cum
+    stop = cum[cum.shape[0] - 1]
+    step = stop / (n - 1)
+    w = np.empty(n)
+    for i in range(n):
+        w[i] = i * step + 0.0 if step != 0.0 else (i / (n - 1)) * stop + 0.0
+    w[n - 1] = stop
+    return _at_lengths(poly, cum, w), w
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
     n = float(np.hypot(v[0], v[1]))
     return v / n if n > 0.0 else np.array([1.0, 0.0])
-
-
-def _chain(i: int, j: int, k: int) -> np.ndarray:
-    """Contour indices from ``i`` forward to ``j`` inclusive (cyclic)."""
-    return np.arange(i, i + (j - i) % k + 1) % k
-
-
-def _cumlen(p: np.ndarray) -> np.ndarray:
-    seg = np.hypot(*np.diff(p, axis=0).T)
-    return np.concatenate([[0.0], np.cumsum(seg)])
-
-
-def _circ_dist(s: np.ndarray, s0: float, total: float) -> np.ndarray:
-    d = np.abs(s - s0)
-    return np.minimum(d, total - d)
-
-
-def _at_length(poly: np.ndarray, cum: np.ndarray, where: np.ndarray | float) -> np.ndarray:
-    w = np.asarray(where, dtype=np.float64)
-    return np.stack([np.interp(w, cum, poly[:, 0]), np.interp(w, cum, poly[:, 1])], axis=-1)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -169,313 +936,6 @@ def _project(pts: np.ndarray, poly: np.ndarray, cum: np.ndarray) -> tuple[np.nda
     )
 
 
-def _resample(poly: np.ndarray, cum: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    if len(poly) <= n:
-        return poly, cum
-    w = np.linspace(0.0, cum[-1], n)
-    return _at_length(poly, cum, w), w
-
-
-def _approach(m: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """Eq. 1's midpoints ``m`` (M, 2), ordered toward ``end``, without a hook at it.
-
-    Near an end the two sides meet where the smooth contour is split, which for a forked
-    caudal fin (split at the notch, the tail at the tips' midpoint) or a blunt end can lie
-    off to one side of the end point: the axis would curl there and back. Within
-    ``_END_TRIM``×(axis length) of the end (the last such stretch) each kept midpoint is
-    nearer the end than every one before it.
-    """
-    if len(m) < 2:
-        return m
-    d = np.hypot(*(m - end).T)
-    reach = _END_TRIM * float(np.hypot(*np.diff(m, axis=0).T).sum() + d[-1])
-    far = np.flatnonzero(d > reach)
-    start = int(far[-1]) + 1 if len(far) else 0
-    if start >= len(m):
-        return m
-    tail_d = d[start:]
-    prior = np.minimum.accumulate(np.concatenate([[np.inf], tail_d[:-1]]))
-    keep = np.concatenate([np.ones(start, dtype=bool), tail_d < prior])
-    return m[keep]
-
-
-class _Axis:
-    """Eq. 1 between contour indices ``h`` (head end) and ``t`` (tail end)."""
-
-    def __init__(
-        self,
-        smooth: np.ndarray,
-        h: int,
-        t: int,
-        head_pt: np.ndarray,
-        tail_pt: np.ndarray,
-        *,
-        rematch: bool = False,
-    ) -> None:
-        k = len(smooth)
-        fwd = smooth[_chain(h, t, k)]
-        bwd = smooth[_chain(t, h, k)[::-1]]
-        p, q = (fwd, bwd) if len(fwd) <= len(bwd) else (bwd, fwd)  # Eq. 1: l1 <= l2
-        lp, lq = _cumlen(p), _cumlen(q)
-        if not (lp[-1] > 0.0 and lq[-1] > 0.0):
-            raise FeatureError("contour: head and tail coincide")
-        # Eq. 1 pairs p_i with q_⌊l2/l1·i⌋, i.e. at the same fraction of the point count;
-        # for the evenly spaced pixel contours of the paper that is the same fraction of
-        # arc length, which is what we match here (also right for unevenly spaced input).
-        f = lp / lp[-1]
-        qi = _at_length(q, lq / lq[-1], f)
-        m = 0.5 * (p + qi)  # Eq. 1
-        if rematch:
-            # Equal arc fractions pair the sides of a bent fish wrongly where its width
-            # changes (the inner side is the shorter one only where the body is wide), so
-            # the axis drifts toward one side. Pair instead the points that project to the
-            # same place on this first axis: one fixed-point step toward the true midline.
-            first = np.vstack([head_pt, m, tail_pt])
-            aq_poly, aq_cum = _resample(first, _cumlen(first), _AXIS_QUERY_POINTS)
-            ap = np.maximum.accumulate(_project(p, aq_poly, aq_cum)[2])
-            aq = np.maximum.accumulate(_project(q, aq_poly, aq_cum)[2])
-            qi = np.stack([np.interp(ap, aq, q[:, 0]), np.interp(ap, aq, q[:, 1])], axis=-1)
-            m = 0.5 * (p + qi)
-        self.width = np.hypot(*(p - qi).T)  # (l1,) body width at fraction f from the head
-        self.frac = f
-        # The smoothed contour's ends are retracted by the low-pass filter; the axis runs
-        # on to the actual head and tail points.
-        m = _approach(_approach(m, tail_pt)[::-1], head_pt)[::-1]
-        self.poly = np.vstack([head_pt, m, tail_pt])
-        self.cum = _cumlen(self.poly)
-        self.length = float(self.cum[-1])
-        if not self.length > 0.0:
-            raise FeatureError("contour: head and tail coincide")
-
-    def point_from_head(self, dist: float | np.ndarray) -> np.ndarray:
-        return _at_length(self.poly, self.cum, dist)
-
-    def point_from_tail(self, dist: float | np.ndarray) -> np.ndarray:
-        return _at_length(self.poly, self.cum, self.length - dist)
-
-    def shape_score(self) -> float:
-        """> 0 when the head end is the wider (blunt) one: a fish tapers to its tail."""
-        (a0, a1), (b0, b1) = _WIDTH_ZONES
-        za = self.width[(self.frac >= a0) & (self.frac <= a1)]
-        zb = self.width[(self.frac >= b0) & (self.frac <= b1)]
-        if len(za) == 0 or len(zb) == 0:
-            return 0.0
-        wa, wb = float(za.mean()), float(zb.mean())
-        top = max(wa, wb)
-        return (wa - wb) / top if top > 0.0 else 0.0
-
-
-def _local_centre(cc: np.ndarray, ext: np.ndarray, e: int, reach: float) -> np.ndarray:
-    """Eq. 1 locally on the original contour: midpoint of the two points ``reach`` of arc
-    length either side of point ``e`` (on the body's sides, a point of the local midline).
-
-    ``cc`` is the closed contour (K + 1, 2) and ``ext`` its arc length (K + 1,).
-    """
-    total = ext[-1]
-    w = np.array([ext[e] - reach, ext[e] + reach]) % total
-    return 0.5 * (_at_length(cc, ext, w).sum(axis=0))
-
-
-def _refine_end(c: np.ndarray, s: np.ndarray, total: float, e: int, centre: np.ndarray, reach: float) -> int:
-    """Re-pick an end as the point farthest from a local centre near it.
-
-    For a bent fish the global barycentre sits off the axis and its farthest point slides
-    round a blunt end (or stops short of a curled tail tip); a centre on the local midline
-    (:func:`_local_centre`) picks the tip along the local axis. The search stays within
-    ±reach/2 of contour arc length, where the sides are still nearer to the centre than
-    the tip; repeated, it walks to the tip.
-    """
-    near = np.flatnonzero(_circ_dist(s, s[e], total) <= _END_WINDOW * reach)
-    d = c[near] - centre
-    return int(near[np.argmax(np.einsum("ij,ij->i", d, d))])
-
-
-class _Fork(NamedTuple):
-    tips: tuple[int, int]  # contour indices of the two caudal tips
-    notch: int  # contour index of the notch between them
-    axial: bool  # both tips stand out comparably along the body's end direction
-
-
-def _find_fork(
-    c: np.ndarray,
-    s: np.ndarray,
-    total: float,
-    e: int,
-    axis_len: float,
-    base: np.ndarray,
-) -> _Fork | None:
-    """§IV B forked caudal fin: "another local max-distance point near tail".
-
-    Near the end ``e`` (within ``_FORK_WINDOW`` of contour arc either side), the two
-    caudal tips are neighbouring vertices of the convex hull of that piece of outline,
-    with the fork's notch between them: a hull edge at ``e`` bridges a concavity at least
-    ``_FORK_NOTCH``×L deep. Hull vertices are extreme points whatever the distances are
-    measured from, so a lobe whose tip the mask blunted or thinned still yields its
-    outermost point, and the test does not depend on the axis (which ends at the first
-    tip, so any reference point on it lies off to that tip's side). The hull is local so
-    that the body of a bent fish does not hide the inner lobe. The hull edges tried are
-    those over ``e`` (it may have walked into the notch) or starting within
-    ``_FORK_LOBE``×T of it (a blunted tip has several hull vertices).
-
-    ``base`` is a point on the axis well inside the body; the notch must lie on its side
-    of the tips' chord. ``axial`` is the stricter test used as head/tail evidence: both
-    tips stand out beyond the notch along the direction from ``base`` to their midpoint,
-    and comparably far, which tells a caudal fork from a pectoral fin next to the snout
-    (whose tip lies beside or behind the notch at its base).
-    """
-    w = _FORK_WINDOW * total
-    fwd_arc = (s - s[e]) % total  # arc from e forward to each point
-    near = np.flatnonzero((fwd_arc <= w) | (total - fwd_arc <= w))
-    if len(near) < 4:
-        return None
-    piece = near[np.argsort((fwd_arc[near] + w) % total)]  # contour order, e - w → e + w
-    try:
-        hv = ConvexHull(c[piece]).vertices  # positions within ``piece``
-    except QhullError:  # a degenerate (collinear) piece has no notch to bridge
-        return None
-    hv = np.sort(hv)
-    # Hull edges over e or starting within a tip's arc of it: a blunted tip (the mask's
-    # pixel staircase) has several hull vertices, and the notch edge starts at the last.
-    rel = (fwd_arc[piece] + w) % total - w  # signed arc from e, increasing
-    tip = _FORK_LOBE * total
-    spans = [
-        (int(lo), int(hi))
-        for lo, hi in zip(hv[:-1], hv[1:], strict=True)
-        if rel[lo] <= tip and rel[hi] >= -tip
-    ]
-    need = _FORK_NOTCH * axis_len
-    best: _Fork | None = None
-    best_depth = -1.0
-    for lo, hi in spans:
-        seg = piece[lo : hi + 1]
-        if len(seg) < 3:
-            continue
-        ta, tb = c[seg[0]], c[seg[-1]]
-        chord = tb - ta
-        n_chord = float(np.hypot(*chord))
-        if not n_chord > 0.0:
-            continue
-        rel = c[seg] - ta
-        depth = np.abs(chord[0] * rel[:, 1] - chord[1] * rel[:, 0]) / n_chord
-        i_n = int(np.argmax(depth))
-        notch = int(seg[i_n])
-        mid = 0.5 * (ta + tb)
-        if depth[i_n] < need or (c[notch] - mid) @ (base - mid) <= 0.0:
-            continue
-        # Each tip ends a lobe: past it (away from the notch) the outline turns back. The
-        # tip is the farthest point from the notch within a tip's arc past the hull vertex
-        # (a lobe cut blunt by the mask has its outer corner there), and over the next such
-        # arc nothing is farther. A bend's inner side, bridged by the hull from a curled
-        # tail tip to the body, runs on away from its "notch" instead.
-        d_n = np.hypot(*(c - c[notch]).T)
-        ext = _FORK_LOBE * total
-        tips = []
-        for v, sgn in ((int(seg[0]), -1.0), (int(seg[-1]), 1.0)):
-            past = sgn * (s - s[v]) % total  # arc from v away from the notch
-            near_v = np.flatnonzero(past <= ext)
-            t_v = int(near_v[np.argmax(d_n[near_v])])
-            past_t = sgn * (s - s[t_v]) % total
-            beyond = np.flatnonzero(past_t <= ext)
-            if d_n[beyond].max() > _FORK_LOBE_TOL * d_n[t_v]:
-                break
-            tips.append(t_v)
-        if len(tips) < 2:
-            continue
-        ta, tb = c[tips[0]], c[tips[1]]
-        mid = 0.5 * (ta + tb)
-        outward = _unit(mid - base)
-        ahead = sorted(float((t - c[notch]) @ outward) for t in (ta, tb))
-        axial = ahead[0] >= need and ahead[0] >= _FORK_TIP_RATIO * ahead[1]
-        if depth[i_n] > best_depth:
-            best, best_depth = _Fork((tips[0], tips[1]), notch, axial), depth[i_n]
-    return best
-
-
-def _hull_depth(c: np.ndarray) -> np.ndarray:
-    """(K,) distance of each contour point inside its convex hull's edge (0 on vertices)."""
-    try:
-        hv = np.sort(ConvexHull(c).vertices)
-    except QhullError:
-        return np.zeros(len(c))
-    k = len(c)
-    nxt = np.roll(hv, -1)
-    span = (nxt - hv) % k  # points from each vertex to the next, cyclic
-    start = np.repeat(hv, span)
-    idx = (start + np.concatenate([np.arange(n) for n in span])) % k
-    a, b = c[start], c[np.repeat(nxt, span)]
-    ab = b - a
-    n = np.maximum(np.hypot(ab[:, 0], ab[:, 1]), 1e-12)
-    rel = c[idx] - a
-    out = np.zeros(k)
-    out[idx] = np.abs(ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0]) / n
-    out[hv] = 0.0
-    return out
-
-
-def _junction(
-    c: np.ndarray,
-    q: int,
-    p: np.ndarray,
-    path: np.ndarray,
-    inside: float,
-    need: float,
-    hull_depth: np.ndarray,
-) -> np.ndarray:
-    """Fig. 4: ``path`` holds the contour indices from next to Q (fin tip, index ``q``)
-    toward P (head or tail).
-
-    R maximises ∠PQR; the junction is the point between Q and R farthest from line QR.
-    Angles within ``_ANGLE_TOL_PX`` pixels of the maximum (at R's distance) count as ties
-    and the last such R along the path wins, so a straight fin edge (all its points at
-    one angle) leads R to the fin base rather than to an arbitrary edge pixel.
-
-    Only points on the fish's side of line QR count (``inside`` is +1 where the fish lies
-    to the left of Q→R in the cross-product sense, −1 otherwise), at least ``need`` px
-    deep: the junction is the bottom of the notch between fin and body that line QR
-    bridges. The paper's fin has a straight edge. A fan-shaped fin's edge bows outward,
-    and then line QR bridges no notch: held out sideways, R is the fin base and the edge
-    between bulges away from the fish; folded back, R is next to Q on the bowed edge.
-    Then the junction is the bottom of the first notch along the path under the contour's
-    convex hull (``hull_depth``: each contour point's depth under it, 0 on its vertices),
-    where the hull steps from the fin's edge onto the body — the same point the paper
-    finds for a straight edge.
-    """
-    if len(path) == 0:
-        return c[q].copy()
-    qq = c[q]
-    qp = p - qq
-    qr = c[path] - qq
-    ang = np.arctan2(np.abs(qp[0] * qr[:, 1] - qp[1] * qr[:, 0]), qr @ qp)
-    dist = np.hypot(qr[:, 0], qr[:, 1])
-    amax = float(ang.max())
-    tie = ang >= amax - _ANGLE_TOL_PX / np.maximum(dist, _ANGLE_TOL_PX)
-    r = int(np.flatnonzero(tie)[-1])
-    if r > 0:
-        between = qr[:r]
-        rr = qr[r]
-        off = inside * (rr[0] * between[:, 1] - rr[1] * between[:, 0]) / max(dist[r], 1e-12)
-        j = int(np.argmax(off))
-        if off[j] >= need:
-            return c[path[j]].copy()  # the paper's S
-    if hull_depth[path[r]] >= need:
-        return c[path[r]].copy()  # R in a notch of the outline: the fin base itself
-    # R on the outline's convex hull: next to Q on a bowed edge. The hull's pockets along
-    # the path, from Q on (Q itself must be on the hull).
-    if hull_depth[q] < need:
-        full = np.concatenate([[q], path])
-        hv = np.flatnonzero(hull_depth[full] == 0.0)
-        for a, b in zip(hv[:-1].tolist(), hv[1:].tolist(), strict=False):
-            if b - a < 2:
-                continue
-            chord = c[full[b]] - c[full[a]]
-            rel = c[full[a + 1 : b]] - c[full[a]]
-            n = max(float(np.hypot(*chord)), 1e-12)
-            off = inside * (chord[0] * rel[:, 1] - chord[1] * rel[:, 0]) / n
-            j = int(np.argmax(off))
-            if off[j] >= need:
-                return c[full[a + 1 + j]].copy()
-    return c[path[r]].copy()
-
 
 def _peduncle(dist: np.ndarray, along: np.ndarray, left: np.ndarray, length: float) -> float:
     """Arc length along the axis of the caudal peduncle: the narrowest slice of the rear.
@@ -510,24 +970,6 @@ def _outside(c: np.ndarray, smooth: np.ndarray) -> np.ndarray:
     d = np.array([cv2.pointPolygonTest(poly, (float(x), float(y)), True) for x, y in c])
     return np.maximum(-d, 0.0)
 
-
-def _fin(
-    dist: np.ndarray,
-    along: np.ndarray,
-    zone: tuple[float, float],
-    candidate: np.ndarray | None = None,
-) -> int:
-    """§IV D: position of the point farthest from the medial axis among one side's points
-    (their distances ``dist`` and axis arc lengths ``along``), searched where ``along`` is
-    within ``zone`` (px along the axis from the head) and, if given, ``candidate`` holds;
-    without the candidates if none is left, the whole side if none is in the zone.
-    """
-    inside = (along >= zone[0]) & (along <= zone[1])
-    if not np.any(inside):
-        inside[:] = True
-    if candidate is not None and np.any(inside & candidate):
-        inside &= candidate
-    return int(np.argmax(np.where(inside, dist, -1.0)))
 
 
 # ----------------------------------------------------------------------------- public
@@ -593,64 +1035,52 @@ def extract_features(
         if not 0.0 <= z0 < z1 <= 1.0:
             raise ValueError(f"fin_zone: expected 0 <= start < end <= 1, got {fin_zone!r}")
         zone_frac = (z0, z1)
-    c = _validate(contour)
+    c = np.ascontiguousarray(_validate(contour))
     k = len(c)
-    s = _cumlen(np.vstack([c, c[:1]]))
-    total = float(s[-1])
-    s = s[:-1]
-    area, bary, v = _polygon_pca(c)  # §IV A
+    s, total = _contour_arc(c)
+    a2, bx, by, theta = _pca_kernel(c)  # §IV A
+    area = 0.5 * float(a2)
     if not abs(area) > 1e-6 * total * total:
         raise FeatureError(f"contour: encloses (almost) zero area ({abs(area):.3g} px²)")
+    bary = np.array([bx, by])
+    v = np.array([math.cos(theta), math.sin(theta)])
     prev: np.ndarray | None = None
     if prev_m_dir is not None:
         prev = np.asarray(prev_m_dir, dtype=np.float64).reshape(-1)
         if prev.shape != (2,) or not np.all(np.isfinite(prev)) or not np.hypot(*prev) > 0.0:
             raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
 
-    smooth = efd_smooth(c, harmonics=harmonics)  # §IV C, Eqs. 2–6
+    smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
     # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
     # half (the half of equal arc length not centred on the tail).
-    d0 = np.hypot(*(c - bary).T)
-    ia = int(np.argmax(d0))
-    other = _circ_dist(s, s[ia], total) > 0.25 * total
-    ib = int(np.argmax(np.where(other, d0, -1.0)))
+    ia, ib = _far_points(c, s, total, bx, by)
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
 
     # Walk each end to the tip seen from a local centre on its own midline (the far points
     # from the barycentre can be well off a bent fish's tips), then look for caudal forks.
     reach = _LOCAL_CENTRE * total
-    cc, ext = np.vstack([c, c[:1]]), np.append(s, total)
-    ends = []
-    for e in (ia, ib):
-        seen = {e}
-        for _ in range(_REFINE_PASSES):
-            lc = _local_centre(cc, ext, e, reach)
-            e_new = _refine_end(c, s, total, e, lc, reach)
-            if e_new in seen:  # settled, or hopping between two points: take the one
-                if e_new != e:  # farther out from both their centres (order-free)
-                    mid = 0.5 * (lc + _local_centre(cc, ext, e_new, reach))
-                    e = max((e, e_new), key=lambda j: float(np.hypot(*(c[j] - mid))))
-                break
-            seen.add(e_new)
-            e = e_new
-        ends.append(e)
-    ia, ib = ends
+    ia, ib = _walk_end(c, s, total, ia, reach), _walk_end(c, s, total, ib, reach)
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
-    ax = _Axis(smooth, ia, ib, c[ia], c[ib])
-    back = _HEADING_BACK * ax.length
-    base_a, base_b = ax.point_from_head(back), ax.point_from_tail(back)
+    poly, cum, width, frac, ok = _axis_kernel(smooth, ia, ib, c[ia], c[ib])
+    if not ok:
+        raise FeatureError("contour: head and tail coincide")
+    length = float(cum[-1])
+    back = _HEADING_BACK * length
+    base_a = np.array(_at_len(poly, cum, back))
+    base_b = np.array(_at_len(poly, cum, length - back))
     out_a, out_b = _unit(c[ia] - base_a), _unit(c[ib] - base_b)
-    fork_a = _find_fork(c, s, total, ia, ax.length, base_a)
-    fork_b = _find_fork(c, s, total, ib, ax.length, base_b)
+    # One search per end: each is evidence for head vs tail, the tail's is then its fork.
+    fork_a = _fork_kernel(c, s, total, ia, length, base_a[0], base_a[1])
+    fork_b = _fork_kernel(c, s, total, ib, length, base_b[0], base_b[1])
 
     # Head or tail? A fish is blunt at the head and tapers (often forks) to the tail;
     # prev_m_dir, when given and clearly aligned, decides (the paper's calibration).
-    score = ax.shape_score()
-    axial_a = fork_a is not None and fork_a.axial
-    axial_b = fork_b is not None and fork_b.axial
+    score = _shape_score_k(width, frac)
+    axial_a = fork_a[0] and fork_a[4]
+    axial_b = fork_b[0] and fork_b[4]
     if axial_a and not axial_b:
         score -= _FORK_WEIGHT
     elif axial_b and not axial_a:
@@ -670,9 +1100,9 @@ def extract_features(
     else:
         h, t, fork, heading = ib, ia, fork_a, -heading
     head = c[h].copy()
-    if fork is not None:  # §IV B: tail = midpoint of the two caudal tips
-        tail = 0.5 * (c[fork.tips[0]] + c[fork.tips[1]])
-        t = fork.notch  # the contour splits at the notch between the tips
+    if fork[0]:  # §IV B: tail = midpoint of the two caudal tips
+        tail = 0.5 * (c[fork[1]] + c[fork[2]])
+        t = fork[3]  # the contour splits at the notch between the tips
     else:
         tail = c[t].copy()
 
@@ -685,47 +1115,50 @@ def extract_features(
         m_dir = v if vh >= 0.0 else -v
 
     # §IV C: Eq. 1 on the smooth contour split at head and tail.
-    ax = _Axis(smooth, h, t, head, tail)
-    _, _, along = _project(bary[None, :], ax.poly, ax.cum)
-    s_c = float(along[0])
-    if not 0.0 < s_c < ax.length:
+    poly, cum, _, _, ok = _axis_kernel(smooth, h, t, head, tail)
+    if not ok:
+        raise FeatureError("contour: head and tail coincide")
+    length = float(cum[-1])
+    s_c = float(_project_kernel(bary[None, :], poly, cum)[2][0])
+    if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")
-    centre = ax.point_from_head(s_c)
-    up = ax.point_from_head(s_c * (1.0 - np.arange(1, u_num + 1) / (u_num + 1)))
-    low = ax.point_from_head(s_c + (ax.length - s_c) * np.arange(1, l_num + 1) / (l_num + 1))
+    centre, up, low = _samples(poly, cum, s_c, u_num, l_num)
 
     # §IV D: the two sides from head to tail; farthest from the axis = pectoral fin tip.
-    fwd = _chain(h, t, k)
-    bwd = _chain(t, h, k)[::-1]
-    if len(fwd) < 3 or len(bwd) < 3:
+    nf, nb = (t - h) % k + 1, (h - t) % k + 1
+    if nf < 3 or nb < 3:
         raise FeatureError("contour: a side between head and tail has fewer than 3 points")
+    fwd = np.arange(h, h + nf) % k
+    bwd = np.arange(h, h - nb, -1) % k
     # Image coords (y down): a contour going head → left side → tail has negative area.
     left, right = (fwd, bwd) if area < 0.0 else (bwd, fwd)
-    axis_q, cum_q = _resample(ax.poly, ax.cum, _AXIS_QUERY_POINTS)
+    axis_q, cum_q = _resample_k(poly, cum, _AXIS_QUERY_POINTS)
     out: dict[str, np.ndarray] = {}
     orient = 1.0 if area > 0.0 else -1.0
-    notch = max(_ANGLE_TOL_PX, _JUNCTION_NOTCH * ax.length)
-    hull_depth = _hull_depth(c)
-    _, dist, along = _project(c, axis_q, cum_q)
-    fin_like: np.ndarray | None = None
+    notch = max(_ANGLE_TOL_PX, _JUNCTION_NOTCH * length)
+    hull_depth = _hull_depth_k(c)
+    _, dist, along = _project_kernel(c, axis_q, cum_q)
     if zone_frac is None:
         is_left = np.zeros(k, dtype=bool)
         is_left[left] = True
-        zone = (0.0, _peduncle(dist, along, is_left, ax.length))
+        zone = (0.0, _peduncle(dist, along, is_left, length))
         # A fat body's belly can lie farther from the axis than a small fin's tip: the
         # tip is searched among the points that stand out of the body, the outline
         # smoothed by Eqs. 2-6 (where a fin is cut off).
-        fin_like = _outside(c, smooth) >= _FIN_OUTSIDE * ax.length
+        fin_like = _outside(c, smooth) >= _FIN_OUTSIDE * length
     else:
-        zone = (zone_frac[0] * ax.length, zone_frac[1] * ax.length)
+        zone = (zone_frac[0] * length, zone_frac[1] * length)
+        fin_like = np.ones(k, dtype=bool)
     for name, side in (("l", left), ("r", right)):
-        j = _fin(dist[side], along[side], zone, None if fin_like is None else fin_like[side])
-        tip = c[side[j]]
+        j = _fin_k(dist, along, side, zone[0], zone[1], fin_like)
+        qi = int(side[j])
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
-        out[f"{name}_fin"] = tip.copy()
-        qi, path_t, path_b = int(side[j]), side[:j][::-1], side[j + 1 :]
-        out[f"jun_t{name}"] = _junction(c, qi, head, path_t, -toward_tail, notch, hull_depth)
-        out[f"jun_b{name}"] = _junction(c, qi, tail, path_b, toward_tail, notch, hull_depth)
+        out[f"{name}_fin"] = c[qi].copy()
+        path_t, path_b = side[:j][::-1].copy(), side[j + 1 :]
+        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth)
+        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth)
+        out[f"jun_t{name}"] = c[jt].copy()
+        out[f"jun_b{name}"] = c[jb].copy()
 
     return FishPose(
         center=centre,
@@ -736,6 +1169,6 @@ def extract_features(
         low_axis=low,
         contour=c,
         smooth_contour=smooth,
-        medial_axis=ax.poly,
+        medial_axis=poly,
         **out,
     )
