@@ -1,45 +1,91 @@
-"""Per-call time of extract_features (§IV A–D) for a few contour sizes.
+"""Per-call time of extract_features (§IV A–D) for a few contour sizes, new vs before.
 
-Run: ``python benchmarks/bench_features.py``. The contour is an analytic bent fish with a
-forked tail and two pectoral fins (the test fish of tests/capture/test_features.py),
-sampled at different spacings. The paper reports 8.1 ms per frame for this step.
+Run: ``python benchmarks/bench_features.py [--batches 9] [--repeat 100]``. The contour is
+an analytic bent fish with a forked tail and two pectoral fins (the test fish of
+tests/capture/test_features.py), sampled at different spacings. The paper reports 8.1 ms
+per frame for this step (C++).
+
+For the comparison, ``benchmarks/_features_before.py`` and ``benchmarks/_efd_before.py``
+are verbatim copies of ``capture/features.py`` and ``capture/efd.py`` as they were before
+the numba kernels (imports made absolute; private to this script, not part of the
+package). Old and new run interleaved batch by batch in one process, so a noisy shared
+machine slows both alike; the table shows the best and the median batch, and checks that
+both give the same pose.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "capture"))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests" / "capture"))
+sys.path.insert(0, str(HERE))
+import _efd_before  # noqa: E402
+import _features_before  # noqa: E402
 from test_features import make_fish  # noqa: E402
 
 from fishmocap.capture.efd import efd_smooth  # noqa: E402
 from fishmocap.capture.features import extract_features  # noqa: E402
+from fishmocap.motion import POINT_NAMES  # noqa: E402
 
 
-def _time(fn, repeat: int) -> float:
-    """Best of 5 batches, in ms of this process's CPU time (the machine may be shared)."""
-    fn()  # warm-up (numba compile / cache load)
-    best = np.inf
-    for _ in range(5):
-        t0 = time.process_time()
-        for _ in range(repeat):
-            fn()
-        best = min(best, (time.process_time() - t0) / repeat)
-    return best * 1e3
+def _batches(fns: list, repeat: int, batches: int) -> list[list[float]]:
+    """ms per call (process CPU time) of each function, one batch of each in turn."""
+    for fn in fns:
+        fn()  # warm-up (numba compile / cache load)
+    out: list[list[float]] = [[] for _ in fns]
+    for _ in range(batches):
+        for i, fn in enumerate(fns):
+            t0 = time.process_time()
+            for _ in range(repeat):
+                fn()
+            out[i].append((time.process_time() - t0) / repeat * 1e3)
+    return out
+
+
+def _same(c: np.ndarray) -> float:
+    a, b = _features_before.extract_features(c), extract_features(c)
+    names = list(POINT_NAMES) + ["m_dir", "up_axis", "low_axis", "smooth_contour", "medial_axis"]
+    return max(float(np.abs(getattr(a, n) - getattr(b, n)).max()) for n in names)
 
 
 def main() -> None:
-    print("CPU time per call (process_time, best of 5 batches of 100)")
-    print(f"{'points':>7} {'extract_features ms':>20} {'efd_smooth ms':>14}")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batches", type=int, default=9)
+    ap.add_argument("--repeat", type=int, default=100)
+    args = ap.parse_args()
+    print(
+        f"CPU time per call, ms (process_time; {args.batches} interleaved batches of {args.repeat}: best / median)"
+    )
+    print(
+        f"{'points':>7} {'extract before':>15} {'extract now':>13} {'speed-up':>9}"
+        f" {'efd before':>12} {'efd now':>11} {'max |diff| px':>14}"
+    )
     for step in (3.0, 1.6, 1.0, 0.5):
         c = make_fish(bend=1.2, angle=0.7, step=step).contour
-        t_all = _time(lambda c=c: extract_features(c), 100)
-        t_efd = _time(lambda c=c: efd_smooth(c, harmonics=5), 100)
-        print(f"{len(c):>7} {t_all:>20.3f} {t_efd:>14.3f}")
+        t_old, t_new, e_old, e_new = _batches(
+            [
+                lambda c=c: _features_before.extract_features(c),
+                lambda c=c: extract_features(c),
+                lambda c=c: _efd_before.efd_smooth(c, harmonics=5),
+                lambda c=c: efd_smooth(c, harmonics=5),
+            ],
+            args.repeat,
+            args.batches,
+        )
+
+        def bm(t: list[float]) -> str:
+            return f"{min(t):.3f}/{np.median(t):.3f}"
+
+        print(
+            f"{len(c):>7} {bm(t_old):>15} {bm(t_new):>13} {np.median(t_old) / np.median(t_new):>8.1f}x"
+            f" {bm(e_old):>12} {bm(e_new):>11} {_same(c):>14.1e}"
+        )
 
 
 if __name__ == "__main__":

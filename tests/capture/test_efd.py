@@ -161,3 +161,25 @@ def test_bad_input_raises():
         efd_coefficients(np.zeros((5, 3)), harmonics=3)
     with pytest.raises(ValueError):
         efd_coefficients(_square(20), harmonics=0)
+
+
+@pytest.mark.parametrize("harmonics", [1, 5, 12])
+def test_smooth_kernel_equals_coefficients_then_reconstruction(rng, harmonics):
+    # efd_smooth is one compiled pass (shared cos/sin table, angle-addition recurrence);
+    # it must equal the two documented steps to rounding, uneven spacing and repeats too.
+    phi = _random_angles(rng, 700)
+    r = 80.0 + 25.0 * np.cos(3 * phi) + rng.normal(0, 2.0, phi.shape)
+    pts = np.c_[400 + r * np.cos(phi), 300 + r * np.sin(phi)]
+    pts = np.insert(pts, [10, 10, 300], pts[[10, 10, 300]], axis=0)  # zero-length segments
+    for c in (pts, np.round(pts)):
+        ref = efd_reconstruct(efd_coefficients(c, harmonics=harmonics))
+        np.testing.assert_allclose(efd_smooth(c, harmonics=harmonics), ref, rtol=0, atol=1e-9)
+
+
+def test_smooth_bad_input_raises():
+    with pytest.raises(FeatureError):
+        efd_smooth(np.ones((10, 2)))
+    with pytest.raises(FeatureError):
+        efd_smooth(np.array([[0, 0], [1, np.inf], [1, 1.0]]))
+    with pytest.raises(ValueError):
+        efd_smooth(_square(20), harmonics=0)

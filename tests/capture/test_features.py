@@ -526,3 +526,107 @@ def test_axis_approaches_a_forked_tail_without_a_hook(bend):
     d = np.hypot(*(ax - pose.head).T)[::-1]
     start = int(np.flatnonzero(~(d < 0.1 * length))[-1]) + 1
     assert np.all(np.diff(d[start:]) <= 1e-9)
+
+
+# ------------------------------------------------------------------ compiled kernels
+# The per-point loops are numba kernels that follow the former numpy expressions; these
+# pin the pieces whose exact agreement the extraction's discrete choices rely on.
+
+
+def test_kernels_sum_and_interp_as_numpy(rng):
+    from fishmocap.capture.features import _at_lengths, _pw_sum, _resample_k
+
+    for n in [*range(1, 300), 611, 1937, 20001]:
+        a = rng.normal(size=n) * 10 ** rng.uniform(-3, 3, n)
+        assert _pw_sum(a, 0, n) == a.sum()  # bitwise: numpy's pairwise summation
+    xp = np.cumsum(rng.uniform(0, 2, 50) * (rng.random(50) > 0.2))  # repeated knots too
+    fp = rng.normal(size=(50, 2)) * 100
+    w = np.concatenate([rng.uniform(-5, xp[-1] + 5, 500), xp, [xp[0], xp[-1]]])
+    got = _at_lengths(fp, xp, w)
+    np.testing.assert_array_equal(got[:, 0], np.interp(w, xp, fp[:, 0]))
+    np.testing.assert_array_equal(got[:, 1], np.interp(w, xp, fp[:, 1]))
+    poly, cum = fp, np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(fp, axis=0).T))])
+    q, wq = _resample_k(poly, cum, 17)
+    np.testing.assert_array_equal(wq, np.linspace(0.0, cum[-1], 17))
+
+
+def test_hull_kernel_matches_qhull_on_contours(rng):
+    from scipy.spatial import ConvexHull
+
+    from fishmocap.capture.features import _hull
+
+    contours = [
+        make_fish(bend=b, angle=a, step=s).contour for b, a, s in ((0, 0, 1), (1.2, 0.7, 1.6), (-2, 3, 0.5))
+    ]
+    shape = FishShape.random(np.random.default_rng(3))
+    bodies = swim(
+        np.random.default_rng(7),
+        width=960,
+        height=544,
+        fps=30.0,
+        frames=24,
+        body_length=BL,
+        shape=shape,
+        params=SwimParams(),
+    )
+    contours += [_pixel_contour(b.contour) for b in list(bodies)[::4]]
+    spike = np.array([[0, 0], [5, 0], [5, 3], [6, 3], [5, 3], [5, 5], [0, 5]], float)  # repeated point
+    contours.append(spike)
+    for c in contours:
+        c = np.ascontiguousarray(c)
+        want = np.sort(ConvexHull(c).vertices)
+        np.testing.assert_array_equal(_hull(c, np.arange(len(c))), want)
+    assert len(_hull(np.c_[np.arange(10.0), 2 * np.arange(10.0)], np.arange(10))) == 0  # collinear
+
+
+def test_same_pose_as_the_former_numpy_implementation(rng):
+    # benchmarks/_features_before.py is the numpy implementation the kernels replaced.
+    import importlib
+    import sys
+    from pathlib import Path
+
+    bench = Path(__file__).resolve().parents[2] / "benchmarks"
+    if not (bench / "_features_before.py").is_file():
+        pytest.skip("benchmarks/_features_before.py is absent")
+    sys.path.insert(0, str(bench))
+    try:
+        before = importlib.import_module("_features_before")
+    finally:
+        sys.path.remove(str(bench))
+    cases = []
+    for i in range(24):
+        f = make_fish(
+            bend=float(rng.uniform(-2, 2)),
+            tail=("fork", "point")[i % 2],
+            fins=i % 5 != 0,
+            angle=float(rng.uniform(0, 6.3)),
+            reverse=bool(i % 3 == 0),
+            roll=int(rng.integers(0, 400)),
+            step=(0.5, 1.0, 1.6, 3.0)[i % 4],
+        )
+        c = f.contour + rng.normal(0, 0.3, f.contour.shape) * (i % 2)
+        cases.append((c, {"fin_zone": "body"} if i % 6 == 0 else {}))
+        cases.append((np.round(c), {"prev_m_dir": rng.normal(size=2)}))  # pixel-like
+    shape = FishShape.random(np.random.default_rng(5))
+    bodies = swim(
+        np.random.default_rng(9),
+        width=960,
+        height=544,
+        fps=30.0,
+        frames=60,
+        body_length=BL,
+        shape=shape,
+        params=SwimParams(),
+    )
+    cases += [(_pixel_contour(b.contour), {}) for b in list(bodies)[::3]]  # mask contours
+    names = [*POINT_NAMES, "m_dir", "up_axis", "low_axis", "smooth_contour", "medial_axis"]
+    for c, kw in cases:
+        try:
+            want = before.extract_features(c, **kw)
+        except FeatureError as exc:
+            with pytest.raises(FeatureError, match=str(exc)[:20]):
+                extract_features(c, **kw)
+            continue
+        got = extract_features(c, **kw)
+        for n in names:
+            np.testing.assert_allclose(getattr(got, n), getattr(want, n), rtol=0, atol=1e-9, err_msg=n)

@@ -23,9 +23,8 @@ Two remarks worth knowing:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -125,9 +124,7 @@ def efd_coefficients(contour: np.ndarray, *, harmonics: int = 5) -> EllipticFour
     cum = np.cumsum(d, axis=0) - d
     zeta = cum - ratio * t_start[:, None]
     # Eq. 3, then + first point (see module doc).
-    a0c0 = (ratio / 2.0 * (t_end**2 - t_start**2)[:, None] + zeta * dt[:, None]).sum(
-        axis=0
-    ) / T + c[0]
+    a0c0 = (ratio / 2.0 * (t_end**2 - t_start**2)[:, None] + zeta * dt[:, None]).sum(axis=0) / T + c[0]
     return EllipticFourier(
         a0=float(a0c0[0]),
         c0=float(a0c0[1]),

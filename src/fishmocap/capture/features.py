@@ -20,9 +20,8 @@ junction of a fin whose edge bows outward (D), and the caudal fork from the conv
 
 from __future__ import annotations
 
-from typing import Any
-
 import math
+from typing import Any
 
 import cv2
 import numba
@@ -30,7 +29,7 @@ import numpy as np
 
 from ..errors import FeatureError
 from ..motion import FishPose
-from .efd import _check_contour, _smooth_kernel
+from .efd import _smooth_kernel
 
 __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 
@@ -275,7 +274,9 @@ def _pca_kernel(c: np.ndarray) -> tuple[float, float, float, float]:  # pragma: 
 
 
 @numba.njit(**_JIT)
-def _local_centre_k(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float) -> tuple[float, float]:  # pragma: no cover
+def _local_centre_k(
+    c: np.ndarray, s: np.ndarray, total: float, e: int, reach: float
+) -> tuple[float, float]:  # pragma: no cover
     """Eq. 1 locally on the original contour: midpoint of the two points ``reach`` of arc
     length either side of point ``e`` (on the body's sides, a point of the local midline).
 
@@ -331,7 +332,9 @@ def _local_centre_k(c: np.ndarray, s: np.ndarray, total: float, e: int, reach: f
 
 
 @numba.njit(**_JIT)
-def _refine_end_k(c: np.ndarray, s: np.ndarray, total: float, e: int, cx: float, cy: float, reach: float) -> int:  # pragma: no cover
+def _refine_end_k(
+    c: np.ndarray, s: np.ndarray, total: float, e: int, cx: float, cy: float, reach: float
+) -> int:  # pragma: no cover
     k = c.shape[0]
     lim = _END_WINDOW * reach
     best = -1.0
@@ -803,8 +806,9 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
 @numba.njit(**_JIT)
 def _fin_k(dist, along, side, z0, z1, cand) -> int:  # pragma: no cover - compiled
     """§IV D: position of the point farthest from the medial axis among one side's points
-    (contour indices ``side`` into the distances ``dist`` and axis arc lengths ``along``), searched where ``along`` is
-    within ``[z0, z1]`` (px along the axis from the head) and ``cand`` holds;
+    (contour indices ``side`` into the distances ``dist`` and axis arc lengths
+    ``along``), searched where ``along`` is within ``[z0, z1]`` (px along the axis from
+    the head) and ``cand`` holds;
     without the candidates if none is left, the whole side if none is in the zone.
 
     Returns the position in ``side``.
@@ -833,6 +837,7 @@ def _fin_k(dist, along, side, z0, z1, cand) -> int:  # pragma: no cover - compil
         if v > best:
             best, bi = v, i
     return bi
+
 
 # The axis of Eq. 1 (``_axis_kernel``), in words: between contour indices ``h`` (head end)
 # and ``t`` (tail end) the smooth contour splits into two sides; the shorter one, ``p``,
@@ -936,7 +941,6 @@ def _project(pts: np.ndarray, poly: np.ndarray, cum: np.ndarray) -> tuple[np.nda
     )
 
 
-
 def _peduncle(dist: np.ndarray, along: np.ndarray, left: np.ndarray, length: float) -> float:
     """Arc length along the axis of the caudal peduncle: the narrowest slice of the rear.
 
@@ -969,7 +973,6 @@ def _outside(c: np.ndarray, smooth: np.ndarray) -> np.ndarray:
     poly = np.ascontiguousarray(smooth, dtype=np.float32).reshape(-1, 1, 2)
     d = np.array([cv2.pointPolygonTest(poly, (float(x), float(y)), True) for x, y in c])
     return np.maximum(-d, 0.0)
-
 
 
 # ----------------------------------------------------------------------------- public
