@@ -195,6 +195,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         smooth=args.smooth,
         deform=args.deform,
         first_frame=args.first_frame,
+        angles=args.angles,
         size=args.size,
         background=args.background,
         source=args.source,
@@ -367,6 +368,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--first-frame",
         type=_int_range(0, 10**9),
         help="frame whose axis length sets init_len (Eq. 11)",
+    )
+    r.add_argument(
+        "--angles",
+        choices=("absolute", "relative"),
+        default="absolute",
+        help="absolute: the captured segment angles (paper Alg. 2-3); relative: the model's "
+        "rest angles plus their change since the first frame (keeps a curled model's curl)",
     )
     r.add_argument("--size", type=_size, help="output WxH (default: the source size)")
     r.add_argument(

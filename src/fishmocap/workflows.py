@@ -115,6 +115,7 @@ def retarget_to_file(
     smooth: str = "kalman",
     deform: str = "rigid",
     first_frame: int | None = None,
+    angles: str = "absolute",
     size: tuple[int, int] | None = None,
     background: str = "white",
     source: PathLike | None = None,
@@ -142,6 +143,7 @@ def retarget_to_file(
         first_frame=first_frame,
         edits=edit_list,
         progress=progress,
+        angles=angles,  # type: ignore[arg-type]
     )
     out = Path(output)
     name = out.name.lower()

@@ -15,7 +15,7 @@ orientation (x right, y down), so the fish's left is -y. 3D models (PCA-aligned,
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numba
 import numpy as np
@@ -71,6 +71,10 @@ def control_names(u_num: int, l_num: int) -> tuple[str, ...]:
     )
 
 
+AngleMode = Literal["absolute", "relative"]
+ANGLE_MODES = ("absolute", "relative")
+
+
 def param_size(u_num: int, l_num: int) -> int:
     """Length of a motion-parameter vector: centre (2), heading, u + l + 4 segment angles."""
     return 3 + u_num + l_num + 4
@@ -117,6 +121,23 @@ def pose_parameters(pose: FishPose) -> np.ndarray:
     rf = _angle(pose.r_fin - pose.jun_tr) - _REF_R  # line 4
     rel = np.concatenate([up, low, [head, tail, lf, rf]]) - th  # local motion (§I)
     return np.concatenate([pose.center, [th], _wrap(rel)])
+
+
+def _local_angles(c: np.ndarray, u_num: int, l_num: int) -> np.ndarray:
+    """Segment angles of control points ``c`` (E.C order, local frame: heading 0), as
+    :func:`pose_parameters` measures them (without the centre and heading)."""
+    n = 1 + u_num + l_num
+    centre, up, low = c[0], c[1 : 1 + u_num], c[1 + u_num : n]
+    head, tail, jtl, jtr, lf, rf = c[n], c[n + 1], c[n + 2], c[n + 3], c[n + 6], c[n + 7]
+    a_up = _angle(up - np.vstack([centre, up[:-1]])) - _REF_UP
+    a_low = _angle(low - np.vstack([centre, low[:-1]])) - _REF_LOW
+    rest = [
+        _angle(head - up[-1]) - _REF_UP,
+        _angle(tail - low[-1]) - _REF_LOW,
+        _angle(lf - jtl) - _REF_L,
+        _angle(rf - jtr) - _REF_R,
+    ]
+    return _wrap(np.concatenate([a_up, a_low, rest]))
 
 
 class FoldGuard:
@@ -436,6 +457,15 @@ class Retargeter:
         unconstrained Alg. 3.
     untangle : bool
         2D models: run :class:`FoldGuard` after every deformation.
+    angles : {"absolute", "relative"}
+        ``"absolute"`` (paper, Alg. 2–3): each model segment takes the captured angle
+        (relative to ``M.m_dir``), so a model whose rest pose is bent is straightened to
+        the fish's axis. ``"relative"``: each segment takes its *rest* angle plus the
+        captured angle's change since ``reference``, so a curled model keeps its curl and
+        the motion is transferred as deviations; bone lengths stay exact either way.
+    reference : FishPose, optional
+        ``angles="relative"`` only (required there): the first tracking frame's pose, the
+        one whose medial-axis length is ``init_len`` (Eq. 11). See :meth:`set_reference`.
 
     Attributes
     ----------
@@ -445,6 +475,9 @@ class Retargeter:
         Control-point names, see :func:`control_names`.
     implicit_kind : str
         The MLS variant actually used for the implicit model I.
+    rest_angles : (u_num + l_num + 4,) float
+        The model's segment angles at rest, ordered and measured as in
+        :func:`pose_parameters` (local frame, heading 0).
     notes : list of str
         Warnings about the model, e.g. control points that (nearly) coincide at rest.
 
@@ -464,7 +497,16 @@ class Retargeter:
         fin_margin: float | None = 20.0,
         fin_limit: float | None = 30.0,
         untangle: bool = True,
+        angles: AngleMode = "absolute",
+        reference: FishPose | None = None,
     ) -> None:
+        if angles not in ANGLE_MODES:
+            raise RetargetError(f"angles: expected 'absolute' or 'relative', got {angles!r}")
+        if angles == "relative" and reference is None:
+            raise RetargetError(
+                "reference: angles='relative' needs the first tracking frame's pose (the one "
+                "that sets init_len, Eq. 11)"
+            )
         if deform not in DEFORM_KINDS:
             raise RetargetError(f"deform: expected one of {DEFORM_KINDS}, got {deform!r}")
         if not (isinstance(init_len, int | float) and np.isfinite(init_len) and init_len > 0):
@@ -521,6 +563,13 @@ class Retargeter:
             ]
         )
         self.rest_controls_local = rest_c  # (C, 2) E.C at rest, local frame
+        # The model's own segment angles at rest (local frame: heading 0), in the order of
+        # pose_parameters(): the base 'relative' mode adds the captured change to.
+        self.rest_angles = _local_angles(rest_c, self.u_num, self.l_num)
+        self.angles: AngleMode = angles
+        self._angle_offset: np.ndarray | None = None  # added to the captured angles
+        if angles == "relative":
+            self.set_reference(reference)  # type: ignore[arg-type]
         self.rest_vertices_local = local(model.vertices[:, :2])  # (V, 2) E.V
         self._z = model.vertices[:, 2].copy() if model.is_3d else None
         n_body = 1 + self.u_num + self.l_num + 2
@@ -588,10 +637,31 @@ class Retargeter:
                 "the model with the same numbers"
             )
 
-    def _body_local(self, params: np.ndarray) -> np.ndarray:
+    def set_reference(self, pose: FishPose) -> None:
+        """``angles='relative'``: measure the captured angles' change from ``pose``.
+
+        Each model segment is then set to its rest angle plus (captured angle − the angle
+        of the same segment in ``pose``), so ``pose`` itself gives the rest shape, turned
+        and moved by the global transform (§V C) only.
+        """
+        self.check_pose(pose, where="reference")
+        ref = pose_parameters(pose)[3:]
+        self._angle_offset = _wrap(self.rest_angles - ref)
+
+    def segment_angles(self, params: np.ndarray) -> np.ndarray:
+        """The angles the model's segments are set to (local frame, before the fin limits).
+
+        ``params[3:]`` (absolute, paper Alg. 2–3) or ``rest_angles + params[3:] −
+        reference`` (``angles='relative'``).
+        """
+        a = params[3:]
+        return a if self._angle_offset is None else a + self._angle_offset
+
+    def _body_local(self, params: np.ndarray, a: np.ndarray | None = None) -> np.ndarray:
         """Alg. 2 lines 7–11: I.C in the local frame from bone lengths L and the angles."""
         u, lo = self.u_num, self.l_num
-        a = params[3:]
+        if a is None:
+            a = self.segment_angles(params)
         up_dir = a[:u] + _REF_UP
         low_dir = a[u : u + lo] + _REF_LOW
         up = np.cumsum(self._up_len[:, None] * np.stack([np.cos(up_dir), np.sin(up_dir)], 1), 0)
@@ -605,10 +675,11 @@ class Retargeter:
 
     def local_controls(self, params: np.ndarray) -> np.ndarray:
         """E.C in the local frame (Alg. 2, then Alg. 3 lines 1–6), ``(C, 2)`` model units."""
-        body = self._body_local(params)
+        a = self.segment_angles(params)
+        body = self._body_local(params, a)
         jun = self._junction_mls.deform(body)  # Alg. 2, line 12: deformed junctions of I.V
         u, lo = self.u_num, self.l_num
-        lf, rf = params[3 + u + lo + 2] + _REF_L, params[3 + u + lo + 3] + _REF_R
+        lf, rf = a[u + lo + 2] + _REF_L, a[u + lo + 3] + _REF_R
         sk = self._skeleton
         lf, rf = self._limit_fin(lf, jun[0], jun[2], 0), self._limit_fin(rf, jun[1], jun[3], 1)
         l_fin = jun[0] + sk.l_fin_len * np.array([np.cos(lf), np.sin(lf)])  # Alg. 3, line 5
@@ -772,6 +843,7 @@ def retarget_motion(
     fin_margin: float | None = 20.0,
     fin_limit: float | None = 30.0,
     untangle: bool = True,
+    angles: AngleMode = "absolute",
 ) -> Animation:
     """Retarget a whole captured motion onto a model (paper §V, Alg. 2–3, Eq. 11).
 
@@ -804,6 +876,10 @@ def retarget_motion(
         Filter noise settings; default :class:`~fishmocap.retarget.smoothing.KalmanParams`.
     alpha, fin_margin, fin_limit, untangle
         See :class:`Retargeter`.
+    angles : {"absolute", "relative"}
+        ``"absolute"``: the paper's Alg. 2–3 (captured angles). ``"relative"``: the model's
+        rest angles plus each captured angle's change since the first tracking frame
+        (``first_frame``, the frame of ``init_len``): a bent model keeps its shape.
 
     Returns
     -------
@@ -834,7 +910,10 @@ def retarget_motion(
         )
     edit_list = edits_mod.coerce_edits(edits or [])
     motion = edits_mod.apply_capture_edits(motion, edit_list)
-    init_len = compute_skeleton(_first_tracked(motion, first_frame)).body_len  # Eq. 11
+    if angles not in ANGLE_MODES:
+        raise RetargetError(f"angles: expected 'absolute' or 'relative', got {angles!r}")
+    pose0 = _first_tracked(motion, first_frame)
+    init_len = compute_skeleton(pose0).body_len  # Eq. 11
     rt = Retargeter(
         model,
         deform=deform,
@@ -843,6 +922,8 @@ def retarget_motion(
         fin_margin=fin_margin,
         untangle=untangle,
         fin_limit=fin_limit,
+        angles=angles,
+        reference=pose0,
     )
     for f in motion.tracked_frames:
         rt.check_pose(f.pose, where=f"motion frame {f.index}")  # type: ignore[arg-type]
@@ -859,7 +940,7 @@ def retarget_motion(
     params = smoothing.bridge_untracked(params, tracked, max_gap=max_gap)
     fps = float(motion.source.fps)
     if smooth != "none":
-        proc, meas = kalman_noise(_first_tracked(motion, first_frame), init_len, kalman)
+        proc, meas = kalman_noise(pose0, init_len, kalman)
         params = smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
             params,
             dt=1.0 / fps,
@@ -916,6 +997,7 @@ def retarget_motion(
             "alpha": float(alpha),
             "fin_margin": fin_margin,
             "fin_limit": fin_limit,
+            "angles": angles,
             # fin angles held at a limit (2 per output frame) and frames untangled
             "fin_limited": int(rt.fin_limited),
             "frames_untangled": int(rt.frames_untangled),
