@@ -60,7 +60,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=100)
     args = ap.parse_args()
     print(
-        f"CPU time per call, ms (process_time; {args.batches} interleaved batches of {args.repeat}: best / median)"
+        "CPU time per call, ms (process_time; "
+        f"{args.batches} interleaved batches of {args.repeat}: best / median)"
     )
     print(
         f"{'points':>7} {'extract before':>15} {'extract now':>13} {'speed-up':>9}"

@@ -585,6 +585,8 @@ def test_same_pose_as_the_former_numpy_implementation(rng):
     import sys
     from pathlib import Path
 
+    from fishmocap.capture.features import _project_kernel
+
     bench = Path(__file__).resolve().parents[2] / "benchmarks"
     if not (bench / "_features_before.py").is_file():
         pytest.skip("benchmarks/_features_before.py is absent")
@@ -619,6 +621,12 @@ def test_same_pose_as_the_former_numpy_implementation(rng):
         params=SwimParams(),
     )
     cases += [(_pixel_contour(b.contour), {}) for b in list(bodies)[::3]]  # mask contours
+    for _ in range(40):  # the pruned projection: bit for bit the full scan
+        poly = np.cumsum(rng.normal(size=(int(rng.integers(2, 70)), 2)) * 10, axis=0)
+        cum = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
+        pts = np.round(rng.normal(size=(200, 2)) * 50 + poly.mean(0))
+        for x, y in zip(_project_kernel(pts, poly, cum), before._project_kernel(pts, poly, cum), strict=True):
+            np.testing.assert_array_equal(x, y)
     names = [*POINT_NAMES, "m_dir", "up_axis", "low_axis", "smooth_contour", "medial_axis"]
     for c, kw in cases:
         try:

@@ -902,27 +902,53 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / n if n > 0.0 else np.array([1.0, 0.0])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(**_JIT)
+def _seg_d2(px, py, ax, ay, dx, dy):  # pragma: no cover - compiled
+    """Squared distance from (px, py) to the segment a → a + d, and its parameter t."""
+    ll = dx * dx + dy * dy
+    t = ((px - ax) * dx + (py - ay) * dy) / ll if ll > 0.0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    cx, cy = ax + t * dx, ay + t * dy
+    return (px - cx) ** 2 + (py - cy) ** 2, t, cx, cy
+
+
+@numba.njit(**_JIT)
 def _project_kernel(
     pts: np.ndarray, poly: np.ndarray, cum: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - compiled
+    """Closest points of ``pts`` on the polyline: the first segment (in order) with the
+    smallest squared distance. Segments whose bounding box is clearly farther than the
+    distance to the previous point's segment are skipped: they cannot be that first
+    smallest (the margin covers rounding), so the answer is the full scan's, bit for bit.
+    """
     n, m = pts.shape[0], poly.shape[0] - 1
     closest = np.empty((n, 2))
     dist = np.empty(n)
     along = np.empty(n)
+    x0 = np.empty(m)
+    x1 = np.empty(m)
+    y0 = np.empty(m)
+    y1 = np.empty(m)
+    for j in range(m):
+        x0[j], x1[j] = min(poly[j, 0], poly[j + 1, 0]), max(poly[j, 0], poly[j + 1, 0])
+        y0[j], y1[j] = min(poly[j, 1], poly[j + 1, 1]), max(poly[j, 1], poly[j + 1, 1])
+    guess = 0
     for i in range(n):
         px, py = pts[i, 0], pts[i, 1]
-        best, bx, by, ba = np.inf, poly[0, 0], poly[0, 1], 0.0
+        ax, ay = poly[guess, 0], poly[guess, 1]
+        ub = _seg_d2(px, py, ax, ay, poly[guess + 1, 0] - ax, poly[guess + 1, 1] - ay)[0]
+        ub = ub * (1.0 + 1e-9) + 1e-12
+        best, bx, by, ba, bj = np.inf, poly[0, 0], poly[0, 1], 0.0, 0
         for j in range(m):
+            ex = max(x0[j] - px, px - x1[j], 0.0)
+            ey = max(y0[j] - py, py - y1[j], 0.0)
+            if ex * ex + ey * ey > ub:
+                continue
             ax, ay = poly[j, 0], poly[j, 1]
-            dx, dy = poly[j + 1, 0] - ax, poly[j + 1, 1] - ay
-            ll = dx * dx + dy * dy
-            t = ((px - ax) * dx + (py - ay) * dy) / ll if ll > 0.0 else 0.0
-            t = min(max(t, 0.0), 1.0)
-            cx, cy = ax + t * dx, ay + t * dy
-            d2 = (px - cx) ** 2 + (py - cy) ** 2
+            d2, t, cx, cy = _seg_d2(px, py, ax, ay, poly[j + 1, 0] - ax, poly[j + 1, 1] - ay)
             if d2 < best:
-                best, bx, by, ba = d2, cx, cy, cum[j] + t * (cum[j + 1] - cum[j])
+                best, bx, by, ba, bj = d2, cx, cy, cum[j] + t * (cum[j + 1] - cum[j]), j
+        guess = bj
         closest[i, 0], closest[i, 1] = bx, by
         dist[i] = np.sqrt(best)
         along[i] = ba
