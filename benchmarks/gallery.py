@@ -1,7 +1,7 @@
 """The pictures of docs/retargeting.md: real clips retargeted onto real models (paper Fig. 6).
 
 For each (clip, model) pair: capture the clip, build the model, retarget (defaults:
-rigid MLS, interp 5, Kalman) and write one PNG per pair: the model at rest (its preview:
+rigid MLS, interp 5, Kalman; the mermaid with ``angles='relative'``, see RETARGET_KW) and write one PNG per pair: the model at rest (its preview:
 wireframe and control points, Fig. 5b) followed by a few frames, each the source with
 its capture overlay beside the retargeted model, cropped around the fish. Also prints
 each pair's worst signed-area ratio (deformed / rest, per triangle; < 0 = folded) for
@@ -58,6 +58,9 @@ PAIRS = [
         (10, 40, 55),
     ),
 ]
+#: retarget_motion options per pair beyond the defaults: the mermaid's rest pose is curled,
+#: so she keeps it (angles='relative': rest angles + the captured change since frame 0).
+RETARGET_KW: dict[str, dict] = {"trout-mermaid": {"angles": "relative"}}
 PANEL_H = 130  # px, each panel of a frame
 RENDER = 400  # px, long side of the rendered world crop
 
@@ -99,7 +102,7 @@ def make_pair(name, clip, model_in, build_kw, cap, frames, data: Path, out: Path
         kw["texture"] = data / kw["texture"]
     model = build_model(data / model_in, **kw)
     motion = capture_video(str(data / clip), CaptureParams(l_num=l_num, harmonics=harmonics), progress=False)
-    anim = retarget_motion(motion, model, progress=False)
+    anim = retarget_motion(motion, model, progress=False, **RETARGET_KW.get(name, {}))
     src = motion.source
     images = _read_frames(data / clip, set(frames))
     # crop the world around everything the animation covers at the chosen frames
@@ -134,7 +137,7 @@ def make_pair(name, clip, model_in, build_kw, cap, frames, data: Path, out: Path
     page = side_by_side(rest, grid, captions=("model at rest", ""), gap=12)
     path = out / f"{name}.png"
     Image.fromarray(page[..., :3]).quantize(colors=96, dither=Image.Dither.NONE).save(path, optimize=True)
-    report = f"{name}: {model.n_vertices} V, {anim.n_frames} frames"
+    report = f"{name}: {model.n_vertices} V, {anim.n_frames} frames, angles {anim.meta['angles']}"
     if not model.is_3d:
         g = FoldGuard(model.vertices, model.triangles)
         r = np.array([g.ratios(v) for v in anim.vertices])
