@@ -25,11 +25,11 @@ from typing import Any, NamedTuple
 import cv2
 import numba
 import numpy as np
+from _efd_before import efd_smooth
 from scipy.spatial import ConvexHull, QhullError  # type: ignore[import-untyped]
 
 from fishmocap.errors import FeatureError
 from fishmocap.motion import FishPose
-from _efd_before import efd_smooth
 
 __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 

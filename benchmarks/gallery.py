@@ -1,7 +1,8 @@
 """The pictures of docs/retargeting.md: real clips retargeted onto real models (paper Fig. 6).
 
 For each (clip, model) pair: capture the clip, build the model, retarget (defaults:
-rigid MLS, interp 5, Kalman; the mermaid with ``angles='relative'``, see RETARGET_KW) and write one PNG per pair: the model at rest (its preview:
+rigid MLS, interp 5, Kalman; the mermaid with ``angles='relative'``, see RETARGET_KW)
+and write one PNG per pair: the model at rest (its preview:
 wireframe and control points, Fig. 5b) followed by a few frames, each the source with
 its capture overlay beside the retargeted model, cropped around the fish. Also prints
 each pair's worst signed-area ratio (deformed / rest, per triangle; < 0 = folded) for

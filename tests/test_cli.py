@@ -15,7 +15,10 @@ from fishmocap.cli import main
 def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "fishmocap.cli", *args],
-        capture_output=True, text=True, cwd=cwd, timeout=300,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
     )
 
 
@@ -100,11 +103,19 @@ def test_unknown_output_extension(tmp_path: Path) -> None:
 
 def test_retarget_unknown_extension_and_missing_inputs(tmp_path: Path) -> None:
     line = _one_line_error(
-        run_cli("retarget", str(tmp_path / "a.json"), str(tmp_path / "b.fishmodel"), "-o", str(tmp_path / "x.avi2"))
+        run_cli(
+            "retarget",
+            str(tmp_path / "a.json"),
+            str(tmp_path / "b.fishmodel"),
+            "-o",
+            str(tmp_path / "x.avi2"),
+        )
     )
     assert "extension" in line
     line = _one_line_error(
-        run_cli("retarget", str(tmp_path / "a.json"), str(tmp_path / "b.fishmodel"), "-o", str(tmp_path / "x.mp4"))
+        run_cli(
+            "retarget", str(tmp_path / "a.json"), str(tmp_path / "b.fishmodel"), "-o", str(tmp_path / "x.mp4")
+        )
     )
     assert "a.json" in line
 
@@ -140,7 +151,9 @@ def small_job(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 def test_retarget_motion_and_model_that_do_not_belong_together(small_job: dict[str, Path]) -> None:
     out = small_job["dir"] / "x.mp4"
-    line = _one_line_error(run_cli("retarget", str(small_job["motion"]), str(small_job["l25"]), "-o", str(out)))
+    line = _one_line_error(
+        run_cli("retarget", str(small_job["motion"]), str(small_job["l25"]), "-o", str(out))
+    )
     assert "l_num" in line or "15" in line
     assert not out.exists()
 
@@ -164,13 +177,23 @@ def test_retarget_writes_every_format(small_job: dict[str, Path]) -> None:
 
     d = small_job["dir"]
     for name in ("a.json", "a.glb", "a.gif"):
-        proc = run_cli("retarget", str(small_job["motion"]), str(small_job["ok"]), "-o", str(d / name),
-                       "--interp", "1", "--no-progress")
+        proc = run_cli(
+            "retarget",
+            str(small_job["motion"]),
+            str(small_job["ok"]),
+            "-o",
+            str(d / name),
+            "--interp",
+            "1",
+            "--no-progress",
+        )
         assert proc.returncode == 0, proc.stderr
         assert (d / name).stat().st_size > 0
     doc = json.loads((d / "a.json").read_text())
     assert doc["format"] == "fishmocap.controls"
     n_src = len(json.loads(small_job["motion"].read_text())["frames"])
     assert len(doc["frames"]) == (n_src - 1) * 2 + 1  # --interp 1: one frame between each pair
-    assert {"center", "head", "tail", "l_fin", "r_fin", "jun_tl", "up_axis", "low_axis"} <= set(doc["frames"][0])
+    assert {"center", "head", "tail", "l_fin", "r_fin", "jun_tl", "up_axis", "low_axis"} <= set(
+        doc["frames"][0]
+    )
     assert len(doc["frames"][0]["low_axis"]) == 15

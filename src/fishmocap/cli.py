@@ -73,9 +73,7 @@ def _out_path(path: str, allowed: tuple[str, ...], what: str) -> Path:
     p = Path(path)
     name = p.name.lower()
     if allowed and not any(name.endswith(ext) for ext in allowed):
-        raise FishmocapError(
-            f"{what} {path!r}: unknown extension; expected one of {', '.join(allowed)}"
-        )
+        raise FishmocapError(f"{what} {path!r}: unknown extension; expected one of {', '.join(allowed)}")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise FishmocapError(f"{what} {path!r}: output folder {str(parent)!r} does not exist")
@@ -83,9 +81,7 @@ def _out_path(path: str, allowed: tuple[str, ...], what: str) -> Path:
 
 
 def _add_feature_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--u-num", type=_int_range(1, 50), default=3, help="axis samples centre→head (default 3)"
-    )
+    p.add_argument("--u-num", type=_int_range(1, 50), default=3, help="axis samples centre→head (default 3)")
     p.add_argument(
         "--l-num", type=_int_range(1, 100), default=15, help="axis samples centre→tail (default 15)"
     )
@@ -109,9 +105,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
     from .workflows import capture_to_files
 
     out = _out_path(args.output, (".json", ".json.gz"), "motion file")
-    overlay = (
-        _out_path(args.overlay, (".mp4", ".gif", ".webp"), "overlay") if args.overlay else None
-    )
+    overlay = _out_path(args.overlay, (".mp4", ".gif", ".webp"), "overlay") if args.overlay else None
     kw: dict[str, Any] = dict(
         u_num=args.u_num,
         l_num=args.l_num,
@@ -131,7 +125,8 @@ def cmd_capture(args: argparse.Namespace) -> int:
     dt = time.perf_counter() - t0
     n, k = len(motion.frames), len(motion.tracked_frames)
     print(
-        f"tracked {k}/{n} frames ({100 * k / max(n, 1):.1f} %) in {dt:.1f} s ({n / max(dt, 1e-9):.1f} frames/s)"
+        f"tracked {k}/{n} frames ({100 * k / max(n, 1):.1f} %) in {dt:.1f} s "
+        f"({n / max(dt, 1e-9):.1f} frames/s)"
     )
     print(f"motion:  {out}")
     if overlay:
@@ -293,12 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("video", help="video file, image folder/glob, or camera index")
     c.add_argument("-o", "--output", required=True, help="motion file to write (.json or .json.gz)")
-    c.add_argument(
-        "--overlay", help="also write the source with the captured features drawn (.mp4)"
-    )
-    c.add_argument(
-        "--select", type=_point, help="X,Y: a point on the fish to track (source pixels)"
-    )
+    c.add_argument("--overlay", help="also write the source with the captured features drawn (.mp4)")
+    c.add_argument("--select", type=_point, help="X,Y: a point on the fish to track (source pixels)")
     c.add_argument("--start", type=_int_range(0, 10**9), default=0, help="first frame to process")
     c.add_argument(
         "--scale",
@@ -320,12 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("-o", "--output", required=True, help="model file to write (.fishmodel)")
     m.add_argument("--preview", help="PNG: texture with wireframe and labelled control points")
     m.add_argument("--points", help="JSON of named control points set by hand")
-    m.add_argument(
-        "--density", type=_float_range(0.0, 10.0), default=1.0, help="mesh density factor"
-    )
-    m.add_argument(
-        "--flip", action="store_true", help="swap head and tail (when the shape is ambiguous)"
-    )
+    m.add_argument("--density", type=_float_range(0.0, 10.0), default=1.0, help="mesh density factor")
+    m.add_argument("--flip", action="store_true", help="swap head and tail (when the shape is ambiguous)")
     m.add_argument(
         "--flip-up",
         action="store_true",
@@ -348,9 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
         required=True,
         help="output: .mp4 .gif .webp .png (sequence) .glb (glTF) .json (control points)",
     )
-    r.add_argument(
-        "--side-by-side", action="store_true", help="source + overlay beside the model (Fig. 6)"
-    )
+    r.add_argument("--side-by-side", action="store_true", help="source + overlay beside the model (Fig. 6)")
     r.add_argument(
         "--interp",
         type=_int_range(0, 30),
@@ -408,15 +393,11 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: fishmocap edit myproject/ --video tank.mp4 --picture carp.png",
     )
     e.add_argument("project", help="project folder (created from --video and --picture if new)")
-    e.add_argument(
-        "--port", type=_int_range(0, 65535), default=0, help="port (default: a free one)"
-    )
+    e.add_argument("--port", type=_int_range(0, 65535), default=0, help="port (default: a free one)")
     e.add_argument("--host", default="127.0.0.1", help="interface (default 127.0.0.1 only)")
     e.add_argument("--video", help="source video for a new project")
     e.add_argument("--picture", help="target picture or mesh for a new project")
-    e.add_argument(
-        "--no-browser", dest="browser", action="store_false", help="don't open a browser"
-    )
+    e.add_argument("--no-browser", dest="browser", action="store_false", help="don't open a browser")
     e.set_defaults(func=cmd_edit)
 
     d = sub.add_parser(
@@ -425,15 +406,11 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument(
         "-o", "--output", default="fishmocap-demo", help="output folder (default ./fishmocap-demo)"
     )
-    d.add_argument(
-        "--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video"
-    )
+    d.add_argument("--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video")
     _progress_flag(d)
     d.set_defaults(func=cmd_demo)
 
-    s = sub.add_parser(
-        "synth", help="generate a synthetic top-view fish video with exact ground truth"
-    )
+    s = sub.add_parser("synth", help="generate a synthetic top-view fish video with exact ground truth")
     s.add_argument("output", help="video to write (.mp4); the truth goes beside it")
     s.add_argument("--size", type=_size, default=(960, 544))
     s.add_argument("--fps", type=_float_range(0.0, 1000.0), default=30.0)
