@@ -412,10 +412,15 @@ class CaptureSession:
             self._live = False
 
 
-#: Files with at most this many frames are seeded from one sequential pass (decoding
-#: every frame once) rather than ``seed_count`` seeks, each of which decodes from the
-#: previous keyframe (x264 puts one every 250 frames: 15 seeks in a short clip decode it
-#: several times over).
+#: Video files are seeded from keyframes (``sample_frames(n, exact=False)``: one intra
+#: frame decoded per seed frame) when at least this many distinct keyframes come back
+#: (or ``seed_count``, if smaller); else from :data:`SEQUENTIAL_SEED_MAX`'s pass or seeks.
+KEYFRAME_SEED_MIN = 8
+
+#: Files with at most this many frames, too short for :data:`KEYFRAME_SEED_MIN`
+#: keyframes, are seeded from one sequential pass (decoding every frame once) rather than
+#: ``seed_count`` exact seeks, each of which decodes from the previous keyframe (x264's
+#: default puts one every 250 frames: 15 seeks in a short clip decode it several times over).
 SEQUENTIAL_SEED_MAX = 1500
 
 #: Frames decoded ahead of the capture by the reader thread.
@@ -423,12 +428,27 @@ READ_AHEAD = 8
 
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
-    """``n`` frames spread through a file: one sequential pass for short video files
-    (cheaper than seeking, see :data:`SEQUENTIAL_SEED_MAX`), else the source's seeks."""
+    """``n`` frames spread through a file to seed the background.
+
+    Video files: the keyframes at or before ``n`` evenly spread times when there are
+    enough distinct ones (:data:`KEYFRAME_SEED_MIN`; real footage has one every 1-2 s, so
+    any clip of ten seconds or more), which costs a handful of intra-frame decodes instead
+    of a decode of the whole file. Otherwise (short clips, few keyframes): one sequential
+    pass up to :data:`SEQUENTIAL_SEED_MAX` frames, or the source's exact seeks beyond.
+    Other sources: their ``sample_frames``.
+    """
     from ..io.sources import VideoFileSource
 
+    if not isinstance(src, VideoFileSource):
+        return src.sample_frames(n)
     count = src.frame_count
-    if not (isinstance(src, VideoFileSource) and count is not None and count <= SEQUENTIAL_SEED_MAX):
+    keyframes = src.sample_frames(n, exact=False)
+    if keyframes and len(keyframes) >= min(n, KEYFRAME_SEED_MIN):
+        return keyframes
+    if src._expected is None:  # no frame count at all: that was an exact full decode
+        return keyframes
+    del keyframes
+    if count is None or count > SEQUENTIAL_SEED_MAX:
         return src.sample_frames(n)
     if count <= 0:
         return []

@@ -116,11 +116,17 @@ class FrameSource(ABC):
     @abstractmethod
     def __iter__(self) -> Iterator[Frame]: ...
 
-    def sample_frames(self, n: int) -> list[np.ndarray]:
+    def sample_frames(self, n: int, *, exact: bool = True) -> list[np.ndarray]:
         """Up to ``n`` RGB frames spread evenly from the first to the last (``[]`` if live).
 
         Files seek instead of decoding everything; fewer than ``n`` frames come back when
         the source has fewer. Used e.g. to seed a background model.
+
+        ``exact=False`` lets a video file return, for each of the ``n`` evenly spread
+        times, the keyframe at or before it instead (one keyframe decoded per frame
+        returned, no decoding from the keyframe up to the exact frame; the same keyframe
+        twice is returned once, so fewer than ``n`` frames come back when keyframes are
+        scarce). Sources without keyframes (image sequences) ignore it.
         """
         return []
 
@@ -264,7 +270,7 @@ class VideoFileSource(FrameSource):
         finally:
             self._release(c)
 
-    def sample_frames(self, n: int) -> list[np.ndarray]:
+    def sample_frames(self, n: int, *, exact: bool = True) -> list[np.ndarray]:
         count = self._expected
         if count is None:  # no count, no duration: decode everything once
             frames = [f.image for f in self]
@@ -272,6 +278,8 @@ class VideoFileSource(FrameSource):
         targets = _even_indices(count, n)
         if not targets:
             return []
+        if not exact:
+            return self._keyframes(targets)
         out: list[np.ndarray] = []
         c = self._container()
         try:
@@ -286,6 +294,50 @@ class VideoFileSource(FrameSource):
                         if frame.pts is None or frame.pts >= target - half:
                             out.append(frame.to_ndarray(format="rgb24"))
                             break
+                except av.FFmpegError as exc:
+                    raise SourceError(
+                        f"video {self.path}: decode error near frame {idx} ({_one_line(exc)}); "
+                        "the file is truncated or corrupt"
+                    ) from None
+        finally:
+            self._release(c)
+        return out
+
+    def _keyframes(self, targets: list[int]) -> list[np.ndarray]:
+        """The keyframe at or before each target frame, each keyframe once, in order.
+
+        A backward seek lands on the keyframe at or before the target; only that one
+        packet is decoded (then the decoder is drained), so a sample costs one intra
+        frame's decode rather than decoding the whole group of pictures up to the target.
+        A keyframe already returned is recognised from its packet's timestamp before it
+        is decoded.
+        """
+        out: list[np.ndarray] = []
+        seen: set[int] = set()
+        c = self._container()
+        try:
+            stream = c.streams.video[0]
+            codec = stream.codec_context
+            tb = self._time_base or (1.0 / self._stream_fps)
+            half = 0.5 / self._stream_fps / tb
+            for idx in targets:
+                target = self._start_pts + idx / self._stream_fps / tb
+                try:
+                    c.seek(int(round(target)), stream=stream, backward=True, any_frame=False)
+                    packet = next((p for p in c.demux(stream) if p.is_keyframe), None)
+                    if packet is None:
+                        continue
+                    key = packet.pts if packet.pts is not None else packet.dts
+                    if key is None:
+                        key = packet.pos
+                    if key in seen or (packet.pts is not None and packet.pts > target + half):
+                        continue  # the same keyframe again, or none at or before the target
+                    seen.add(key)
+                    decoded = codec.decode(packet)
+                    if not decoded:  # the decoder holds it back (reordering): drain it
+                        decoded = codec.decode(None)
+                    if decoded:
+                        out.append(decoded[0].to_ndarray(format="rgb24"))
                 except av.FFmpegError as exc:
                     raise SourceError(
                         f"video {self.path}: decode error near frame {idx} ({_one_line(exc)}); "
@@ -394,7 +446,7 @@ class ImageSequenceSource(FrameSource):
         for i in range(len(self.files)):
             yield Frame(i, i / self.fps, self._read(i))
 
-    def sample_frames(self, n: int) -> list[np.ndarray]:
+    def sample_frames(self, n: int, *, exact: bool = True) -> list[np.ndarray]:
         return [self._read(i) for i in _even_indices(len(self.files), n)]
 
 

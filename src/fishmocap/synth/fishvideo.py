@@ -284,6 +284,10 @@ def generate_fish_video(
             stream.width, stream.height = int(width), int(height)
             stream.pix_fmt = "yuv420p"
             stream.options = {"crf": str(int(crf)), "preset": "fast"}
+            # A keyframe every second, as phones and cameras write them (every 1-2 s),
+            # not x264's default of one per 250 frames: seeking (FrameSource.sample_frames,
+            # the capture's keyframe seeding) then costs what it costs on real footage.
+            stream.codec_context.gop_size = max(1, int(round(float(fps))))
             bar = tqdm(total=n_frames, desc="synth", unit="frame", disable=not progress)
             try:
                 for i, (image, pose) in enumerate(frames_iter):
