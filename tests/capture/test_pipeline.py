@@ -193,3 +193,83 @@ def test_fused_tracked_path_matches_the_reference(grey: bool) -> None:
             inter = np.count_nonzero((a.fish_mask > 0) & (b.fish_mask > 0))
             ious.append(inter / max(np.count_nonzero((a.fish_mask > 0) | (b.fish_mask > 0)), 1))
     assert len(ious) > 0.9 * len(data) and min(ious) > 0.99
+
+
+@pytest.fixture(scope="module")
+def fish_file(tmp_path_factory: pytest.TempPathFactory):
+    """9 s of synthetic video, a keyframe every second (the generator's GOP = fps), the
+    fish in view from frame 0 and swimming away from where it starts (≈ 1.8 BL)."""
+    from fishmocap.synth import generate_fish_video
+
+    path = tmp_path_factory.mktemp("keyframes") / "fish.mp4"
+    return generate_fish_video(path, width=W, height=H, fps=10, seconds=9.0, seed=5, shadow=False)
+
+
+def _far_pixels(mask: np.ndarray, center: np.ndarray, radius: float) -> int:
+    yy, xx = np.mgrid[: mask.shape[0], : mask.shape[1]]
+    return int(np.count_nonzero((mask > 0) & (np.hypot(xx - center[0], yy - center[1]) > radius)))
+
+
+def test_seeding_from_keyframes_leaves_no_ghost(fish_file, monkeypatch: pytest.MonkeyPatch) -> None:
+    from fishmocap.io.sources import VideoFileSource
+
+    calls: list[tuple[bool, int]] = []
+    passes: list[int] = []
+    sample, iterate = VideoFileSource.sample_frames, VideoFileSource.__iter__
+
+    def spy_sample(self, n, *, exact=True):
+        out = sample(self, n, exact=exact)
+        calls.append((exact, len(out)))
+        return out
+
+    def spy_iter(self):
+        passes.append(1)
+        return iterate(self)
+
+    monkeypatch.setattr(VideoFileSource, "sample_frames", spy_sample)
+    monkeypatch.setattr(VideoFileSource, "__iter__", spy_iter)
+    truth, bl = fish_file.truth.frames, fish_file.body_length
+    far: list[int] = []
+
+    def on_frame(fr, res) -> None:
+        far.append(_far_pixels(res.mask, truth[fr.index].pose.center, bl))
+
+    motion = capture_video(str(fish_file.path), CaptureParams(), progress=False, on_frame=on_frame)
+    # Seeded from keyframes alone: one exact=False call, no sequential seeding pass.
+    assert len(calls) == 1 and not calls[0][0] and calls[0][1] >= pl.KEYFRAME_SEED_MIN
+    assert len(passes) == 1  # the capture's own pass only
+    # Tracked from the first frame, accurately, and nothing moving where the fish was.
+    assert motion.tracked_fraction == 1.0 and motion.frames[0].pose is not None
+    err = [
+        np.linalg.norm(f.pose.center - t.pose.center) / bl for f, t in zip(motion.frames, truth, strict=True)
+    ]
+    assert err[0] < 0.05 and np.median(err) < 0.03
+    assert max(far) <= 20
+
+    # The check has teeth: seeded with frame 0 alone, the fish's start leaves a ghost.
+    with VideoFileSource(fish_file.path) as src:
+        frames = [f.image for f in iterate(src)]
+    s = CaptureSession(W, H, CaptureParams(), seed_frames=frames[:1])
+    ghost = [
+        _far_pixels(s.process(im, i, i / 10).mask, truth[i].pose.center, bl) for i, im in enumerate(frames)
+    ]
+    assert max(ghost) > 100
+
+
+def test_short_clip_falls_back_to_the_sequential_pass(fish_file, tmp_path) -> None:
+    from fishmocap.io.sources import VideoFileSource
+    from fishmocap.synth import generate_fish_video
+
+    short = generate_fish_video(
+        tmp_path / "s.mp4", width=W, height=H, fps=10, seconds=3.0, seed=5, shadow=False
+    )
+    with VideoFileSource(short.path) as src:
+        assert len(src.sample_frames(15, exact=False)) == 3  # 3 keyframes < KEYFRAME_SEED_MIN
+        seeds = pl._seed_frames(src, 15)
+        frames = [f.image for f in src]
+    assert len(seeds) == 15
+    for img, i in zip(seeds, np.linspace(0, len(frames) - 1, 15).round().astype(int), strict=True):
+        np.testing.assert_array_equal(img, frames[i])
+    with VideoFileSource(fish_file.path) as src:
+        assert len(pl._seed_frames(src, 15)) == len(src.sample_frames(15, exact=False)) >= 8
+        assert len(pl._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN

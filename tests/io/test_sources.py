@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import av
 import numpy as np
 import pytest
 from PIL import Image
@@ -65,6 +66,68 @@ def test_sample_frames_without_frame_count(tmp_path: Path) -> None:
     with open_source(path) as src:
         assert src.frame_count is None
         assert [round(read_index(img)) for img in src.sample_frames(3)] == [0, 6, 12]
+
+
+def _gop_video(path: Path, *, n: int, gop: int, fps: int = 30) -> tuple[Path, list[int]]:
+    """An index-image H.264 clip (B-frames on) with a keyframe every ``gop`` frames; also
+    the keyframes' frame indices as the demuxer reports them."""
+    with av.open(str(path), "w") as out:
+        s = out.add_stream("libx264", rate=fps)
+        s.width, s.height, s.pix_fmt = 2 * n + 16, H, "yuv444p"
+        s.options = {"crf": "0", "g": str(gop), "sc_threshold": "0"}
+        for i in range(n):
+            img = index_image(i, width=2 * n + 16)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                out.mux(p)
+        for p in s.encode():
+            out.mux(p)
+    with av.open(str(path)) as c:
+        st = c.streams.video[0]
+        keys = sorted(
+            round(float((p.pts - (st.start_time or 0)) * st.time_base) * fps)
+            for p in c.demux(st)
+            if p.is_keyframe and p.pts is not None
+        )
+    return path, keys
+
+
+def test_sample_frames_keyframes_at_or_before_the_targets(tmp_path: Path) -> None:
+    path, keys = _gop_video(tmp_path / "g.mp4", n=60, gop=10)
+    assert keys == [0, 10, 20, 30, 40, 50]
+    with open_source(path) as src:
+        targets = [int(round(v)) for v in np.linspace(0, 59, 7)]  # 0 10 20 30 39 49 59
+        got = [round(read_index(img)) for img in src.sample_frames(7, exact=False)]
+        # the keyframe at or before each target, each once, in order
+        expected = sorted({max(k for k in keys if k <= t) for t in targets})
+        assert got == expected == [0, 10, 20, 30, 40, 50]
+        # the pixels are the keyframe's own (decoded alone, not a neighbour's)
+        frames = {f.index: f.image for f in src}
+        for img, i in zip(src.sample_frames(7, exact=False), got, strict=True):
+            np.testing.assert_array_equal(img, frames[i])
+        # exact seeks still return the targets themselves
+        assert [round(read_index(img)) for img in src.sample_frames(7)] == targets
+        assert src.sample_frames(0, exact=False) == []
+
+
+def test_sample_frames_keyframes_scarce(clip: Path, tmp_path: Path) -> None:
+    # x264's default GOP (250) in a 20-frame clip: one keyframe for every target.
+    with open_source(clip) as src:
+        got = src.sample_frames(5, exact=False)
+        assert len(got) == 1 and round(read_index(got[0])) == 0
+    path, keys = _gop_video(tmp_path / "g.mp4", n=40, gop=16)
+    with open_source(path) as src:
+        got = [round(read_index(img)) for img in src.sample_frames(15, exact=False)]
+        assert got == keys == [0, 16, 32]  # fewer than asked for
+
+
+def test_sample_frames_keyframes_of_intra_only_and_image_sequences(tmp_path: Path) -> None:
+    avi = make_video(tmp_path / "m.avi", n=21, fps=30)  # MJPEG: every frame a keyframe
+    with open_source(avi) as src:
+        assert [round(read_index(img)) for img in src.sample_frames(5, exact=False)] == [0, 5, 10, 15, 20]
+    for i in range(5):
+        Image.fromarray(index_image(i)).save(tmp_path / f"f{i}.png")
+    with open_source(tmp_path / "f*.png") as src:
+        assert [round(read_index(img)) for img in src.sample_frames(3, exact=False)] == [0, 2, 4]
 
 
 def test_fps_override_retimes_a_video(clip: Path) -> None:
