@@ -579,7 +579,12 @@ def test_hull_kernel_matches_qhull_on_contours(rng):
     assert len(_hull(np.c_[np.arange(10.0), 2 * np.arange(10.0)], np.arange(10))) == 0  # collinear
 
 
-def test_same_pose_as_the_former_numpy_implementation(rng):
+def test_same_pose_as_the_former_numpy_implementation(rng, monkeypatch):
+    # The former implementation predates the body-end test (_body_end): parity of the
+    # kernels is checked with it off; its own behaviour is tested below.
+    import fishmocap.capture.features as features_mod
+
+    monkeypatch.setattr(features_mod, "_body_end", lambda c, s, total, e, bx, by, reach: e)
     # benchmarks/_features_before.py is the numpy implementation the kernels replaced.
     import importlib
     import sys
@@ -638,3 +643,17 @@ def test_same_pose_as_the_former_numpy_implementation(rng):
         got = extract_features(c, **kw)
         for n in names:
             np.testing.assert_allclose(getattr(got, n), getattr(want, n), rtol=0, atol=1e-9, err_msg=n)
+
+
+def test_pectoral_fin_tip_on_a_sharp_c_bend_is_not_the_head():
+    # Synthetic video seed 1 (960x544), frame 205: a sharp C-bend puts the left pectoral
+    # fin tip farther from the barycentre than the snout; the head was captured on the fin.
+    from pathlib import Path
+
+    d = np.load(Path(__file__).parent / "data" / "c_bend_fin_s1_f205.npz")
+    bl = float(d["body_length"])
+    for prev in (d["prev_m_dir"], None):
+        p = extract_features(d["contour"].astype(np.float64), prev_m_dir=prev)
+        assert np.hypot(*(p.head - d["head"])) < 0.05 * bl
+        assert np.hypot(*(p.head - d["l_fin"])) > 0.3 * bl
+        assert np.hypot(*(p.tail - d["tail"])) < 0.1 * bl

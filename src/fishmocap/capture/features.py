@@ -51,6 +51,10 @@ _SHAPE_STRONG = 0.65  # |shape score| above this overrules a confident prev_m_di
 _FORK_WEIGHT = 0.4  # a fork at one end only adds this to the score toward "that is the tail"
 _PREV_CONF = 0.3  # |cos| between prev_m_dir and the head-tail heading needed to trust it
 _HEADING_BACK = 0.3  # heading at an end: from the axis point this×L back to the end
+_CAP_REACH = 0.06  # an end's cap: the outline this×T of arc either side of it, closed by its chord
+_CAP_WINDOW = 0.2  # other end candidates lie within this×T of contour arc of the far point
+_CAP_NEAR = 0.85  # ... at least this fraction of its distance from the barycentre
+_CAP_GAIN = 1.15  # ... and one replaces it when its cap is this many times as thick
 # §IV D
 _FIN_ZONE = (0.0, 0.6)  # video default: pectoral fin tips lie in the front 60 % of the axis
 _PEDUNCLE_SEARCH = (0.5, 0.97)  # fin_zone="body": the caudal peduncle is searched here (×L)
@@ -1001,6 +1005,50 @@ def _outside(c: np.ndarray, smooth: np.ndarray) -> np.ndarray:
     return np.maximum(-d, 0.0)
 
 
+def _cap_thickness(c: np.ndarray, s: np.ndarray, total: float, e: int) -> float:
+    """Area of an end's cap over its arc reach squared: ``_CAP_REACH``×T of outline either
+    side of point ``e``, closed by the chord. The body's end (a blunt snout, or the caudal
+    fin's fan) is thick; a pectoral fin tip, a short protrusion on a narrow base, is thin.
+    """
+    d = _CAP_REACH * total
+    w = np.linspace(s[e] - d, s[e] + d, 61) % total
+    ss = np.append(s, total)
+    x = np.interp(w, ss, np.append(c[:, 0], c[0, 0]))
+    y = np.interp(w, ss, np.append(c[:, 1], c[0, 1]))
+    area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
+    return area / (d * d)
+
+
+def _body_end(c: np.ndarray, s: np.ndarray, total: float, e: int, bx: float, by: float, reach: float) -> int:
+    """§IV B, where the paper is silent: the far point ``e`` (walked to its tip) or another
+    tip near it that ends the body.
+
+    On the convex side of a sharp bend a pectoral fin tip can lie farther from the
+    barycentre than the snout next to it. Candidates are the local maxima of the distance
+    from the barycentre within ``_CAP_WINDOW``×T of arc of ``e`` and nearly as far
+    (``_CAP_NEAR``), each walked to its tip; one replaces ``e`` when its cap
+    (:func:`_cap_thickness`) is ``_CAP_GAIN`` times as thick, i.e. the two sides of the
+    outline converge there along the body rather than across a fin's narrow base.
+    """
+    d0 = np.hypot(c[:, 0] - bx, c[:, 1] - by)
+    arc = np.abs(s - s[e])
+    arc = np.minimum(arc, total - arc)
+    win = arc <= _CAP_WINDOW * total
+    loc = (d0 >= np.roll(d0, 1)) & (d0 > np.roll(d0, -1)) & win & (d0 >= _CAP_NEAR * d0[e])
+    best, best_th = e, _cap_thickness(c, s, total, e)
+    need = _CAP_GAIN * best_th
+    seen = {e}
+    for i in np.flatnonzero(loc):
+        j = _walk_end(c, s, total, int(i), reach)
+        if j in seen or min(abs(s[j] - s[e]), total - abs(s[j] - s[e])) > _CAP_WINDOW * total:
+            continue
+        seen.add(j)
+        th = _cap_thickness(c, s, total, j)
+        if th >= need and th > best_th:
+            best, best_th = j, th
+    return best
+
+
 # ----------------------------------------------------------------------------- public
 def extract_features(
     contour: np.ndarray,
@@ -1091,6 +1139,13 @@ def extract_features(
     # from the barycentre can be well off a bent fish's tips), then look for caudal forks.
     reach = _LOCAL_CENTRE * total
     ia, ib = _walk_end(c, s, total, ia, reach), _walk_end(c, s, total, ib, reach)
+    # A pectoral fin tip beside the snout is no body end (a caudal fork's lobes stay: the
+    # fork test below takes the tail between them); the head-tail chord stands in for L.
+    chord = float(np.hypot(*(c[ia] - c[ib])))
+    ia, ib = (
+        e if _fork_kernel(c, s, total, e, chord, bx, by)[4] else _body_end(c, s, total, e, bx, by, reach)
+        for e in (ia, ib)
+    )
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
     poly, cum, width, frac, ok = _axis_kernel(smooth, ia, ib, c[ia], c[ib])
