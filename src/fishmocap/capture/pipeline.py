@@ -423,8 +423,12 @@ KEYFRAME_SEED_MIN = 8
 #: default puts one every 250 frames: 15 seeks in a short clip decode it several times over).
 SEQUENTIAL_SEED_MAX = 1500
 
-#: Frames decoded ahead of the capture by the reader thread.
+#: Frames decoded ahead of the capture by the reader thread, at least ...
 READ_AHEAD = 8
+#: ... and up to this many bytes of frames (at most :data:`READ_AHEAD_MAX` frames): the
+#: reader starts before the seeding and fills its queue while the seed frames are decoded.
+READ_AHEAD_BYTES = 64 << 20
+READ_AHEAD_MAX = 32
 
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
@@ -463,44 +467,57 @@ def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
     return out
 
 
-def _read_ahead(src: Any, stop: threading.Event) -> Iterator[Any]:
-    """Iterate ``src`` in a thread, :data:`READ_AHEAD` frames ahead: decoding (PyAV and
-    OpenCV release the GIL) overlaps the capture, so the wall time approaches
-    max(decode, capture) rather than their sum. Errors are re-raised in the caller."""
-    q: queue.Queue[Any] = queue.Queue(maxsize=READ_AHEAD)
-    done = object()
+class _ReadAhead:
+    """Iterate ``src`` in a thread, up to ``ahead`` frames ahead of the consumer: decoding
+    (PyAV and OpenCV release the GIL, FFmpeg decodes in its own threads too) overlaps the
+    capture, so the wall time approaches max(decode, capture) rather than their sum. The
+    thread starts at construction, so it also decodes while the caller seeds the
+    background. Errors are re-raised in the consumer; :meth:`close` stops and joins."""
 
-    def put(item: Any) -> bool:
-        while not stop.is_set():
+    _DONE = object()
+
+    def __init__(self, src: Any, ahead: int = READ_AHEAD) -> None:
+        self._src = src
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=max(1, int(ahead)))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._reader, name="capture-reader", daemon=True)
+        self._thread.start()
+
+    def _put(self, item: Any) -> bool:
+        while not self._stop.is_set():
             try:
-                q.put(item, timeout=0.1)
+                self._q.put(item, timeout=0.1)
                 return True
             except queue.Full:
                 continue
         return False
 
-    def reader() -> None:
+    def _reader(self) -> None:
         try:
-            for fr in src:
-                if not put(fr):
+            for fr in self._src:
+                if not self._put(fr):
                     return
-            put(done)
+            self._put(self._DONE)
         except BaseException as exc:  # handed to the consumer
-            put(exc)
+            self._put(exc)
 
-    th = threading.Thread(target=reader, name="capture-reader", daemon=True)
-    th.start()
-    try:
+    def __iter__(self) -> Iterator[Any]:
         while True:
-            item = q.get()
-            if item is done:
+            item = self._q.get()
+            if item is self._DONE:
                 return
             if isinstance(item, BaseException):
                 raise item
             yield item
-    finally:
-        stop.set()
-        th.join()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def _read_ahead_frames(src: Any) -> int:
+    frame_bytes = max(1, int(src.width) * int(src.height) * 3)
+    return max(READ_AHEAD, min(READ_AHEAD_MAX, READ_AHEAD_BYTES // frame_bytes))
 
 
 def capture_video(
@@ -535,20 +552,29 @@ def capture_video(
     """
     from tqdm import tqdm
 
-    from ..io.sources import FrameSource, open_source
+    from ..io.sources import FrameSource, ImageSequenceSource, VideoFileSource, open_source
 
     if not isinstance(params, CaptureParams):
         raise TypeError(f"params: expected CaptureParams, got {type(params).__name__}")
     own = not isinstance(source, FrameSource)
     src: FrameSource = open_source(source) if own else source
+    reader: _ReadAhead | None = None
     try:
+        # Our file sources may be read by two threads at once (each iteration and each
+        # sample_frames call opens its own decoder): their reader starts before the
+        # seeding and decodes the first frames meanwhile. Other sources start after it.
+        if isinstance(src, VideoFileSource | ImageSequenceSource):
+            reader = _ReadAhead(src, _read_ahead_frames(src))
         seed = [] if src.is_live else _seed_frames(src, params.seed_count)
         session = CaptureSession(src.width, src.height, params, seed_frames=seed or None)
+        del seed
+        if reader is None and not src.is_live:
+            reader = _ReadAhead(src)
         total = None if src.frame_count is None else max(src.frame_count - params.start, 0)
         frames: list[MotionFrame] = []
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
-        frames_in = src if src.is_live else _read_ahead(src, threading.Event())
+        frames_in: Any = src if reader is None else reader
         try:
             for fr in frames_in:
                 seen = max(seen, fr.index + 1)
@@ -562,10 +588,10 @@ def capture_video(
                 if res.pose is not None:
                     bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
         finally:
-            if not src.is_live:
-                frames_in.close()  # type: ignore[union-attr]  # stops and joins the reader
             bar.close()
     finally:
+        if reader is not None:
+            reader.close()  # stops and joins the reader thread
         if own:
             src.close()
     if session.unexpected_errors:

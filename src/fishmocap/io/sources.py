@@ -306,23 +306,23 @@ class VideoFileSource(FrameSource):
     def _keyframes(self, targets: list[int]) -> list[np.ndarray]:
         """The keyframe at or before each target frame, each keyframe once, in order.
 
-        A backward seek lands on the keyframe at or before the target; only that one
-        packet is decoded (then the decoder is drained), so a sample costs one intra
-        frame's decode rather than decoding the whole group of pictures up to the target.
-        A keyframe already returned is recognised from its packet's timestamp before it
-        is decoded.
+        A backward seek lands on the keyframe at or before the target; its packet is kept
+        (the same keyframe again is recognised from its timestamp). Then only those packets
+        are decoded, one after the other, and the decoder drained once: each is an intra
+        frame, decodable alone, so a sample costs one intra decode rather than decoding the
+        group of pictures up to the target (and no decoder flush between samples).
         """
-        out: list[np.ndarray] = []
+        packets: list[tuple[int, Any]] = []  # (target frame, its keyframe's packet)
         seen: set[int] = set()
         c = self._container()
+        where = targets[0]  # the frame named by a decode error
         try:
             stream = c.streams.video[0]
-            codec = stream.codec_context
             tb = self._time_base or (1.0 / self._stream_fps)
             half = 0.5 / self._stream_fps / tb
-            for idx in targets:
-                target = self._start_pts + idx / self._stream_fps / tb
-                try:
+            try:
+                for where in targets:
+                    target = self._start_pts + where / self._stream_fps / tb
                     c.seek(int(round(target)), stream=stream, backward=True, any_frame=False)
                     packet = next((p for p in c.demux(stream) if p.is_keyframe), None)
                     if packet is None:
@@ -333,19 +333,23 @@ class VideoFileSource(FrameSource):
                     if key in seen or (packet.pts is not None and packet.pts > target + half):
                         continue  # the same keyframe again, or none at or before the target
                     seen.add(key)
-                    decoded = codec.decode(packet)
-                    if not decoded:  # the decoder holds it back (reordering): drain it
-                        decoded = codec.decode(None)
-                    if decoded:
-                        out.append(decoded[0].to_ndarray(format="rgb24"))
-                except av.FFmpegError as exc:
-                    raise SourceError(
-                        f"video {self.path}: decode error near frame {idx} ({_one_line(exc)}); "
-                        "the file is truncated or corrupt"
-                    ) from None
+                    packets.append((where, packet))
+                codec = stream.codec_context
+                decoded: list[Any] = []
+                for where, packet in packets:  # noqa: B007 - ``where`` names a decode error
+                    decoded.extend(codec.decode(packet))
+                decoded.extend(codec.decode(None))  # drain (reordering, frame threads)
+            except av.FFmpegError as exc:
+                raise SourceError(
+                    f"video {self.path}: decode error near frame {where} ({_one_line(exc)}); "
+                    "the file is truncated or corrupt"
+                ) from None
+            wanted = {p.pts for _, p in packets}
+            return [
+                f.to_ndarray(format="rgb24") for f in decoded if f.pts is None or f.pts in wanted
+            ]
         finally:
             self._release(c)
-        return out
 
     def close(self) -> None:
         for c in list(self._open):
