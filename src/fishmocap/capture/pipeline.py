@@ -10,7 +10,8 @@ processing-scale resize, subtraction), ``filter`` (opening, components, tracking
 contour) and ``features``, plus ``total``, in milliseconds.
 
 Seeding (so a fish in view from the first frame leaves no ghost): from a file, the temporal
-median of ``seed_count`` frames spread through it initialises the background; live, the
+median of ``seed_count`` frames spread through it (a video's keyframes where it has enough,
+:func:`_seed_frames`) initialises the background; live, the
 model starts from the first frame and is re-seeded with the running median of the frames
 seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs ghosts).
 """
