@@ -240,7 +240,13 @@ def run_demo(
     retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress)
     outputs["animation"] = anim_path
     glb_path = out / "cartoon_fish.glb"
-    retarget_to_file(motion_path, model_path, glb_path, progress=False)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        retarget_to_file(motion_path, model_path, glb_path, progress=False)
+    for w in caught:  # one plain line each, not a warning with a source line
+        say(f"      note: {w.message}")
     outputs["glTF"] = glb_path
     return outputs
 
