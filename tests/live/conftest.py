@@ -59,3 +59,20 @@ def long_clip(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("live-long") / "long.mp4"
     generate_fish_video(path, width=W, height=H, fps=FPS, seconds=8.0, seed=4, supersample=1)
     return path
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _jit_warm(clip_frames: tuple[list[np.ndarray], list[FishPose]], picture_model: TargetModel) -> None:
+    """Compile the numba kernels once before the timed live tests.
+
+    In a fresh environment (CI, a new clone) the first capture compiles its kernels for a
+    few seconds; a camera test that runs on the camera's clock would spend its whole
+    window compiling and process only a handful of frames.
+    """
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.live.loop import LivePipeline
+
+    from .support import ListSource
+
+    frames, _ = clip_frames
+    LivePipeline(ListSource(frames[:20]), picture_model, CaptureParams()).run()
