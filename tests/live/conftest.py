@@ -74,5 +74,12 @@ def _jit_warm(clip_frames: tuple[list[np.ndarray], list[FishPose]], picture_mode
 
     from .support import ListSource
 
+    from fishmocap.io.sources import CameraSource
+
+    from .support import FakeCapture
+
     frames, _ = clip_frames
-    LivePipeline(ListSource(frames[:20]), picture_model, CaptureParams()).run()
+    LivePipeline(ListSource(frames[:20]), picture_model, CaptureParams()).run()  # seeded file path
+    fake = FakeCapture(frames, 400.0)  # and the live path (no seed frames: live seeding)
+    cam = CameraSource(0, fps=400.0, capture_factory=lambda _: fake)
+    LivePipeline(cam, picture_model, CaptureParams()).run(max_frames=120)
