@@ -58,14 +58,14 @@ def test_window_keys_and_click(display, long_clip, model_file, tmp_path):
                 break
             time.sleep(0.25)
         assert wid, "the live window did not appear"
-        time.sleep(1.0)  # the first frames are shown
+        time.sleep(3.0)  # the first frames are shown (a cold numba cache compiles first)
         _xdo(env, "mousemove", "--window", wid, "160", "96")
         _xdo(env, "click", "1")  # on the source panel: select there
         time.sleep(0.4)
         _xdo(env, "windowfocus", "--sync", wid)
-        for key in ("s", "s", "space", "space"):  # stop, restart recording; pause, resume
-            _xdo(env, "key", key)
-            time.sleep(0.4)
+        for key, wait in (("s", 0.4), ("s", 0.4), ("space", 1.5), ("space", 0.4)):
+            _xdo(env, "key", key)  # stop, restart recording; pause (frames skip), resume
+            time.sleep(wait)
         _xdo(env, "key", "q")
         rc = proc.wait(timeout=30)
     finally:
