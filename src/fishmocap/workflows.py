@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -99,9 +100,7 @@ def load_points(path: PathLike) -> dict[str, Any]:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise FormatError(f"points file {p}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):
-        raise FormatError(
-            f"points file {p}: expected an object of named points, got {type(data).__name__}"
-        )
+        raise FormatError(f"points file {p}: expected an object of named points, got {type(data).__name__}")
     return data
 
 
@@ -145,6 +144,33 @@ def retarget_to_file(
         progress=progress,
         angles=angles,  # type: ignore[arg-type]
     )
+    write_animation(
+        model,
+        anim,
+        output,
+        motion=motion,
+        size=size,
+        background=background,
+        side_by_side=side_by_side,
+        source=source,
+        progress=progress,
+    )
+    return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
+
+
+def write_animation(
+    model: TargetModel,
+    anim: Any,
+    output: PathLike,
+    *,
+    motion: Motion | None = None,
+    size: tuple[int, int] | None = None,
+    background: str = "white",
+    side_by_side: bool = False,
+    source: PathLike | None = None,
+    progress: bool = True,
+) -> None:
+    """Write an already retargeted animation, the format chosen by ``output``'s extension."""
     out = Path(output)
     name = out.name.lower()
     if name.endswith(".json"):
@@ -169,7 +195,6 @@ def retarget_to_file(
             source=source,
             progress=progress,
         )
-    return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
 
 
 def _load_edits(edits: PathLike | list[Any] | None) -> list[Any] | None:
@@ -210,9 +235,7 @@ def run_demo(
     say("[2/4] capturing its motion (paper §III–IV) …")
     motion_path = out / "fish.motion.json"
     overlay_path = out / "capture_overlay.mp4"
-    motion = capture_to_files(
-        video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress
-    )
+    motion = capture_to_files(video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress)
     outputs["motion"] = motion_path
     outputs["overlay"] = overlay_path
     say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")
@@ -237,14 +260,12 @@ def run_demo(
 
     say("[4/4] retargeting the motion onto it (paper §V) and rendering …")
     anim_path = out / "cartoon_fish_side_by_side.mp4"
-    retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress)
+    info = retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress)
     outputs["animation"] = anim_path
     glb_path = out / "cartoon_fish.glb"
-    import warnings
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        retarget_to_file(motion_path, model_path, glb_path, progress=False)
+        write_animation(model, info["animation"], glb_path, motion=motion, progress=False)  # same animation
     for w in caught:  # one plain line each, not a warning with a source line
         say(f"      note: {w.message}")
     outputs["glTF"] = glb_path
@@ -258,4 +279,5 @@ __all__ = [
     "model_to_files",
     "retarget_to_file",
     "run_demo",
+    "write_animation",
 ]
