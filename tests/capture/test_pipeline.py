@@ -273,3 +273,57 @@ def test_short_clip_falls_back_to_the_sequential_pass(fish_file, tmp_path) -> No
     with VideoFileSource(fish_file.path) as src:
         assert len(pl._seed_frames(src, 15)) == len(src.sample_frames(15, exact=False)) >= 8
         assert len(pl._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN
+
+
+def test_pipelined_capture_equals_frame_by_frame(synth: tuple) -> None:
+    """capture_video extracts features in a worker thread, one or more frames behind the
+    segmentation: the poses are exactly those of CaptureSession.process, frame by frame,
+    and on_frame sees every frame once, in order, with its own result."""
+    images, _ = synth
+    src = MemorySource(images)
+    seen: list[int] = []
+    results = []
+
+    def on_frame(fr, res) -> None:
+        seen.append(fr.index)
+        results.append(res)
+
+    motion = capture_video(src, CaptureParams(), progress=False, on_frame=on_frame)
+    s = CaptureSession(W, H, CaptureParams(), seed_frames=src.sample_frames(15))
+    ref = [s.process(im, i, i / 30) for i, im in enumerate(images)]
+    assert seen == list(range(len(images)))
+    assert [f.index for f in motion.frames] == seen
+    assert sum(r.pose is not None for r in ref) >= len(images) - 2
+    for f, r, got in zip(motion.frames, ref, results, strict=True):
+        assert (f.pose is None) == (r.pose is None)
+        assert got.state == r.state
+        np.testing.assert_array_equal(got.mask, r.mask)
+        if r.pose is not None:
+            np.testing.assert_array_equal(f.pose.head, r.pose.head)
+            np.testing.assert_array_equal(f.pose.m_dir, r.pose.m_dir)
+            np.testing.assert_array_equal(f.pose.low_axis, r.pose.low_axis)
+
+
+def test_reselect_forgets_the_orientation_history_at_its_frame(synth: tuple) -> None:
+    """segment() and finish() may be a frame apart: a reselect() between them applies from
+    the next segmented frame; the frame segmented before it keeps its history."""
+    images, _ = synth
+    s = CaptureSession(W, H, CaptureParams(), seed_frames=MemorySource(images).sample_frames(15))
+    for i in range(5):
+        s.process(images[i], i, i / 30)
+    given = []
+    extract = s._extract
+
+    def spy(contour, **kw):
+        given.append(kw["prev_m_dir"])
+        return extract(contour, **kw)
+
+    s._extract = spy
+    early = s.segment(images[5], 5)
+    s.reselect(None)
+    late = s.segment(images[6], 6)
+    s.finish(early)
+    s.finish(late)
+    assert late.epoch == early.epoch + 1
+    assert given[0] is not None  # frame 5: still the old fish's history
+    assert given[1] is None  # frame 6: the reselected fish starts afresh

@@ -18,12 +18,14 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 
 from __future__ import annotations
 
+import collections
 import math
 import queue
 import threading
 import time as _time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -36,7 +38,7 @@ from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background,
 from .segment import mask_contour, open_mask
 from .track import FishTracker
 
-__all__ = ["CaptureParams", "CaptureResult", "CaptureSession", "capture_video"]
+__all__ = ["CaptureParams", "CaptureResult", "CaptureSession", "Segmented", "capture_video"]
 
 #: Frames after which a live (unseeded) session re-seeds its background with the median.
 LIVE_RESEED_AT: tuple[int, ...] = (8, 16, 32)
@@ -185,6 +187,22 @@ class CaptureResult:
     error: str | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class Segmented:
+    """:meth:`CaptureSession.segment`'s result, for :meth:`CaptureSession.finish`:
+    ``mask``, ``fish_mask``, ``state`` as in :class:`CaptureResult`; ``contour`` at
+    processing scale (or None); the stage times in ms; the session's reselect count."""
+
+    index: int
+    mask: np.ndarray
+    fish_mask: np.ndarray | None
+    state: str
+    contour: np.ndarray | None
+    background_ms: float
+    filter_ms: float
+    epoch: int
+
+
 def _to_gray(image: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
     if image.ndim == 2:
         g = image
@@ -244,6 +262,8 @@ class CaptureSession:
         self._tracker = self._new_tracker(params.select)
         self._freeze: np.ndarray | None = None
         self._prev_m_dir: np.ndarray | None = None
+        self._epoch = 0  # reselect() count, stamped on each Segmented
+        self._finished_epoch = 0
         self._n = 0
         #: Frames whose feature extraction raised something other than the expected
         #: FeatureError / ValueError / LinAlgError (a bug; the frames are untracked).
@@ -296,12 +316,12 @@ class CaptureSession:
         largest moving object."""
         self._tracker = self._new_tracker(point)
         self._freeze = None
-        self._prev_m_dir = None
+        self._epoch += 1  # finish() forgets the orientation history at the next frame
 
     # --------------------------------------------------------------------- API
 
     def process(self, image: np.ndarray, index: int, time: float) -> CaptureResult:
-        """Capture the fish in one frame.
+        """Capture the fish in one frame: :meth:`segment` then :meth:`finish`.
 
         Parameters
         ----------
@@ -317,6 +337,15 @@ class CaptureSession:
         NoFishError
             ``select`` points at empty background in the first processed frame.
         """
+        return self.finish(self.segment(image, index))
+
+    def segment(self, image: np.ndarray, index: int) -> Segmented:
+        """The first half of :meth:`process`: background subtraction and the filter stage
+        (opening, components, tracking, Otsu, contour), which carry state from frame to
+        frame. :meth:`finish` (feature extraction) may run in another thread, one frame
+        behind, as :func:`capture_video` does: it depends only on the contour and on the
+        previous frame's ``m_dir``, never the other way round. Call :meth:`finish` on the
+        results in frame order."""
         t0 = _time.perf_counter()
         gray = self._gray(image)
         if self._live:
@@ -339,7 +368,18 @@ class CaptureSession:
         contour = None
         if tr.mask is not None:
             contour = self._contour(tr.mask, tr.box)
+        self._n += 1
         t2 = _time.perf_counter()
+        return Segmented(index, fg, tr.mask, tr.state, contour, (t1 - t0) * 1e3, (t2 - t1) * 1e3, self._epoch)
+
+    def finish(self, seg: Segmented) -> CaptureResult:
+        """The second half of :meth:`process`: feature extraction (§IV A–D) on the contour
+        :meth:`segment` found, poses back in source pixels, the Table II timings."""
+        t2 = _time.perf_counter()
+        contour = seg.contour
+        if seg.epoch != self._finished_epoch:  # the first frame after a reselect()
+            self._prev_m_dir = None
+            self._finished_epoch = seg.epoch
         pose: FishPose | None = None
         error: str | None = None
         if contour is not None:
@@ -362,7 +402,7 @@ class CaptureSession:
                 msg = str(exc).splitlines()[0] if str(exc) else ""
                 error = f"unexpected {type(exc).__name__} in feature extraction" + (f": {msg}" if msg else "")
                 if self.first_unexpected is None:
-                    self.first_unexpected = f"frame {index}: {error}"
+                    self.first_unexpected = f"frame {seg.index}: {error}"
                 pose = None
         t3 = _time.perf_counter()
         if pose is not None:
@@ -370,23 +410,23 @@ class CaptureSession:
             if not np.allclose(self._back, 1.0):
                 sx, sy = self._back
                 pose = pose.transformed(np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]]))
-        elif tr.mask is None:
+        elif seg.fish_mask is None:
             self._prev_m_dir = None
         src_contour = contour * self._back if contour is not None else None
-        self._n += 1
+        feat = (t3 - t2) * 1e3
         timings = {
-            "background": (t1 - t0) * 1e3,
-            "filter": (t2 - t1) * 1e3,
-            "features": (t3 - t2) * 1e3,
-            "total": (_time.perf_counter() - t0) * 1e3,
+            "background": seg.background_ms,
+            "filter": seg.filter_ms,
+            "features": feat,
+            "total": seg.background_ms + seg.filter_ms + (_time.perf_counter() - t2) * 1e3,
         }
         return CaptureResult(
             pose=pose,
-            mask=fg,
+            mask=seg.mask,
             contour=src_contour,
             timings=timings,
-            fish_mask=tr.mask,
-            state=tr.state,
+            fish_mask=seg.fish_mask,
+            state=seg.state,
             error=error,
         )
 
@@ -430,6 +470,8 @@ READ_AHEAD = 8
 #: reader starts before the seeding and fills its queue while the seed frames are decoded.
 READ_AHEAD_BYTES = 64 << 20
 READ_AHEAD_MAX = 32
+#: Frames segmented ahead of their feature extraction (a worker thread) in capture_video.
+FEATURES_AHEAD = 3
 
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
@@ -576,19 +618,36 @@ def capture_video(
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
         frames_in: Any = src if reader is None else reader
+        # Feature extraction runs in a worker thread one or two frames behind the
+        # segmentation (numba kernels release the GIL): on two cores the capture's wall
+        # time is then about max(segment, features) rather than their sum.
+        pending: collections.deque[tuple[Any, Future[CaptureResult]]] = collections.deque()
+
+        def deliver(fr: Any, res: CaptureResult) -> None:
+            frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
+            if on_frame is not None:
+                on_frame(fr, res)
+            bar.update(1)
+            if res.pose is not None:
+                bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
+
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="capture-features")
         try:
             for fr in frames_in:
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
-                res = session.process(fr.image, fr.index, fr.time)
-                frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
-                if on_frame is not None:
-                    on_frame(fr, res)
-                bar.update(1)
-                if res.pose is not None:
-                    bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
+                pending.append((fr, pool.submit(session.finish, session.segment(fr.image, fr.index))))
+                while len(pending) > FEATURES_AHEAD or (pending and pending[0][1].done()):
+                    f0, fut = pending.popleft()
+                    deliver(f0, fut.result())
+            while pending:
+                f0, fut = pending.popleft()
+                deliver(f0, fut.result())
         finally:
+            for _, fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=True)
             bar.close()
     finally:
         if reader is not None:
