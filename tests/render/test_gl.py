@@ -382,6 +382,42 @@ def test_bbox_render_is_pixel_identical_to_the_full_frame(samples: int, backgrou
 
 
 @needs_gl
+@pytest.mark.parametrize(
+    "background", [(0.2, 0.4, 0.6), None, (1.0, 0.5, 0.0, 0.5)], ids=["opaque", "none", "half"]
+)
+def test_reused_output_ring_is_pixel_identical_to_fresh_frames(background) -> None:
+    """reuse_out repaints only the previous box of each buffer of a ring: every frame is
+    still exactly the full-frame render, whichever way the model moves between them."""
+    model = _alpha_ramp_model()
+    world = (320.0, 180.0)
+    r = Renderer(model, size=(330, 190), world_size=world, background=background, backend="gl")
+    ring = [np.empty((190, 330, 4), np.uint8) for _ in range(2)]
+    base = _swim_picture(model, world)
+    shifts = [(0, 0), (-120, -60), (150, 40), (1000, 0), (10, 5), (-20, 30), (0, 0), (90, -80)]
+    for i, shift in enumerate(shifts):
+        v = base + shift
+        out = ring[i % 2]
+        assert r.render(v, out=out, reuse_out=True) is out
+        np.testing.assert_array_equal(out, r.render(v, full_frame=True))
+    r.close()
+
+
+def test_unpremultiply_matches_the_float_formula(rng) -> None:
+    rgba = rng.integers(0, 256, size=(64, 80, 4), dtype=np.uint8)
+    rgba[..., 3][::7] = 0
+    rgba[..., 3][1::9] = 255
+    rgba[..., :3] = np.minimum(rgba[..., :3], rgba[..., 3:4])  # valid premultiplied values
+    a = rgba[..., 3:4].astype(np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        want = np.clip(rgba[..., :3].astype(np.float32) * (255.0 / a) + 0.5, 0, 255).astype(np.uint8)
+    want = np.where(a == 255, rgba[..., :3], want)
+    want = np.where(a == 0, 0, want)
+    got = glmod.unpremultiply(rgba.copy())
+    np.testing.assert_array_equal(got[..., :3], want)
+    np.testing.assert_array_equal(got[..., 3], rgba[..., 3])
+
+
+@needs_gl
 def test_bbox_render_of_a_3d_mesh_is_pixel_identical() -> None:
     v, f = sphere(25, (60, 40, 0), subdivisions=3)
     model = mesh3d_model(v, f)
