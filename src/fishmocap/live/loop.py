@@ -64,6 +64,9 @@ _END = object()
 
 #: Untracked source frames after which the Kalman filter restarts instead of bridging.
 MAX_GAP = 15
+#: Output frames the render stage cycles through: the model image handed to ``on_output``
+#: (and composed) stays valid until this many more frames have been rendered.
+OUTPUT_RING = 3
 #: Gap in pixels between the source panel and the model panel of the composed view.
 PANEL_GAP = 8
 
@@ -366,7 +369,8 @@ class LivePipeline:
         self._blank = np.empty((self.size[1], self.size[0], 3), np.uint8)
         self._blank[:] = (np.asarray(background[:3]) * 255 + 0.5).astype(np.uint8)
         self._t0_stream: float | None = None
-        #: called in the calling thread for each output: (view | None, captured, rgb)
+        #: called in the calling thread for each output: (view | None, captured, rgb); ``rgb``
+        #: is a view of a ring buffer, valid for OUTPUT_RING - 1 more outputs (copy to keep)
         self.on_output: Callable[[np.ndarray | None, Any, np.ndarray], None] | None = None
 
     def _seed_frames(self) -> list[np.ndarray]:
@@ -568,7 +572,11 @@ class LivePipeline:
             return self._blank
         if self._renderer is None or self._renderer_k != c.scale_k:
             self._make_renderer(c.scale_k)
-        rgba = self._renderer.render(c.vertices)
+        out = self._frames[self._frame_i]
+        self._frame_i = (self._frame_i + 1) % len(self._frames)
+        # A ring of output frames, each unchanged since the renderer filled it: only the
+        # model's previous box is repainted, no full-frame fill or allocation per frame.
+        rgba = self._renderer.render(c.vertices, out=out, reuse_out=True)
         return rgba[..., :3]  # opaque background: alpha is 255 everywhere
 
     def _make_renderer(self, k: float) -> None:
@@ -590,6 +598,9 @@ class LivePipeline:
                 self._renderer = Renderer(self.model, backend="cpu", **kw)
         self._renderer_k = k
         self.stats.renderer = self._renderer.backend
+        w, h = self.size
+        self._frames = [np.empty((h, w, 4), np.uint8) for _ in range(OUTPUT_RING)]
+        self._frame_i = 0
 
     # ------------------------------------------------------------------ run
     def run(
