@@ -244,7 +244,7 @@ class FishTracker:
         self._box = (int(bx), int(by), int(bw), int(bh))
         self._missing = 0
         self._ever = True
-        freeze = np.zeros_like(mask)
+        freeze = np.zeros(mask.shape, np.uint8)
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(self._margin()))
         return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box)
 
@@ -462,7 +462,7 @@ class FishTracker:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
-        full = np.zeros_like(gray_full)
+        full = np.zeros(gray_full.shape, np.uint8)  # calloc: no memset of the frame
         full[y0:y1, x0:x1] = mask
         state = "tracked" if moved else "held"
         return self._commit(full, state, n_comp, merged=merged, within=roi)
@@ -535,7 +535,7 @@ class FishTracker:
         if not ok:
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
-        full = np.zeros_like(gray_full)
+        full = np.zeros(gray_full.shape, np.uint8)
         full[y0:y1, x0:x1] = mask
         bx, by, bw, bh = st["box"]
         state = "tracked" if blob_px > 0 else "held"
