@@ -268,3 +268,23 @@ def test_side_view_picture_fins_are_dorsal_and_ventral(tmp_path):
     assert found == {"dorsal", "ventral"}
     # Open: the ventral fin's rear junction lands 5 px from the tip, because the tip's
     # pixel column (a near-vertical edge) gives Fig. 4's R its largest angle right at Q.
+
+
+def test_bundled_cartoon_fish_has_its_head_at_the_snout():
+    """The demo's model: a side view facing left, mouth open. Head at the snout (left
+    edge), tail at the caudal fin (right), a nearly straight axis between them, fins on
+    the dorsal and ventral sides; the top-view body-end test must not take the dorsal fin
+    tip for the head (it did: regression)."""
+    from importlib.resources import files
+
+    import cv2
+
+    path = files("fishmocap") / "data" / "cartoon_fish.png"
+    model = build_model(str(path))
+    h, w = cv2.imread(str(path), cv2.IMREAD_UNCHANGED).shape[:2]
+    r = model.rest
+    assert r.head[0] < 0.08 * w and 0.3 * h < r.head[1] < 0.75 * h
+    assert r.tail[0] > 0.85 * w
+    u, v = r.head - r.center, r.tail - r.center
+    assert np.degrees(np.arccos(u @ v / np.linalg.norm(u) / np.linalg.norm(v))) > 160
+    assert {r.l_fin[1] > r.center[1], r.r_fin[1] > r.center[1]} == {True, False}  # dorsal, ventral

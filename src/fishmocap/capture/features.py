@@ -1058,6 +1058,7 @@ def extract_features(
     harmonics: int = 5,
     prev_m_dir: np.ndarray | None = None,
     fin_zone: tuple[float, float] | str = _FIN_ZONE,
+    body_end: bool = True,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -1080,6 +1081,11 @@ def extract_features(
         ``"body"``: from the head to the caudal peduncle (the narrowest slice of the rear
         half), for pictures whose fins are anywhere along the body, such as the dorsal
         and ventral fins of a cartoon fish seen from the side.
+    body_end : bool
+        Top views (video): an end candidate whose cap is thin (a pectoral fin tip beside
+        the snout on a sharply bent body) gives way to a thicker tip near it
+        (:func:`_body_end`). Off for side-view pictures: there a big dorsal fin has the
+        thick cap and an open mouth makes the snout look thin (the bundled cartoon fish).
 
     Returns
     -------
@@ -1142,10 +1148,11 @@ def extract_features(
     # A pectoral fin tip beside the snout is no body end (a caudal fork's lobes stay: the
     # fork test below takes the tail between them); the head-tail chord stands in for L.
     chord = float(np.hypot(*(c[ia] - c[ib])))
-    ia, ib = (
-        e if _fork_kernel(c, s, total, e, chord, bx, by)[4] else _body_end(c, s, total, e, bx, by, reach)
-        for e in (ia, ib)
-    )
+    if body_end:
+        ia, ib = (
+            e if _fork_kernel(c, s, total, e, chord, bx, by)[4] else _body_end(c, s, total, e, bx, by, reach)
+            for e in (ia, ib)
+        )
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
     poly, cum, width, frac, ok = _axis_kernel(smooth, ia, ib, c[ia], c[ib])

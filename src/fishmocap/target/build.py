@@ -59,8 +59,15 @@ def _extract(
 ) -> FishPose:
     from ..capture.features import extract_features  # the project's one extractor (§IV)
 
-    kw = {} if fin_zone is None else {"fin_zone": fin_zone}
-    return extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics, **kw)
+    return extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics, **_side_view(fin_zone))
+
+
+def _side_view(fin_zone: Any) -> dict[str, Any]:
+    """extract_features options: pictures (``fin_zone="body"``) are side views, where the
+    top-view body-end test takes a dorsal fin for the snout (see ``body_end``)."""
+    if fin_zone is None:
+        return {}
+    return {"fin_zone": fin_zone, "body_end": fin_zone != "body"}
 
 
 def _extract_flipped(
@@ -76,9 +83,8 @@ def _extract_flipped(
     """Ask the extractor for the other end as head (§IV A's calibration by prev_m_dir)."""
     from ..capture.features import extract_features
 
-    kw = {} if fin_zone is None else {"fin_zone": fin_zone}
     flipped = extract_features(
-        contour, u_num=u_num, l_num=l_num, harmonics=harmonics, prev_m_dir=-pose.m_dir, **kw
+        contour, u_num=u_num, l_num=l_num, harmonics=harmonics, prev_m_dir=-pose.m_dir, **_side_view(fin_zone)
     )
     if np.linalg.norm(flipped.head - pose.head) < 1e-9:
         warnings.warn(
