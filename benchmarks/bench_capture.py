@@ -3,7 +3,9 @@
 At 960x544 (the paper's processing size) on a synthetic video with exact truth
 (``fishmocap.synth``), or on a real clip. Decode alone and every capture run are measured
 side by side in one process, so the ratio "whole capture / decode alone" compares like
-with like (target: <= 2.5x).
+with like (target: <= 2.5x). Each method runs ``--repeat`` times, each run right after a
+decode-alone pass; the table gives the median run and the median of the per-pair ratios
+(on a shared machine one noisy pass then moves neither).
 
     python benchmarks/bench_capture.py                      # synthetic, 5 s, every method
     python benchmarks/bench_capture.py --seconds 3 --methods median,vibe
@@ -72,6 +74,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--methods", default=",".join(BACKGROUND_METHODS))
+    ap.add_argument("--repeat", type=int, default=3, help="decode + capture pairs per method (median)")
     ap.add_argument("--shadow", action="store_true", help="also turn on the shadow split")
     ap.add_argument("--no-fish-shadow", action="store_true", help="synthetic video without a shadow")
     args = ap.parse_args()
@@ -91,6 +94,7 @@ def main() -> None:
     run(path, "vibe", args.scale)  # warm-up: numba compile cache, file cache
     dec, n = decode_alone(path)
     print(f"{path}: {n} frames; decode alone {1e3 * dec / n:.2f} ms/frame")
+    print("stage columns: ms per frame (mean); wall and x decode: the median of --repeat pairs")
     head = (
         f"{'method':8s} {'bg ms':>6s} {'filter':>6s} {'feat':>6s} {'total':>6s} "
         f"{'wall ms':>7s} {'x decode':>8s} {'tracked':>7s}"
@@ -99,15 +103,20 @@ def main() -> None:
         head += "  err % BL: centre head tail"
     print(head)
     for m in args.methods.split(","):
-        dec, _ = decode_alone(path)  # decode measured again beside each run
-        r = run(path, m, args.scale, truth, args.shadow)
+        pairs = []
+        for _ in range(max(1, args.repeat)):
+            dec, _ = decode_alone(path)  # decode measured again right before each run
+            pairs.append((dec, run(path, m, args.scale, truth, args.shadow)))
+        pairs.sort(key=lambda p: p[1]["wall"] / p[0])
+        dec, r = pairs[len(pairs) // 2]  # the median pair by ratio
+        ratios = " ".join(f"{p[1]['wall'] / p[0]:.2f}" for p in pairs)
         line = (
             f"{m:8s} {r['background']:6.2f} {r['filter']:6.2f} {r['features']:6.2f} "
             f"{r['total']:6.2f} {1e3 * r['wall'] / n:7.2f} {r['wall'] / dec:8.2f} {r['tracked']:7.2f}"
         )
         if truth is not None:
             line += f"  {r['center_err']:.2f} {r['head_err']:.2f} {r['tail_err']:.2f}"
-        print(line)
+        print(line + f"   (decode {1e3 * dec / n:.2f} ms/frame; ratios of all pairs: {ratios})")
     tmp.cleanup()
 
 

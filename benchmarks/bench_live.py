@@ -3,6 +3,7 @@
     python benchmarks/bench_live.py                  # Table II rows + decode-alone baseline
     python benchmarks/bench_live.py --drift 30       # also: a real-time source for 30 s
     python benchmarks/bench_live.py --json out.json  # also save every figure
+    python benchmarks/bench_live.py --models "Cartoon fish,3D Blub" --repeat 5
 
 For each model: decode → capture (background subtraction, filter, feature extraction) →
 retarget → render (offscreen, read back; no display, no encode) through the live loop's
@@ -113,6 +114,8 @@ def main() -> int:
     ap.add_argument("--video", help="use this video instead of a generated 960x544 one")
     ap.add_argument("--models", help="comma-separated model names (default: all available)")
     ap.add_argument("--json", help="save the figures here")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="decode-alone + loop pairs per model; the median pair by ratio is shown (3)")
     args = ap.parse_args()
 
     from fishmocap.synth import generate_fish_video
@@ -141,8 +144,15 @@ def main() -> int:
 
     rows: list[dict[str, Any]] = []
     for name, model, kw in models:
-        dec_s, n_dec = decode_alone(video)  # the baseline, right beside this model's run
-        stats, wall = run_model(video, model, kw)
+        pairs = []
+        for _ in range(max(1, args.repeat)):
+            dec_s, n_dec = decode_alone(video)  # the baseline, right beside this model's run
+            stats, wall = run_model(video, model, kw)
+            n = max(stats.frames_processed, 1)
+            pairs.append(((wall / n) / (dec_s / max(n_dec, 1)), dec_s, n_dec, stats, wall))
+        pairs.sort(key=lambda p: p[0])
+        all_ratios = [round(p[0], 2) for p in pairs]
+        _, dec_s, n_dec, stats, wall = pairs[len(pairs) // 2]  # the median pair by ratio
         n = max(stats.frames_processed, 1)
         d = stats.to_dict()
         rows.append({
@@ -151,13 +161,16 @@ def main() -> int:
             "is_3d": model.is_3d, "renderer": stats.renderer, "frames": stats.frames_processed,
             "tracked": stats.frames_tracked, "stages_ms": d["stages_ms"],
             "e2e_ms": 1e3 * wall / n, "fps": n / wall, "decode_ms": 1e3 * dec_s / max(n_dec, 1),
-            "ratio": (wall / n) / (dec_s / max(n_dec, 1)),
+            "ratio": (wall / n) / (dec_s / max(n_dec, 1)), "ratios_all_runs": all_ratios,
+            "thread_cpu_ms": {k: 1e3 * v / n for k, v in stats.thread_cpu_s.items()},
         })
-        print(f"  {name}: {n / wall:.1f} FPS", flush=True)
+        cpu = ", ".join(f"{k} {1e3 * v / n:.2f}" for k, v in stats.thread_cpu_s.items())
+        print(f"  {name}: {n / wall:.1f} FPS; x decode per run {all_ratios}; CPU ms/frame: {cpu}", flush=True)
 
     print()
     print("Table II (ours), per frame: stage medians/p95 in ms; e2e = wall time per frame of the")
-    print("whole threaded loop; decode = decode alone of the same video, measured just before")
+    print("whole threaded loop; decode = decode alone of the same video, measured just before;")
+    print("each row is the median of --repeat such pairs (by ratio)")
     hdr = (f"{'model':<14}{'verts':>7}{'tris':>7}{'u':>3}{'l':>4}{'S':>3}{'bg sub':>12}{'filter':>12}"
            f"{'features':>12}{'retarget':>12}{'render':>12}{'total':>13}{'e2e':>7}{'FPS':>6}"
            f"{'decode':>8}{'×dec':>6}{'target':>7}")
