@@ -77,29 +77,80 @@ def _quat_matrix(q: np.ndarray) -> np.ndarray:
     )
 
 
+def _sample(times: np.ndarray, vals: np.ndarray, t: float) -> np.ndarray:
+    """A LINEAR sampler at time t (clamped outside its keys), per component."""
+    vals = vals.reshape(len(times), -1)
+    return np.array([np.interp(t, times, vals[:, c]) for c in range(vals.shape[1])])
+
+
+def _trs(node, anim: dict[str, np.ndarray]) -> np.ndarray:
+    m = np.eye(4)
+    q = anim.get("rotation", node.rotation)
+    if q is not None:
+        q = np.asarray(q, np.float64)
+        m[:3, :3] = _quat_matrix(q / np.linalg.norm(q))
+    t = anim.get("translation", node.translation)
+    if t is not None:
+        m[:3, 3] = t
+    assert node.scale is None and node.matrix is None
+    return m
+
+
 def reconstruct(path, key: int) -> np.ndarray:
-    """World vertices at animation key ``key``, from the file alone (glTF semantics)."""
+    """World vertices at animation key ``key``, from the file alone (glTF semantics).
+
+    Evaluates every channel at t = key / fps (each with its own sampler input), the node
+    hierarchy, the morph targets and, when the mesh is skinned, linear-blend skinning
+    (inverse bind matrices identity when absent).
+    """
     g = pygltflib.GLTF2().load(str(path))
     blob = g.binary_blob()
+    info = g.scenes[0].extras["fishmocap"]
+    t = key / info["fps"]
     prim = g.meshes[0].primitives[0]
     base = _accessor(g, blob, prim.attributes.POSITION).astype(np.float64)
     anim = g.animations[0]
-    out: dict[str, np.ndarray] = {}
+    per_node: dict[int, dict[str, np.ndarray]] = {}
     for ch in anim.channels:
         s = anim.samplers[ch.sampler]
-        times = _accessor(g, blob, s.input)
-        vals = _accessor(g, blob, s.output)
-        if ch.target.path == "weights":
-            vals = vals.reshape(len(times), -1)
-        out[ch.target.path] = vals[key]
+        assert s.interpolation == "LINEAR"
+        times = _accessor(g, blob, s.input).astype(np.float64)
+        assert (np.diff(times) > 0).all()
+        acc = g.accessors[s.input]
+        assert acc.min == [float(times[0])] and acc.max == [float(times[-1])]
+        vals = _accessor(g, blob, s.output).astype(np.float64)
+        per_node.setdefault(ch.target.node, {})[ch.target.path] = _sample(times, vals, t)
+    mesh_node = next(i for i, n in enumerate(g.nodes) if n.mesh == 0)
+    weights = per_node.get(mesh_node, {}).get("weights")
     local = base.copy()
     for j, tgt in enumerate(prim.targets or []):
-        local += out["weights"][j] * _accessor(g, blob, tgt["POSITION"])
-    world = local @ _quat_matrix(out["rotation"]).T + out["translation"]
-    info = g.scenes[0].extras["fishmocap"]
-    w, h = info["world_size"]
-    s = info["metres_per_unit"]
-    return np.column_stack([world[:, 0] / s + w / 2, h / 2 - world[:, 1] / s, world[:, 2] / s])
+        local += weights[j] * _accessor(g, blob, tgt["POSITION"])
+    parent = {c: i for i, n in enumerate(g.nodes) for c in (n.children or [])}
+
+    def world(i: int) -> np.ndarray:
+        m = _trs(g.nodes[i], per_node.get(i, {}))
+        return world(parent[i]) @ m if i in parent else m
+
+    node = g.nodes[mesh_node]
+    hom = np.column_stack([local, np.ones(len(local))])
+    if node.skin is None:
+        out = hom @ world(mesh_node).T
+    else:
+        assert node.translation is None and node.rotation is None and mesh_node not in parent
+        skin = g.skins[node.skin]
+        assert skin.inverseBindMatrices is None
+        mats = np.stack([world(j) for j in skin.joints])
+        joints = _accessor(g, blob, prim.attributes.JOINTS_0).astype(int)
+        w = _accessor(g, blob, prim.attributes.WEIGHTS_0) / 255.0
+        out = np.zeros_like(hom)
+        for c in range(4):
+            out += w[:, c : c + 1] * np.einsum("vij,vj->vi", mats[joints[:, c]], hom)
+    world_pts = out[:, :3]
+    w_, h_ = info["world_size"]
+    s_ = info["metres_per_unit"]
+    return np.column_stack(
+        [world_pts[:, 0] / s_ + w_ / 2, h_ / 2 - world_pts[:, 1] / s_, world_pts[:, 2] / s_]
+    )
 
 
 @pytest.fixture
@@ -178,9 +229,7 @@ def test_loaded_file_reproduces_every_frame(tmp_path, picture_case) -> None:
     path = tmp_path / "fish.glb"
     info = export_glb(model, anim, path)
     body = model.skeleton.body_len
-    assert info.max_error_fraction < 1e-3 and info.max_error == pytest.approx(
-        info.max_error_fraction * body
-    )
+    assert info.max_error_fraction < 1e-3 and info.max_error == pytest.approx(info.max_error_fraction * body)
     worst = 0.0
     for k in (0, 1, 37, anim.n_frames - 1):
         rec = reconstruct(path, k)
@@ -206,8 +255,16 @@ def test_tolerance_sets_the_number_of_targets(tmp_path, picture_case) -> None:
     assert loose.n_targets < tight.n_targets
     assert loose.max_error_fraction <= 1e-2 and tight.max_error_fraction <= 1e-5
     with pytest.warns(RuntimeWarning, match="morph targets"):
-        capped = export_glb(model, anim, tmp_path / "c.glb", tolerance=1e-7, max_targets=2)
-    assert capped.n_targets == 2
+        capped = export_glb(
+            model, anim, tmp_path / "c.glb", tolerance=1e-7, max_targets=2, residual_joints=False
+        )
+    assert capped.n_targets == 2 and capped.n_joints == 0
+    # with residual joints (the default) a cap never costs accuracy: the rest is exact
+    exact = export_glb(model, anim, tmp_path / "d.glb", tolerance=1e-4, max_targets=2)
+    assert exact.n_targets <= 2 and exact.n_joints > 0 and exact.max_error_fraction <= 1e-4
+    for k in (0, 20, anim.n_frames - 1):
+        err = np.linalg.norm(reconstruct(tmp_path / "d.glb", k)[:, :2] - anim.vertices[k], axis=1)
+        assert err.max() <= 1e-4 * model.skeleton.body_len
 
 
 def test_3d_model_with_colours_and_trimesh_load(tmp_path) -> None:

@@ -47,7 +47,9 @@ _FLOAT, _USHORT, _UINT, _UBYTE = 5126, 5123, 5125, 5121
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 _LINEAR, _LINEAR_MIPMAP_LINEAR, _CLAMP = 9729, 9987, 33071
 #: frames used to build the PCA basis (all frames are projected and checked)
-_PCA_FRAMES = 400
+_PCA_FRAMES = 2000
+#: JSON a residual joint adds (node, two accessors, sampler, channel, skin entry)
+_JSON_BYTES_PER_JOINT = 400
 
 
 class GltfExportError(FishmocapError):
@@ -71,6 +73,11 @@ class GlbInfo:
         ``max_error`` / body length (``model.skeleton.body_len``).
     n_bytes : int
         Size of the .glb file.
+    n_joints : int
+        Residual joints (vertices that carry an exact correction on some frames); 0
+        when the morph targets alone meet the tolerance (then the file has no skin).
+    n_residual_keys : int
+        Keys on the residual joints' translation channels, all joints together.
     """
 
     n_frames: int
@@ -78,6 +85,8 @@ class GlbInfo:
     max_error: float
     max_error_fraction: float
     n_bytes: int
+    n_joints: int = 0
+    n_residual_keys: int = 0
 
 
 def glb_world_mapping(
@@ -122,9 +131,7 @@ class _Bin:
         minmax: bool = False,
         normalized: bool = False,
     ) -> int:
-        ctype = {np.float32: _FLOAT, np.uint16: _USHORT, np.uint32: _UINT, np.uint8: _UBYTE}[
-            arr.dtype.type
-        ]
+        ctype = {np.float32: _FLOAT, np.uint16: _USHORT, np.uint32: _UINT, np.uint8: _UBYTE}[arr.dtype.type]
         arr = np.ascontiguousarray(arr)
         ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[kind]
         count = arr.size // ncomp
@@ -147,6 +154,28 @@ class _Bin:
         self.accessors.append(acc)
         return len(self.accessors) - 1
 
+    def accessor_in(
+        self,
+        view: int,
+        byte_offset: int,
+        count: int,
+        *,
+        kind: str,
+        minmax: tuple[list[float], list[float]] | None = None,
+    ) -> int:
+        """A float accessor on part of an existing view (many small animation samplers)."""
+        acc: dict[str, Any] = {
+            "bufferView": view,
+            "byteOffset": int(byte_offset),
+            "componentType": _FLOAT,
+            "count": int(count),
+            "type": kind,
+        }
+        if minmax is not None:
+            acc["min"], acc["max"] = minmax
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
+
     def blob(self) -> bytes:
         data = b"".join(self.chunks)
         return data + b"\0" * ((-len(data)) % 4)
@@ -160,9 +189,7 @@ def _kabsch_z(ref: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     t = pts.mean(axis=1)
     q = pts - t[:, None, :]
     dot = np.einsum("vi,nvi->n", ref[:, :2], q[:, :, :2])
-    cross = np.einsum("v,nv->n", ref[:, 0], q[:, :, 1]) - np.einsum(
-        "v,nv->n", ref[:, 1], q[:, :, 0]
-    )
+    cross = np.einsum("v,nv->n", ref[:, 0], q[:, :, 1]) - np.einsum("v,nv->n", ref[:, 1], q[:, :, 0])
     return np.arctan2(cross, dot), t
 
 
@@ -177,46 +204,162 @@ def _rotate_z(p: np.ndarray, angle: np.ndarray, *, inverse: bool = False) -> np.
     return out
 
 
+def _orthonormal_columns(y: np.ndarray) -> np.ndarray:
+    """An orthonormal basis of the span of ``y``'s columns (Cholesky-QR style, twice).
+
+    From the small Gram matrix instead of a Householder QR, which OpenBLAS runs slowly on
+    tall, thin blocks; directions below 1e-7 of the largest (relative) are dropped.
+    """
+    y = y / np.maximum(np.linalg.norm(y, axis=0), 1e-300)
+    for _ in range(2):
+        w, u = np.linalg.eigh(y.T @ y)
+        ok = w > max(w[-1], 0.0) * 1e-14
+        y = y @ (u[:, ok] / np.sqrt(w[ok]))
+    return y
+
+
+def _top_eigh(a: np.ndarray, k: int, *, iters: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` largest eigenpairs of the symmetric PSD ``a`` (n, n), largest first.
+
+    Block subspace iteration (seeded, so exports are reproducible) with 16 extra
+    vectors and a Rayleigh–Ritz step: (n, n) × (n, k + 16) products instead of a full
+    O(n³) eigendecomposition (3–5 s for 1,800 frames). Dense below 300 frames.
+    """
+    n = len(a)
+    if n <= 300 or k + 16 >= n // 2:
+        evals, evecs = np.linalg.eigh(a)
+        return evals[::-1][:k], evecs[:, ::-1][:, :k]
+    q = np.random.default_rng(0).standard_normal((n, k + 16))
+    for i in range(iters + 1):
+        q = _orthonormal_columns(a @ q if i < iters else q)
+    evals, u = np.linalg.eigh(q.T @ a @ q)
+    return evals[::-1][:k], (q @ u)[:, ::-1][:, :k]
+
+
 def _pca_basis(d: np.ndarray, k_max: int) -> np.ndarray:
-    """Orthonormal rows spanning the main directions of the rows of ``d`` (N, D)."""
+    """Orthonormal rows spanning the main directions of the rows of ``d`` (N, D).
+
+    The Gram matrix of (at most ``_PCA_FRAMES``) frames is formed in float32 (the cost),
+    its eigenvectors in float64; rows are re-orthonormalised, so float32 noise in the
+    smallest components only makes them slightly less optimal (every frame is projected
+    and its residual measured exactly afterwards).
+    """
     n = d.shape[0]
+    if k_max <= 0 or n == 0:
+        return np.zeros((0, d.shape[1]))
     sub = d if n <= _PCA_FRAMES else d[np.linspace(0, n - 1, _PCA_FRAMES).round().astype(int)]
-    gram = sub @ sub.T  # (n, n): cheap when frames ≪ coordinates
-    evals, evecs = np.linalg.eigh(gram)
-    order = np.argsort(evals)[::-1]
-    evals, evecs = evals[order], evecs[:, order]
-    keep = evals > max(evals[0], 0.0) * 1e-12 if evals.size else np.zeros(0, bool)
-    k = int(min(k_max, keep.sum()))
+    s32 = sub.astype(np.float32)
+    gram = (s32 @ s32.T).astype(np.float64)  # (n, n): cheap when frames ≪ coordinates
+    evals, evecs = _top_eigh(gram, min(k_max, len(gram)))
+    keep = evals > max(evals[0], 0.0) * 1e-9
+    k = int(keep.sum())
     if k == 0:
         return np.zeros((0, d.shape[1]))
-    return (evecs[:, :k].T @ sub) / np.sqrt(evals[:k])[:, None]  # orthonormal rows
+    rows = (evecs[:, :k].T @ sub) / np.sqrt(evals[:k])[:, None]
+    # symmetric re-orthonormalisation, (R Rᵀ)^(-1/2) R: k × k work, keeps the order
+    ev, u = np.linalg.eigh(rows @ rows.T)
+    return (u / np.sqrt(np.maximum(ev, 1e-30))) @ u.T @ rows
 
 
-def _choose_targets(
-    d: np.ndarray, basis: np.ndarray, n_vertices: int, tol: float
+def _dilate(mask: np.ndarray) -> np.ndarray:
+    """``mask`` (N, …) grown by one frame before and after every True."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    return out
+
+
+@dataclass(frozen=True)
+class _Costs:
+    """Bytes the file spends per morph target, residual joint, residual key, for the skin."""
+
+    target: float
+    joint: float
+    key: float
+    skin: float
+
+
+def _choose_rank(
+    d: np.ndarray,
+    basis: np.ndarray,
+    n_vertices: int,
+    tol: float,
+    costs: _Costs | None,
+    *,
+    step: int = 8,
 ) -> tuple[int, np.ndarray]:
-    """Fewest leading basis rows whose reconstruction keeps every vertex within ``tol``.
+    """How many leading basis rows to keep. Returns (k, weights (N, k_all)).
 
-    Bisection over the count (the residual shrinks as rows are added; the exported file is
-    checked exactly afterwards). Returns (k, weights (N, k_all)).
+    ``costs`` None (no residual joints): the fewest rows that keep every vertex of every
+    frame within ``tol`` (all of them if none does). Otherwise the count, on a grid of
+    ``step`` (refined to 1 where PCA alone meets the tolerance), whose file is smallest:
+    k targets plus one residual joint per vertex that is ever further than ``tol`` off and
+    one key for each such vertex-frame and its two neighbours (zero keys). The residual
+    shrinks as rows are added; float32 is plenty for choosing (the exported file's error
+    is measured exactly afterwards).
     """
     w = d @ basis.T
-    d32, w32, b32 = d.astype(np.float32), w.astype(np.float32), basis.astype(np.float32)
+    n, k_all = len(d), len(basis)
+    w32, b32 = w.astype(np.float32), basis.astype(np.float32)
+    r = d.astype(np.float32)
+    tol2 = float(tol) ** 2
 
-    def max_err(k: int) -> float:  # float32 is plenty for choosing k (halves memory traffic)
-        r = (d32 - w32[:, :k] @ b32[:k]).reshape(len(d), n_vertices, 3)
-        return float(np.sqrt(np.einsum("nvi,nvi->nv", r, r).max()))
+    def over() -> np.ndarray:
+        rv = r.reshape(n, n_vertices, 3)
+        return np.einsum("nvi,nvi->nv", rv, rv) > tol2
 
-    if max_err(len(basis)) > tol:
-        return len(basis), w
-    lo, hi = 0, len(basis)  # invariant: hi meets the tolerance
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if max_err(mid) <= tol:
-            hi = mid
-        else:
-            lo = mid + 1
-    return hi, w
+    def fit_at(k_from: int, k_to: int) -> None:
+        if k_to > k_from:
+            r[:] -= w32[:, k_from:k_to] @ b32[k_from:k_to]
+        elif k_to < k_from:
+            r[:] += w32[:, k_to:k_from] @ b32[k_to:k_from]
+
+    if costs is None:
+        fit_at(0, k_all)
+        if over().any():
+            return k_all, w
+        lo, hi, at = 0, k_all, k_all  # invariant: hi meets the tolerance
+        while lo < hi:
+            mid = (lo + hi) // 2
+            fit_at(at, mid)
+            at = mid
+            if over().any():
+                lo = mid + 1
+            else:
+                hi = mid
+        return hi, w
+
+    best_k, best_cost = k_all, float("inf")
+    prev, at = -1, 0
+    grid = sorted({*range(0, k_all + 1, max(1, step)), k_all})
+    for k in grid:
+        if k * costs.target >= best_cost:
+            break  # more targets only cost more
+        fit_at(at, k)
+        at = k
+        m = over()
+        if not m.any():
+            # PCA alone suffices from k on: the fewest in (prev, k], no joints
+            k0 = k
+            for j in range(k - 1, prev, -1):
+                fit_at(at, j)
+                at = j
+                if over().any():
+                    break
+                k0 = j
+            if k0 * costs.target < best_cost:
+                best_k, best_cost = k0, k0 * costs.target
+            break
+        cost = (
+            k * costs.target
+            + costs.skin
+            + int(m.any(axis=0).sum()) * costs.joint
+            + int(_dilate(m).sum()) * costs.key
+        )
+        if cost < best_cost:
+            best_k, best_cost = k, cost
+        prev = k
+    return best_k, w
 
 
 def _png_bytes(texture: np.ndarray) -> bytes:
@@ -234,7 +377,8 @@ def export_glb(
     *,
     metres_per_unit: float = 1e-3,
     tolerance: float = 5e-4,
-    max_targets: int = 96,
+    max_targets: int = 128,
+    residual_joints: bool = True,
     name: str = "fish",
 ) -> GlbInfo:
     """Write ``model`` and its animation as one glTF 2.0 binary file (atomic).
@@ -251,17 +395,24 @@ def export_glb(
         glTF is in metres; world units (source px × scale_k) are scaled by this.
     tolerance : float
         Largest allowed vertex error, as a fraction of the body length
-        (``model.skeleton.body_len``); more morph targets are used until it holds.
+        (``model.skeleton.body_len``), on every output frame.
     max_targets : int
-        Cap on morph targets; if the tolerance is not met with this many a
-        ``RuntimeWarning`` says so (the file is still written).
+        Cap on morph targets (three.js blends all of them at once; each costs one
+        uniform and one layer of its morph texture, WebGL 2 guarantees 256 of each).
+    residual_joints : bool
+        Where the morph targets leave a vertex further than the tolerance (frames the
+        fold guard relaxed), add that vertex's exact residual as the animated translation
+        of a joint of its own (a skin; every other vertex follows the root joint).
+        The number of targets is then the one giving the smallest file. False: morph
+        targets only, and a ``RuntimeWarning`` when ``max_targets`` cannot meet the
+        tolerance (the file is still written).
     name : str
         Node, mesh and animation name.
 
     Returns
     -------
     GlbInfo
-        Key count, morph targets and the measured reconstruction error.
+        Key count, morph targets, residual joints and the measured reconstruction error.
     """
     if not isinstance(model, TargetModel):
         raise GltfExportError(f"model: expected a TargetModel, got {type(model).__name__}")
@@ -271,6 +422,8 @@ def export_glb(
         raise GltfExportError(
             f"animation.vertices: expected (N, {n_v}, 2|3) for this model, got {verts.shape}"
         )
+    if verts.shape[0] == 0:
+        raise GltfExportError("animation.vertices: no frames")
     if not np.all(np.isfinite(verts)):
         raise GltfExportError("animation.vertices: contain non-finite coordinates")
     fps = float(animation.fps)
@@ -278,6 +431,11 @@ def export_glb(
         raise GltfExportError(f"animation.fps: expected a positive number, got {fps!r}")
     if not (metres_per_unit > 0 and np.isfinite(metres_per_unit)):
         raise GltfExportError(f"metres_per_unit: expected > 0, got {metres_per_unit!r}")
+    if not (tolerance > 0 and np.isfinite(tolerance)):
+        raise GltfExportError(f"tolerance: expected > 0, got {tolerance!r}")
+    if int(max_targets) != max_targets or max_targets < 0:
+        raise GltfExportError(f"max_targets: expected an integer >= 0, got {max_targets!r}")
+    max_targets = int(max_targets)
     n_frames = verts.shape[0]
     if verts.shape[2] == 2:
         z = model.vertices[:, 2] if model.is_3d else np.zeros(n_v)
@@ -285,6 +443,7 @@ def export_glb(
 
     scale, offset = glb_world_mapping(tuple(animation.world_size), metres_per_unit)
     g = verts * scale + offset  # (N, V, 3) glTF metres
+    del verts
     s = float(metres_per_unit)
     body_len = float(model.skeleton.body_len)
     tol = tolerance * body_len * s  # in metres
@@ -295,16 +454,31 @@ def export_glb(
     ref = ref * scale
     ref -= ref.mean(axis=0)
 
-    # global motion: rotation about the view axis + translation (2D Procrustes per frame)
+    # global motion: rotation about the view axis + translation (2D Procrustes per frame),
+    # stored in float32; the local frame is the one a viewer's float32 keys define
     angle, trans = _kabsch_z(ref, g)
-    angle = np.unwrap(angle)
-    local = _rotate_z(g - trans[:, None, :], angle, inverse=True)  # (N, V, 3)
+    ang32 = np.unwrap(angle).astype(np.float32)
+    quat = np.zeros((n_frames, 4), np.float32)  # about +Z; unwrapped ⇒ continuous signs
+    quat[:, 2] = np.sin(ang32 / 2)
+    quat[:, 3] = np.cos(ang32 / 2)
+    trans32 = trans.astype(np.float32)
+    qa = 2.0 * np.arctan2(quat[:, 2].astype(np.float64), quat[:, 3].astype(np.float64))
+    local = _rotate_z(g - trans32[:, None, :].astype(np.float64), qa, inverse=True)  # (N, V, 3)
 
-    # local deformation: mean shape + PCA morph targets
+    # local deformation: mean shape + PCA morph targets (+ residual joints)
     mean = local.mean(axis=0)
     d = (local - mean).reshape(n_frames, -1)
     basis = _pca_basis(d, max_targets)
-    k, w_all = _choose_targets(d, basis, n_v, tol)
+    costs = None
+    if residual_joints:
+        costs = _Costs(
+            target=n_v * 12 * (2 if model.is_3d else 1) + n_frames * 4 + 140,
+            joint=_JSON_BYTES_PER_JOINT,
+            key=16,
+            skin=n_v * 12 + 400,
+        )
+    k, w_all = _choose_rank(d, basis, n_v, 0.95 * tol, costs)
+    del d
     basis, weights = basis[:k], w_all[:, :k]
     targets = basis.reshape(k, n_v, 3)
     # weights → 0..1: w = lo + (hi − lo) w', so base += Σ lo T, T' = (hi − lo) T
@@ -317,22 +491,31 @@ def export_glb(
     base32 = base.astype(np.float32)
     targets32 = targets.astype(np.float32)
     weights32 = weights.astype(np.float32)
-    ang32 = angle.astype(np.float32)
-    quat = np.zeros((n_frames, 4), np.float32)  # about +Z; unwrapped ⇒ continuous signs
-    quat[:, 2] = np.sin(ang32 / 2)
-    quat[:, 3] = np.cos(ang32 / 2)
-    trans32 = trans.astype(np.float32)
 
-    # what a viewer reconstructs, in float32, against the animation
-    rec_local = base32[None] + np.einsum("nk,kvi->nvi", weights32, targets32)
-    qa = 2.0 * np.arctan2(quat[:, 2].astype(np.float64), quat[:, 3].astype(np.float64))
-    rec = _rotate_z(rec_local.astype(np.float64), qa) + trans32[:, None, :]
-    max_err = float(np.sqrt(((rec - g) ** 2).sum(axis=2)).max()) / s
+    # what the morph targets give a viewer (float32), and what is left of each vertex
+    rec_local = base32[None] + (weights32 @ targets32.reshape(k, 3 * n_v)).reshape(n_frames, n_v, 3)
+    resid = local - rec_local  # (N, V, 3) float64
+    err2 = np.einsum("nvi,nvi->nv", resid, resid)
+    # residual joints: every vertex-frame further off than the tolerance gets its exact
+    # residual as a key of the vertex's own joint; the frames either side get a zero key,
+    # so frames without a key of that joint interpolate 0 (they were within tolerance)
+    fix = err2 > tol * tol if residual_joints else np.zeros(err2.shape, bool)
+    jv = np.flatnonzero(fix.any(axis=0))  # vertices with a joint
+    corr = np.zeros((n_frames, len(jv), 3), np.float32)
+    if len(jv):
+        sub_fix = fix[:, jv]
+        corr[sub_fix] = resid[:, jv][sub_fix]
+        resid[:, jv] -= np.where(sub_fix[..., None], corr.astype(np.float64), 0.0)
+    # the viewer's world positions: rotate(local + joint), + translation; local frame is
+    # exact by construction, so the error is the remaining residual's length
+    max_err = float(np.sqrt(np.einsum("nvi,nvi->nv", resid, resid).max())) / s
+    del resid, rec_local
     frac = max_err / body_len if body_len > 0 else float("inf")
     if frac > tolerance:
         warnings.warn(
             f"glTF export: {k} morph targets leave a {100 * frac:.3f} % vertex error "
-            f"(tolerance {100 * tolerance:.3f} %); raise max_targets for a closer fit",
+            f"(tolerance {100 * tolerance:.3f} %); raise max_targets or allow "
+            "residual_joints for a closer fit",
             RuntimeWarning,
             stacklevel=2,
         )
@@ -390,15 +573,19 @@ def export_glb(
     if not model.is_3d:
         material["extensions"] = {"KHR_materials_unlit": {}}
         extensions_used.append("KHR_materials_unlit")
+    if len(jv):
+        # skin: joint 0 is the root (the global motion), joint 1 + j moves vertex jv[j]
+        joints = np.zeros((n_v, 4), np.uint16 if len(jv) + 1 > 256 else np.uint8)
+        joints[jv, 0] = np.arange(1, len(jv) + 1)
+        skin_w = np.zeros((n_v, 4), np.uint8)
+        skin_w[:, 0] = 255
+        attrs["JOINTS_0"] = out.accessor(joints, kind="VEC4", target=_ARRAY_BUFFER)
+        attrs["WEIGHTS_0"] = out.accessor(skin_w, kind="VEC4", target=_ARRAY_BUFFER, normalized=True)
 
     if n_v < 65535:
-        idx = out.accessor(
-            tris.astype(np.uint16).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER
-        )
+        idx = out.accessor(tris.astype(np.uint16).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER)
     else:
-        idx = out.accessor(
-            tris.astype(np.uint32).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER
-        )
+        idx = out.accessor(tris.astype(np.uint32).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER)
 
     primitive: dict[str, Any] = {"attributes": attrs, "indices": idx, "material": 0, "mode": 4}
     mesh: dict[str, Any] = {"name": name, "primitives": [primitive]}
@@ -407,9 +594,7 @@ def export_glb(
         fit_normals = model.is_3d
         if fit_normals:
             # NORMAL targets: least-squares fit of every frame's normal change to its weights
-            nrm = np.stack(
-                [vertex_normals(f, tris, incidence=inc) for f in local.astype(np.float32)]
-            )
+            nrm = np.stack([vertex_normals(f, tris, incidence=inc) for f in local.astype(np.float32)])
             dn = (nrm - normals[None]).reshape(n_frames, -1)
             wt = weights32.astype(np.float64)
             gram = wt.T @ wt + 1e-9 * np.eye(k)  # normal equations: K × K, cheap
@@ -417,9 +602,7 @@ def export_glb(
             ntargets32 = ntargets.reshape(k, n_v, 3).astype(np.float32)
         for j in range(k):
             t: dict[str, int] = {
-                "POSITION": out.accessor(
-                    targets32[j], kind="VEC3", target=_ARRAY_BUFFER, minmax=True
-                )
+                "POSITION": out.accessor(targets32[j], kind="VEC3", target=_ARRAY_BUFFER, minmax=True)
             }
             if fit_normals:
                 t["NORMAL"] = out.accessor(ntargets32[j], kind="VEC3", target=_ARRAY_BUFFER)
@@ -428,7 +611,8 @@ def export_glb(
         mesh["weights"] = [float(x) for x in weights32[0]]
         mesh["extras"] = {"targetNames": [f"pca_{j:02d}" for j in range(k)]}
 
-    # animation: one key per output frame
+    # animation: one key per output frame on the global motion and the weights
+    mover = 1 if len(jv) else 0  # the node that carries the global motion
     times = (np.arange(n_frames, dtype=np.float64) / fps).astype(np.float32)
     t_acc = out.accessor(times, kind="SCALAR", minmax=True)
     samplers_anim = [
@@ -436,8 +620,8 @@ def export_glb(
         {"input": t_acc, "output": out.accessor(quat, kind="VEC4"), "interpolation": "LINEAR"},
     ]
     channels = [
-        {"sampler": 0, "target": {"node": 0, "path": "translation"}},
-        {"sampler": 1, "target": {"node": 0, "path": "rotation"}},
+        {"sampler": 0, "target": {"node": mover, "path": "translation"}},
+        {"sampler": 1, "target": {"node": mover, "path": "rotation"}},
     ]
     if k:
         samplers_anim.append(
@@ -449,14 +633,42 @@ def export_glb(
         )
         channels.append({"sampler": 2, "target": {"node": 0, "path": "weights"}})
 
-    node: dict[str, Any] = {
-        "name": name,
-        "mesh": 0,
-        "translation": [float(x) for x in trans32[0]],
-        "rotation": [float(x) for x in quat[0]],
-    }
+    node: dict[str, Any] = {"name": name, "mesh": 0}
     if k:
         node["weights"] = [float(x) for x in weights32[0]]
+    motion_node: dict[str, Any] = node
+    nodes: list[dict[str, Any]] = [node]
+    n_keys = 0
+    if len(jv):
+        node["skin"] = 0
+        motion_node = {"name": f"{name}-root", "children": list(range(2, 2 + len(jv)))}
+        nodes.append(motion_node)
+        # per joint: keys at its fixed frames and their neighbours (zeros), LINEAR
+        keyed = _dilate(fix[:, jv])
+        j_of, f_of = np.nonzero(keyed.T)  # sorted by joint, then frame
+        n_keys = len(f_of)
+        per = np.bincount(j_of, minlength=len(jv))
+        first = np.concatenate([[0], np.cumsum(per)[:-1]])
+        kt = times[f_of]
+        kv = corr[f_of, j_of]
+        tv = out.view(kt.tobytes())
+        vv = out.view(np.ascontiguousarray(kv).tobytes())
+        for j, v in enumerate(jv):
+            a, c = int(first[j]), int(per[j])
+            jn: dict[str, Any] = {"name": f"{name}-v{int(v):05d}"}
+            if fix[0, v]:
+                jn["translation"] = [float(x) for x in corr[0, j]]
+            nodes.append(jn)
+            inp = out.accessor_in(
+                tv, 4 * a, c, kind="SCALAR", minmax=([float(kt[a])], [float(kt[a + c - 1])])
+            )
+            outp = out.accessor_in(vv, 12 * a, c, kind="VEC3")
+            samplers_anim.append({"input": inp, "output": outp, "interpolation": "LINEAR"})
+            channels.append(
+                {"sampler": len(samplers_anim) - 1, "target": {"node": 2 + j, "path": "translation"}}
+            )
+    motion_node["translation"] = [float(x) for x in trans32[0]]
+    motion_node["rotation"] = [float(x) for x in quat[0]]
     from .. import __version__
 
     doc: dict[str, Any] = {
@@ -465,7 +677,7 @@ def export_glb(
         "scenes": [
             {
                 "name": name,
-                "nodes": [0],
+                "nodes": [0, 1] if len(jv) else [0],
                 "extras": {
                     "fishmocap": {
                         "world_size": [float(x) for x in animation.world_size],
@@ -474,17 +686,21 @@ def export_glb(
                         "fps": fps,
                         "frames": int(n_frames),
                         "morph_targets": int(k),
+                        "residual_joints": int(len(jv)),
+                        "residual_keys": int(n_keys),
                         "max_vertex_error": max_err,
                         "max_vertex_error_fraction_of_body_length": frac,
                     }
                 },
             }
         ],
-        "nodes": [node],
+        "nodes": nodes,
         "meshes": [mesh],
         "materials": [material],
         "animations": [{"name": f"{name}-swim", "samplers": samplers_anim, "channels": channels}],
     }
+    if len(jv):
+        doc["skins"] = [{"name": f"{name}-residual", "joints": list(range(1, 2 + len(jv))), "skeleton": 1}]
     if images:
         doc.update(images=images, textures=textures, samplers=samplers)
     if extensions_used:
@@ -513,4 +729,6 @@ def export_glb(
         max_error=max_err,
         max_error_fraction=frac,
         n_bytes=len(glb),
+        n_joints=int(len(jv)),
+        n_residual_keys=int(n_keys),
     )
