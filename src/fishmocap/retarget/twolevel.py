@@ -73,6 +73,8 @@ def control_names(u_num: int, l_num: int) -> tuple[str, ...]:
 
 AngleMode = Literal["absolute", "relative"]
 ANGLE_MODES = ("absolute", "relative")
+FinClampMode = Literal["on_fold", "always"]
+FIN_CLAMP_MODES = ("on_fold", "always")
 
 
 def param_size(u_num: int, l_num: int) -> int:
@@ -188,6 +190,10 @@ class FoldGuard:
         patience: int = 1,
         budget: int = 100_000,
         omega: float = 1.0,
+        project: bool = True,
+        project_sweeps: int = 30,
+        project_budget: int = 1_000,
+        fixed: np.ndarray | None = None,
     ) -> None:
         self.tris = np.ascontiguousarray(triangles, dtype=np.int64)
         rest = np.asarray(rest, dtype=np.float64)[:, :2]
@@ -201,6 +207,12 @@ class FoldGuard:
         self.grows, self.check_every, self.patience = int(grows), int(check_every), int(patience)
         self.budget = int(budget)
         self.omega = float(omega)
+        self.last_left = 0  # inverted triangles fix() left in its last call
+        self.project, self.project_sweeps = bool(project), int(project_sweeps)
+        self.project_budget = int(project_budget)
+        self._fixed = np.zeros(n, dtype=np.bool_)
+        if fixed is not None:
+            self._fixed[np.asarray(fixed, dtype=np.int64)] = True
         # Precomputed adjacency (CSR): vertex → neighbours, vertex → incident triangles.
         e = np.vstack([self.tris[:, [0, 1]], self.tris[:, [1, 2]], self.tris[:, [2, 0]]])
         key = np.sort(e, axis=1)
@@ -233,10 +245,11 @@ class FoldGuard:
         folded or ``inplace``; folded triangles found)."""
         v = _as_f64_xy(xy)
         n_bad = int(_count_folded(v, self.tris, self._inv_rest, self.min_ratio))
+        self.last_left = 0
         if not n_bad:
             return xy, 0
         out = v if inplace and v is xy else np.array(v, dtype=np.float64, copy=True)
-        _untangle(
+        self.last_left = int(_untangle(
             out,
             self.tris,
             self._inv_rest,
@@ -254,7 +267,24 @@ class FoldGuard:
             self.patience,
             self.budget,
             self.omega,
-        )
+        ))
+        if self.project:
+            # Stage 2: what the relaxation left turned over (ratio <= 0), outline included.
+            self.last_left = int(
+                _project_untangle(
+                    out,
+                    self.tris,
+                    self._inv_rest,
+                    self.min_ratio,
+                    self._vt_ptr,
+                    self._vt_idx,
+                    self._fixed,
+                    self.project_sweeps,
+                    self.project_budget,
+                )
+            )
+        else:
+            self.last_left = int(_count_folded(out, self.tris, self._inv_rest, 0.0))
         if inplace and out is not xy:
             xy[:, :2] = out
             return xy, n_bad
@@ -430,6 +460,132 @@ def _untangle(
     return nb
 
 
+@numba.njit(cache=True, nogil=True)
+def _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, passes):  # pragma: no cover - numba
+    """Move vertex ``v`` into the half-planes where each incident triangle keeps at least
+    ``beta`` of its rest area (cyclic projections, each step at most 0.3 × the rest
+    triangle's size)."""
+    x0 = out[v, 0]
+    x1 = out[v, 1]
+    for _ in range(passes):
+        moved = False
+        for e in range(vt_ptr[v], vt_ptr[v + 1]):
+            t = vt_idx[e]
+            inv = inv_rest[t]
+            if inv == 0.0:
+                continue
+            if tris[t, 0] == v:
+                b, c = tris[t, 1], tris[t, 2]
+            elif tris[t, 1] == v:
+                b, c = tris[t, 2], tris[t, 0]
+            else:
+                b, c = tris[t, 0], tris[t, 1]
+            sg = 1.0 if inv > 0.0 else -1.0
+            bx, by, cx, cy = out[b, 0], out[b, 1], out[c, 0], out[c, 1]
+            # signed area of (x, b, c) = ½ (b × c) + ½ x × (b − c): linear in x
+            nx = 0.5 * sg * (by - cy)
+            ny = -0.5 * sg * (bx - cx)
+            ra = 1.0 / abs(inv)  # |rest area|
+            h = beta * ra - sg * 0.5 * (bx * cy - by * cx)
+            val = nx * x0 + ny * x1
+            nn = nx * nx + ny * ny
+            if val < h and nn > 0.0:
+                f = (h - val) / nn * 1.0001
+                step = f * np.sqrt(nn)
+                cap = 0.3 * np.sqrt(ra)
+                if step > cap:
+                    f *= cap / step
+                x0 += f * nx
+                x1 += f * ny
+                moved = True
+        if not moved:
+            break
+    out[v, 0] = x0
+    out[v, 1] = x1
+
+
+@numba.njit(cache=True, nogil=True)
+def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_sweeps, budget):  # pragma: no cover - numba
+    """FoldGuard stage 2, in place: each vertex of a turned-over triangle (outline ones
+    too, ``fixed`` ones not) is moved into the region where its triangles keep ``beta``
+    of their rest area; sweeps until none is turned over, or ``max_sweeps``. Kept only if
+    fewer triangles are turned over than before; returns how many are."""
+    nt_all = tris.shape[0]
+    cand = np.empty(nt_all, np.int64)
+    tmark = np.zeros(nt_all, np.bool_)
+    nc = 0
+    for t in range(nt_all):
+        if inv_rest[t] != 0.0 and _area_ratio(out, tris, inv_rest, t) <= 0.0:
+            cand[nc] = t
+            tmark[t] = True
+            nc += 1
+    n0 = nc
+    if n0 == 0:
+        return 0
+    worst0 = 0.0
+    for k in range(nc):
+        worst0 = min(worst0, _area_ratio(out, tris, inv_rest, cand[k]))
+    vmark = np.zeros(out.shape[0], np.bool_)
+    vlist = np.empty(out.shape[0], np.int64)
+    saved = np.empty((out.shape[0], 2))
+    nv = 0
+    bad = np.empty(nt_all, np.int64)
+    work = 0
+    for _ in range(max_sweeps):
+        if work >= budget:
+            break
+        nb = 0
+        for k in range(nc):
+            t = cand[k]
+            if inv_rest[t] != 0.0 and _area_ratio(out, tris, inv_rest, t) <= 0.0:
+                bad[nb] = t
+                nb += 1
+        if nb == 0:
+            break
+        for k in range(nb):
+            for cc in range(3):
+                v = tris[bad[k], cc]
+                if fixed[v]:
+                    continue
+                if not vmark[v]:
+                    vmark[v] = True
+                    vlist[nv] = v
+                    saved[nv, 0] = out[v, 0]
+                    saved[nv, 1] = out[v, 1]
+                    nv += 1
+                _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, 20)
+                work += 1
+                for e in range(vt_ptr[v], vt_ptr[v + 1]):
+                    u = vt_idx[e]
+                    if not tmark[u]:
+                        tmark[u] = True
+                        cand[nc] = u
+                        nc += 1
+    n1 = 0
+    worst1 = 0.0
+    for k in range(nc):
+        t = cand[k]
+        if inv_rest[t] != 0.0:
+            r = _area_ratio(out, tris, inv_rest, t)
+            worst1 = min(worst1, r)
+            if r <= 0.0:
+                n1 += 1
+    if n1 >= n0 or worst1 < worst0:  # no better (fewer turned over, none worse): restore
+        for k in range(nv):
+            out[vlist[k], 0] = saved[k, 0]
+            out[vlist[k], 1] = saved[k, 1]
+        return n0
+    return n1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _area_ratio(xy, tris, inv_rest, t):  # pragma: no cover - numba
+    a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
+    ax, ay = xy[a, 0], xy[a, 1]
+    area = 0.5 * ((xy[b, 0] - ax) * (xy[c, 1] - ay) - (xy[b, 1] - ay) * (xy[c, 0] - ax))
+    return area * inv_rest[t]
+
+
 class Retargeter:
     """Retarget captured poses onto one target model (paper §V A–C).
 
@@ -455,6 +611,12 @@ class Retargeter:
         Within these limits the captured fin angle is reproduced exactly; beyond, it is
         held at the limit (:attr:`fin_limited` counts it). ``None`` for both: the paper's
         unconstrained Alg. 3.
+    fin_clamp : {"on_fold", "always"}
+        When the fin limits apply. ``"on_fold"`` (default): the captured fin angles are
+        used as they are (Alg. 3) and a frame is solved again with the limits only where
+        that leaves a folded triangle after the post-check and the limits fold less
+        (:attr:`fin_clamped_frames`, :attr:`fin_clamp_max_deg`); 3D models, which have no
+        fold check, keep the captured angles. ``"always"``: every frame is limited.
     untangle : bool
         2D models: run :class:`FoldGuard` after every deformation.
     angles : {"absolute", "relative"}
@@ -493,12 +655,13 @@ class Retargeter:
         *,
         deform: DeformKind = "rigid",
         init_len: float,
-        alpha: float = 1.5,
+        alpha: float = 1.25,
         fin_margin: float | None = 20.0,
         fin_limit: float | None = 30.0,
         untangle: bool = True,
         angles: AngleMode = "absolute",
         reference: FishPose | None = None,
+        fin_clamp: FinClampMode = "on_fold",
     ) -> None:
         if angles not in ANGLE_MODES:
             raise RetargetError(f"angles: expected 'absolute' or 'relative', got {angles!r}")
@@ -594,13 +757,22 @@ class Retargeter:
         )
         # Post-check (2D models): untangle triangles MLS turned over. A 3D mesh's top-view
         # projection overlaps itself at rest, so its projected areas say nothing.
-        self.guard = (
-            FoldGuard(self.rest_vertices_local, model.triangles) if untangle and not model.is_3d else None
+        # Vertices that are control points (the junctions, Eq. 7) stay where MLS put them.
+        on_control = np.flatnonzero(self._explicit_mls.snapped)
+        self._checker = (
+            None if model.is_3d else FoldGuard(self.rest_vertices_local, model.triangles, fixed=on_control)
         )
+        self.guard = self._checker if untangle else None
         self.folds_found = 0  # folded triangles met (and untangled) so far
         self.frames_untangled = 0
+        self.frames_folded = 0  # frames left with a folded triangle (2D)
         # Fin limits (see _limit_fin): which side of its base chord each fin lies at rest.
+        if fin_clamp not in FIN_CLAMP_MODES:
+            raise RetargetError(f"fin_clamp: expected 'on_fold' or 'always', got {fin_clamp!r}")
+        self.fin_clamp: FinClampMode = fin_clamp
         self.fin_limited = 0  # how many fin angles were limited so far
+        self.fin_clamped_frames = 0  # on_fold: frames solved again with the fin limits
+        self.fin_clamp_max_deg = 0.0  # ... and the largest change of a fin angle there
         self._fin_lim: list[tuple[float, float, float]] | None = None
         if fin_margin is not None or fin_limit is not None:
             m = float(np.deg2rad(fin_margin or 0.0))
@@ -673,38 +845,55 @@ class Retargeter:
         tail = low[-1] + self._skeleton.tail_len * np.array([np.cos(td), np.sin(td)])  # line 11
         return np.vstack([np.zeros((1, 2)), up, low, head, tail])
 
-    def local_controls(self, params: np.ndarray) -> np.ndarray:
-        """E.C in the local frame (Alg. 2, then Alg. 3 lines 1–6), ``(C, 2)`` model units."""
+    def local_controls(self, params: np.ndarray, *, clamp: bool | None = None) -> np.ndarray:
+        """E.C in the local frame (Alg. 2, then Alg. 3 lines 1–6), ``(C, 2)`` model units.
+
+        ``clamp``: apply the fin limits (:meth:`_limit_fin`); default: only with
+        ``fin_clamp="always"`` (with ``"on_fold"`` :meth:`solve` decides per frame).
+        """
+        body, jun, lf, rf = self._local_parts(params)
+        if clamp is None:
+            clamp = self.fin_clamp == "always"
+        if clamp:
+            lf, _ = self._limit_fin(lf, jun[0], jun[2], 0)
+            rf, _ = self._limit_fin(rf, jun[1], jun[3], 1)
+        return self._assemble(body, jun, lf, rf)
+
+    def _local_parts(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """Body control points I.C, deformed junctions and the two requested fin angles."""
         a = self.segment_angles(params)
         body = self._body_local(params, a)
         jun = self._junction_mls.deform(body)  # Alg. 2, line 12: deformed junctions of I.V
         u, lo = self.u_num, self.l_num
-        lf, rf = a[u + lo + 2] + _REF_L, a[u + lo + 3] + _REF_R
+        lf, rf = a[u + lo + 2] + _REF_L, a[u + lo + 3] + _REF_R  # Alg. 3, lines 3–4
+        return body, jun, float(lf), float(rf)
+
+    def _assemble(self, body: np.ndarray, jun: np.ndarray, lf: float, rf: float) -> np.ndarray:
         sk = self._skeleton
-        lf, rf = self._limit_fin(lf, jun[0], jun[2], 0), self._limit_fin(rf, jun[1], jun[3], 1)
         l_fin = jun[0] + sk.l_fin_len * np.array([np.cos(lf), np.sin(lf)])  # Alg. 3, line 5
         r_fin = jun[1] + sk.r_fin_len * np.array([np.cos(rf), np.sin(rf)])  # line 6
         return np.vstack([body, jun, l_fin, r_fin])  # lines 1–2: body from I.C, jun from I.V
 
-    def _limit_fin(self, angle: float, jun_t: np.ndarray, jun_b: np.ndarray, side: int) -> float:
+    def _limit_fin(
+        self, angle: float, jun_t: np.ndarray, jun_b: np.ndarray, side: int
+    ) -> tuple[float, bool]:
         """Keep a fin bone out of the body: its angle from its base chord within limits.
 
         The base chord runs from the fin's front junction to its rear one (deformed by the
         body, Alg. 2 line 12). A fin bone turned across that line lies on the body and
         the mesh must fold at the fin's base; ``fin_margin`` keeps it that far off the
-        chord on both ends (the rest angle is always allowed).
+        chord on both ends (the rest angle is always allowed). Returns ``(angle, held)``.
         """
         if self._fin_lim is None:
-            return angle
+            return angle, False
         sign, lo, hi = self._fin_lim[side]
         c = float(np.arctan2(jun_b[1] - jun_t[1], jun_b[0] - jun_t[0]))
         b = sign * float(_wrap(np.array(angle - c)))  # > 0: outside the body
         if lo <= b <= hi:
-            return angle
+            return angle, False
         below = (lo - b) % (2 * np.pi)
         above = (b - hi) % (2 * np.pi)
-        self.fin_limited += 1
-        return c + sign * (lo if below <= above else hi)
+        return c + sign * (lo if below <= above else hi), True
 
     def world_transform(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """§V C: rotation (rest forward → M.m_dir) and translation k·M.center (Eq. 11).
@@ -731,27 +920,67 @@ class Retargeter:
     def solve(
         self, params: np.ndarray, *, overrides: Mapping[str, Any] | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Deform E from motion parameters; ``(vertices (V, 2|3), controls (C, 2))``, world."""
-        targets = self.world_controls(params)
+        """Deform E from motion parameters; ``(vertices (V, 2|3), controls (C, 2))``, world.
+
+        With ``fin_clamp="on_fold"`` (default) the captured fin angles are used exactly;
+        only when the result keeps a folded triangle after :class:`FoldGuard` is the frame
+        solved again with the fin limits, and that result is kept if it folds less
+        (:attr:`fin_clamped_frames`, :attr:`fin_clamp_max_deg` record it).
+        """
+        body, jun, lf, rf = self._local_parts(params)
+        r, t = self.world_transform(params)
+        always = self.fin_clamp == "always"
+        lf0, rf0 = lf, rf
+        held = 0
+        if always:
+            lf, hl = self._limit_fin(lf, jun[0], jun[2], 0)
+            rf, hr = self._limit_fin(rf, jun[1], jun[3], 1)
+            held = int(hl) + int(hr)
+        targets = self._apply_overrides(self._assemble(body, jun, lf, rf) @ r.T + t, overrides)
+        # MLS commutes with rigid motions of the targets, so deforming the local rest pose
+        # straight onto world targets is Alg. 3 line 7 followed by §V C in one product.
+        if self._z is not None:  # 3D: x, y from MLS written next to the kept z
+            verts = np.empty((len(self._z), 3))
+            verts[:, 2] = self._z
+            self.fin_limited += held
+            return self._explicit_mls.deform(targets, out=verts), targets
+        xy, left = self._deform_checked(targets)
+        if left and not always and self._fin_lim is not None:
+            # Alg. 3 with the captured fin angles folds here: try the fin limits instead.
+            lf, hl = self._limit_fin(lf0, jun[0], jun[2], 0)
+            rf, hr = self._limit_fin(rf0, jun[1], jun[3], 1)
+            if hl or hr:
+                t2 = self._apply_overrides(self._assemble(body, jun, lf, rf) @ r.T + t, overrides)
+                xy2, left2 = self._deform_checked(t2)
+                if left2 < left:
+                    xy, targets, held = xy2, t2, int(hl) + int(hr)
+                    self.fin_clamped_frames += 1
+                    dev = max(abs(float(_wrap(np.array(lf - lf0)))), abs(float(_wrap(np.array(rf - rf0)))))
+                    self.fin_clamp_max_deg = max(self.fin_clamp_max_deg, float(np.rad2deg(dev)))
+        self.fin_limited += held
+        if left:
+            self.frames_folded += 1
+        return xy, targets
+
+    def _apply_overrides(self, targets: np.ndarray, overrides: Mapping[str, Any] | None) -> np.ndarray:
         if overrides:
             for name, value in overrides.items():
                 p = np.asarray(value, dtype=np.float64)
                 if p.shape != (2,) or not np.all(np.isfinite(p)):
                     raise RetargetError(f"overrides[{name!r}]: expected a finite (x, y) pair, got {value!r}")
                 targets[self._override_index(name)] = p
-        # MLS commutes with rigid motions of the targets, so deforming the local rest pose
-        # straight onto world targets is Alg. 3 line 7 followed by §V C in one product.
-        if self._z is not None:  # 3D: x, y from MLS written next to the kept z
-            verts = np.empty((len(self._z), 3))
-            verts[:, 2] = self._z
-            return self._explicit_mls.deform(targets, out=verts), targets
+        return targets
+
+    def _deform_checked(self, targets: np.ndarray) -> tuple[np.ndarray, int]:
+        """2D: the final MLS, then FoldGuard; ``(vertices, folded triangles left)``."""
         xy = self._explicit_mls.deform(targets)
         if self.guard is not None:
             xy, n_bad = self.guard.fix(xy, inplace=True)
             if n_bad:
                 self.folds_found += n_bad
                 self.frames_untangled += 1
-        return xy, targets
+            return xy, self.guard.last_left
+        return xy, (self._checker.count(xy) if self._checker is not None else 0)
 
     def controls_dict(self, controls: np.ndarray) -> dict[str, np.ndarray]:
         """``(C, 2)`` control array → ``{name: (2,)}`` in motion-file names."""
@@ -839,11 +1068,12 @@ def retarget_motion(
     progress: bool = True,
     max_gap: int = 15,
     kalman: smoothing.KalmanParams | None = None,
-    alpha: float = 1.5,
+    alpha: float = 1.25,
     fin_margin: float | None = 20.0,
     fin_limit: float | None = 30.0,
     untangle: bool = True,
     angles: AngleMode = "absolute",
+    fin_clamp: FinClampMode = "on_fold",
 ) -> Animation:
     """Retarget a whole captured motion onto a model (paper §V, Alg. 2–3, Eq. 11).
 
@@ -874,7 +1104,7 @@ def retarget_motion(
         longer runs hold the last tracked pose.
     kalman : KalmanParams, optional
         Filter noise settings; default :class:`~fishmocap.retarget.smoothing.KalmanParams`.
-    alpha, fin_margin, fin_limit, untangle
+    alpha, fin_margin, fin_limit, untangle, fin_clamp
         See :class:`Retargeter`.
     angles : {"absolute", "relative"}
         ``"absolute"``: the paper's Alg. 2–3 (captured angles). ``"relative"``: the model's
@@ -924,6 +1154,7 @@ def retarget_motion(
         fin_limit=fin_limit,
         angles=angles,
         reference=pose0,
+        fin_clamp=fin_clamp,
     )
     for f in motion.tracked_frames:
         rt.check_pose(f.pose, where=f"motion frame {f.index}")  # type: ignore[arg-type]
@@ -998,8 +1229,13 @@ def retarget_motion(
             "fin_margin": fin_margin,
             "fin_limit": fin_limit,
             "angles": angles,
-            # fin angles held at a limit (2 per output frame) and frames untangled
+            "fin_clamp": fin_clamp,
+            # fin angles held at a limit (2 per output frame), frames where "on_fold" used
+            # the limits (and the largest fin-angle change there, degrees), frames untangled
             "fin_limited": int(rt.fin_limited),
+            "fin_clamped_frames": int(rt.fin_clamped_frames),
+            "fin_clamp_max_deg": float(rt.fin_clamp_max_deg),
+            "frames_folded": int(rt.frames_folded),
             "frames_untangled": int(rt.frames_untangled),
             "folds_untangled": int(rt.folds_found),
         },
