@@ -953,7 +953,7 @@ class Retargeter:
                 t2 = self._apply_overrides(self._assemble(body, jun, lf, rf) @ r.T + t, overrides)
                 xy2, left2 = self._deform_checked(t2)
                 if left2 < left:
-                    xy, targets, held = xy2, t2, int(hl) + int(hr)
+                    xy, targets, held, left = xy2, t2, int(hl) + int(hr), left2
                     self.fin_clamped_frames += 1
                     dev = max(abs(float(_wrap(np.array(lf - lf0)))), abs(float(_wrap(np.array(rf - rf0)))))
                     self.fin_clamp_max_deg = max(self.fin_clamp_max_deg, float(np.rad2deg(dev)))
