@@ -25,29 +25,13 @@ build = pytest.importorskip("fishmocap.target.build")
 
 CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
 
-# The control points the feature extractor gave the bundled picture before commit 722d8b9
-# (features: body-end test), which now takes the dorsal fin's tip for the head on this
-# picture; pinned here so that these tests check the retargeting, not the extractor.
-CARTOON_POINTS = {
-    "center": [249.343, 320.505], "head": [2.0, 333.0], "tail": [484.0, 337.0],
-    "jun_tl": [225.0, 484.5], "jun_tr": [128.5, 189.0], "jun_bl": [294.636, 464.136],
-    "jun_br": [380.0, 261.5], "l_fin": [296.0, 507.0], "r_fin": [167.0, 118.0],
-    "up_axis": [[187.979, 309.58], [125.633, 315.115], [63.696, 324.501]],
-    "low_axis": [
-        [263.565, 325.284], [277.953, 329.524], [292.681, 332.346], [307.61, 333.809],
-        [322.568, 334.977], [337.508, 336.35], [352.443, 337.783], [367.397, 338.999],
-        [382.378, 339.803], [397.378, 340.101], [412.379, 339.877], [427.365, 339.161],
-        [442.323, 338.004], [457.249, 336.482], [472.179, 335.038],
-    ],
-    "m_dir": [-0.997202, -0.074753],
-}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def swim(tmp_path_factory):
     out = tmp_path_factory.mktemp("swim") / "fish.mp4"
     video = synth.generate_fish_video(out, width=320, height=192, seconds=4, seed=3)
-    model = build.build_model(CARTOON, points=CARTOON_POINTS)
+    model = build.build_model(CARTOON)  # the demo's model, as the extractor builds it
     return video.truth, model
 
 
