@@ -70,13 +70,10 @@ def _jit_warm(clip_frames: tuple[list[np.ndarray], list[FishPose]], picture_mode
     window compiling and process only a handful of frames.
     """
     from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.sources import CameraSource
     from fishmocap.live.loop import LivePipeline
 
-    from .support import ListSource
-
-    from fishmocap.io.sources import CameraSource
-
-    from .support import FakeCapture
+    from .support import FakeCapture, ListSource
 
     frames, _ = clip_frames
     LivePipeline(ListSource(frames[:20]), picture_model, CaptureParams()).run()  # seeded file path

@@ -22,7 +22,9 @@ def test_sphere_normals_are_radial() -> None:
 def test_area_weighting_and_degenerate_vertices() -> None:
     # Two triangles meeting at vertex 0: one in the x-y plane (area 2), one in the x-z
     # plane (area 1); vertex 4 belongs to no triangle, 5-6-7 is degenerate.
-    v = np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0], [0, 0, 1], [9, 9, 9], [1, 1, 1], [2, 2, 2], [3, 3, 3]], float)
+    v = np.array(
+        [[0, 0, 0], [2, 0, 0], [0, 2, 0], [0, 0, 1], [9, 9, 9], [1, 1, 1], [2, 2, 2], [3, 3, 3]], float
+    )
     t = np.array([[0, 1, 2], [0, 3, 1], [5, 6, 7]])
     n = vertex_normals(v, t)
     expect = np.array([0.0, 2.0, 4.0])  # 2 x area along +z (4) plus 2 x area along +y (2)

@@ -25,7 +25,6 @@ from typing import Any, Literal
 import cv2
 import numpy as np
 import scipy.sparse
-
 from numba import njit
 
 from ..errors import FishmocapError, MissingDependencyError
@@ -136,7 +135,9 @@ def vertex_normals(
     p = np.ascontiguousarray(vertices, dtype=np.float32)
     t = np.ascontiguousarray(triangles, dtype=np.int32)
     if p.ndim != 2 or p.shape[1] != 3 or t.ndim != 2 or t.shape[1] != 3:
-        raise ValueError(f"vertex_normals: expected (V, 3) vertices and (T, 3) triangles, got {p.shape}, {t.shape}")
+        raise ValueError(
+            f"vertex_normals: expected (V, 3) vertices and (T, 3) triangles, got {p.shape}, {t.shape}"
+        )
     if len(t) and (t.min() < 0 or t.max() >= len(p)):
         raise ValueError("vertex_normals: a triangle indexes a vertex that does not exist")
     out = np.empty_like(p)

@@ -505,7 +505,7 @@ def _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, passes):  # pr
 
 
 @numba.njit(cache=True, nogil=True)
-def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_sweeps, budget):  # pragma: no cover - numba
+def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_sweeps, budget):  # numba
     """FoldGuard stage 2, in place: each vertex of a turned-over triangle (outline ones
     too, ``fixed`` ones not) is moved into the region where its triangles keep ``beta``
     of their rest area; sweeps until none is turned over, or ``max_sweeps``. Kept only if
