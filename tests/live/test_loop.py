@@ -164,39 +164,3 @@ def test_recorder_abort_leaves_nothing(tmp_path):
     rec.put(np.zeros((32, 48, 3), np.uint8), 0)
     rec.close(abort=True)
     assert os.listdir(tmp_path) == []  # neither the video nor its temporary file
-
-
-@pytest.mark.parametrize("broken", [False, True], ids=["render process", "process fails: in-thread"])
-@pytest.mark.skipif(not __import__("fishmocap.render.gl").render.gl.gl_available(), reason="no OpenGL")
-def test_render_process_or_in_thread_fallback_give_the_same_frames(clip_frames, picture_model,
-                                                                   monkeypatch, broken):
-    """The model is rendered in a child process by default; when that cannot start the
-    loop says so and renders in its own thread. The frames are the same either way."""
-    frames, _ = clip_frames
-    seq = frames[:25]
-
-    def run(render_process: bool) -> tuple[list[np.ndarray], LivePipeline]:
-        pipe = LivePipeline(ListSource(seq), picture_model, CaptureParams(),
-                            render_process=render_process)
-        out: list[np.ndarray] = []
-        pipe.on_output = lambda view, c, rgb: out.append(rgb.copy())
-        pipe.run()
-        return out, pipe
-
-    if broken:
-        from fishmocap.render import process as rp
-        from fishmocap.render.gl import RenderError
-
-        def fail(*a, **k):
-            raise RenderError("render process: cannot start (test)")
-
-        monkeypatch.setattr(rp, "RenderProcess", fail)
-    got, pipe = run(True)
-    ref, _ = run(False)
-    if broken:
-        assert pipe.stats.renderer == "gl" and any("cannot start (test)" in n for n in pipe.stats.notes)
-    else:
-        assert pipe.stats.renderer == "gl (render process)"
-    assert len(got) == len(ref) == len(seq)
-    for a, b in zip(got, ref, strict=True):
-        np.testing.assert_array_equal(a, b)

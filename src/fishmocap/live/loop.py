@@ -316,10 +316,6 @@ class LivePipeline:
     compose : bool
         Also build the side-by-side view (source + capture overlay | model) for every
         frame; needed by a window or a recording, off for pure speed measurements.
-    render_process : bool
-        Render in a child process (:class:`~fishmocap.render.process.RenderProcess`):
-        moderngl holds the GIL through the GL driver's work, which would stall every other
-        stage's Python code. Falls back to this thread (noted) when the child cannot start.
     """
 
     def __init__(
@@ -333,7 +329,6 @@ class LivePipeline:
         render_size: tuple[int, int] | None = None,
         background: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
         compose: bool = False,
-        render_process: bool = True,
     ) -> None:
         from ..capture.pipeline import CaptureSession
 
@@ -354,7 +349,6 @@ class LivePipeline:
         self.size = tuple(int(v) for v in (render_size or (source.width, source.height)))
         self.background = background
         self.compose = compose
-        self.render_process = bool(render_process)
         self.stats = LiveStats(source=str(source.path), fps_source=self.fps, live=self.live)
         self.session = CaptureSession(source.width, source.height, params,
                                       seed_frames=self._seed_frames() or None)
@@ -372,8 +366,6 @@ class LivePipeline:
         # render state (calling thread)
         self._renderer: Any = None
         self._renderer_k: float | None = None
-        self._process: Any = None  # render.process.RenderProcess
-        self._process_failed = False
         self._blank = np.empty((self.size[1], self.size[0], 3), np.uint8)
         self._blank[:] = (np.asarray(background[:3]) * 255 + 0.5).astype(np.uint8)
         self._t0_stream: float | None = None
@@ -578,16 +570,8 @@ class LivePipeline:
         """The model as (H, W, 3) RGB (or the blank background before the first track)."""
         if c.vertices is None:
             return self._blank
-        if self._renderer_k != c.scale_k:
+        if self._renderer is None or self._renderer_k != c.scale_k:
             self._make_renderer(c.scale_k)
-        if self._process is not None:
-            try:
-                return self._process.render(c.vertices)[..., :3]
-            except FishmocapError as exc:  # the child died: go on in this thread
-                self.stats.note(f"{exc}; rendering in the loop's thread from now on")
-                self._process.close()
-                self._process = None
-                self._make_renderer(c.scale_k)
         out = self._frames[self._frame_i]
         self._frame_i = (self._frame_i + 1) % len(self._frames)
         # A ring of output frames, each unchanged since the renderer filled it: only the
@@ -596,28 +580,11 @@ class LivePipeline:
         return rgba[..., :3]  # opaque background: alpha is 255 everywhere
 
     def _make_renderer(self, k: float) -> None:
-        """A renderer for Eq. 11's scale ``k``: in a child process (``render_process``),
-        else in this thread (GL, or the CPU rasteriser when GL is unusable here)."""
         from ..render.gl import Renderer
 
-        world = (self.source.width * k, self.source.height * k)  # Eq. 11: source px × k
-        self._renderer_k = k
-        if self._process is not None:
-            self._process.set_world_size(world)
-            return
-        if self.render_process and not self._process_failed:
-            from ..render.process import RenderProcess
-
-            try:
-                self._process = RenderProcess(self.model, size=self.size, world_size=world,
-                                              background=self.background, ring=OUTPUT_RING)
-                self.stats.renderer = f"{self._process.backend} (render process)"
-                return
-            except FishmocapError as exc:
-                self._process_failed = True
-                self.stats.note(f"{exc}; rendering in the loop's thread")
         if self._renderer is not None:
             self._renderer.close()
+        world = (self.source.width * k, self.source.height * k)  # Eq. 11: source px × k
         kw: dict[str, Any] = dict(size=self.size, world_size=world, background=self.background)
         try:
             self._renderer = Renderer(self.model, **kw)
@@ -629,6 +596,7 @@ class LivePipeline:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 self._renderer = Renderer(self.model, backend="cpu", **kw)
+        self._renderer_k = k
         self.stats.renderer = self._renderer.backend
         w, h = self.size
         self._frames = [np.empty((h, w, 4), np.uint8) for _ in range(OUTPUT_RING)]
@@ -733,9 +701,6 @@ class LivePipeline:
             if self._renderer is not None:
                 self._renderer.close()
                 self._renderer = None
-            if self._process is not None:
-                self._process.close()
-                self._process = None
         if self._errors:
             raise self._errors[0]
         return self.stats
