@@ -4,9 +4,7 @@ The stages run in a pipeline of threads, so that they overlap (OpenCV, numpy, Py
 the GL driver release the GIL in their inner loops)::
 
     reader thread      decode (file) or grab (camera)          ─┐ hand-over slot
-    capture thread     background, filter (§III, §IV opening)   │ (latest wins when live)
-                       = CaptureSession.segment                ─┤ queue (1–2 items)
-    features thread    features (§IV A–D) = CaptureSession.finish, │
+    capture thread     background, filter, features (§III),     │ (latest wins when live)
                        Kalman filter (§V C), retarget (Alg. 2–3) ─┤ queue (1–2 items)
     calling thread     render (the GL context lives here), compose,─┤ queue (2 items)
                        window                                      │
@@ -142,14 +140,6 @@ class _Arrived:
     frame: Any  # io.sources.Frame
     t_arrival: float  # perf_counter() when the reader got it
     decode_ms: float | None  # only for files read as fast as possible
-
-
-@dataclass(slots=True, eq=False)
-class _Segmented:
-    arrived: _Arrived
-    seg: Any  # capture.pipeline.Segmented, or None (a reselect on empty background)
-    reselected: bool  # reselect() took effect on this frame
-    segment_ms: float
 
 
 @dataclass(slots=True, eq=False)
@@ -450,8 +440,6 @@ class LivePipeline:
             self.stats.thread_cpu_s["read"] = time.thread_time() - cpu0
 
     def _capture(self, slot: FrameSlot, out: FrameSlot) -> None:
-        """The capture stage's first half: background subtraction and the filter stage
-        (:meth:`CaptureSession.segment`), which carry the tracker's state."""
         cpu0 = time.thread_time()
         try:
             while True:
@@ -465,7 +453,8 @@ class LivePipeline:
                             time.sleep(0.02)
                     else:
                         continue
-                if not out.put(self._segment_one(item)):
+                res = self._capture_one(item)
+                if not out.put(res):
                     break
         except BaseException as exc:
             self._errors.append(exc)
@@ -474,55 +463,24 @@ class LivePipeline:
             out.close()
             self.stats.thread_cpu_s["capture"] = time.thread_time() - cpu0
 
-    def _features(self, slot: FrameSlot, out: FrameSlot) -> None:
-        """The capture stage's second half, one frame behind the first: feature extraction
-        (:meth:`CaptureSession.finish`), the Kalman filter and the retargeting."""
-        cpu0 = time.thread_time()
-        try:
-            while True:
-                item = slot.get()
-                if item is _END or self._stop.is_set():
-                    break
-                if not out.put(self._finish_one(item)):
-                    break
-        except BaseException as exc:
-            self._errors.append(exc)
-            self._stop.set()
-        finally:
-            out.close()
-            self.stats.thread_cpu_s["features+retarget"] = time.thread_time() - cpu0
-
-    def _segment_one(self, item: _Arrived) -> _Segmented:
+    def _capture_one(self, item: _Arrived) -> _Captured:
         frame = item.frame
-        reselected = False
         if self._select is not None:
             (point,), self._select = self._select, None
             self.session.reselect(point)
             self.stats.reselections += 1
-            reselected = True
-        t0 = time.perf_counter()
-        try:
-            seg = self.session.segment(frame.image, frame.index)
-        except NoFishError as exc:  # a click beside the fish: say so, keep going
-            self.stats.note(f"frame {frame.index}: {exc}")
-            seg = None
-        return _Segmented(item, seg, reselected, (time.perf_counter() - t0) * 1e3)
-
-    def _finish_one(self, s: _Segmented) -> _Captured:
-        item = s.arrived
-        frame = item.frame
-        if s.reselected:
             self._rt = None  # Eq. 11: the new fish's first tracking frame sets init_len
             self._reset_filter()
         t0 = time.perf_counter()
-        if s.seg is not None:
-            res = self.session.finish(s.seg)
+        try:
+            res = self.session.process(frame.image, frame.index, frame.time)
             pose, state, timings = res.pose, res.state, dict(res.timings)
-        else:
+        except NoFishError as exc:  # a click beside the fish: say so, keep going
+            self.stats.note(f"frame {frame.index}: {exc}")
             pose, state, timings = None, "searching", {}
         timings.pop("total", None)
         t1 = time.perf_counter()
-        timings["capture"] = s.segment_ms + (t1 - t0) * 1e3
+        timings["capture"] = (t1 - t0) * 1e3
         if pose is not None:
             self._held, self._held_k = self._retarget(pose, int(frame.index)), self._rt.scale_k
         timings["retarget"] = (time.perf_counter() - t1) * 1e3
@@ -633,14 +591,11 @@ class LivePipeline:
         compose = self.compose or recorder is not None or show is not None
         slot = FrameSlot(capacity=1 if self.live else 3, drop=self.live)
         self._slot = slot
-        mid = FrameSlot(capacity=1 if self.live else 2, drop=False)
         work = FrameSlot(capacity=1 if self.live else 2, drop=False)
         threads = [
             threading.Thread(target=self._read, args=(slot, max_frames), name="fishmocap-read",
                              daemon=True),
-            threading.Thread(target=self._capture, args=(slot, mid), name="fishmocap-capture",
-                             daemon=True),
-            threading.Thread(target=self._features, args=(mid, work), name="fishmocap-features",
+            threading.Thread(target=self._capture, args=(slot, work), name="fishmocap-capture",
                              daemon=True),
         ]
         composer: _Composer | None = None
@@ -687,10 +642,8 @@ class LivePipeline:
         finally:
             self._stop.set()
             slot.close()
-            mid.close()
             work.close()
             threads[1].join(timeout=5.0)
-            threads[2].join(timeout=5.0)
             threads[0].join(timeout=float(getattr(self.source, "disconnect_timeout", 0.5)) + 1.0)
             self.source.close()  # also ends a real-time source's wait for the next frame
             threads[0].join(timeout=5.0)
