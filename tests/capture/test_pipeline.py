@@ -275,10 +275,10 @@ def test_short_clip_falls_back_to_the_sequential_pass(fish_file, tmp_path) -> No
         assert len(pl._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN
 
 
-def test_pipelined_capture_equals_frame_by_frame(synth: tuple) -> None:
-    """capture_video extracts features in a worker thread, one or more frames behind the
-    segmentation: the poses are exactly those of CaptureSession.process, frame by frame,
-    and on_frame sees every frame once, in order, with its own result."""
+def test_capture_video_equals_the_session_frame_by_frame(synth: tuple) -> None:
+    """capture_video (a reader thread decoding ahead, seeding): the poses and masks are
+    exactly those of CaptureSession.process, frame by frame, and on_frame sees every
+    frame once, in order, with its own result."""
     images, _ = synth
     src = MemorySource(images)
     seen: list[int] = []

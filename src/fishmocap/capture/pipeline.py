@@ -18,14 +18,12 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 
 from __future__ import annotations
 
-import collections
 import math
 import queue
 import threading
 import time as _time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -342,10 +340,11 @@ class CaptureSession:
     def segment(self, image: np.ndarray, index: int) -> Segmented:
         """The first half of :meth:`process`: background subtraction and the filter stage
         (opening, components, tracking, Otsu, contour), which carry state from frame to
-        frame. :meth:`finish` (feature extraction) may run in another thread, one frame
-        behind, as :func:`capture_video` does: it depends only on the contour and on the
-        previous frame's ``m_dir``, never the other way round. Call :meth:`finish` on the
-        results in frame order."""
+        frame. :meth:`finish` (feature extraction) depends only on the contour and on the
+        previous frame's ``m_dir``, never the other way round, so it may run in another
+        thread, one or more frames behind (measured neutral on two cores, where decoding
+        already keeps both busy; see docs/capture.md). Call :meth:`finish` on the results
+        in frame order."""
         t0 = _time.perf_counter()
         gray = self._gray(image)
         if self._live:
@@ -470,8 +469,6 @@ READ_AHEAD = 8
 #: reader starts before the seeding and fills its queue while the seed frames are decoded.
 READ_AHEAD_BYTES = 64 << 20
 READ_AHEAD_MAX = 32
-#: Frames segmented ahead of their feature extraction (a worker thread) in capture_video.
-FEATURES_AHEAD = 3
 
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
@@ -618,36 +615,19 @@ def capture_video(
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
         frames_in: Any = src if reader is None else reader
-        # Feature extraction runs in a worker thread one or two frames behind the
-        # segmentation (numba kernels release the GIL): on two cores the capture's wall
-        # time is then about max(segment, features) rather than their sum.
-        pending: collections.deque[tuple[Any, Future[CaptureResult]]] = collections.deque()
-
-        def deliver(fr: Any, res: CaptureResult) -> None:
-            frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
-            if on_frame is not None:
-                on_frame(fr, res)
-            bar.update(1)
-            if res.pose is not None:
-                bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
-
-        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="capture-features")
         try:
             for fr in frames_in:
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
-                pending.append((fr, pool.submit(session.finish, session.segment(fr.image, fr.index))))
-                while len(pending) > FEATURES_AHEAD or (pending and pending[0][1].done()):
-                    f0, fut = pending.popleft()
-                    deliver(f0, fut.result())
-            while pending:
-                f0, fut = pending.popleft()
-                deliver(f0, fut.result())
+                res = session.process(fr.image, fr.index, fr.time)
+                frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
+                if on_frame is not None:
+                    on_frame(fr, res)
+                bar.update(1)
+                if res.pose is not None:
+                    bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
         finally:
-            for _, fut in pending:
-                fut.cancel()
-            pool.shutdown(wait=True)
             bar.close()
     finally:
         if reader is not None:
