@@ -28,11 +28,18 @@ CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
 
 
 @pytest.fixture(scope="module")
-def swim(tmp_path_factory):
+def cartoon():
+    return build.build_model(CARTOON)  # the demo's model, as the extractor builds it
+
+
+def _truth(tmp_path_factory, seed):
     out = tmp_path_factory.mktemp("swim") / "fish.mp4"
-    video = synth.generate_fish_video(out, width=320, height=192, seconds=4, seed=3)
-    model = build.build_model(CARTOON)  # the demo's model, as the extractor builds it
-    return video.truth, model
+    return synth.generate_fish_video(out, width=320, height=192, seconds=4, seed=seed).truth
+
+
+@pytest.fixture(scope="module")
+def swim(tmp_path_factory, cartoon):
+    return _truth(tmp_path_factory, 3), cartoon
 
 
 def _solved(monkeypatch, motion, model):
@@ -49,8 +56,13 @@ def _solved(monkeypatch, motion, model):
     return anim, np.array(seen)
 
 
-def test_cartoon_truth_swim_defaults_no_fold_exact_angles(swim, monkeypatch):
-    truth, model = swim
+# Seeds 7 and 1 press the belly fin (r_fin) onto the body: the exact solve folds the
+# outline over the layer inside it. FoldGuard's stage 2 untangles that with the control
+# points untouched; before, 36 / 32 frames there fell back to the fin limits (up to
+# 42.9° / 27.8° off the captured fin angle) and seed 7 still kept a fold in 1.3 %.
+@pytest.mark.parametrize("seed", [3, 7, 1])
+def test_cartoon_truth_swim_defaults_no_fold_exact_angles(seed, cartoon, tmp_path_factory, monkeypatch):
+    truth, model = _truth(tmp_path_factory, seed), cartoon
     anim, params = _solved(monkeypatch, truth, model)
     assert len(params) == anim.n_frames == (len(truth.frames) - 1) * 6 + 1
     # (b) no triangle turns over in any output frame
@@ -70,7 +82,7 @@ def test_cartoon_truth_swim_defaults_no_fold_exact_angles(swim, monkeypatch):
             assert np.linalg.norm(b - a) == pytest.approx(_bone(sk, name), rel=1e-6), name
             worst = max(worst, _angdiff_deg(_ang(b - a), want[k] + refs[k]))
     print(
-        f"\ncartoon / truth swim (320x192, 4 s, seed 3), defaults: worst area ratio "
+        f"\ncartoon / truth swim (320x192, 4 s, seed {seed}), defaults: worst area ratio "
         f"{ratios.min():+.4f}, frames with a fold {folded.mean():.1%}, worst angle error "
         f"{worst:.2e}°, fin-clamped frames {anim.meta['fin_clamped_frames']} (max "
         f"{anim.meta['fin_clamp_max_deg']:.1f}°), frames untangled {anim.meta['frames_untangled']}"
@@ -79,6 +91,34 @@ def test_cartoon_truth_swim_defaults_no_fold_exact_angles(swim, monkeypatch):
     assert not folded.any(), f"{folded.sum()} frames fold, worst ratio {ratios.min():.4f}"
     assert anim.meta["fin_clamped_frames"] == 0 and anim.meta["fin_limited"] == 0
     assert worst < 0.5
+
+
+# Seed 7 (640x384), output frame 180: the right fin turned into the belly. Local motion
+# parameters (centre and heading do not matter), init_len of that swim.
+_PRESSED_FIN = [
+    304.70491, 277.304386, 2.698794, 0.52738, 0.870221, 1.1799, 0.271007, 0.134488, 0.000205,
+    -0.129665, -0.252334, -0.365082, -0.465229, -0.550352, -0.618513, -0.668807, -0.701772,
+    -0.719377, -0.725057, -0.723561, -0.72068, 1.457026, -0.722823, 0.215055, 1.911578,
+]
+
+
+def test_fin_pressed_onto_the_body_is_untangled_with_exact_angles(cartoon):
+    params = np.array(_PRESSED_FIN)
+    rt = twolevel.Retargeter(cartoon, init_len=140.77294006898086)
+    raw = twolevel.Retargeter(cartoon, init_len=140.77294006898086, untangle=False)
+    a0 = signed_areas(cartoon.vertices, cartoon.triangles)
+    v_mls, _ = raw.solve(params)
+    assert (signed_areas(v_mls, cartoon.triangles) / a0 <= 0).sum() > 10  # MLS folds here
+    v, c = rt.solve(params)
+    r = signed_areas(v, cartoon.triangles) / a0
+    assert r.min() > 0.001  # a margin that float32 vertices keep
+    assert rt.fin_clamped_frames == 0 and rt.frames_folded == 0 and rt.guard.last_left == 0
+    np.testing.assert_allclose(c, rt.world_controls(params), atol=1e-9)  # controls untouched
+    u, lo = rt.u_num, rt.l_num
+    got = twolevel._local_angles((c - rt.world_transform(params)[1]) @ rt.world_transform(params)[0], u, lo)
+    np.testing.assert_allclose(twolevel._wrap(got - params[3:]), 0.0, atol=1e-9)  # fins too
+    snapped = rt._explicit_mls.snapped
+    np.testing.assert_array_equal(v[snapped], v_mls[snapped])  # junction vertices held
 
 
 def test_fin_clamp_always_is_the_former_behaviour(swim):

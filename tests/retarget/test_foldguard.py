@@ -85,3 +85,33 @@ def test_deform_into_out_writes_xy_only(kind):
     assert (out[:, 2] == 7.0).all()
     with pytest.raises(DeformationError):
         d.deform(q, out=np.empty((40, 2), dtype=np.float32))
+
+
+def test_stage2_alone_untangles_a_dragged_vertex():
+    pts, tris = _grid()
+    g = FoldGuard(pts, tris, grows=0)  # no relaxation: stage 2 only
+    bent = pts.copy()
+    centre = 4 * 9 + 4
+    bent[centre] += [1.6, 1.3]
+    assert (g.ratios(bent) <= 0).any()
+    out, n = g.fix(bent)
+    assert n > 0 and g.last_left == 0
+    assert g.ratios(out).min() >= g.project_settle
+    assert np.abs(out - bent).max() < 2.0  # local moves only
+
+
+@pytest.mark.parametrize("drop", [2.5, 3.5])
+def test_stage2_unfolds_an_outline_pushed_through_the_rows_inside(drop):
+    pts, tris = _grid()
+    bent = pts.copy()
+    top = [8 * 9 + i for i in range(2, 7)]
+    bent[top, 1] -= drop  # the outline folded over the layers inside it (a fin pressed in)
+    held = FoldGuard(pts, tris, project=False)  # outline held: cannot be undone
+    _, _ = held.fix(bent)
+    assert held.last_left > 0
+    g = FoldGuard(pts, tris)
+    out, n = g.fix(bent)
+    assert n > 0 and g.last_left == 0 and (g.ratios(out) > 0).all()
+    fixed = FoldGuard(pts, tris, fixed=top)  # held vertices never move
+    out2, _ = fixed.fix(bent)
+    np.testing.assert_array_equal(out2[top], bent[top])

@@ -166,6 +166,17 @@ class FoldGuard:
     per folded frame), the folded triangles left 0–20 % more (``omega`` 1.5: fewer
     on the tropical fish, but more hibiscus frames keep a fold).
 
+    Stage 2 (``project``): what is still turned over, outline included (a fin pressed
+    onto the body folds the outline over the layer inside it), is untangled one vertex
+    at a time: each vertex of such a triangle (not the ``fixed`` ones) goes to the
+    nearest point where all its triangles keep ``min_ratio``, or, where no point does,
+    to where the smallest of their ratios is largest (a 2-variable max-min problem
+    solved exactly; at most about one rest edge per move); sweeps until every triangle
+    touched keeps ``project_settle``, at most ``project_sweeps`` sweeps and
+    ``project_budget`` moves, kept only if fewer triangles are turned over and none
+    worse. Only mesh vertices move: the control points, and with them every bone length
+    and angle, are untouched.
+
     Note ``min_ratio`` compares areas in the units of ``rest`` and of the points checked:
     :class:`Retargeter` checks world points against the local rest pose, so its effective
     threshold is ``min_ratio / scale_k**2``.
@@ -193,6 +204,7 @@ class FoldGuard:
         project: bool = True,
         project_sweeps: int = 30,
         project_budget: int = 1_000,
+        project_settle: float = 0.005,
         fixed: np.ndarray | None = None,
     ) -> None:
         self.tris = np.ascontiguousarray(triangles, dtype=np.int64)
@@ -210,6 +222,7 @@ class FoldGuard:
         self.last_left = 0  # inverted triangles fix() left in its last call
         self.project, self.project_sweeps = bool(project), int(project_sweeps)
         self.project_budget = int(project_budget)
+        self.project_settle = float(project_settle)
         self._fixed = np.zeros(n, dtype=np.bool_)
         if fixed is not None:
             self._fixed[np.asarray(fixed, dtype=np.int64)] = True
@@ -281,6 +294,7 @@ class FoldGuard:
                     self._fixed,
                     self.project_sweeps,
                     self.project_budget,
+                    self.project_settle,
                 )
             )
         else:
@@ -505,11 +519,121 @@ def _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, passes):  # pr
 
 
 @numba.njit(cache=True, nogil=True)
-def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_sweeps, budget):  # numba
+def _untangle_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, g, e):  # pragma: no cover
+    """Move vertex ``v`` to the nearest point where each incident triangle keeps at least
+    ``beta`` of its rest area (exact projection onto that polygon); where there is no
+    such point, to where the smallest of their area ratios is largest (a small linear
+    program, solved by enumerating its vertices). ``g``, ``e``: scratch, (k, 2), (k,).
+    Each triangle's ratio is linear in the vertex: ``g[t] · x + e[t]``."""
+    k = 0
+    for q in range(vt_ptr[v], vt_ptr[v + 1]):
+        t = vt_idx[q]
+        inv = inv_rest[t]
+        if inv == 0.0:
+            continue
+        if tris[t, 0] == v:
+            b, c = tris[t, 1], tris[t, 2]
+        elif tris[t, 1] == v:
+            b, c = tris[t, 2], tris[t, 0]
+        else:
+            b, c = tris[t, 0], tris[t, 1]
+        bx, by, cx, cy = out[b, 0], out[b, 1], out[c, 0], out[c, 1]
+        # ratio = inv · ½ (b − x) × (c − x) = inv · ½ (b × c + x × (b − c)): linear in x
+        g[k, 0] = 0.5 * inv * (by - cy)
+        g[k, 1] = -0.5 * inv * (bx - cx)
+        e[k] = 0.5 * inv * (bx * cy - by * cx)
+        k += 1
+    if k == 0:
+        return
+    x0, y0 = out[v, 0], out[v, 1]
+    cap = 0.0  # each move at most about one rest edge
+    for q in range(vt_ptr[v], vt_ptr[v + 1]):
+        if inv_rest[vt_idx[q]] != 0.0:
+            cap = max(cap, 2.0 / abs(inv_rest[vt_idx[q]]))
+    cap = np.sqrt(cap)
+    lo = np.inf
+    for i in range(k):
+        lo = min(lo, g[i, 0] * x0 + g[i, 1] * y0 + e[i])
+    if lo >= beta:
+        return
+    tol = 1e-12
+    target = beta * 1.01
+    best_d = np.inf
+    bx_, by_ = x0, y0
+    for i in range(k):  # nearest point on one constraint line
+        nn = g[i, 0] * g[i, 0] + g[i, 1] * g[i, 1]
+        if nn <= 0.0:
+            continue
+        f = (target - (g[i, 0] * x0 + g[i, 1] * y0 + e[i])) / nn
+        if f <= 0.0:
+            continue
+        px, py = x0 + f * g[i, 0], y0 + f * g[i, 1]
+        ok = True
+        for j in range(k):
+            if g[j, 0] * px + g[j, 1] * py + e[j] < beta - tol:
+                ok = False
+                break
+        if ok:
+            d = (px - x0) ** 2 + (py - y0) ** 2
+            if d < best_d:
+                best_d, bx_, by_ = d, px, py
+    if best_d == np.inf:
+        for i in range(k):  # corners of the polygon: two constraint lines meet
+            for j in range(i + 1, k):
+                det = g[i, 0] * g[j, 1] - g[i, 1] * g[j, 0]
+                if abs(det) <= 1e-300:
+                    continue
+                ri, rj = target - e[i], target - e[j]
+                px = (ri * g[j, 1] - rj * g[i, 1]) / det
+                py = (g[i, 0] * rj - g[j, 0] * ri) / det
+                ok = True
+                for m in range(k):
+                    if g[m, 0] * px + g[m, 1] * py + e[m] < beta - tol:
+                        ok = False
+                        break
+                if ok:
+                    d = (px - x0) ** 2 + (py - y0) ** 2
+                    if d < best_d:
+                        best_d, bx_, by_ = d, px, py
+    if best_d == np.inf:
+        # empty: maximise the smallest ratio (three constraints active at the optimum)
+        best_s = lo
+        for i in range(k):
+            for j in range(i + 1, k):
+                for m in range(j + 1, k):
+                    # g·x − s = −e for i, j, m
+                    a11, a12, a21, a22, a31, a32 = g[i, 0], g[i, 1], g[j, 0], g[j, 1], g[m, 0], g[m, 1]
+                    # subtract row i from j and m to eliminate s
+                    c11, c12, d1 = a21 - a11, a22 - a12, e[i] - e[j]
+                    c21, c22, d2 = a31 - a11, a32 - a12, e[i] - e[m]
+                    det = c11 * c22 - c12 * c21
+                    if abs(det) <= 1e-300:
+                        continue
+                    px = (d1 * c22 - d2 * c12) / det
+                    py = (c11 * d2 - c21 * d1) / det
+                    sv = np.inf
+                    for q in range(k):
+                        sv = min(sv, g[q, 0] * px + g[q, 1] * py + e[q])
+                    if sv > best_s + tol:
+                        best_s, bx_, by_ = sv, px, py
+    d = np.sqrt((bx_ - x0) ** 2 + (by_ - y0) ** 2)
+    f = 1.0 if d <= cap else cap / d
+    out[v, 0] = x0 + f * (bx_ - x0)
+    out[v, 1] = y0 + f * (by_ - y0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _project_untangle(
+    out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_sweeps, budget, settle
+):  # numba
     """FoldGuard stage 2, in place: each vertex of a turned-over triangle (outline ones
-    too, ``fixed`` ones not) is moved into the region where its triangles keep ``beta``
-    of their rest area; sweeps until none is turned over, or ``max_sweeps``. Kept only if
-    fewer triangles are turned over than before; returns how many are."""
+    too, ``fixed`` ones not) is moved to the nearest point where its triangles keep
+    ``beta`` of their rest area, or where none is empty, to where the smallest of their
+    ratios is largest (:func:`_untangle_vertex`; local max-min untangling); Gauss-Seidel
+    sweeps over the triangles touched until none is below ``settle`` (a margin that
+    float32 vertices keep), or ``max_sweeps`` / ``budget`` vertex moves. Kept only if
+    fewer triangles are turned over and none is worse than before; returns how many
+    are turned over."""
     nt_all = tris.shape[0]
     cand = np.empty(nt_all, np.int64)
     tmark = np.zeros(nt_all, np.bool_)
@@ -530,6 +654,8 @@ def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_swee
     saved = np.empty((out.shape[0], 2))
     nv = 0
     bad = np.empty(nt_all, np.int64)
+    gs = np.empty((64, 2))
+    es = np.empty(64)
     work = 0
     for _ in range(max_sweeps):
         if work >= budget:
@@ -537,7 +663,7 @@ def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_swee
         nb = 0
         for k in range(nc):
             t = cand[k]
-            if inv_rest[t] != 0.0 and _area_ratio(out, tris, inv_rest, t) <= 0.0:
+            if inv_rest[t] != 0.0 and _area_ratio(out, tris, inv_rest, t) < settle:
                 bad[nb] = t
                 nb += 1
         if nb == 0:
@@ -553,7 +679,10 @@ def _project_untangle(out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_swee
                     saved[nv, 0] = out[v, 0]
                     saved[nv, 1] = out[v, 1]
                     nv += 1
-                _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, 20)
+                if vt_ptr[v + 1] - vt_ptr[v] > 64:
+                    _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, 20)
+                else:
+                    _untangle_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, gs, es)
                 work += 1
                 for e in range(vt_ptr[v], vt_ptr[v + 1]):
                     u = vt_idx[e]
