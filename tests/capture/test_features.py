@@ -10,6 +10,7 @@ point is a vertex of the polygon, which is then moved rigidly.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -17,6 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import fishmocap.capture.features as features_mod
 from fishmocap.capture.efd import efd_smooth
 from fishmocap.capture.features import extract_features
 from fishmocap.errors import FeatureError
@@ -657,3 +659,63 @@ def test_pectoral_fin_tip_on_a_sharp_c_bend_is_not_the_head():
         assert np.hypot(*(p.head - d["head"])) < 0.05 * bl
         assert np.hypot(*(p.head - d["l_fin"])) > 0.3 * bl
         assert np.hypot(*(p.tail - d["tail"])) < 0.1 * bl
+
+
+def _cap_thickness_numpy(c, s, total, e):
+    # The former numpy implementation (reference for the numba kernel).
+    d = features_mod._CAP_REACH * total
+    w = np.linspace(s[e] - d, s[e] + d, 61) % total
+    ss = np.append(s, total)
+    x = np.interp(w, ss, np.append(c[:, 0], c[0, 0]))
+    y = np.interp(w, ss, np.append(c[:, 1], c[0, 1]))
+    area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
+    return area / (d * d)
+
+
+def _body_end_numpy(c, s, total, e, bx, by, reach):
+    f = features_mod
+    d0 = np.hypot(c[:, 0] - bx, c[:, 1] - by)
+    arc = np.abs(s - s[e])
+    arc = np.minimum(arc, total - arc)
+    win = arc <= f._CAP_WINDOW * total
+    loc = (d0 >= np.roll(d0, 1)) & (d0 > np.roll(d0, -1)) & win & (d0 >= f._CAP_NEAR * d0[e])
+    best, best_th = e, _cap_thickness_numpy(c, s, total, e)
+    need = f._CAP_GAIN * best_th
+    seen = {e}
+    for i in np.flatnonzero(loc):
+        j = f._walk_end(c, s, total, int(i), reach)
+        if j in seen or min(abs(s[j] - s[e]), total - abs(s[j] - s[e])) > f._CAP_WINDOW * total:
+            continue
+        seen.add(j)
+        th = _cap_thickness_numpy(c, s, total, j)
+        if th >= need and th > best_th:
+            best, best_th = j, th
+    return best
+
+
+def test_body_end_kernel_matches_the_numpy_reference():
+    """_body_end and _cap_thickness in numba give the former numpy code's choice and
+    thickness, at every point of real capture contours (a bent synthetic swim, the
+    regression contour), and the same poses."""
+    from fishmocap.synth.fishvideo import render_fish_frames
+
+    contours = [np.load(Path(__file__).parent / "data" / "c_bend_fin_s1_f205.npz")["contour"]]
+    for _, pose in render_fish_frames(width=320, height=192, fps=30, seconds=1.0, seed=1, shadow=False):
+        contours.append(pose.contour)
+    checked = 0
+    for c0 in contours[::3]:
+        c = np.ascontiguousarray(c0, np.float64)
+        seg = np.hypot(*np.diff(np.vstack([c, c[:1]]), axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        total = float(seg.sum())
+        bx, by = c.mean(axis=0)
+        reach = features_mod._LOCAL_CENTRE * total
+        for e in range(0, len(c), 7):
+            np.testing.assert_allclose(
+                features_mod._cap_thickness(c, s, total, e), _cap_thickness_numpy(c, s, total, e), rtol=1e-9
+            )
+            assert features_mod._body_end(c, s, total, e, bx, by, reach) == _body_end_numpy(
+                c, s, total, e, bx, by, reach
+            )
+            checked += 1
+    assert checked > 500

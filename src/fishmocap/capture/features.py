@@ -1005,21 +1005,51 @@ def _outside(c: np.ndarray, smooth: np.ndarray) -> np.ndarray:
     return np.maximum(-d, 0.0)
 
 
-def _cap_thickness(c: np.ndarray, s: np.ndarray, total: float, e: int) -> float:
+@numba.njit(**_JIT)
+def _cap_thickness(c: np.ndarray, s: np.ndarray, total: float, e: int) -> float:  # pragma: no cover
     """Area of an end's cap over its arc reach squared: ``_CAP_REACH``×T of outline either
     side of point ``e``, closed by the chord. The body's end (a blunt snout, or the caudal
     fin's fan) is thick; a pectoral fin tip, a short protrusion on a narrow base, is thin.
+    (61 points of the outline, linearly interpolated by arc length; as ``np.interp``.)
     """
     d = _CAP_REACH * total
-    w = np.linspace(s[e] - d, s[e] + d, 61) % total
-    ss = np.append(s, total)
-    x = np.interp(w, ss, np.append(c[:, 0], c[0, 0]))
-    y = np.interp(w, ss, np.append(c[:, 1], c[0, 1]))
-    area = 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
-    return area / (d * d)
+    n = s.shape[0]
+    m = 61
+    xs = np.empty(m)
+    ys = np.empty(m)
+    lo, hi = s[e] - d, s[e] + d
+    step = (hi - lo) / (m - 1)
+    for k in range(m):
+        w = (lo + k * step if k < m - 1 else hi) % total
+        # the segment [s[j], s[j + 1]] (s[n] = total closes the outline) holding w
+        i0, i1 = 0, n
+        while i1 - i0 > 1:
+            mid = (i0 + i1) // 2
+            if s[mid] <= w:
+                i0 = mid
+            else:
+                i1 = mid
+        j = i0
+        s1 = s[j + 1] if j + 1 < n else total
+        j1 = j + 1 if j + 1 < n else 0
+        if s1 > s[j]:
+            t = (w - s[j]) / (s1 - s[j])
+            xs[k] = c[j, 0] + t * (c[j1, 0] - c[j, 0])
+            ys[k] = c[j, 1] + t * (c[j1, 1] - c[j, 1])
+        else:
+            xs[k] = c[j, 0]
+            ys[k] = c[j, 1]
+    area = 0.0
+    for k in range(m):
+        k1 = k + 1 if k + 1 < m else 0
+        area += xs[k] * ys[k1] - xs[k1] * ys[k]
+    return 0.5 * abs(area) / (d * d)
 
 
-def _body_end(c: np.ndarray, s: np.ndarray, total: float, e: int, bx: float, by: float, reach: float) -> int:
+@numba.njit(**_JIT)
+def _body_end(
+    c: np.ndarray, s: np.ndarray, total: float, e: int, bx: float, by: float, reach: float
+) -> int:  # pragma: no cover
     """§IV B, where the paper is silent: the far point ``e`` (walked to its tip) or another
     tip near it that ends the body.
 
@@ -1030,19 +1060,32 @@ def _body_end(c: np.ndarray, s: np.ndarray, total: float, e: int, bx: float, by:
     (:func:`_cap_thickness`) is ``_CAP_GAIN`` times as thick, i.e. the two sides of the
     outline converge there along the body rather than across a fin's narrow base.
     """
-    d0 = np.hypot(c[:, 0] - bx, c[:, 1] - by)
-    arc = np.abs(s - s[e])
-    arc = np.minimum(arc, total - arc)
-    win = arc <= _CAP_WINDOW * total
-    loc = (d0 >= np.roll(d0, 1)) & (d0 > np.roll(d0, -1)) & win & (d0 >= _CAP_NEAR * d0[e])
+    n = c.shape[0]
+    d0 = np.empty(n)
+    for i in range(n):
+        d0[i] = math.hypot(c[i, 0] - bx, c[i, 1] - by)
     best, best_th = e, _cap_thickness(c, s, total, e)
     need = _CAP_GAIN * best_th
-    seen = {e}
-    for i in np.flatnonzero(loc):
-        j = _walk_end(c, s, total, int(i), reach)
-        if j in seen or min(abs(s[j] - s[e]), total - abs(s[j] - s[e])) > _CAP_WINDOW * total:
+    seen = np.empty(n + 1, np.int64)
+    seen[0] = e
+    n_seen = 1
+    lim = _CAP_WINDOW * total
+    for i in range(n):
+        a = abs(s[i] - s[e])
+        if min(a, total - a) > lim or d0[i] < _CAP_NEAR * d0[e]:
             continue
-        seen.add(j)
+        if not (d0[i] >= d0[i - 1] and d0[i] > d0[(i + 1) % n]):
+            continue
+        j = _walk_end(c, s, total, i, reach)
+        dup = False
+        for q in range(n_seen):
+            if seen[q] == j:
+                dup = True
+        a = abs(s[j] - s[e])
+        if dup or min(a, total - a) > lim:
+            continue
+        seen[n_seen] = j
+        n_seen += 1
         th = _cap_thickness(c, s, total, j)
         if th >= need and th > best_th:
             best, best_th = j, th
