@@ -129,3 +129,50 @@ def test_fin_clamp_always_is_the_former_behaviour(swim):
     assert anim.meta["fin_clamped_frames"] == 0  # "always" limits every frame, none re-solved
     with pytest.raises(twolevel.RetargetError):
         twolevel.Retargeter(model, init_len=100.0, fin_clamp="sometimes")
+
+
+# Frames of *captured* swims (640x384, 4 s, capture_video defaults) where the exact solve
+# kept a fold with stage 2's former budget (30 sweeps, 1 000 vertex moves), so
+# fin_clamp="on_fold" fell back to the fin limits. Seed 1, output frame 546: the right fin
+# turned 124° from its reference, its tip deep in the belly (MLS turns 140 triangles over,
+# 95 vertices); seed 7, frame 594: the left fin turned back over jun_bl (32 triangles).
+# Stage 2 untangles both given enough moves; local motion parameters, init_len of the swim.
+_CAPTURED_FOLDS = {
+    "seed1-frame546": (137.25194547611164, [
+        102.806081013, 124.292300073, -0.48088738, 0.343519262, 0.532115741, 0.510260719,
+        0.24655237, 0.233727274, 0.198454314, 0.135532116, 0.034512696, -0.112500933,
+        -0.300377521, -0.503555611, -0.70214181, -0.881653768, -1.034262625, -1.161831078,
+        -1.268598578, -0.72767992, -1.045817296, 0.75277307, -1.918280645, -0.582396996,
+        2.17429971,
+    ], 100),
+    "seed7-frame594": (144.20394472433998, [
+        97.086501828, 140.455178633, 2.132249541, -0.261296373, -0.712263052, -0.42297,
+        -0.105864342, -0.09863214, -0.080940152, -0.048743401, 0.024232305, 0.175703131,
+        0.355283291, 0.584960301, 0.889886927, 1.020892361, 0.794259389, 0.56449053,
+        0.482511073, 0.467267573, 0.638374849, -0.789117228, -0.195606079, -2.101171133,
+        0.435645456,
+    ], 20),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_CAPTURED_FOLDS))
+def test_captured_fin_folds_are_untangled_with_exact_angles(case, cartoon):
+    init_len, params, n_mls = _CAPTURED_FOLDS[case]
+    params = np.array(params)
+    rt = twolevel.Retargeter(cartoon, init_len=init_len)
+    # the exact solve without the post-check (no fin limits either: the fin angles as given)
+    raw = twolevel.Retargeter(cartoon, init_len=init_len, untangle=False, fin_limit=None, fin_margin=None)
+    a0 = signed_areas(cartoon.vertices, cartoon.triangles)
+    v_mls, _ = raw.solve(params)
+    assert (signed_areas(v_mls, cartoon.triangles) / a0 <= 0).sum() > n_mls  # MLS folds here
+    v, c = rt.solve(params)
+    r = signed_areas(v.astype(np.float32), cartoon.triangles) / a0  # as Animation stores it
+    assert r.min() > 0.0005
+    assert rt.fin_clamped_frames == 0 and rt.fin_limited == 0 and rt.frames_folded == 0
+    assert rt.guard.last_left == 0
+    np.testing.assert_allclose(c, rt.world_controls(params), atol=1e-9)  # controls untouched
+    rot, t = rt.world_transform(params)
+    got = twolevel._local_angles((c - t) @ rot, rt.u_num, rt.l_num)
+    np.testing.assert_allclose(twolevel._wrap(got - params[3:]), 0.0, atol=1e-9)  # fins too
+    snapped = rt._explicit_mls.snapped
+    np.testing.assert_array_equal(v[snapped], v_mls[snapped])  # junction vertices held

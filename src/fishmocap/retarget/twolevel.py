@@ -175,7 +175,9 @@ class FoldGuard:
     touched keeps ``project_settle``, at most ``project_sweeps`` sweeps and
     ``project_budget`` moves, kept only if fewer triangles are turned over and none
     worse. Only mesh vertices move: the control points, and with them every bone length
-    and angle, are untouched.
+    and angle, are untouched. The default budget (300 sweeps, 30 000 moves) is what a
+    captured fin turned deep into the belly needs (up to ~30 000 moves, 10–18 ms; 1 000
+    left such frames folded); it is spent only in frames that fold.
 
     Note ``min_ratio`` compares areas in the units of ``rest`` and of the points checked:
     :class:`Retargeter` checks world points against the local rest pose, so its effective
@@ -202,8 +204,8 @@ class FoldGuard:
         budget: int = 100_000,
         omega: float = 1.0,
         project: bool = True,
-        project_sweeps: int = 30,
-        project_budget: int = 1_000,
+        project_sweeps: int = 300,
+        project_budget: int = 30_000,
         project_settle: float = 0.005,
         fixed: np.ndarray | None = None,
     ) -> None:
