@@ -62,6 +62,13 @@ _END = object()
 
 #: Untracked source frames after which the Kalman filter restarts instead of bridging.
 MAX_GAP = 15
+#: The fold post-check's per-vertex stage (retarget.twolevel.FoldGuard) in real time: at
+#: most this many sweeps and vertex moves a frame. The offline defaults (300 / 30 000)
+#: untangle every fold of the generated swims with exact fin angles but can take 10–60 ms
+#: in a hard frame (the tropical fish's live rate fell from 93 to 42 FPS with them); with
+#: these a rare frame keeps the fin limits instead (``fin_clamp="on_fold"``).
+LIVE_PROJECT_SWEEPS = 30
+LIVE_PROJECT_BUDGET = 1_000
 #: Output frames the render stage cycles through: the model image handed to ``on_output``
 #: (and composed) stays valid until this many more frames have been rendered.
 OUTPUT_RING = 3
@@ -500,6 +507,9 @@ class LivePipeline:
         if self._rt is None:
             init_len = compute_skeleton(pose).body_len  # Eq. 11: the first tracking frame
             self._rt = Retargeter(self.model, deform=self.deform, init_len=init_len)  # type: ignore[arg-type]
+            if self._rt.guard is not None:  # a frame's untangling stays within real time
+                self._rt.guard.project_sweeps = LIVE_PROJECT_SWEEPS
+                self._rt.guard.project_budget = LIVE_PROJECT_BUDGET
             for n in self._rt.notes:
                 self.stats.note(n)
         z = pose_parameters(pose)
