@@ -24,7 +24,6 @@ from typing import Any, Literal
 
 import cv2
 import numpy as np
-import scipy.sparse
 from numba import njit
 
 from ..errors import FishmocapError, MissingDependencyError
@@ -100,31 +99,17 @@ def gl_available() -> bool:
 # --------------------------------------------------------------------------------------
 
 
-def _incidence(triangles: np.ndarray, n_vertices: int) -> scipy.sparse.csr_matrix:
-    """(V, T) 0/1 matrix: vertex v belongs to triangle t."""
-    t = np.asarray(triangles, dtype=np.int64)
-    rows = t.ravel()
-    cols = np.repeat(np.arange(len(t)), 3)
-    data = np.ones(rows.size, dtype=np.float32)
-    return scipy.sparse.csr_matrix((data, (rows, cols)), shape=(n_vertices, len(t)))
-
-
 def vertex_normals(
     vertices: np.ndarray,
     triangles: np.ndarray,
-    *,
-    incidence: scipy.sparse.csr_matrix | None = None,
 ) -> np.ndarray:
-    """Area-weighted unit vertex normals of a triangle mesh (vectorised).
+    """Area-weighted unit vertex normals of a triangle mesh (one numba pass).
 
     Parameters
     ----------
     vertices : (V, 3) float array
         Vertex positions (any units).
     triangles : (T, 3) int array
-    incidence : optional
-        Ignored (the numba pass needs no precomputed vertex–triangle incidence); accepted
-        so that callers which cache one keep working.
 
     Returns
     -------
@@ -730,6 +715,7 @@ class Renderer:
         if self.is_3d:
             self._positions[:, 2] = model.vertices[:, 2]
         self._rest_z = self._positions[:, 2].copy()
+        self._normals = np.empty_like(self._positions)
 
         common = dict(
             size=self.size,
@@ -789,8 +775,9 @@ class Renderer:
         if not np.all(np.isfinite(pos)):
             raise RenderError("vertices: contain non-finite coordinates")
         normals = None
-        if self._shading:
-            normals = vertex_normals(pos, self._triangles)
+        if self._shading:  # triangles checked once at construction: the kernel directly
+            normals = self._normals
+            _normals_kernel(pos, self._triangles, normals)
         return pos, normals
 
     def render(

@@ -37,7 +37,7 @@ import numpy as np
 from .._atomic import write_bytes_atomic
 from ..errors import FishmocapError
 from ..model import TargetModel
-from .gl import DEFAULT_MESH_COLOR, _incidence, vertex_normals
+from .gl import DEFAULT_MESH_COLOR, vertex_normals
 
 __all__ = ["GlbInfo", "GltfExportError", "export_glb", "glb_world_mapping"]
 
@@ -528,8 +528,7 @@ def export_glb(
         area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
         flip = area < 0
         tris[flip] = tris[flip][:, [0, 2, 1]]
-    inc = _incidence(tris, n_v)
-    normals = vertex_normals(base32, tris, incidence=inc)
+    normals = vertex_normals(base32, tris)
 
     out = _Bin()
     attrs: dict[str, int] = {
@@ -594,7 +593,7 @@ def export_glb(
         fit_normals = model.is_3d
         if fit_normals:
             # NORMAL targets: least-squares fit of every frame's normal change to its weights
-            nrm = np.stack([vertex_normals(f, tris, incidence=inc) for f in local.astype(np.float32)])
+            nrm = np.stack([vertex_normals(f, tris) for f in local.astype(np.float32)])
             dn = (nrm - normals[None]).reshape(n_frames, -1)
             wt = weights32.astype(np.float64)
             gram = wt.T @ wt + 1e-9 * np.eye(k)  # normal equations: K × K, cheap
