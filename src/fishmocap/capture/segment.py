@@ -483,7 +483,7 @@ _NB = (-1, -1, -1, 0, -1, 1, 0, -1, 0, 1, 1, -1, 1, 0, 1, 1)  # 8-neighbour offs
 
 
 @njit(cache=True, nogil=True)
-def _blob_kernel(fg, gate, min_area, blob, queue):
+def _blob_kernel(fg, gate, min_area, blob, qy, qx):
     """8-connected components of ``fg``: ``blob`` = the salient ones (>= min_area) with a
     pixel in ``gate``. Returns (salient components, blob pixels)."""
     h, w = fg.shape
@@ -499,26 +499,27 @@ def _blob_kernel(fg, gate, min_area, blob, queue):
                 continue
             seen[y0, x0] = 1
             head, tail = 0, 1
-            queue[0] = y0 * w + x0
+            qy[0] = y0
+            qx[0] = x0
             touch = False
             while head < tail:
-                p = queue[head]
+                y, x = qy[head], qx[head]
                 head += 1
-                y, x = p // w, p % w
                 if gate[y, x] != 0:
                     touch = True
                 for k in range(8):
                     yy, xx = y + _NB[2 * k], x + _NB[2 * k + 1]
                     if 0 <= yy < h and 0 <= xx < w and fg[yy, xx] != 0 and not seen[yy, xx]:
                         seen[yy, xx] = 1
-                        queue[tail] = yy * w + xx
+                        qy[tail] = yy
+                        qx[tail] = xx
                         tail += 1
             if tail >= min_area:
                 n_salient += 1
                 if touch:
                     n_blob += tail
                     for i in range(tail):
-                        blob[queue[i] // w, queue[i] % w] = 255
+                        blob[qy[i], qx[i]] = 255
     return n_salient, n_blob
 
 
@@ -709,52 +710,55 @@ def _tracked_kernel(
     stats[7] = contrast
     # Grow along the object side from the seed (within box).
     lab = np.zeros((h, w), np.uint8)  # 1 grown, 2 in the candidate, 3/4 component marks
-    queue = np.empty(h * w, np.int32)
+    qy = np.empty(h * w, np.int32)  # the pixels' rows and columns (no division by w)
+    qx = np.empty(h * w, np.int32)
     tail = 0
     for y in range(sy0, sy1):
         for x in range(sx0, sx1):
             v = g[y, x]
             if seed[y, x] != 0 and ((v <= t) if dark else (v > t)):
                 lab[y, x] = 1
-                queue[tail] = y * w + x
+                qy[tail] = y
+                qx[tail] = x
                 tail += 1
     if tail == 0:
         return
     head = 0
     limit = max_growth * max(n_seed, 1)
     while head < tail and tail <= limit:
-        p = queue[head]
+        y, x = qy[head], qx[head]
         head += 1
-        y, x = p // w, p % w
         for k in range(8):
             yy, xx = y + dys[k], x + dxs[k]
             if by0 <= yy < by1 and bx0 <= xx < bx1 and lab[yy, xx] == 0:
                 v = g[yy, xx]
                 if (v <= t) if dark else (v > t):
                     lab[yy, xx] = 1
-                    queue[tail] = yy * w + xx
+                    qy[tail] = yy
+                    qx[tail] = xx
                     tail += 1
     if tail > limit:
         # A textured background: only the object side inside the dilated seed.
         for i in range(tail):
-            lab[queue[i] // w, queue[i] % w] = 0
+            lab[qy[i], qx[i]] = 0
         tail = 0
         for y in range(ry0, ry1):
             for x in range(rx0, rx1):
                 v = g[y, x]
                 if region[y, x] != 0 and ((v <= t) if dark else (v > t)):
                     lab[y, x] = 1
-                    queue[tail] = y * w + x
+                    qy[tail] = y
+                    qx[tail] = x
                     tail += 1
     delta = max(3.0, 0.1 * contrast)
     # Candidate pixels: grown | faint moving | object colour, minus the shadow colour.
-    # lab: 1 = grown, 2 = candidate start (listed in ``starts``).
+    # lab: 1 = grown, 2 = candidate start (listed in ``sty``, ``stx``).
     col = use_cls and dark
-    starts = np.empty(h * w, np.int32)
+    sty = np.empty(h * w, np.int32)
+    stx = np.empty(h * w, np.int32)
     n_starts = 0
     for i in range(tail):
-        p = queue[i]
-        y, x = p // w, p % w
+        y, x = qy[i], qx[i]
         keep = True
         if col:
             c = cls[y, x]
@@ -775,7 +779,8 @@ def _tracked_kernel(
                 keep = False
         lab[y, x] = 2 if keep else 0
         if keep:
-            starts[n_starts] = p
+            sty[n_starts] = y
+            stx[n_starts] = x
             n_starts += 1
     for y in range(sy0, sy1):
         for x in range(sx0, sx1):
@@ -802,26 +807,27 @@ def _tracked_kernel(
                 if c == 1 and bgg[y, x] > t:
                     continue
             lab[y, x] = 2
-            starts[n_starts] = y * w + x
+            sty[n_starts] = y
+            stx[n_starts] = x
             n_starts += 1
     # Largest 8-connected component of the candidate, grown from its starts (lab 2);
     # object-coloured pixels join on the way. Marks: 3 = visited.
     best_start, best_len = 0, 0
     tail = 0
     for si in range(n_starts):
-        y0, x0 = starts[si] // w, starts[si] % w
+        y0, x0 = sty[si], stx[si]
         if True:
             if lab[y0, x0] != 2:
                 continue
             start = tail
             lab[y0, x0] = 3
-            queue[tail] = y0 * w + x0
+            qy[tail] = y0
+            qx[tail] = x0
             tail += 1
             head = start
             while head < tail:
-                p = queue[head]
+                y, x = qy[head], qx[head]
                 head += 1
-                y, x = p // w, p % w
                 for k in range(8):
                     yy, xx = y + dys[k], x + dxs[k]
                     if not (by0 <= yy < by1 and bx0 <= xx < bx1):
@@ -848,7 +854,8 @@ def _tracked_kernel(
                         ok = c == 2
                     if ok:
                         lab[yy, xx] = 3
-                        queue[tail] = yy * w + xx
+                        qy[tail] = yy
+                        qx[tail] = xx
                         tail += 1
             if tail - start > best_len:
                 best_start, best_len = start, tail - start
@@ -857,8 +864,7 @@ def _tracked_kernel(
     # M1 into out (255), its bounding box.
     mx0, my0, mx1, my1 = w, h, -1, -1
     for i in range(best_start, best_start + best_len):
-        p = queue[i]
-        y, x = p // w, p % w
+        y, x = qy[i], qx[i]
         out[y, x] = 255
         mx0, my0, mx1, my1 = min(mx0, x), min(my0, y), max(mx1, x), max(my1, y)
     # Fill holes: background 4-connected to the ring around M1's box stays, the rest is
@@ -871,18 +877,19 @@ def _tracked_kernel(
         for xx in range(fw):
             if yy == 0 or xx == 0 or yy == fh - 1 or xx == fw - 1:
                 fl[yy, xx] = 1
-                queue[tail] = yy * fw + xx
+                qy[tail] = yy
+                qx[tail] = xx
                 tail += 1
     head = 0
     while head < tail:
-        p = queue[head]
+        yy, xx = qy[head], qx[head]
         head += 1
-        yy, xx = p // fw, p % fw
         for k in (1, 3, 4, 6):
             ny, nx = yy + dys[k], xx + dxs[k]
             if 0 <= ny < fh and 0 <= nx < fw and fl[ny, nx] == 0 and out[fy0 + ny, fx0 + nx] == 0:
                 fl[ny, nx] = 1
-                queue[tail] = ny * fw + nx
+                qy[tail] = ny
+                qx[tail] = nx
                 tail += 1
     # Filled & allowed (support dilated by a cross, the still region, object colour);
     # then its largest component (lab 4 = candidate, 5 = visited).
@@ -925,18 +932,19 @@ def _tracked_kernel(
                 continue
             start = tail
             lab[y0, x0] = 5
-            queue[tail] = y0 * w + x0
+            qy[tail] = y0
+            qx[tail] = x0
             tail += 1
             head = start
             while head < tail:
-                p = queue[head]
+                y, x = qy[head], qx[head]
                 head += 1
-                y, x = p // w, p % w
                 for k in range(8):
                     yy, xx = y + dys[k], x + dxs[k]
                     if 0 <= yy < h and 0 <= xx < w and lab[yy, xx] == 4:
                         lab[yy, xx] = 5
-                        queue[tail] = yy * w + xx
+                        qy[tail] = yy
+                        qx[tail] = xx
                         tail += 1
             if tail - start > best_len:
                 best_start, best_len = start, tail - start
@@ -944,21 +952,20 @@ def _tracked_kernel(
         for x in range(mx0, mx1 + 1):
             out[y, x] = 0
     for i in range(best_start, best_start + best_len):
-        p = queue[i]
-        out[p // w, p % w] = 255
+        out[qy[i], qx[i]] = 255
     # Hysteresis (colour, dark fish): weak pixels (darker than the background's colour,
     # and darker than their hyst_win-square mean by hyst_drop) connected to the fish.
     tail = best_len
     for i in range(best_len):
-        queue[i] = queue[best_start + i]
+        qy[i] = qy[best_start + i]
+        qx[i] = qx[best_start + i]
     if col and colour_allowed and hyst_win > 0:
         r = hyst_win // 2
         lim = -hyst_drop * hyst_win * hyst_win
         head = 0
         while head < tail:
-            p = queue[head]
+            y, x = qy[head], qx[head]
             head += 1
-            y, x = p // w, p % w
             for k in range(8):
                 yy, xx = y + dys[k], x + dxs[k]
                 if not (0 <= yy < h and 0 <= xx < w) or out[yy, xx] != 0 or lab[yy, xx] == 6:
@@ -992,14 +999,14 @@ def _tracked_kernel(
                             s += g[ry, _reflect(xx + dx, w)]
                 if hyst_win * hyst_win * np.int64(g[yy, xx]) - s < lim:
                     out[yy, xx] = 255
-                    queue[tail] = yy * w + xx
+                    qy[tail] = yy
+                    qx[tail] = xx
                     tail += 1
     # Stats of the result.
     sx, sy, ng = 0.0, 0.0, 0
     mx0, my0, mx1, my1 = w, h, -1, -1
     for i in range(tail):
-        p = queue[i]
-        y, x = p // w, p % w
+        y, x = qy[i], qx[i]
         sx += x
         sy += y
         if gate[y, x] != 0:
@@ -1016,8 +1023,9 @@ def tracked_blob(fg: np.ndarray, gate: np.ndarray, min_area: int) -> tuple[np.nd
     ``gate``: (blob 0/255, number of salient components, blob pixels). One numba pass."""
     h, w = fg.shape
     blob = np.empty((h, w), np.uint8)
-    queue = np.empty(h * w, np.int32)
-    n_sal, n_blob = _blob_kernel(fg, gate, int(min_area), blob, queue)
+    qy = np.empty(h * w, np.int32)
+    qx = np.empty(h * w, np.int32)
+    n_sal, n_blob = _blob_kernel(fg, gate, int(min_area), blob, qy, qx)
     return blob, int(n_sal), int(n_blob)
 
 
