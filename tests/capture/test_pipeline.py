@@ -275,10 +275,12 @@ def test_short_clip_falls_back_to_the_sequential_pass(fish_file, tmp_path) -> No
         assert len(pl._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN
 
 
-def test_capture_video_equals_the_session_frame_by_frame(synth: tuple) -> None:
-    """capture_video (a reader thread decoding ahead, seeding): the poses and masks are
-    exactly those of CaptureSession.process, frame by frame, and on_frame sees every
-    frame once, in order, with its own result."""
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_capture_video_equals_the_session_frame_by_frame(synth: tuple, scale: float) -> None:
+    """capture_video (a reader thread decoding ahead and preparing the grey and colour
+    images once the session exists, seeding): the poses and masks are exactly those of
+    CaptureSession.process, frame by frame, and on_frame sees every frame once, in order,
+    with its own result."""
     images, _ = synth
     src = MemorySource(images)
     seen: list[int] = []
@@ -288,8 +290,9 @@ def test_capture_video_equals_the_session_frame_by_frame(synth: tuple) -> None:
         seen.append(fr.index)
         results.append(res)
 
-    motion = capture_video(src, CaptureParams(), progress=False, on_frame=on_frame)
-    s = CaptureSession(W, H, CaptureParams(), seed_frames=src.sample_frames(15))
+    params = CaptureParams(scale=scale)
+    motion = capture_video(src, params, progress=False, on_frame=on_frame)
+    s = CaptureSession(W, H, params, seed_frames=src.sample_frames(15))
     ref = [s.process(im, i, i / 30) for i, im in enumerate(images)]
     assert seen == list(range(len(images)))
     assert [f.index for f in motion.frames] == seen

@@ -52,6 +52,24 @@ def test_video_can_be_iterated_twice_and_closes(clip: Path) -> None:
     src.close()  # idempotent
 
 
+def test_decoding_threads_give_the_same_frames(clip: Path) -> None:
+    """threads=1 (the capture's reader decodes alone) or 2 gives FFmpeg's threaded
+    decode's frames, pixel for pixel; the attribute applies from the next iteration;
+    nonsense is a SourceError."""
+    src = VideoFileSource(clip)
+    ref = [f.image for f in src]
+    for n in (1, 2, False):
+        src.threads = n
+        got = [f.image for f in src]
+        assert len(got) == len(ref)
+        for a, b in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(a, b)
+    src.close()
+    for bad in (0, -2, 1.5, "two"):
+        with pytest.raises(SourceError, match="threads"):
+            VideoFileSource(clip, threads=bad)
+
+
 def test_sample_frames_seeks_evenly(tmp_path: Path) -> None:
     path = make_video(tmp_path / "s.mp4", n=21, fps=30)
     with open_source(path) as src:

@@ -19,6 +19,7 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 from __future__ import annotations
 
 import math
+import os
 import queue
 import threading
 import time as _time
@@ -36,7 +37,7 @@ from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background,
 from .segment import mask_contour, open_mask
 from .track import FishTracker
 
-__all__ = ["CaptureParams", "CaptureResult", "CaptureSession", "Segmented", "capture_video"]
+__all__ = ["CaptureParams", "CaptureResult", "CaptureSession", "Prepared", "Segmented", "capture_video"]
 
 #: Frames after which a live (unseeded) session re-seeds its background with the median.
 LIVE_RESEED_AT: tuple[int, ...] = (8, 16, 32)
@@ -186,6 +187,18 @@ class CaptureResult:
 
 
 @dataclass(frozen=True, eq=False)
+class Prepared:
+    """:meth:`CaptureSession.prepare`'s result: the frame's grey image at processing
+    scale, its colour image at processing scale (None when the session uses no colour),
+    and the milliseconds that took (counted in the ``background`` stage). It depends on
+    the frame alone, so :func:`capture_video`'s reader thread makes it ahead."""
+
+    gray: np.ndarray
+    rgb: np.ndarray | None
+    ms: float
+
+
+@dataclass(frozen=True, eq=False)
 class Segmented:
     """:meth:`CaptureSession.segment`'s result, for :meth:`CaptureSession.finish`:
     ``mask``, ``fish_mask``, ``state`` as in :class:`CaptureResult`; ``contour`` at
@@ -318,6 +331,16 @@ class CaptureSession:
 
     # --------------------------------------------------------------------- API
 
+    def prepare(self, image: np.ndarray) -> Prepared:
+        """The grey (and, with a colour background, colour) image of ``image`` at
+        processing scale: the first step of :meth:`segment`, which needs nothing but the
+        frame and may run in another thread (the caller then passes it to
+        :meth:`segment`)."""
+        t0 = _time.perf_counter()
+        gray = self._gray(image)
+        rgb = self._rgb(image) if self._bg_rgb is not None else None
+        return Prepared(gray, rgb, (_time.perf_counter() - t0) * 1e3)
+
     def process(self, image: np.ndarray, index: int, time: float) -> CaptureResult:
         """Capture the fish in one frame: :meth:`segment` then :meth:`finish`.
 
@@ -337,16 +360,22 @@ class CaptureSession:
         """
         return self.finish(self.segment(image, index))
 
-    def segment(self, image: np.ndarray, index: int) -> Segmented:
+    def segment(self, image: np.ndarray, index: int, prepared: Prepared | None = None) -> Segmented:
         """The first half of :meth:`process`: background subtraction and the filter stage
         (opening, components, tracking, Otsu, contour), which carry state from frame to
         frame. :meth:`finish` (feature extraction) depends only on the contour and on the
         previous frame's ``m_dir``, never the other way round, so it may run in another
         thread, one or more frames behind (measured neutral on two cores, where decoding
         already keeps both busy; see docs/capture.md). Call :meth:`finish` on the results
-        in frame order."""
+        in frame order. ``prepared``: :meth:`prepare`'s result for ``image``, if made
+        already."""
         t0 = _time.perf_counter()
-        gray = self._gray(image)
+        if prepared is None:
+            prepared = self.prepare(image)
+            prep_ms = 0.0  # within t0..t1
+        else:
+            prep_ms = prepared.ms
+        gray = prepared.gray
         if self._live:
             self._live_seed(gray)
         fg = self._bg.apply(gray, freeze=self._freeze)
@@ -359,8 +388,8 @@ class CaptureSession:
         else:
             x0, y0, x1, y1 = roi
             fg[y0:y1, x0:x1] = open_mask(fg[y0:y1, x0:x1], radius=self.params.opening)
-        if self._bg_rgb is not None:
-            tr = self._tracker.update(gray, fg, index, rgb=self._rgb(image), rgb_background=self._bg_rgb)
+        if self._bg_rgb is not None and prepared.rgb is not None:
+            tr = self._tracker.update(gray, fg, index, rgb=prepared.rgb, rgb_background=self._bg_rgb)
         else:
             tr = self._tracker.update(gray, fg, index)
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
@@ -369,7 +398,8 @@ class CaptureSession:
             contour = self._contour(tr.mask, tr.box)
         self._n += 1
         t2 = _time.perf_counter()
-        return Segmented(index, fg, tr.mask, tr.state, contour, (t1 - t0) * 1e3, (t2 - t1) * 1e3, self._epoch)
+        bg_ms = (t1 - t0) * 1e3 + prep_ms
+        return Segmented(index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch)
 
     def finish(self, seg: Segmented) -> CaptureResult:
         """The second half of :meth:`process`: feature extraction (§IV A–D) on the contour
@@ -470,6 +500,10 @@ READ_AHEAD = 8
 READ_AHEAD_BYTES = 64 << 20
 READ_AHEAD_MAX = 32
 
+#: Decoding threads of a video file that :func:`capture_video` opens; 0: one per core
+#: but the one the capture thread keeps busy.
+DECODE_THREADS = 0
+
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
     """``n`` frames spread through a file to seed the background.
@@ -509,15 +543,18 @@ def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
 
 class _ReadAhead:
     """Iterate ``src`` in a thread, up to ``ahead`` frames ahead of the consumer: decoding
-    (PyAV and OpenCV release the GIL, FFmpeg decodes in its own threads too) overlaps the
-    capture, so the wall time approaches max(decode, capture) rather than their sum. The
-    thread starts at construction, so it also decodes while the caller seeds the
-    background. Errors are re-raised in the consumer; :meth:`close` stops and joins."""
+    (PyAV and OpenCV release the GIL) overlaps the capture, so the wall time approaches
+    max(decode, capture) rather than their sum. The thread starts at construction, so it
+    also decodes while the caller seeds the background. Once ``prepare`` is set (a
+    callable of the image), the thread also applies it to each frame it reads next.
+    Iteration yields (frame, prepare's result or None). Errors are re-raised in the
+    consumer; :meth:`close` stops and joins."""
 
     _DONE = object()
 
     def __init__(self, src: Any, ahead: int = READ_AHEAD) -> None:
         self._src = src
+        self.prepare: Callable[[np.ndarray], Any] | None = None
         self._q: queue.Queue[Any] = queue.Queue(maxsize=max(1, int(ahead)))
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._reader, name="capture-reader", daemon=True)
@@ -535,13 +572,14 @@ class _ReadAhead:
     def _reader(self) -> None:
         try:
             for fr in self._src:
-                if not self._put(fr):
+                prep = self.prepare
+                if not self._put((fr, None if prep is None else prep(fr.image))):
                     return
             self._put(self._DONE)
         except BaseException as exc:  # handed to the consumer
             self._put(exc)
 
-    def __iter__(self) -> Iterator[Any]:
+    def __iter__(self) -> Iterator[tuple[Any, Any]]:
         while True:
             item = self._q.get()
             if item is self._DONE:
@@ -600,6 +638,11 @@ def capture_video(
     src: FrameSource = open_source(source) if own else source
     reader: _ReadAhead | None = None
     try:
+        if own and isinstance(src, VideoFileSource):
+            # The capture keeps one core busy: the decoder gets the others (on two cores
+            # it decodes in the reader thread alone, which measured faster than FFmpeg's
+            # own threads competing with the capture; docs/performance.md).
+            src.threads = DECODE_THREADS if DECODE_THREADS else max(1, (os.cpu_count() or 2) - 1)
         # Our file sources may be read by two threads at once (each iteration and each
         # sample_frames call opens its own decoder): their reader starts before the
         # seeding and decodes the first frames meanwhile. Other sources start after it.
@@ -610,17 +653,19 @@ def capture_video(
         del seed
         if reader is None and not src.is_live:
             reader = _ReadAhead(src)
+        if reader is not None:
+            reader.prepare = session.prepare  # grey conversion in the reader thread
         total = None if src.frame_count is None else max(src.frame_count - params.start, 0)
         frames: list[MotionFrame] = []
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
-        frames_in: Any = src if reader is None else reader
+        frames_in: Any = ((fr, None) for fr in src) if reader is None else reader
         try:
-            for fr in frames_in:
+            for fr, prepared in frames_in:
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
-                res = session.process(fr.image, fr.index, fr.time)
+                res = session.finish(session.segment(fr.image, fr.index, prepared))
                 frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
                 if on_frame is not None:
                     on_frame(fr, res)

@@ -178,15 +178,28 @@ class VideoFileSource(FrameSource):
         Override the container's frame rate; times then become ``index / fps``.
         Without it the container's own rate and timestamps are reported as they are
         (``trout.avi`` says 10 fps though shot at 100 fps).
-    threads : bool
-        Let FFmpeg decode with frame/slice threads (faster; default).
+    threads : bool or int
+        FFmpeg's decoding threads. True (default): frame and slice threads, as many as
+        FFmpeg picks for the machine (fastest when decoding is all that runs). An integer
+        n: at most n threads (1, or False: decode in the iterating thread only, which is
+        best when other work keeps the remaining cores busy, as in
+        :func:`~fishmocap.capture.pipeline.capture_video`). The attribute ``threads`` may
+        be changed; it applies from the next iteration or sample on.
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], *, fps: float | None = None, threads: bool = True
+        self,
+        path: str | os.PathLike[str],
+        *,
+        fps: float | None = None,
+        threads: bool | int = True,
     ) -> None:
         self.path = str(path)
-        self._threads = threads
+        if not isinstance(threads, bool) and not (isinstance(threads, int) and threads >= 1):
+            raise SourceError(
+                f"video {self.path}: threads must be True, False or an integer >= 1, got {threads!r}"
+            )
+        self.threads = threads
         self._open: set[Any] = set()
         if not Path(self.path).is_file():
             raise SourceError(f"video {self.path}: no such file")
@@ -231,8 +244,10 @@ class VideoFileSource(FrameSource):
             c = av.open(self.path)
         except (av.FFmpegError, OSError) as exc:
             raise SourceError(f"video {self.path}: cannot be reopened ({_one_line(exc)})") from None
-        if self._threads:
-            c.streams.video[0].thread_type = "AUTO"
+        stream = c.streams.video[0]
+        stream.thread_type = "AUTO"  # frame threads, or slice threads where frames have slices
+        if self.threads is not True:  # False or n: n threads at most (1: the caller's only)
+            stream.codec_context.thread_count = max(1, int(self.threads))
         self._open.add(c)
         return c
 
