@@ -70,6 +70,29 @@ def test_decoding_threads_give_the_same_frames(clip: Path) -> None:
             VideoFileSource(clip, threads=bad)
 
 
+def test_share_cores_sets_only_default_threads(clip: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """share_cores gives a default-threaded file cores - busy decoding threads (at least
+    one), also behind a RealtimeSource; a caller's own choice stays."""
+    import os
+
+    from fishmocap.io.sources import share_cores
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    src = VideoFileSource(clip)
+    share_cores(src, 2)
+    assert src.threads == 6
+    inner = VideoFileSource(clip)
+    share_cores(RealtimeSource(inner), 1)
+    assert inner.threads == 7
+    own = VideoFileSource(clip, threads=3)
+    share_cores(own, 1)
+    assert own.threads == 3
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    two = VideoFileSource(clip)
+    share_cores(two, 2)
+    assert two.threads == 1
+
+
 def test_sample_frames_seeks_evenly(tmp_path: Path) -> None:
     path = make_video(tmp_path / "s.mp4", n=21, fps=30)
     with open_source(path) as src:

@@ -19,7 +19,6 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 from __future__ import annotations
 
 import math
-import os
 import queue
 import threading
 import time as _time
@@ -500,10 +499,6 @@ READ_AHEAD = 8
 READ_AHEAD_BYTES = 64 << 20
 READ_AHEAD_MAX = 32
 
-#: Decoding threads of a video file that :func:`capture_video` opens; 0: one per core
-#: but the one the capture thread keeps busy.
-DECODE_THREADS = 0
-
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
     """``n`` frames spread through a file to seed the background.
@@ -630,7 +625,7 @@ def capture_video(
     """
     from tqdm import tqdm
 
-    from ..io.sources import FrameSource, ImageSequenceSource, VideoFileSource, open_source
+    from ..io.sources import FrameSource, ImageSequenceSource, VideoFileSource, open_source, share_cores
 
     if not isinstance(params, CaptureParams):
         raise TypeError(f"params: expected CaptureParams, got {type(params).__name__}")
@@ -638,11 +633,7 @@ def capture_video(
     src: FrameSource = open_source(source) if own else source
     reader: _ReadAhead | None = None
     try:
-        if own and isinstance(src, VideoFileSource):
-            # The capture keeps one core busy: the decoder gets the others (on two cores
-            # it decodes in the reader thread alone, which measured faster than FFmpeg's
-            # own threads competing with the capture; docs/performance.md).
-            src.threads = DECODE_THREADS if DECODE_THREADS else max(1, (os.cpu_count() or 2) - 1)
+        share_cores(src, 1)  # the capture keeps one core busy; the decoder gets the others
         # Our file sources may be read by two threads at once (each iteration and each
         # sample_frames call opens its own decoder): their reader starts before the
         # seeding and decodes the first frames meanwhile. Other sources start after it.

@@ -53,6 +53,7 @@ __all__ = [
     "CameraSource",
     "RealtimeSource",
     "open_source",
+    "share_cores",
     "IMAGE_EXTENSIONS",
     "DEFAULT_SEQUENCE_FPS",
 ]
@@ -650,6 +651,21 @@ class RealtimeSource(FrameSource):
         if self._thread is not None:
             self._thread.join(timeout=5.0)
         self.inner.close()
+
+
+def share_cores(src: FrameSource, busy: int) -> None:
+    """Let a video file decode beside ``busy`` threads of the caller's own work.
+
+    A :class:`VideoFileSource` (or the file behind a :class:`RealtimeSource`) still on its
+    default ``threads=True`` gets ``os.cpu_count() - busy`` decoding threads, at least one
+    (:func:`~fishmocap.capture.pipeline.capture_video` keeps one core busy, the live loop
+    two). On two cores a file then decodes in the reader thread alone, which measured
+    faster than FFmpeg's own threads competing with the capture (docs/performance.md).
+    Sources given other ``threads`` by their caller are left as they are.
+    """
+    inner = getattr(src, "inner", src)
+    if isinstance(inner, VideoFileSource) and inner.threads is True:
+        inner.threads = max(1, (os.cpu_count() or 2) - int(busy))
 
 
 # ---------------------------------------------------------------------------- entry point

@@ -147,6 +147,7 @@ class _Arrived:
     frame: Any  # io.sources.Frame
     t_arrival: float  # perf_counter() when the reader got it
     decode_ms: float | None  # only for files read as fast as possible
+    prepared: Any = None  # capture.pipeline.Prepared, made by the reader thread
 
 
 @dataclass(slots=True, eq=False)
@@ -328,6 +329,7 @@ class LivePipeline:
         compose: bool = False,
     ) -> None:
         from ..capture.pipeline import CaptureSession
+        from ..io.sources import share_cores
 
         if not isinstance(model, TargetModel):
             raise FishmocapError(f"live: model: expected a TargetModel, got {type(model).__name__}")
@@ -349,6 +351,7 @@ class LivePipeline:
         self.stats = LiveStats(source=str(source.path), fps_source=self.fps, live=self.live)
         self.session = CaptureSession(source.width, source.height, params,
                                       seed_frames=self._seed_frames() or None)
+        share_cores(source, 2)  # the capture and render threads keep two cores busy
         self._stop = threading.Event()
         self._paused = threading.Event()
         self._select: tuple[tuple[float, float] | None] | None = None  # (point,) when asked
@@ -424,7 +427,11 @@ class LivePipeline:
                     self._t0_stream = t0
                 self.stats.frames_in += 1
                 self.stats.last_index = int(frame.index)
-                if not slot.put(_Arrived(frame, t_arr, None if self.live else (t_arr - t) * 1e3)):
+                # The frame's grey (and colour) images at processing scale: made here, so
+                # the capture thread starts at the background subtraction.
+                prepared = self.session.prepare(frame.image)
+                arrived = _Arrived(frame, t_arr, None if self.live else (t_arr - t) * 1e3, prepared)
+                if not slot.put(arrived):
                     break
                 if max_frames is not None and frame.index + 1 >= max_frames:
                     self.stats.ended_by = f"{max_frames} frames"
@@ -480,7 +487,7 @@ class LivePipeline:
             self._reset_filter()
         t0 = time.perf_counter()
         try:
-            res = self.session.process(frame.image, frame.index, frame.time)
+            res = self.session.finish(self.session.segment(frame.image, frame.index, item.prepared))
             pose, state, timings = res.pose, res.state, dict(res.timings)
         except NoFishError as exc:  # a click beside the fish: say so, keep going
             self.stats.note(f"frame {frame.index}: {exc}")
