@@ -85,6 +85,34 @@ def _shared_context() -> Any:
         return ctx
 
 
+_finish_fn: Any = None  # False: unavailable
+
+
+def _finish_without_gil() -> None:
+    """Wait for the GL to finish drawing without holding Python's GIL.
+
+    moderngl holds the GIL through its calls, so a readback that waits for llvmpipe's
+    rasteriser threads (1-2 ms a frame) kept every other Python thread waiting (the live
+    loop's capture thread between its kernels). ``glFinish`` through ctypes releases it
+    while it waits; the readback after it only copies. Without ctypes or the function,
+    nothing is done (the readback then waits as before)."""
+    global _finish_fn
+    if _finish_fn is None:
+        try:
+            import ctypes
+            import ctypes.util
+
+            egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+            egl.eglGetProcAddress.restype = ctypes.c_void_p
+            egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+            ptr = egl.eglGetProcAddress(b"glFinish")
+            _finish_fn = ctypes.CFUNCTYPE(None)(ptr) if ptr else False
+        except (OSError, AttributeError):
+            _finish_fn = False
+    if _finish_fn:
+        _finish_fn()
+
+
 def gl_available() -> bool:
     """True when an offscreen OpenGL 3.3 context can be made on this machine (EGL)."""
     try:
@@ -561,6 +589,7 @@ class _GLBackend:
         if self.resolve_fbo is not None and rw > 0 and rh > 0:
             ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
             src = self.resolve_fbo
+        _finish_without_gil()
         if not readback:
             ctx.finish()
             return None
