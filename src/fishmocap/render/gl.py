@@ -85,19 +85,20 @@ def _shared_context() -> Any:
         return ctx
 
 
-_finish_fn: Any = None  # False: unavailable
+class _NoGil:
+    """The few GL calls that do the long work, called through ctypes, which releases
+    Python's GIL while they run (moderngl holds it through its calls).
 
+    With llvmpipe, a draw call shades the vertices and bins the triangles in the calling
+    thread (0.5 ms for a 3 k-vertex picture, 3 ms for the 10.8 k-vertex Blub) and the
+    readback waits for the rasteriser threads (2-3.5 ms): with the GIL held, every other
+    Python thread of the process (the live loop's reader and capture threads, between
+    their kernels) waited that long. Loaded once per process from libEGL; unavailable
+    (``ok`` False) without it, and the callers then use moderngl's own calls.
+    """
 
-def _finish_without_gil() -> None:
-    """Wait for the GL to finish drawing without holding Python's GIL.
-
-    moderngl holds the GIL through its calls, so a readback that waits for llvmpipe's
-    rasteriser threads (1-2 ms a frame) kept every other Python thread waiting (the live
-    loop's capture thread between its kernels). ``glFinish`` through ctypes releases it
-    while it waits; the readback after it only copies. Without ctypes or the function,
-    nothing is done (the readback then waits as before)."""
-    global _finish_fn
-    if _finish_fn is None:
+    def __init__(self) -> None:
+        self.ok = False
         try:
             import ctypes
             import ctypes.util
@@ -105,12 +106,42 @@ def _finish_without_gil() -> None:
             egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
             egl.eglGetProcAddress.restype = ctypes.c_void_p
             egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
-            ptr = egl.eglGetProcAddress(b"glFinish")
-            _finish_fn = ctypes.CFUNCTYPE(None)(ptr) if ptr else False
+            u, i, p = ctypes.c_uint, ctypes.c_int, ctypes.c_void_p
+
+            def fn(name: str, *args: Any) -> Any:
+                ptr = egl.eglGetProcAddress(name.encode())
+                if not ptr:
+                    raise AttributeError(name)
+                return ctypes.CFUNCTYPE(None, *args)(ptr)
+
+            self.finish = fn("glFinish")
+            self.use_program = fn("glUseProgram", u)
+            self.bind_vertex_array = fn("glBindVertexArray", u)
+            self.draw_elements = fn("glDrawElements", u, i, u, p)
+            self.ok = True
         except (OSError, AttributeError):
-            _finish_fn = False
-    if _finish_fn:
-        _finish_fn()
+            pass
+
+    def draw_triangles(self, prog: Any, vao: Any, n_indices: int) -> None:
+        """``vao.render(TRIANGLES)`` of an indexed (uint32) vertex array, GIL released.
+
+        moderngl binds the program and vertex array again on each of its own calls, so
+        leaving them bound here disturbs nothing; the vertex array is unbound after (its
+        element buffer must not follow another buffer bind)."""
+        self.use_program(prog.glo)
+        self.bind_vertex_array(vao.glo)
+        self.draw_elements(0x0004, n_indices, 0x1405, None)  # GL_TRIANGLES, GL_UNSIGNED_INT
+        self.bind_vertex_array(0)
+
+
+_nogil: _NoGil | None = None
+
+
+def _gl_nogil() -> _NoGil:
+    global _nogil
+    if _nogil is None:
+        _nogil = _NoGil()
+    return _nogil
 
 
 def gl_available() -> bool:
@@ -367,6 +398,8 @@ class _GLBackend:
             if name in self.prog:  # the compiler may drop an attribute this model never uses
                 content.append((buf, fmt, name))
         self.vao = keep(ctx.vertex_array(self.prog, content, idx_buf, index_element_size=4))
+        self._n_indices = int(np.asarray(triangles).size)
+        self._nogil = _gl_nogil()
 
         self.tex = None
         if texture is not None:
@@ -582,14 +615,18 @@ class _GLBackend:
             ctx.depth_func = "<"
             if self.tex is not None:
                 self.tex.use(0)
-            self.vao.render(mgl.TRIANGLES)
+            if self._nogil.ok:
+                self._nogil.draw_triangles(self.prog, self.vao, self._n_indices)
+            else:
+                self.vao.render(mgl.TRIANGLES)
             if not full:
                 self.fbo.scissor = None
         src = self.fbo
         if self.resolve_fbo is not None and rw > 0 and rh > 0:
             ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
             src = self.resolve_fbo
-        _finish_without_gil()
+        if self._nogil.ok:  # wait for the rasteriser without the GIL; the readback copies
+            self._nogil.finish()
         if not readback:
             ctx.finish()
             return None
