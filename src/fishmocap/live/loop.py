@@ -560,7 +560,9 @@ class LivePipeline:
         if self._renderer is not None:
             self._renderer.close()
         world = (self.source.width * k, self.source.height * k)  # Eq. 11: source px × k
-        kw: dict[str, Any] = dict(size=self.size, world_size=world, background=self.background)
+        # lod: a picture model drawn through a mesh matched to its size on screen (the
+        # software rasteriser pays per triangle; render.lod)
+        kw: dict[str, Any] = dict(size=self.size, world_size=world, background=self.background, lod=True)
         try:
             self._renderer = Renderer(self.model, **kw)
         except FishmocapError:

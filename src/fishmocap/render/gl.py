@@ -699,6 +699,12 @@ class Renderer:
         frame time. The CPU backend does not antialias.
     shading : bool or None
         Light the mesh (default: only 3D models).
+    lod : bool
+        Draw a picture model through a coarser mesh matched to its size on screen
+        (:mod:`fishmocap.render.lod`: edges of ~7 px, outline within 0.2 px; the live
+        loop uses it, since a software rasteriser pays per triangle). ``render`` still
+        takes the model's vertices. No effect on 3D models, or where it would not save a
+        third of the triangles.
 
     Attributes
     ----------
@@ -706,6 +712,10 @@ class Renderer:
         'gl' or 'cpu', whichever was chosen.
     samples : int
         MSAA samples in use (0 for the CPU backend).
+    lod : RenderLOD or None
+        The level-of-detail mesh drawn, if any.
+    n_triangles : int
+        Triangles drawn per frame.
     """
 
     def __init__(
@@ -718,6 +728,7 @@ class Renderer:
         backend: Backend = "auto",
         samples: int | None = None,
         shading: bool | None = None,
+        lod: bool = False,
     ) -> None:
         global _warned_fallback
         if not isinstance(model, TargetModel):
@@ -741,7 +752,14 @@ class Renderer:
         self.size = (width, height)
         self.world_size = (ww, wh)
         self.is_3d = model.is_3d
-        self._triangles = np.ascontiguousarray(model.triangles, dtype=np.int32)
+        self.lod = None
+        if lod:
+            from .lod import picture_lod
+
+            self.lod = picture_lod(model, min(width / ww, height / wh))
+        tri_src = model.triangles if self.lod is None else self.lod.triangles
+        self._triangles = np.ascontiguousarray(tri_src, dtype=np.int32)
+        self.n_triangles = len(self._triangles)
         self._shading = self.is_3d if shading is None else bool(shading)
         # depth range: generous, so that a 3D model never hits the near/far planes
         extent = float(np.ptp(model.vertices, axis=0).max()) if model.n_vertices else 1.0
@@ -777,6 +795,12 @@ class Renderer:
         else:
             col = np.tile(np.asarray(DEFAULT_MESH_COLOR, np.float32), (n, 1))
         col[:, :3] *= col[:, 3:4]  # premultiplied, as the texture
+        if self.lod is not None:  # the drawn vertices: combinations of the model's
+            L = self.lod
+            col = np.einsum("ij,ijk->ik", L.weights, col[L.index]).astype(np.float32)
+            uvs = L.uvs if L.uvs is not None else np.zeros((L.n_vertices, 2), np.float32)
+            n = L.n_vertices
+            self._lod_out = {d: np.empty((n, d), np.float64) for d in (2, 3)}
         self._positions = np.zeros((n, 3), dtype=np.float32)
         if self.is_3d:
             self._positions[:, 2] = model.vertices[:, 2]
@@ -832,6 +856,8 @@ class Renderer:
         n = self.model.n_vertices
         if v.ndim != 2 or v.shape[0] != n or v.shape[1] not in (2, 3):
             raise RenderError(f"vertices: expected ({n}, 2) or ({n}, 3), got {v.shape}")
+        if self.lod is not None:
+            v = self.lod.positions(v, out=self._lod_out[v.shape[1]])
         pos = self._positions
         if v.shape[1] == 3:
             pos[:] = v

@@ -1,0 +1,238 @@
+"""A coarser mesh to draw a flat picture model with, when it is small on screen.
+
+A picture model's mesh is made for the deformation (about 3 000 vertices, whatever the
+picture's size), so a fish 200 px long on screen has triangles of 2-3 px. A software
+rasteriser (llvmpipe) pays mostly per triangle, not per pixel: the bundled cartoon fish
+took 2.5 ms a frame at that size with 5.6 k triangles and 1.3 ms with 2 k. The live loop
+therefore draws a *level of detail*: the same silhouette triangulated again with edges of
+about :data:`EDGE_PX` screen pixels, each vertex of it a fixed barycentric combination of
+the three model vertices around it at rest. Every frame those combinations of the
+deformed model vertices place it, so it follows the deformation (piecewise linearly, as
+the model mesh itself does); its outline keeps a subset of the model's outline vertices,
+within :data:`OUTLINE_TOL_PX` of the outline they skip; texture coordinates are
+interpolated the same way (exactly, as a picture's are linear in its rest positions).
+
+Only for picture models whose mesh outline is one closed loop (what
+:func:`fishmocap.target.build.build_model` makes); otherwise, or when the level of detail
+would not save at least a third of the triangles, :func:`picture_lod` returns None and the
+model mesh is drawn.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..model import TargetModel
+
+__all__ = ["EDGE_PX", "OUTLINE_TOL_PX", "RenderLOD", "picture_lod"]
+
+#: Target edge length of the level-of-detail mesh, screen pixels.
+EDGE_PX = 7.0
+#: Largest distance of a skipped outline vertex from the chord that replaces it, pixels.
+OUTLINE_TOL_PX = 0.2
+#: The level of detail is used only when it has at most this fraction of the triangles.
+MIN_SAVING = 2.0 / 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class RenderLOD:
+    """A render mesh embedded in a model's mesh.
+
+    Attributes
+    ----------
+    triangles : (T', 3) int32
+        Counter-clockwise in the model's (x, y) coordinates, as the model's.
+    index : (V', 3) int64
+        The model vertices each render vertex combines.
+    weights : (V', 3) float64
+        Their barycentric weights (rows sum to 1).
+    uvs : (V', 2) float32 or None
+        Texture coordinates, interpolated from the model's.
+    """
+
+    triangles: np.ndarray
+    index: np.ndarray
+    weights: np.ndarray
+    uvs: np.ndarray | None
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.index.shape[0])
+
+    def positions(self, vertices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The render vertices for model vertices ``vertices`` ((V, D) float)."""
+        v = np.ascontiguousarray(vertices, dtype=np.float64)
+        if out is None:
+            out = np.empty((self.n_vertices, v.shape[1]), np.float64)
+        _combine(v, self.index, self.weights, out)
+        return out
+
+
+@njit(cache=True, nogil=True)
+def _combine(v, index, weights, out):  # pragma: no cover - compiled
+    for i in range(index.shape[0]):
+        for d in range(v.shape[1]):
+            s = 0.0
+            for k in range(3):
+                s += weights[i, k] * v[index[i, k], d]
+            out[i, d] = s
+
+
+def _outline_loop(triangles: np.ndarray, n_vertices: int) -> np.ndarray | None:
+    """The mesh's boundary as one ordered loop of vertex indices, or None (several loops,
+    an outline that touches itself). Triangle orientation does not matter."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    key = e[:, 0] * n_vertices + e[:, 1]
+    uniq, counts = np.unique(key, return_counts=True)
+    once = uniq[counts == 1]
+    if len(once) < 3:
+        return None
+    a, b = once // n_vertices, once % n_vertices
+    ends = np.concatenate([a, b])
+    if np.any(np.bincount(ends, minlength=n_vertices)[np.unique(ends)] != 2):
+        return None  # a vertex with more than two outline edges
+    nb = np.full((n_vertices, 2), -1, np.int64)
+    fill = np.zeros(n_vertices, np.int64)
+    for u, v in zip(a.tolist(), b.tolist(), strict=True):
+        nb[u, fill[u]] = v
+        fill[u] += 1
+        nb[v, fill[v]] = u
+        fill[v] += 1
+    loop = [int(a[0])]
+    prev = -1
+    for _ in range(len(once)):
+        cur = loop[-1]
+        nxt = int(nb[cur, 0]) if int(nb[cur, 0]) != prev else int(nb[cur, 1])
+        if nxt == loop[0]:
+            break
+        prev = cur
+        loop.append(nxt)
+    if len(loop) != len(once):
+        return None  # more than one loop (a hole, or separate pieces)
+    return np.asarray(loop, np.int64)
+
+
+def _simplify(points: np.ndarray, tol: float, max_len: float) -> np.ndarray:
+    """Indices of a closed polyline's vertices to keep: greedily the longest chords whose
+    skipped vertices lie within ``tol`` of them and that are at most ``max_len`` long."""
+    n = len(points)
+    keep = [0]
+    i = 0
+    while i < n:
+        best = i + 1
+        j = i + 2
+        while j <= n:
+            a, b = points[i % n], points[j % n]
+            d = b - a
+            length = float(np.hypot(*d))
+            if length > max_len:
+                break
+            mid = points[[(k % n) for k in range(i + 1, j)]]
+            if length > 1e-12:
+                dev = np.abs(d[0] * (mid[:, 1] - a[1]) - d[1] * (mid[:, 0] - a[0])) / length
+            else:
+                dev = np.hypot(*(mid - a).T)
+            if dev.max() > tol:
+                break
+            best = j
+            j += 1
+        i = best
+        if i < n:
+            keep.append(i)
+    return np.asarray(keep, np.int64)
+
+
+def _embed(points: np.ndarray, verts: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each point, the model triangle holding it (the nearest one for a point just
+    outside, clamped onto it) and its barycentric weights."""
+    index = np.empty((len(points), 3), np.int64)
+    weights = np.empty((len(points), 3), np.float64)
+    _embed_kernel(np.ascontiguousarray(points), np.ascontiguousarray(verts), tris, index, weights)
+    return index, weights
+
+
+@njit(cache=True, nogil=True)
+def _embed_kernel(points, verts, tris, index, weights):  # pragma: no cover - compiled
+    for i in range(points.shape[0]):
+        px, py = points[i, 0], points[i, 1]
+        best, bt = -np.inf, 0
+        b0 = b1 = b2 = 0.0
+        for t in range(tris.shape[0]):
+            ax, ay = verts[tris[t, 0], 0], verts[tris[t, 0], 1]
+            ux, uy = verts[tris[t, 1], 0] - ax, verts[tris[t, 1], 1] - ay
+            vx, vy = verts[tris[t, 2], 0] - ax, verts[tris[t, 2], 1] - ay
+            den = ux * vy - vx * uy
+            if abs(den) < 1e-300:
+                continue
+            dx, dy = px - ax, py - ay
+            w1 = (dx * vy - vx * dy) / den
+            w2 = (ux * dy - dx * uy) / den
+            w0 = 1.0 - w1 - w2
+            score = min(w0, w1, w2)
+            if score > best:
+                best, bt, b0, b1, b2 = score, t, w0, w1, w2
+                if score >= 0.0:
+                    break  # inside (or on an edge of) this triangle
+        b0, b1, b2 = max(b0, 0.0), max(b1, 0.0), max(b2, 0.0)
+        s = b0 + b1 + b2
+        if s <= 0.0:
+            b0, s = 1.0, 1.0
+        for k in range(3):
+            index[i, k] = tris[bt, k]
+        weights[i, 0], weights[i, 1], weights[i, 2] = b0 / s, b1 / s, b2 / s
+
+
+def picture_lod(
+    model: TargetModel,
+    px_per_unit: float,
+    *,
+    edge_px: float = EDGE_PX,
+    tol_px: float = OUTLINE_TOL_PX,
+) -> RenderLOD | None:
+    """A level-of-detail render mesh for ``model`` drawn at ``px_per_unit`` screen pixels
+    per model unit, or None (3D model, outline not one loop, or too little saving)."""
+    import triangle as tr
+
+    if model.is_3d or model.kind != "picture" or not (np.isfinite(px_per_unit) and px_per_unit > 0):
+        return None
+    verts = np.asarray(model.vertices[:, :2], np.float64)
+    tris = np.asarray(model.triangles, np.int64)
+    loop = _outline_loop(tris, len(verts))
+    if loop is None:
+        return None
+    spacing = edge_px / px_per_unit
+    keep = loop[_simplify(verts[loop], tol_px / px_per_unit, spacing)]
+    if len(keep) < 3:
+        return None
+    nb = len(keep)
+    seg = np.stack([np.arange(nb), (np.arange(nb) + 1) % nb], axis=1)
+    max_area = 1.5 * np.sqrt(3.0) / 4.0 * spacing**2
+    try:
+        # Y: no new vertices on the outline (it stays a subset of the model's)
+        out = tr.triangulate({"vertices": verts[keep], "segments": seg}, f"pq20a{max_area:.6g}YQ")
+    except Exception:  # noqa: BLE001 - Triangle reports failures as generic errors
+        return None
+    if "triangles" not in out or len(out["triangles"]) == 0:
+        return None
+    lv = np.asarray(out["vertices"], np.float64)
+    lt = np.asarray(out["triangles"], np.int64)
+    if len(lt) > MIN_SAVING * len(tris) or len(lv) < nb or not np.array_equal(lv[:nb], verts[keep]):
+        return None  # too little saving, or Triangle did not keep the outline first
+    index, weights = _embed(lv, verts, tris)
+    # the outline vertices are the model's own, exactly
+    index[:nb] = keep[:, None]
+    weights[:nb] = (1.0, 0.0, 0.0)
+    p = lv[lt]
+    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
+        p[:, 2, 0] - p[:, 0, 0]
+    )
+    lt[cross < 0] = lt[cross < 0][:, ::-1]
+    uvs = None
+    if model.uvs is not None:
+        uv = np.asarray(model.uvs, np.float64)
+        uvs = np.einsum("ij,ijk->ik", weights, uv[index]).astype(np.float32)
+    return RenderLOD(lt.astype(np.int32), index, weights, uvs)

@@ -1,0 +1,111 @@
+"""The level-of-detail render mesh (render.lod) against the model mesh it stands for."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+import pytest
+
+import fishmocap.render.gl as glmod
+from fishmocap.model import TargetModel, compute_skeleton
+from fishmocap.render.gl import Renderer
+from fishmocap.render.lod import MIN_SAVING, _outline_loop, picture_lod
+from fishmocap.target.build import build_model
+
+needs_gl = pytest.mark.skipif(not glmod.gl_available(), reason="no EGL / OpenGL 3.3 context on this machine")
+
+
+@pytest.fixture(scope="module")
+def cartoon() -> TargetModel:
+    with resources.as_file(resources.files("fishmocap") / "data" / "cartoon_fish.png") as p:
+        return build_model(p)
+
+
+def _grid(n: int, hole: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    xs, ys = np.meshgrid(np.arange(n + 1.0), np.arange(n + 1.0))
+    v = np.column_stack([xs.ravel(), ys.ravel()])
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    tris = []
+    for i in range(n):
+        for j in range(n):
+            if hole and n // 3 <= i < 2 * n // 3 and n // 3 <= j < 2 * n // 3:
+                continue
+            a, b, c, d = idx[i, j], idx[i, j + 1], idx[i + 1, j], idx[i + 1, j + 1]
+            tris += [(a, b, d), (a, c, d)]  # one of each orientation
+    return v, np.asarray(tris, np.int64)
+
+
+def test_outline_loop_walks_the_boundary_whatever_the_orientation() -> None:
+    v, t = _grid(6)
+    loop = _outline_loop(t, len(v))
+    assert loop is not None and len(loop) == 24 and len(set(loop.tolist())) == 24
+    on_edge = (v[loop] == 0) | (v[loop] == 6)
+    assert np.all(on_edge.any(axis=1))
+    steps = np.abs(np.diff(v[np.r_[loop, loop[:1]]], axis=0)).sum(axis=1)
+    assert np.all(steps == 1)  # consecutive outline vertices are neighbours
+    v, t = _grid(6, hole=True)
+    assert _outline_loop(t, len(v)) is None  # two loops: the model mesh is drawn
+
+
+def test_picture_lod_is_an_exact_embedding(cartoon: TargetModel) -> None:
+    """At ~180 px on screen: fewer than MIN_SAVING of the triangles; outline vertices are
+    model vertices; convex weights; the combinations follow any affine motion exactly."""
+    lod = picture_lod(cartoon, 0.35)
+    assert lod is not None
+    assert len(lod.triangles) <= MIN_SAVING * len(cartoon.triangles)
+    assert len(lod.triangles) < 0.35 * len(cartoon.triangles)
+    w = lod.weights
+    assert np.all(w >= 0) and np.allclose(w.sum(axis=1), 1.0)
+    loop = set(_outline_loop(np.asarray(cartoon.triangles, np.int64), cartoon.n_vertices).tolist())
+    outline = _outline_loop(np.asarray(lod.triangles, np.int64), lod.n_vertices)
+    assert outline is not None and len(outline) >= 20
+    np.testing.assert_array_equal(w[outline], np.tile([1.0, 0.0, 0.0], (len(outline), 1)))
+    assert set(lod.index[outline, 0].tolist()) <= loop  # the model's own outline vertices
+    rest = lod.positions(cartoon.vertices)
+    a = np.array([[0.8, -0.6], [0.6, 0.8]]) * 1.7
+    moved = lod.positions(cartoon.vertices @ a.T + (30.0, -4.0))
+    np.testing.assert_allclose(moved, rest @ a.T + (30.0, -4.0), atol=1e-9)
+    p = rest[lod.triangles]
+    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
+        p[:, 2, 0] - p[:, 0, 0]
+    )
+    assert np.all(cross > 0)  # counter-clockwise, none degenerate
+
+
+def test_no_lod_where_it_saves_little_or_for_3d(cartoon: TargetModel) -> None:
+    assert picture_lod(cartoon, 1.0) is None  # the model at its own size: little to save
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    t = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    m3 = TargetModel(
+        kind="mesh3d", vertices=v, triangles=t, rest=cartoon.rest, skeleton=compute_skeleton(cartoon.rest)
+    )
+    assert picture_lod(m3, 0.2) is None
+
+
+@needs_gl
+def test_lod_render_matches_the_model_mesh(cartoon: TargetModel) -> None:
+    """The cartoon ~180 px long, swimming (bent, turned): the level of detail covers the
+    same pixels (IoU >= 0.998) with the same colours (mean difference < 0.5 of 255)."""
+    scale = 0.35
+    size = (480, 272)
+    world = (size[0] / scale, size[1] / scale)
+    rest = cartoon.vertices - cartoon.vertices.mean(axis=0) + np.array(world) / 2
+    x = rest[:, 0]
+    u = (x - x.min()) / np.ptp(x)
+    full = Renderer(cartoon, size=size, world_size=world, samples=0)
+    lod = Renderer(cartoon, size=size, world_size=world, samples=0, lod=True)
+    assert lod.lod is not None and lod.n_triangles < full.n_triangles / 3
+    for k in range(4):
+        p = rest.copy()
+        p[:, 1] += 0.12 * np.ptp(x) * (1 - u) ** 2 * np.sin(2 * np.pi * (1.2 * u - k / 4))
+        th = 0.4 * k
+        c = p.mean(axis=0)
+        p = (p - c) @ np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]).T + c
+        a = full.render(p).astype(int)
+        b = lod.render(p).astype(int)
+        ca, cb = a[..., 3] > 0, b[..., 3] > 0
+        assert (ca & cb).sum() / (ca | cb).sum() >= 0.998
+        assert np.abs(a - b)[ca | cb][:, :3].mean() < 0.5
+    with pytest.raises(glmod.RenderError, match="vertices"):
+        lod.render(rest[:10])  # the model's vertices are what it takes
