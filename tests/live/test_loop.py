@@ -79,10 +79,14 @@ def _leave_and_cover(frames: list[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def test_fish_leaves_and_comes_back(clip_frames, picture_model):
+@pytest.mark.parametrize("stage", ["render", "capture"])
+def test_fish_leaves_and_comes_back(clip_frames, picture_model, stage):
+    """Either thread may retarget (picture models: the render thread; 3D: capture)."""
     frames, truth = clip_frames
     seq = _leave_and_cover(frames)
     pipe = LivePipeline(ListSource(seq), picture_model, CaptureParams())
+    assert pipe.retarget_stage == "render"  # a picture model
+    pipe.retarget_stage = stage
     log: dict[int, tuple[bool, np.ndarray | None]] = {}
     pipe.on_output = lambda view, c, rgb: log.setdefault(
         c.arrived.frame.index, (c.pose is not None, c.vertices)

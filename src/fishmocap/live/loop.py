@@ -1,13 +1,16 @@
 """Real time: frames arrive → capture → retarget → render → display / record.
 
-The stages run in a pipeline of threads, so that they overlap (OpenCV, numpy, PyAV and
-the GL driver release the GIL in their inner loops)::
+The stages run in a pipeline of threads, so that they overlap (OpenCV, numpy, numba,
+PyAV and, through ctypes, the GL driver's long calls release the GIL in their inner
+loops)::
 
-    reader thread      decode (file) or grab (camera)          ─┐ hand-over slot
-    capture thread     background, filter, features (§III),     │ (latest wins when live)
-                       Kalman filter (§V C), retarget (Alg. 2–3) ─┤ queue (1–2 items)
-    calling thread     render (the GL context lives here), compose,─┤ queue (2 items)
-                       window                                      │
+    reader thread      decode (file) or grab (camera), grey    ─┐ hand-over slot
+                       and colour images at processing scale    │ (latest wins when live)
+    capture thread     background, filter, features (§III)     ─┤ queue (1–2 items)
+                       (3D models: and the retargeting)          │
+    calling thread     Kalman filter (§V C), retarget (Alg. 2–3),─┤
+                       render (the GL context lives here),       │ queue (2 items)
+                       compose, window                           │
     encoder thread     H.264 (render.writers, atomic)            ◀─┘
 
 *Dropping.* A live source (a camera, or a file played at its own pace with
@@ -154,10 +157,12 @@ class _Arrived:
 class _Captured:
     arrived: _Arrived
     pose: FishPose | None  # source px, as captured (the overlay shows the measurement)
-    vertices: np.ndarray | None  # world units; the held pose when untracked
-    scale_k: float  # Eq. 11 of the retargeter that made ``vertices``
     state: str
     timings: dict[str, float] = field(default_factory=dict)
+    reselected: bool = False  # the fish was (re)selected at this frame
+    # set by the render stage's retargeting:
+    vertices: np.ndarray | None = None  # world units; the held pose when untracked
+    scale_k: float = 1.0  # Eq. 11 of the retargeter that made ``vertices``
 
 
 # --------------------------------------------------------------------------- recording
@@ -356,7 +361,12 @@ class LivePipeline:
         self._paused = threading.Event()
         self._select: tuple[tuple[float, float] | None] | None = None  # (point,) when asked
         self._errors: list[BaseException] = []
-        # capture-thread state
+        #: Which thread retargets: "render" (the calling thread, before drawing) for picture
+        #: models, whose level-of-detail mesh draws in ~1.5 ms, so that the capture thread
+        #: (the longest stage) does only the capture; "capture" for 3D models, whose
+        #: drawing is the longer stage (Blub: 5.1x decode vs 6.0x the other way round).
+        self.retarget_stage = "capture" if model.is_3d else "render"
+        # retarget state (the retarget_stage's thread)
         self._rt: Any = None
         self._kf: Any = None
         self._z_prev: np.ndarray | None = None
@@ -479,12 +489,12 @@ class LivePipeline:
 
     def _capture_one(self, item: _Arrived) -> _Captured:
         frame = item.frame
+        reselected = False
         if self._select is not None:
             (point,), self._select = self._select, None
             self.session.reselect(point)
             self.stats.reselections += 1
-            self._rt = None  # Eq. 11: the new fish's first tracking frame sets init_len
-            self._reset_filter()
+            reselected = True
         t0 = time.perf_counter()
         try:
             res = self.session.finish(self.session.segment(frame.image, frame.index, item.prepared))
@@ -493,14 +503,25 @@ class LivePipeline:
             self.stats.note(f"frame {frame.index}: {exc}")
             pose, state, timings = None, "searching", {}
         timings.pop("total", None)
-        t1 = time.perf_counter()
-        timings["capture"] = (t1 - t0) * 1e3
-        if pose is not None:
-            self._held, self._held_k = self._retarget(pose, int(frame.index)), self._rt.scale_k
-        timings["retarget"] = (time.perf_counter() - t1) * 1e3
+        timings["capture"] = (time.perf_counter() - t0) * 1e3
         if item.decode_ms is not None:
             timings["decode"] = item.decode_ms
-        return _Captured(item, pose, self._held, self._held_k, state, timings)
+        c = _Captured(item, pose, state, timings, reselected)
+        if self.retarget_stage == "capture":
+            self._retarget_one(c)
+        return c
+
+    def _retarget_one(self, c: _Captured) -> None:
+        """The Kalman filter and the two-level retargeting (§V) of the captured pose, or
+        the held pose when untracked, in the thread :attr:`retarget_stage` names."""
+        t = time.perf_counter()
+        if c.reselected:
+            self._rt = None  # Eq. 11: the new fish's first tracking frame sets init_len
+            self._reset_filter()
+        if c.pose is not None:
+            self._held, self._held_k = self._retarget(c.pose, int(c.arrived.frame.index)), self._rt.scale_k
+        c.vertices, c.scale_k = self._held, self._held_k
+        c.timings["retarget"] = (time.perf_counter() - t) * 1e3
 
     def _reset_filter(self) -> None:
         self._kf = None
@@ -633,6 +654,8 @@ class LivePipeline:
                     continue
                 if c is _END:
                     break
+                if self.retarget_stage == "render":
+                    self._retarget_one(c)
                 t = time.perf_counter()
                 rgb = self._render(c)
                 t1 = time.perf_counter()
