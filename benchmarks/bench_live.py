@@ -158,14 +158,18 @@ def main() -> int:
         rows.append({
             "model": name, "vertices": model.n_vertices, "triangles": model.n_triangles,
             "u_num": model.rest.u_num, "l_num": model.rest.l_num, "S": kw.get("harmonics", 5),
-            "is_3d": model.is_3d, "renderer": stats.renderer, "frames": stats.frames_processed,
+            "is_3d": model.is_3d, "renderer": stats.renderer, "triangles_drawn": stats.triangles_drawn,
+            "frames": stats.frames_processed,
             "tracked": stats.frames_tracked, "stages_ms": d["stages_ms"],
             "e2e_ms": 1e3 * wall / n, "fps": n / wall, "decode_ms": 1e3 * dec_s / max(n_dec, 1),
             "ratio": (wall / n) / (dec_s / max(n_dec, 1)), "ratios_all_runs": all_ratios,
             "thread_cpu_ms": {k: 1e3 * v / n for k, v in stats.thread_cpu_s.items()},
         })
         cpu = ", ".join(f"{k} {1e3 * v / n:.2f}" for k, v in stats.thread_cpu_s.items())
-        print(f"  {name}: {n / wall:.1f} FPS; x decode per run {all_ratios}; CPU ms/frame: {cpu}", flush=True)
+        drawn = stats.triangles_drawn
+        lod = f" (level of detail: {drawn} triangles drawn)" if drawn and drawn != model.n_triangles else ""
+        print(f"  {name}: {n / wall:.1f} FPS; x decode per run {all_ratios}; CPU ms/frame: {cpu}{lod}",
+              flush=True)
 
     print()
     print("Table II (ours), per frame: stage medians/p95 in ms; e2e = wall time per frame of the")

@@ -596,6 +596,7 @@ class LivePipeline:
                 self._renderer = Renderer(self.model, backend="cpu", **kw)
         self._renderer_k = k
         self.stats.renderer = self._renderer.backend
+        self.stats.triangles_drawn = self._renderer.n_triangles
         w, h = self.size
         self._frames = [np.empty((h, w, 4), np.uint8) for _ in range(OUTPUT_RING)]
         self._frame_i = 0

@@ -71,6 +71,9 @@ class LiveStats:
         The source failed during the run (camera disconnected, file truncated).
     renderer : str
         The render backend used (``gl`` or ``cpu``).
+    triangles_drawn : int
+        Triangles the renderer draws per frame (fewer than the model's with a
+        level-of-detail mesh, ``Renderer(lod=True)``).
     stages : dict of str to list of float
         Per-frame milliseconds of each stage, see the module doc.
     latency_ms : list of float
@@ -101,6 +104,7 @@ class LiveStats:
     ended_by: str = "end of source"
     source_error: bool = False
     renderer: str = ""
+    triangles_drawn: int = 0
     started: float = 0.0
     last_index: int = -1
     last_state: str = ""
@@ -158,6 +162,7 @@ class LiveStats:
             "ended_by": self.ended_by,
             "source_error": self.source_error,
             "renderer": self.renderer,
+            "triangles_drawn": self.triangles_drawn,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(self.started))
             if self.started
             else None,

@@ -701,7 +701,7 @@ class Renderer:
         Light the mesh (default: only 3D models).
     lod : bool
         Draw a picture model through a coarser mesh matched to its size on screen
-        (:mod:`fishmocap.render.lod`: edges of ~7 px, outline within 0.2 px; the live
+        (:mod:`fishmocap.render.lod`: edges of ~7 px, outline within 0.1 px; the live
         loop uses it, since a software rasteriser pays per triangle). ``render`` still
         takes the model's vertices. No effect on 3D models, or where it would not save a
         third of the triangles.

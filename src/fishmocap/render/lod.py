@@ -32,7 +32,7 @@ __all__ = ["EDGE_PX", "OUTLINE_TOL_PX", "RenderLOD", "picture_lod"]
 #: Target edge length of the level-of-detail mesh, screen pixels.
 EDGE_PX = 7.0
 #: Largest distance of a skipped outline vertex from the chord that replaces it, pixels.
-OUTLINE_TOL_PX = 0.2
+OUTLINE_TOL_PX = 0.1
 #: The level of detail is used only when it has at most this fraction of the triangles.
 MIN_SAVING = 2.0 / 3.0
 
