@@ -19,8 +19,8 @@ import statistics
 import time
 
 import numpy as np
-
 from bench_live import build_models
+
 from fishmocap.render.gl import Renderer
 
 
