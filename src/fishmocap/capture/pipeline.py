@@ -495,7 +495,7 @@ SEQUENTIAL_SEED_MAX = 1500
 #: Frames decoded ahead of the capture by the reader thread, at least ...
 READ_AHEAD = 8
 #: ... and up to this many bytes of frames (at most :data:`READ_AHEAD_MAX` frames): the
-#: reader starts before the seeding and fills its queue while the seed frames are decoded.
+#: reader starts after the seeding and fills its queue while the session is set up.
 READ_AHEAD_BYTES = 64 << 20
 READ_AHEAD_MAX = 32
 
@@ -540,7 +540,7 @@ class _ReadAhead:
     """Iterate ``src`` in a thread, up to ``ahead`` frames ahead of the consumer: decoding
     (PyAV and OpenCV release the GIL) overlaps the capture, so the wall time approaches
     max(decode, capture) rather than their sum. The thread starts at construction, so it
-    also decodes while the caller seeds the background. Once ``prepare`` is set (a
+    also decodes while the caller sets up the session. Once ``prepare`` is set (a
     callable of the image), the thread also applies it to each frame it reads next.
     Iteration yields (frame, prepare's result or None). Errors are re-raised in the
     consumer; :meth:`close` stops and joins."""
@@ -633,13 +633,15 @@ def capture_video(
     src: FrameSource = open_source(source) if own else source
     reader: _ReadAhead | None = None
     try:
-        share_cores(src, 1)  # the capture keeps one core busy; the decoder gets the others
-        # Our file sources may be read by two threads at once (each iteration and each
-        # sample_frames call opens its own decoder): their reader starts before the
-        # seeding and decodes the first frames meanwhile. Other sources start after it.
+        # The seed first, with the decoder's own threads on every core (its keyframes are
+        # independent): the capture waits for it, and a reader decoding beside it only
+        # slowed it down. Then the reader (our file sources may be read by two threads
+        # at once: each iteration opens its own decoder) starts while the session is set
+        # up, decoding alone beside the capture (which keeps one core busy).
+        seed = [] if src.is_live else _seed_frames(src, params.seed_count)
+        share_cores(src, 1)
         if isinstance(src, VideoFileSource | ImageSequenceSource):
             reader = _ReadAhead(src, _read_ahead_frames(src))
-        seed = [] if src.is_live else _seed_frames(src, params.seed_count)
         session = CaptureSession(src.width, src.height, params, seed_frames=seed or None)
         del seed
         if reader is None and not src.is_live:
