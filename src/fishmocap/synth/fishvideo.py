@@ -288,6 +288,10 @@ def generate_fish_video(
             # not x264's default of one per 250 frames: seeking (FrameSource.sample_frames,
             # the capture's keyframe seeding) then costs what it costs on real footage.
             stream.codec_context.gop_size = max(1, int(round(float(fps))))
+            # One slice per frame, as phones and cameras write: PyAV's default slice
+            # threading made x264 cut every frame into slices, which a decoder with
+            # slice threads then decoded ~20 % faster than real footage decodes.
+            stream.thread_type = "FRAME"
             bar = tqdm(total=n_frames, desc="synth", unit="frame", disable=not progress)
             try:
                 for i, (image, pose) in enumerate(frames_iter):
