@@ -476,6 +476,16 @@ def _untangle(
     return nb
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _others(tris, t, v):  # pragma: no cover - numba
+    """The two other vertices of triangle ``t`` after ``v``, in its winding order."""
+    if tris[t, 0] == v:
+        return tris[t, 1], tris[t, 2]
+    if tris[t, 1] == v:
+        return tris[t, 2], tris[t, 0]
+    return tris[t, 0], tris[t, 1]
+
+
 @numba.njit(cache=True, nogil=True)
 def _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, passes):  # pragma: no cover - numba
     """Move vertex ``v`` into the half-planes where each incident triangle keeps at least
@@ -490,12 +500,7 @@ def _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, passes):  # pr
             inv = inv_rest[t]
             if inv == 0.0:
                 continue
-            if tris[t, 0] == v:
-                b, c = tris[t, 1], tris[t, 2]
-            elif tris[t, 1] == v:
-                b, c = tris[t, 2], tris[t, 0]
-            else:
-                b, c = tris[t, 0], tris[t, 1]
+            b, c = _others(tris, t, v)
             sg = 1.0 if inv > 0.0 else -1.0
             bx, by, cx, cy = out[b, 0], out[b, 1], out[c, 0], out[c, 1]
             # signed area of (x, b, c) = ½ (b × c) + ½ x × (b − c): linear in x
@@ -533,12 +538,7 @@ def _untangle_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, g, e):  # pra
         inv = inv_rest[t]
         if inv == 0.0:
             continue
-        if tris[t, 0] == v:
-            b, c = tris[t, 1], tris[t, 2]
-        elif tris[t, 1] == v:
-            b, c = tris[t, 2], tris[t, 0]
-        else:
-            b, c = tris[t, 0], tris[t, 1]
+        b, c = _others(tris, t, v)
         bx, by, cx, cy = out[b, 0], out[b, 1], out[c, 0], out[c, 1]
         # ratio = inv · ½ (b − x) × (c − x) = inv · ½ (b × c + x × (b − c)): linear in x
         g[k, 0] = 0.5 * inv * (by - cy)
