@@ -340,7 +340,9 @@ class CaptureSession:
         rgb = self._rgb(image) if self._bg_rgb is not None else None
         return Prepared(gray, rgb, (_time.perf_counter() - t0) * 1e3)
 
-    def process(self, image: np.ndarray, index: int, time: float) -> CaptureResult:
+    def process(
+        self, image: np.ndarray, index: int, time: float, prepared: Prepared | None = None
+    ) -> CaptureResult:
         """Capture the fish in one frame: :meth:`segment` then :meth:`finish`.
 
         Parameters
@@ -351,13 +353,15 @@ class CaptureSession:
             Frame index (for messages).
         time : float
             Seconds (kept for symmetry with ``Frame``; not used by the capture itself).
+        prepared : Prepared, optional
+            :meth:`prepare`'s result for ``image``, if another thread made it already.
 
         Raises
         ------
         NoFishError
             ``select`` points at empty background in the first processed frame.
         """
-        return self.finish(self.segment(image, index))
+        return self.finish(self.segment(image, index, prepared))
 
     def segment(self, image: np.ndarray, index: int, prepared: Prepared | None = None) -> Segmented:
         """The first half of :meth:`process`: background subtraction and the filter stage
@@ -658,7 +662,7 @@ def capture_video(
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
-                res = session.finish(session.segment(fr.image, fr.index, prepared))
+                res = session.process(fr.image, fr.index, fr.time, prepared)
                 frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
                 if on_frame is not None:
                     on_frame(fr, res)

@@ -497,7 +497,7 @@ class LivePipeline:
             reselected = True
         t0 = time.perf_counter()
         try:
-            res = self.session.finish(self.session.segment(frame.image, frame.index, item.prepared))
+            res = self.session.process(frame.image, frame.index, frame.time, item.prepared)
             pose, state, timings = res.pose, res.state, dict(res.timings)
         except NoFishError as exc:  # a click beside the fish: say so, keep going
             self.stats.note(f"frame {frame.index}: {exc}")
