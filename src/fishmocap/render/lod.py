@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..model import TargetModel
+from ..target.mesh2d import orient_counterclockwise
 
 __all__ = ["EDGE_PX", "OUTLINE_TOL_PX", "RenderLOD", "picture_lod"]
 
@@ -226,11 +227,7 @@ def picture_lod(
     # the outline vertices are the model's own, exactly
     index[:nb] = keep[:, None]
     weights[:nb] = (1.0, 0.0, 0.0)
-    p = lv[lt]
-    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
-        p[:, 2, 0] - p[:, 0, 0]
-    )
-    lt[cross < 0] = lt[cross < 0][:, ::-1]
+    orient_counterclockwise(lv, lt)
     uvs = None
     if model.uvs is not None:
         uv = np.asarray(model.uvs, np.float64)

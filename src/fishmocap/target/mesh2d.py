@@ -28,6 +28,7 @@ __all__ = [
     "MeshingError",
     "boundary_polygon",
     "mesh_quality",
+    "orient_counterclockwise",
     "triangle_angles",
     "triangulate_silhouette",
 ]
@@ -228,6 +229,17 @@ def _insert_points(
     return poly, taken, pts, interior_idx
 
 
+def orient_counterclockwise(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Reverse, in place, every triangle whose signed area in the (x, y) coordinates is
+    negative; returns ``triangles``."""
+    p = np.asarray(vertices)[triangles]
+    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
+        p[:, 2, 0] - p[:, 0, 0]
+    )
+    triangles[cross < 0] = triangles[cross < 0][:, ::-1]
+    return triangles
+
+
 def triangle_angles(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Interior angles (degrees) of each triangle, shape (T, 3)."""
     p = np.asarray(vertices, dtype=np.float64)[:, :2][np.asarray(triangles)]
@@ -348,12 +360,7 @@ def triangulate_silhouette(
     boundary = remap[np.arange(nb)][used[:nb]]
     inserted = {k: int(remap[v]) for k, v in named.items() if used[v]}
     inserted.update({k: int(remap[nb + v]) for k, v in interior_idx.items() if used[nb + v]})
-    # orient every triangle with positive signed area in the (x, y) coordinates
-    p = verts[tris]
-    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
-        p[:, 2, 0] - p[:, 0, 0]
-    )
-    tris[cross < 0] = tris[cross < 0][:, ::-1]
+    orient_counterclockwise(verts, tris)
     return Mesh2D(
         verts, tris.astype(np.int32), boundary.astype(np.int64), inserted, spacing, max_area
     )
