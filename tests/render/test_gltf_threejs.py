@@ -22,6 +22,7 @@ be had. Everything is served from 127.0.0.1; other requests are refused.
 from __future__ import annotations
 
 import base64
+import contextlib
 import functools
 import json
 import os
@@ -171,10 +172,10 @@ def browser_exe() -> str:
     return exe
 
 
-@pytest.fixture(scope="module")
-def page_url(browser_exe: str, exported: dict[str, Any]) -> Iterator[str]:
-    three = three_dir()
-    handler = functools.partial(_Handler, three=three, glb=exported["glb"])
+@contextlib.contextmanager
+def serve_page(glb: Path) -> Iterator[str]:
+    """The test page, three.js and ``glb`` served from 127.0.0.1; yields the page's URL."""
+    handler = functools.partial(_Handler, three=three_dir(), glb=glb)
     srv = ThreadingHTTPServer(("127.0.0.1", 0), handler)
     t = threading.Thread(target=srv.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
     t.start()
@@ -186,18 +187,11 @@ def page_url(browser_exe: str, exported: dict[str, Any]) -> Iterator[str]:
         t.join(5)
 
 
-@pytest.fixture(scope="module")
-def three_report(browser_exe: str, exported: dict[str, Any], page_url: str) -> dict[str, Any]:
-    """Everything the page reports (one browser session for all the checks)."""
-    from playwright import sync_api
-
-    anim = exported["anim"]
-    n = anim.vertices.shape[0]
-    # the last key first, then back to the start: the mixer seeks both ways
-    frames = [n - 1, 0, 1, n // 3, n // 2, (2 * n) // 3]
+def page_config(anim: Any, frames: list[int], render_frame: int) -> dict[str, Any]:
+    """``window.fishCheck``'s input: the frames to sample and the one to draw."""
     s = 1e-3  # export_glb's default metres_per_unit
     w, h = anim.world_size
-    cfg = {
+    return {
         "url": "/fish.glb",
         "fps": float(anim.fps),
         "frames": frames,
@@ -206,24 +200,49 @@ def three_report(browser_exe: str, exported: dict[str, Any], page_url: str) -> d
             "height": RENDER_SIZE[1],
             "halfW": 0.5 * w * s,
             "halfH": 0.5 * h * s,
-            "frame": n // 2,
+            "frame": render_frame,
         },
     }
+
+
+def run_page(exe: str, url: str, cfg: dict[str, Any], *, timeout_ms: int) -> dict[str, Any]:
+    """Open the page in headless chromium (nothing but 127.0.0.1 reachable) and return
+    ``window.fishCheck(cfg)``; no page error or console error may occur."""
+    from playwright import sync_api
+
     errors: list[str] = []
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=browser_exe, args=CHROMIUM_ARGS)
+        browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         try:
             pg = browser.new_page()
             pg.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
             pg.on("console", lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None)
             pg.route(re.compile(r"^(?!http://127\.0\.0\.1:).*"), lambda route: route.abort())
-            pg.set_default_timeout(20_000)
-            pg.goto(page_url)
+            pg.set_default_timeout(timeout_ms)
+            pg.goto(url)
             pg.wait_for_function("window.fishReady === true")
             report = pg.evaluate("cfg => window.fishCheck(cfg)", cfg)
         finally:
             browser.close()
     assert errors == [], errors
+    return report
+
+
+@pytest.fixture(scope="module")
+def page_url(browser_exe: str, exported: dict[str, Any]) -> Iterator[str]:
+    with serve_page(exported["glb"]) as url:
+        yield url
+
+
+@pytest.fixture(scope="module")
+def three_report(browser_exe: str, exported: dict[str, Any], page_url: str) -> dict[str, Any]:
+    """Everything the page reports (one browser session for all the checks)."""
+    anim = exported["anim"]
+    n = anim.vertices.shape[0]
+    # the last key first, then back to the start: the mixer seeks both ways
+    frames = [n - 1, 0, 1, n // 3, n // 2, (2 * n) // 3]
+    cfg = page_config(anim, frames, n // 2)
+    report = run_page(browser_exe, page_url, cfg, timeout_ms=20_000)
     report["frames"] = frames
     report["cfg"] = cfg
     return report

@@ -9,7 +9,6 @@ picture of that frame must match ours. Skipped like the other three.js test.
 
 from __future__ import annotations
 
-import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -18,14 +17,7 @@ import numpy as np
 import pytest
 
 from tests.render.test_gltf import reconstruct
-from tests.render.test_gltf_threejs import (
-    CHROMIUM_ARGS,
-    RENDER_SIZE,
-    REPO,
-    _chromium,
-    _Handler,
-    three_dir,
-)
+from tests.render.test_gltf_threejs import RENDER_SIZE, REPO, _chromium, page_config, run_page, serve_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -36,12 +28,6 @@ def residual_report(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     exe = _chromium()
     if exe is None:
         pytest.skip("chromium not found (apt-get install chromium, or set FISHMOCAP_CHROMIUM)")
-    import functools
-    import threading
-    from http.server import ThreadingHTTPServer
-
-    from playwright import sync_api
-
     from fishmocap.render.gltf import export_glb
     from fishmocap.retarget.twolevel import retarget_motion
     from fishmocap.synth import generate_fish_video
@@ -66,45 +52,8 @@ def residual_report(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     assert errs[worst] > 1e-3 * body  # morph targets alone miss this frame
     frames = [worst, n - 1, 0, n // 2]
 
-    three = three_dir()
-    handler = functools.partial(_Handler, three=three, glb=tmp / "fish.glb")
-    srv = ThreadingHTTPServer(("127.0.0.1", 0), handler)
-    th = threading.Thread(target=srv.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
-    th.start()
-    s = 1e-3
-    w, h = anim.world_size
-    cfg = {
-        "url": "/fish.glb",
-        "fps": float(anim.fps),
-        "frames": frames,
-        "render": {
-            "width": RENDER_SIZE[0],
-            "height": RENDER_SIZE[1],
-            "halfW": 0.5 * w * s,
-            "halfH": 0.5 * h * s,
-            "frame": worst,
-        },
-    }
-    errors: list[str] = []
-    try:
-        with sync_api.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
-            try:
-                pg = browser.new_page()
-                pg.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
-                pg.on("console", lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None)
-                pg.route(re.compile(r"^(?!http://127\.0\.0\.1:).*"), lambda route: route.abort())
-                pg.set_default_timeout(30_000)
-                pg.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
-                pg.wait_for_function("window.fishReady === true")
-                report = pg.evaluate("cfg => window.fishCheck(cfg)", cfg)
-            finally:
-                browser.close()
-    finally:
-        srv.shutdown()
-        srv.server_close()
-        th.join(5)
-    assert errors == [], errors
+    with serve_page(tmp / "fish.glb") as url:
+        report = run_page(exe, url, page_config(anim, frames, worst), timeout_ms=30_000)
     return {
         "report": report,
         "model": model,
