@@ -1,10 +1,10 @@
 """The level-of-detail render mesh (render.lod) against the model mesh: pixels and speed.
 
-    python benchmarks/bench_lod.py                 # every picture model, ~180 px on screen
+    python benchmarks/bench_lod.py                 # every model, ~180 px on screen
     python benchmarks/bench_lod.py --length 300 --frames 30
 
-For each picture model of bench_live.py (the bundled cartoon fish; the others from
-../shared/data, skipped when absent), the model is drawn ``--length`` px long on a
+For each model of bench_live.py (the bundled cartoon fish; the others, pictures and the
+3D Blub, from ../shared/data, skipped when absent), the model is drawn ``--length`` px long on a
 480x272 output, bent by a travelling wave, once through its own mesh and once through
 its level of detail (``Renderer(lod=True)``): triangles of each, the worst IoU of the
 covered pixels, the largest per-frame mean |difference| of the RGB values over them
@@ -25,15 +25,19 @@ from fishmocap.render.gl import Renderer
 
 
 def swim(model, length: float, n: int, size: tuple[int, int]) -> tuple[np.ndarray, tuple[float, float]]:
-    scale = length / float(np.ptp(model.vertices[:, 0]))
+    """``n`` poses of ``model``, ``length`` px along its longer (x, y) axis, bent by a wave."""
+    ext = np.ptp(model.vertices[:, :2], axis=0)
+    ax = int(np.argmax(ext))  # the long axis (Blub lies along y)
+    scale = length / float(ext[ax])
     world = (size[0] / scale, size[1] / scale)
-    rest = model.vertices[:, :2] - model.vertices[:, :2].mean(axis=0) + np.array(world) / 2
-    x = rest[:, 0]
+    rest = np.array(model.vertices, dtype=np.float64)  # a 3D model keeps its z
+    rest[:, :2] += np.array(world) / 2 - rest[:, :2].mean(axis=0)
+    x = rest[:, ax]
     u = (x - x.min()) / np.ptp(x)
     out = np.empty((n, *rest.shape))
     for k in range(n):
         p = rest.copy()
-        p[:, 1] += 0.15 * np.ptp(x) * (1 - u) ** 2 * np.sin(2 * np.pi * (1.2 * u - k / n))
+        p[:, 1 - ax] += 0.15 * np.ptp(x) * (1 - u) ** 2 * np.sin(2 * np.pi * (1.2 * u - k / n))
         out[k] = p
     return out, world
 
@@ -47,8 +51,6 @@ def main() -> None:
     print(f"{'model':14s} {'tris':>6s} {'lod':>6s} {'IoU min':>8s} {'mean|d|':>8s} {'>48 off':>8s}"
           f" {'render ms: mesh':>16s} {'lod':>13s}")
     for name, model, _ in build_models():
-        if model.is_3d:
-            continue
         poses, world = swim(model, args.length, args.frames, (480, 272))
         full = Renderer(model, size=(480, 272), world_size=world, samples=0)
         lod = Renderer(model, size=(480, 272), world_size=world, samples=0, lod=True)

@@ -361,11 +361,12 @@ class LivePipeline:
         self._paused = threading.Event()
         self._select: tuple[tuple[float, float] | None] | None = None  # (point,) when asked
         self._errors: list[BaseException] = []
-        #: Which thread retargets: "render" (the calling thread, before drawing) for picture
-        #: models, whose level-of-detail mesh draws in ~1.5 ms, so that the capture thread
-        #: (the longest stage) does only the capture; "capture" for 3D models, whose
-        #: drawing is the longer stage (Blub: 5.1x decode vs 6.0x the other way round).
-        self.retarget_stage = "capture" if model.is_3d else "render"
+        #: Which thread retargets: "render" (the calling thread, before drawing), since
+        #: the level-of-detail meshes draw in 1-2 ms (pictures) and 2-3 ms (Blub), so that
+        #: the capture thread, the longest stage, does only the capture. Before Blub had a
+        #: level of detail its drawing was the longer stage, and it retargeted in the
+        #: capture thread ("capture": 5.1x decode vs 6.0x); with it, 4.00x vs 4.18x.
+        self.retarget_stage = "render"
         # retarget state (the retarget_stage's thread)
         self._rt: Any = None
         self._kf: Any = None

@@ -700,11 +700,11 @@ class Renderer:
     shading : bool or None
         Light the mesh (default: only 3D models).
     lod : bool
-        Draw a picture model through a coarser mesh matched to its size on screen
-        (:mod:`fishmocap.render.lod`: edges of ~7 px, outline within 0.1 px; the live
-        loop uses it, since a software rasteriser pays per triangle). ``render`` still
-        takes the model's vertices. No effect on 3D models, or where it would not save a
-        third of the triangles.
+        Draw the model through a coarser mesh matched to its size on screen
+        (:mod:`fishmocap.render.lod`: a picture's outline triangulated again with edges of
+        ~7 px, within 0.1 px of its own; a 3D mesh decimated to ~7 px edges; the live loop
+        uses it, since a software rasteriser pays per triangle). ``render`` still takes
+        the model's vertices. No effect where it would not save a third of the triangles.
 
     Attributes
     ----------
@@ -754,9 +754,10 @@ class Renderer:
         self.is_3d = model.is_3d
         self.lod = None
         if lod:
-            from .lod import picture_lod
+            from .lod import mesh_lod, picture_lod
 
-            self.lod = picture_lod(model, min(width / ww, height / wh))
+            make_lod = mesh_lod if model.is_3d else picture_lod
+            self.lod = make_lod(model, min(width / ww, height / wh))
         tri_src = model.triangles if self.lod is None else self.lod.triangles
         self._triangles = np.ascontiguousarray(tri_src, dtype=np.int32)
         self.n_triangles = len(self._triangles)
@@ -801,9 +802,15 @@ class Renderer:
             uvs = L.uvs if L.uvs is not None else np.zeros((L.n_vertices, 2), np.float32)
             n = L.n_vertices
             self._lod_out = {d: np.empty((n, d), np.float64) for d in (2, 3)}
+            if self.is_3d:
+                self._model_pos = np.array(model.vertices, dtype=np.float32)  # rest z kept
+                self._model_tris = np.ascontiguousarray(model.triangles, dtype=np.int32)
+                self._model_normals = np.empty_like(self._model_pos)
+                self._lod_normals = np.empty((n, 3), np.float64)
         self._positions = np.zeros((n, 3), dtype=np.float32)
         if self.is_3d:
-            self._positions[:, 2] = model.vertices[:, 2]
+            rest = model.vertices if self.lod is None else self.lod.positions(model.vertices)
+            self._positions[:, 2] = rest[:, 2]
         self._rest_z = self._positions[:, 2].copy()
         self._normals = np.empty_like(self._positions)
 
@@ -856,7 +863,18 @@ class Renderer:
         n = self.model.n_vertices
         if v.ndim != 2 or v.shape[0] != n or v.shape[1] not in (2, 3):
             raise RenderError(f"vertices: expected ({n}, 2) or ({n}, 3), got {v.shape}")
+        lod_normals = None
         if self.lod is not None:
+            if self._shading and self.is_3d:
+                # Lit through the model's own normals, interpolated as the positions are:
+                # the level of detail then changes the outline only, not the shading.
+                full = self._model_pos
+                if v.shape[1] == 3:
+                    full[:] = v
+                else:
+                    full[:, :2] = v
+                _normals_kernel(full, self._model_tris, self._model_normals)
+                lod_normals = self.lod.positions(self._model_normals, out=self._lod_normals)
             v = self.lod.positions(v, out=self._lod_out[v.shape[1]])
         pos = self._positions
         if v.shape[1] == 3:
@@ -867,7 +885,11 @@ class Renderer:
         if not np.all(np.isfinite(pos)):
             raise RenderError("vertices: contain non-finite coordinates")
         normals = None
-        if self._shading:  # triangles checked once at construction: the kernel directly
+        if lod_normals is not None:
+            normals = self._normals
+            normals[:] = lod_normals
+            normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-20)
+        elif self._shading:  # triangles checked once at construction: the kernel directly
             normals = self._normals
             _normals_kernel(pos, self._triangles, normals)
         return pos, normals

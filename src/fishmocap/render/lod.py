@@ -16,6 +16,16 @@ Only for picture models whose mesh outline is one closed loop (what
 :func:`fishmocap.target.build.build_model` makes); otherwise, or when the level of detail
 would not save at least a third of the triangles, :func:`picture_lod` returns None and the
 model mesh is drawn.
+
+3D models (:func:`mesh_lod`) are decimated instead: quadric edge collapses
+(``fast-simplification``, Garland & Heckbert's error metric) down to about as many
+triangles as a surface of that area needs at :data:`MESH_EDGE_PX` screen pixels an edge, each
+remaining vertex embedded, as above, at the nearest point of the model's surface among the
+triangles of the vertices collapsed into it. Texture coordinates are interpolated across a
+triangle of the model only where the model has none or no seams (a vertex where two
+charts of the texture meet would get a mix of both): textured meshes whose positions
+repeat (seams split) keep every seam vertex (``preserve_border``). The renderer lights
+such a mesh through the model's own vertex normals, combined with the same weights.
 """
 
 from __future__ import annotations
@@ -28,10 +38,14 @@ from numba import njit
 from ..model import TargetModel
 from ..target.mesh2d import orient_counterclockwise
 
-__all__ = ["EDGE_PX", "OUTLINE_TOL_PX", "RenderLOD", "picture_lod"]
+__all__ = ["EDGE_PX", "MESH_EDGE_PX", "OUTLINE_TOL_PX", "RenderLOD", "mesh_lod", "picture_lod"]
 
 #: Target edge length of the level-of-detail mesh, screen pixels.
 EDGE_PX = 7.0
+#: Target edge length of a 3D model's level of detail, screen pixels: its outline is where
+#: the decimated surface turns away from the view, with no outline of its own to keep, so
+#: finer than a picture's (Blub at 180 px: IoU of covered pixels 0.993 at 4 px, 0.982 at 7).
+MESH_EDGE_PX = 4.0
 #: Largest distance of a skipped outline vertex from the chord that replaces it, pixels.
 OUTLINE_TOL_PX = 0.1
 #: The level of detail is used only when it has at most this fraction of the triangles.
@@ -233,3 +247,72 @@ def picture_lod(
         uv = np.asarray(model.uvs, np.float64)
         uvs = np.einsum("ij,ijk->ik", weights, uv[index]).astype(np.float32)
     return RenderLOD(lt.astype(np.int32), index, weights, uvs)
+
+
+def _target_triangles(verts: np.ndarray, tris: np.ndarray, px_per_unit: float, edge_px: float) -> int:
+    """Triangles of edge ``edge_px`` screen pixels that tile the mesh's surface."""
+    p = verts[tris]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
+    return int(np.ceil(area * px_per_unit**2 / (np.sqrt(3.0) / 4.0 * edge_px**2)))
+
+
+def mesh_lod(
+    model: TargetModel,
+    px_per_unit: float,
+    *,
+    edge_px: float = MESH_EDGE_PX,
+    min_triangles: int = 200,
+) -> RenderLOD | None:
+    """A level-of-detail render mesh for the 3D ``model`` drawn at ``px_per_unit`` screen
+    pixels per model unit, or None (a picture model, too little saving).
+
+    Quadric decimation to the triangles a surface of the model's area needs with edges of
+    ``edge_px`` screen pixels (at least ``min_triangles``); each vertex left is the
+    nearest point of the model's surface, among the triangles of the model vertices
+    collapsed into it, as barycentric weights of that triangle's vertices. A model with
+    texture coordinates keeps its open borders (where its vertices are split at seams).
+    """
+    import fast_simplification
+    import trimesh
+
+    if not model.is_3d or not (np.isfinite(px_per_unit) and px_per_unit > 0):
+        return None
+    verts = np.ascontiguousarray(model.vertices, np.float64)
+    tris = np.ascontiguousarray(model.triangles, np.int64)
+    target = max(int(min_triangles), _target_triangles(verts, tris, px_per_unit, edge_px))
+    if target > MIN_SAVING * len(tris):
+        return None
+    _, lt, collapses = fast_simplification.simplify(
+        verts,
+        tris.astype(np.int32),
+        target_count=target,
+        return_collapses=True,
+        preserve_border=model.uvs is not None,
+    )
+    lv, lt, mapping = fast_simplification.replay_simplification(verts, tris.astype(np.int32), collapses)
+    lv = np.asarray(lv, np.float64)
+    lt = np.asarray(lt, np.int64)
+    mapping = np.asarray(mapping, np.int64)
+    if len(lt) == 0 or len(lt) > MIN_SAVING * len(tris):
+        return None
+    # Candidates of each kept vertex: the model triangles around the vertices merged into it.
+    corner_tri = np.repeat(np.arange(len(tris)), 3)
+    pair_v = mapping[tris.ravel()]
+    pairs = np.unique(np.column_stack([pair_v, corner_tri]), axis=0)
+    cand = verts[tris[pairs[:, 1]]]
+    closest = trimesh.triangles.closest_point(cand, lv[pairs[:, 0]])
+    dist = np.linalg.norm(closest - lv[pairs[:, 0]], axis=1)
+    order = np.lexsort((dist, pairs[:, 0]))  # by kept vertex, nearest first
+    first = order[np.r_[True, np.diff(pairs[order, 0]) != 0]]
+    if len(first) != len(lv) or not np.array_equal(pairs[first, 0], np.arange(len(lv))):
+        return None  # a kept vertex with no triangle (cannot happen for a valid mesh)
+    best = pairs[first, 1]
+    w = trimesh.triangles.points_to_barycentric(cand[first], closest[first])
+    w = np.clip(np.nan_to_num(w, nan=1.0 / 3.0), 0.0, None)
+    w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+    index = tris[best]
+    uvs = None
+    if model.uvs is not None:
+        uv = np.asarray(model.uvs, np.float64)
+        uvs = np.einsum("ij,ijk->ik", w, uv[index]).astype(np.float32)
+    return RenderLOD(lt.astype(np.int32), index, w, uvs)
