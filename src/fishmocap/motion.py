@@ -97,8 +97,16 @@ class FishPose:
     medial_axis: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name in POINT_NAMES:
-            object.__setattr__(self, name, _as_point(name, getattr(self, name)))
+        # All the points in one array (one conversion, one finiteness check); point by
+        # point only to name the bad one.
+        try:
+            pts = np.array([getattr(self, n) for n in POINT_NAMES], dtype=np.float64)
+        except (TypeError, ValueError):
+            pts = None
+        if pts is None or pts.shape != (len(POINT_NAMES), 2) or not np.isfinite(pts).all():
+            pts = np.array([_as_point(n, getattr(self, n)) for n in POINT_NAMES])
+        for i, name in enumerate(POINT_NAMES):
+            object.__setattr__(self, name, pts[i])
         m = _as_point("m_dir", self.m_dir)
         norm = float(np.hypot(*m))
         if norm < 1e-12:

@@ -258,6 +258,7 @@ class CaptureSession:
         self.proc_size = (max(8, round(self.width * s)), max(8, round(self.height * s)))
         # Exact factors back to source pixels (rounding of the processing size included).
         self._back = np.array([self.width / self.proc_size[0], self.height / self.proc_size[1]])
+        self._unit_scale = bool(np.allclose(self._back, 1.0))
         self._extract = extract_features
         self._bg = make_background(params.background, **params.background_options)
         pw, ph = self.proc_size
@@ -439,7 +440,7 @@ class CaptureSession:
         t3 = _time.perf_counter()
         if pose is not None:
             self._prev_m_dir = pose.m_dir.copy()
-            if not np.allclose(self._back, 1.0):
+            if not self._unit_scale:
                 sx, sy = self._back
                 pose = pose.transformed(np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]]))
         elif seg.fish_mask is None:

@@ -1078,7 +1078,11 @@ def segment_tracked(
     box = np.array(
         [max(bx - pad, 0), max(by - pad, 0), min(bx + bw + pad, w), min(by + bh + pad, h)], np.int64
     )
-    region = cv2.dilate(seed, _kernel(ring))
+    # The seed dilated by the ring, only where it can be read: the seed's box and the
+    # ring around it (every seed pixel is in the box, so this is the full dilation there).
+    region = np.zeros((h, w), np.uint8)
+    rx0, ry0, rx1, ry1 = max(bx - ring, 0), max(by - ring, 0), min(bx + bw + ring, w), min(by + bh + ring, h)
+    region[ry0:ry1, rx0:rx1] = cv2.dilate(seed[ry0:ry1, rx0:rx1], _kernel(ring))
     use_cls = rgb is not None and rgb_background is not None and background is not None
     dummy3 = np.zeros((1, 1, 3), np.uint8)
     dummy2 = np.zeros((1, 1), np.uint8)

@@ -22,6 +22,7 @@ The paper does not say how; this module does it with position/size continuity:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -141,6 +142,7 @@ class FishTracker:
         self._polarity: Polarity | None = None if polarity == "auto" else polarity
         self._first = True
         self._mask: np.ndarray | None = None  # last tracked mask
+        self._freeze: tuple[np.ndarray, int] | None = None  # last freeze region, its margin
         self._centroid: np.ndarray | None = None
         self._area = 0
         self._ref_area = 0.0
@@ -187,8 +189,8 @@ class FishTracker:
         return contrast >= self.min_contrast and int(np.count_nonzero(mask)) >= self.min_area
 
     def _margin(self) -> int:
-        size = np.sqrt(max(self._area, 1))
-        return int(np.ceil(max(3.0, 0.25 * size + float(np.hypot(*self._velocity)))))
+        size = math.sqrt(max(self._area, 1))
+        return math.ceil(max(3.0, 0.25 * size + math.hypot(*self._velocity)))
 
     def _commit(
         self,
@@ -245,7 +247,11 @@ class FishTracker:
         self._missing = 0
         self._ever = True
         freeze = np.zeros(mask.shape, np.uint8)
-        freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(self._margin()))
+        margin = self._margin()
+        freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(margin))
+        # The next frame's gate is this mask moved on by the velocity and dilated by the
+        # same margin (_margin() does not change until then): this region, moved.
+        self._freeze = (freeze, margin)
         return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box)
 
     def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
@@ -407,7 +413,7 @@ class FishTracker:
         """Region the fish can be in this frame: its last box, grown by speed and size."""
         assert self._box is not None
         bx, by, bw, bh = self._box
-        e = self._margin() + int(np.ceil(2 * np.hypot(*self._velocity))) + max(bw, bh) // 4 + 4
+        e = self._margin() + math.ceil(2 * math.hypot(*self._velocity)) + max(bw, bh) // 4 + 4
         h, w = shape
         return max(bx - e, 0), max(by - e, 0), min(bx + bw + e, w), min(by + bh + e, h)
 
@@ -431,7 +437,7 @@ class FishTracker:
         pred = _shift(prev, dx, dy)
         gate = cv2.dilate(pred, _disc(self._margin()))
         # The previous shape, dilated only by what the prediction may be off.
-        slack = _disc(int(np.ceil(np.hypot(*self._velocity))) + 2)
+        slack = _disc(math.ceil(math.hypot(*self._velocity)) + 2)
         blob = labels_touching(labels, gate > 0, n_lab)
         if not salient.all():
             blob &= salient[labels]
@@ -491,8 +497,14 @@ class FishTracker:
             )
         dx, dy = (int(round(v)) for v in self._velocity)
         pred = _shift(self._mask[y0:y1, x0:x1], dx, dy)
-        gate = cv2.dilate(pred, _disc(self._margin()))
-        slack = _disc(int(np.ceil(np.hypot(*self._velocity))) + 2)
+        margin = self._margin()
+        if self._freeze is not None and self._freeze[1] == margin:
+            # dilate(shift(mask)) is shift(dilate(mask)), the committed freeze region,
+            # except that mask pixels moved off the frame still gate their neighbourhood.
+            gate = _shift(self._freeze[0][y0:y1, x0:x1], dx, dy)
+        else:
+            gate = cv2.dilate(pred, _disc(margin))
+        slack = _disc(math.ceil(math.hypot(*self._velocity)) + 2)
         blob, n_comp, blob_px = tracked_blob(fg_full[y0:y1, x0:x1], gate, self.min_area)
         still = cv2.dilate(pred, slack)
         mask, st = segment_tracked(
