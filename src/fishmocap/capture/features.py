@@ -630,28 +630,40 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
     """
     k = c.shape[0]
     w = _FORK_WINDOW * total
-    fwd = np.empty(k)
-    for i in range(k):
-        fwd[i] = (s[i] - s[e]) % total
-    near = np.empty(k, np.int64)
-    nn = 0
-    for i in range(k):
-        if fwd[i] <= w or total - fwd[i] <= w:
-            near[nn] = i
-            nn += 1
+    if 2.0 * w < total:
+        # The points within w of contour arc of e, in contour order from e - w to e + w:
+        # walked from e both ways (s grows along the contour), no pass over all of it.
+        nb = 0
+        while nb + 1 < k and (s[e] - s[(e - nb - 1) % k]) % total <= w:
+            nb += 1
+        nf = 0
+        while nf + 1 < k - nb and (s[(e + nf + 1) % k] - s[e]) % total <= w:
+            nf += 1
+        nn = nb + 1 + nf
+        piece = np.empty(nn, np.int64)
+        rel = np.empty(nn)
+        for r in range(nn):
+            i = (e - nb + r) % k
+            piece[r] = i
+            fw = (s[i] - s[e]) % total
+            rel[r] = (fw + w) % total - w
+    else:  # a window of more than the whole contour (tiny contours): every point once
+        fwd = np.empty(k)
+        for i in range(k):
+            fwd[i] = (s[i] - s[e]) % total
+        key = np.empty(k)
+        for i in range(k):
+            key[i] = (fwd[i] + w) % total
+        piece = np.argsort(key, kind="mergesort")
+        nn = k
+        rel = np.empty(nn)
+        for r in range(nn):
+            rel[r] = (fwd[piece[r]] + w) % total - w
     if nn < 4:
         return False, -1, -1, -1, False
-    near = near[:nn]
-    key = np.empty(nn)
-    for i in range(nn):
-        key[i] = (fwd[near[i]] + w) % total
-    piece = near[np.argsort(key, kind="mergesort")]  # contour order, e - w → e + w
     hv = _hull(c, piece)
     if hv.shape[0] == 0:  # a degenerate (collinear) piece has no notch to bridge
         return False, -1, -1, -1, False
-    rel = np.empty(nn)
-    for i in range(nn):
-        rel[i] = (fwd[piece[i]] + w) % total - w
     tip = _FORK_LOBE * total
     need = _FORK_NOTCH * axis_len
     ext = _FORK_LOBE * total
@@ -687,20 +699,26 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
         nt = 0
         for side in range(2):
             vv = ia if side == 0 else ib
-            sgn = -1.0 if side == 0 else 1.0
+            step = -1 if side == 0 else 1
+            # The farthest point from the notch within ext of arc past vv (the first in
+            # index order among equals), then the farthest within ext past that one.
             t_v = -1
             dbest = -1.0
-            for i in range(k):
-                if (sgn * (s[i] - s[vv])) % total <= ext:
-                    dn = math.hypot(c[i, 0] - nx, c[i, 1] - ny)
-                    if t_v < 0 or dn > dbest:
-                        dbest, t_v = dn, i
+            for r in range(k):
+                i = (vv + step * r) % k
+                if r > 0 and (step * (s[i] - s[vv])) % total > ext:
+                    break
+                dn = math.hypot(c[i, 0] - nx, c[i, 1] - ny)
+                if t_v < 0 or dn > dbest or (dn == dbest and i < t_v):
+                    dbest, t_v = dn, i
             dmx = -np.inf
-            for i in range(k):
-                if (sgn * (s[i] - s[t_v])) % total <= ext:
-                    dn = math.hypot(c[i, 0] - nx, c[i, 1] - ny)
-                    if dn > dmx:
-                        dmx = dn
+            for r in range(k):
+                i = (t_v + step * r) % k
+                if r > 0 and (step * (s[i] - s[t_v])) % total > ext:
+                    break
+                dn = math.hypot(c[i, 0] - nx, c[i, 1] - ny)
+                if dn > dmx:
+                    dmx = dn
             if dmx > _FORK_LOBE_TOL * dbest:
                 break
             tips[nt] = t_v
