@@ -868,29 +868,58 @@ def _tracked_kernel(
         out[y, x] = 255
         mx0, my0, mx1, my1 = min(mx0, x), min(my0, y), max(mx1, x), max(my1, y)
     # Fill holes: background 4-connected to the ring around M1's box stays, the rest is
-    # filled. fl: 1 = reached from outside.
+    # filled. fl: 1 = reached from outside. By runs: each row's background runs inside
+    # the box; those in its first or last row or at its left or right side touch the
+    # ring; a run reaches the runs of the rows above and below that share a column.
     fx0, fy0, fx1, fy1 = mx0 - 1, my0 - 1, mx1 + 1, my1 + 1
     fl = np.zeros((fy1 - fy0 + 1, fx1 - fx0 + 1), np.uint8)
-    fh, fw = fl.shape
-    tail = 0
-    for yy in range(fh):
-        for xx in range(fw):
-            if yy == 0 or xx == 0 or yy == fh - 1 or xx == fw - 1:
-                fl[yy, xx] = 1
-                qy[tail] = yy
-                qx[tail] = xx
-                tail += 1
-    head = 0
-    while head < tail:
-        yy, xx = qy[head], qx[head]
-        head += 1
-        for k in (1, 3, 4, 6):
-            ny, nx = yy + dys[k], xx + dxs[k]
-            if 0 <= ny < fh and 0 <= nx < fw and fl[ny, nx] == 0 and out[fy0 + ny, fx0 + nx] == 0:
-                fl[ny, nx] = 1
-                qy[tail] = ny
-                qx[tail] = nx
-                tail += 1
+    bh_, bw_ = my1 - my0 + 1, mx1 - mx0 + 1
+    cap = bh_ * (bw_ // 2 + 2)
+    ra = np.empty(cap, np.int32)  # run start column, end column (inclusive)
+    rb = np.empty(cap, np.int32)
+    rrow = np.empty(cap, np.int32)
+    rptr = np.empty(bh_ + 1, np.int32)  # runs of row r: rptr[r] .. rptr[r + 1] - 1
+    reached = np.zeros(cap, np.uint8)
+    nr = 0
+    for r in range(bh_):
+        rptr[r] = nr
+        y = my0 + r
+        x = mx0
+        while x <= mx1:
+            if out[y, x] != 0:
+                x += 1
+                continue
+            a = x
+            while x <= mx1 and out[y, x] == 0:
+                x += 1
+            ra[nr], rb[nr], rrow[nr] = a, x - 1, r
+            nr += 1
+    rptr[bh_] = nr
+    stack = np.empty(nr + 1, np.int32)
+    top = 0
+    for i in range(nr):
+        if rrow[i] == 0 or rrow[i] == bh_ - 1 or ra[i] == mx0 or rb[i] == mx1:
+            reached[i] = 1
+            stack[top] = i
+            top += 1
+    while top > 0:
+        top -= 1
+        i = stack[top]
+        a, b, r = ra[i], rb[i], rrow[i]
+        for rr in (r - 1, r + 1):
+            if rr < 0 or rr >= bh_:
+                continue
+            for j in range(rptr[rr], rptr[rr + 1]):
+                if ra[j] > b:
+                    break  # runs of a row are in column order
+                if reached[j] == 0 and rb[j] >= a:
+                    reached[j] = 1
+                    stack[top] = j
+                    top += 1
+    for i in range(nr):
+        if reached[i]:
+            for x in range(ra[i], rb[i] + 1):
+                fl[rrow[i] + 1, x - fx0] = 1
     # Filled & allowed (support dilated by a cross, the still region, object colour);
     # then its largest component (lab 4 = candidate, 5 = visited).
     for y in range(my0, my1 + 1):
