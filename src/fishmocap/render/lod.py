@@ -296,9 +296,9 @@ def mesh_lod(
     if len(lt) == 0 or len(lt) > MIN_SAVING * len(tris):
         return None
     # Candidates of each kept vertex: the model triangles around the vertices merged into it.
-    corner_tri = np.repeat(np.arange(len(tris)), 3)
-    pair_v = mapping[tris.ravel()]
-    pairs = np.unique(np.column_stack([pair_v, corner_tri]), axis=0)
+    nt = len(tris)
+    key = np.unique(mapping[tris.ravel()] * nt + np.repeat(np.arange(nt), 3))  # (vertex, triangle)
+    pairs = np.column_stack([key // nt, key % nt])
     cand = verts[tris[pairs[:, 1]]]
     closest = trimesh.triangles.closest_point(cand, lv[pairs[:, 0]])
     dist = np.linalg.norm(closest - lv[pairs[:, 0]], axis=1)
