@@ -91,7 +91,8 @@ def main() -> None:
             path, width=960, height=544, seconds=args.seconds, seed=2, shadow=not args.no_fish_shadow
         )
         truth = video.truth
-    run(path, "vibe", args.scale)  # warm-up: numba compile cache, file cache
+    for m in args.methods.split(","):  # warm-up: each method's numba kernels compiled
+        run(path, m, args.scale)  # (or loaded from the cache), the file in the OS cache
     dec, n = decode_alone(path)
     print(f"{path}: {n} frames; decode alone {1e3 * dec / n:.2f} ms/frame")
     print("stage columns: ms per frame (mean); wall and x decode: the median of --repeat pairs")
