@@ -104,3 +104,33 @@ def test_touching_debris_is_cut_off(rng: np.random.Generator) -> None:
         areas.append(int((res.mask > 0).sum()))
         assert abs(_centroid(res.mask)[0] - fish[0]) < 4.0
     assert max(areas[6:]) < 1.6 * areas[5]
+
+
+@pytest.mark.parametrize("axes", [(50, 4), (40, 12)])
+def test_fast_move_after_acquisition_stays_inside_the_gate(axes: tuple[int, int]) -> None:
+    """The next frame's gate is the committed freeze region moved on: it must be the mask
+    dilated by the margin of the next frame (after this frame's update), whole. A thin or
+    long fish that moves by most of its margin right after acquisition is still tracked,
+    and the freeze region is the full dilation of the mask (regression: it was cut to a
+    crop sized by the margin before the update)."""
+    h, w = 240, 400
+
+    def frame(cy: int) -> tuple[np.ndarray, np.ndarray]:
+        g = np.full((h, w), 180, np.uint8)
+        cv2.ellipse(g, (150, cy), axes, 0, 0, 360, 40, -1)
+        return g, np.where(g < 110, 255, 0).astype(np.uint8)
+
+    move = {(50, 4): 11, (40, 12): 21}[axes]
+    tr = FishTracker(min_area=30, shadow=False)
+    g, fg = frame(100)
+    first = tr.update(g, fg, 0)
+    assert first.state == "acquired" and first.freeze is not None
+    margin = tr._margin()
+    want = cv2.dilate(first.mask, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * margin + 1,) * 2))
+    if margin <= 3:
+        want = cv2.dilate(first.mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2))
+    np.testing.assert_array_equal(first.freeze, want)
+    g, fg = frame(100 + move)
+    res = tr.update(g, fg, 1)
+    assert res.state == "tracked" and res.mask is not None
+    assert abs(_centroid(res.mask)[1] - (100 + move)) < 1.0

@@ -223,3 +223,38 @@ def test_mesh_lod_render_matches_the_model_mesh(ellipsoid: TargetModel) -> None:
         cb = np.abs(b[..., :3] - bg).max(axis=-1) > 2
         assert (ca & cb).sum() / (ca | cb).sum() >= 0.996
         assert np.abs(a - b)[ca | cb][:, :3].mean() < 1.0
+
+
+def test_mesh_lod_ignores_pieces_that_collapse_away_and_flat_triangles(ellipsoid: TargetModel) -> None:
+    """Lone triangles (which the decimation removes, renumbering the rest) before the
+    mesh, and zero-area triangles in it: still a level of detail, convex weights, every
+    vertex on the ellipsoid (regression: the replay's -1 mapping made it None)."""
+    v0, t0 = ellipsoid.vertices, np.asarray(ellipsoid.triangles)
+    lone = np.array([[300.0 + 5 * i, 0.0, 0.0] for i in range(3 * 40)])
+    lone[1::3, 0] += 1.0
+    lone[2::3, 1] += 1.0
+    v = np.concatenate([lone, v0])
+    t = np.concatenate([np.arange(len(lone)).reshape(-1, 3), t0 + len(lone)])
+    flat = np.array([[t0[i, 0], t0[i, 0], t0[i, 1]] for i in range(0, 600, 3)]) + len(lone)
+    t = np.concatenate([t, flat])
+    lod = mesh_lod(_mesh_model(v, t, ellipsoid), 1.0)
+    assert lod is not None
+    assert np.all(np.isfinite(lod.weights)) and np.all(lod.weights >= 0)
+    assert np.allclose(lod.weights.sum(axis=1), 1.0)
+    p = lod.positions(v)
+    on = np.abs(np.sqrt(((p / (100.0, 30.0, 20.0)) ** 2).sum(axis=1)) - 1.0) < 1e-3
+    assert on.mean() > 0.97  # the ellipsoid's vertices (the lone triangles may keep some)
+
+
+@needs_gl
+def test_lit_lod_keeps_the_rest_z_for_two_column_vertices(ellipsoid: TargetModel) -> None:
+    """A 3D model given (x, y) keeps its rest z, in the lighting too, whatever an earlier
+    frame's z was (regression: the normals used the previous 3-column frame's z)."""
+    size, world = (240, 136), (480.0, 272.0)
+    rest = ellipsoid.vertices + (240.0, 136.0, 0.0)
+    fresh = Renderer(ellipsoid, size=size, world_size=world, samples=0, lod=True)
+    used = Renderer(ellipsoid, size=size, world_size=world, samples=0, lod=True)
+    assert used.lod is not None
+    squashed = rest * (1.0, 1.0, -3.0)
+    used.render(squashed)
+    np.testing.assert_array_equal(used.render(rest[:, :2]), fresh.render(rest[:, :2]))

@@ -647,7 +647,21 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
             piece[r] = i
             fw = (s[i] - s[e]) % total
             rel[r] = (fw + w) % total - w
-    else:  # a window of more than the whole contour (tiny contours): every point once
+        # Points repeated across index 0 (a contour closed explicitly, c[-1] == c[0]) are
+        # at the same arc position: lower indices first among them, as a stable sort by
+        # position gives (the hull keeps the first of repeated points).
+        for q in range(1, nn):
+            if piece[q] == 0 and piece[q - 1] == k - 1:
+                if rel[q] == rel[q - 1]:
+                    a, b = q - 1, q
+                    while a > 0 and rel[a - 1] == rel[q]:
+                        a -= 1
+                    while b + 1 < nn and rel[b + 1] == rel[q]:
+                        b += 1
+                    run = np.concatenate((piece[q : b + 1], piece[a:q]))
+                    piece[a : b + 1] = run
+                break
+    else:  # a window wider than half the contour (never with _FORK_WINDOW < 0.5)
         fwd = np.empty(k)
         for i in range(k):
             fwd[i] = (s[i] - s[e]) % total

@@ -212,18 +212,15 @@ class FishTracker:
             bx, by = bx + wx0, by + wy0
         else:
             bx, by, bw, bh = box
-        pad = self._margin() + 1
         h, w = mask.shape
-        fx0, fy0 = max(bx - pad, 0), max(by - pad, 0)
-        fx1, fy1 = min(bx + bw + pad, w), min(by + bh + pad, h)
         if merged:
             # Measurements are polluted: keep velocity, reference size and clean shape.
             self._merged_for += 1
         else:
             if centroid is None or area is None:
-                m = mask[fy0:fy1, fx0:fx1] > 0
+                m = mask[by : by + bh, bx : bx + bw] > 0
                 ys, xs = np.nonzero(m)
-                c = np.array([xs.mean() + fx0, ys.mean() + fy0])
+                c = np.array([xs.mean() + bx, ys.mean() + by])
                 area = int(m.sum())
             else:
                 c = np.asarray(centroid, np.float64)
@@ -246,11 +243,16 @@ class FishTracker:
         self._box = (int(bx), int(by), int(bw), int(bh))
         self._missing = 0
         self._ever = True
-        freeze = np.zeros(mask.shape, np.uint8)
+        # The freeze region: the mask dilated by the margin after this frame's update,
+        # on a crop that holds the whole dilation. The next frame's gate is the mask moved
+        # on by the velocity and dilated by the same margin (_margin() does not change
+        # until then): this region, moved.
         margin = self._margin()
+        pad = margin + 1
+        fx0, fy0 = max(bx - pad, 0), max(by - pad, 0)
+        fx1, fy1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+        freeze = np.zeros(mask.shape, np.uint8)
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(margin))
-        # The next frame's gate is this mask moved on by the velocity and dilated by the
-        # same margin (_margin() does not change until then): this region, moved.
         self._freeze = (freeze, margin)
         return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box)
 

@@ -365,7 +365,9 @@ class LivePipeline:
         #: the level-of-detail meshes draw in 1-2 ms (pictures) and 2-3 ms (Blub), so that
         #: the capture thread, the longest stage, does only the capture. Before Blub had a
         #: level of detail its drawing was the longer stage, and it retargeted in the
-        #: capture thread ("capture": 5.1x decode vs 6.0x); with it, 4.00x vs 4.18x.
+        #: capture thread ("capture": 5.1x decode vs 6.0x); with it, 4.00x vs 4.18x. A 3D
+        #: model so large on screen that it has no level of detail draws slowly again;
+        #: the stage is not switched then (it is read by both threads, frame by frame).
         self.retarget_stage = "render"
         # retarget state (the retarget_stage's thread)
         self._rt: Any = None

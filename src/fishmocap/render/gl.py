@@ -803,7 +803,8 @@ class Renderer:
             n = L.n_vertices
             self._lod_out = {d: np.empty((n, d), np.float64) for d in (2, 3)}
             if self.is_3d:
-                self._model_pos = np.array(model.vertices, dtype=np.float32)  # rest z kept
+                self._model_pos = np.array(model.vertices, dtype=np.float32)
+                self._model_rest_z = self._model_pos[:, 2].copy()
                 self._model_tris = np.ascontiguousarray(model.triangles, dtype=np.int32)
                 self._model_normals = np.empty_like(self._model_pos)
                 self._lod_normals = np.empty((n, 3), np.float64)
@@ -871,8 +872,9 @@ class Renderer:
                 full = self._model_pos
                 if v.shape[1] == 3:
                     full[:] = v
-                else:
+                else:  # the model's rest z, whatever an earlier frame gave
                     full[:, :2] = v
+                    full[:, 2] = self._model_rest_z
                 _normals_kernel(full, self._model_tris, self._model_normals)
                 lod_normals = self.lod.positions(self._model_normals, out=self._lod_normals)
             v = self.lod.positions(v, out=self._lod_out[v.shape[1]])
@@ -888,7 +890,10 @@ class Renderer:
         if lod_normals is not None:
             normals = self._normals
             normals[:] = lod_normals
-            normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-20)
+            ln = np.linalg.norm(normals, axis=1)
+            flat = ln < 1e-20  # opposite normals cancelled: (0, 0, 1), as _normals_kernel
+            normals /= np.where(flat, 1.0, ln)[:, None]
+            normals[flat] = (0.0, 0.0, 1.0)
         elif self._shading:  # triangles checked once at construction: the kernel directly
             normals = self._normals
             _normals_kernel(pos, self._triangles, normals)

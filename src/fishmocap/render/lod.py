@@ -297,18 +297,32 @@ def mesh_lod(
         return None
     # Candidates of each kept vertex: the model triangles around the vertices merged into it.
     nt = len(tris)
-    key = np.unique(mapping[tris.ravel()] * nt + np.repeat(np.arange(nt), 3))  # (vertex, triangle)
+    # The replay maps vertices of pieces that collapsed away to -1 (or, after renumbering,
+    # to a far vertex: the nearest candidate below never picks it); they are left out.
+    mv = mapping[tris.ravel()]
+    corner = np.repeat(np.arange(nt), 3)
+    ok = (mv >= 0) & (mv < len(lv))
+    key = np.unique(mv[ok] * nt + corner[ok])  # (kept vertex, model triangle) pairs
     pairs = np.column_stack([key // nt, key % nt])
     cand = verts[tris[pairs[:, 1]]]
     closest = trimesh.triangles.closest_point(cand, lv[pairs[:, 0]])
     dist = np.linalg.norm(closest - lv[pairs[:, 0]], axis=1)
-    order = np.lexsort((dist, pairs[:, 0]))  # by kept vertex, nearest first
+    # A zero-area triangle has no barycentric weights: a candidate only when nothing else is.
+    area2 = np.linalg.norm(np.cross(cand[:, 1] - cand[:, 0], cand[:, 2] - cand[:, 0]), axis=1)
+    scale2 = float(np.ptp(verts, axis=0).max()) ** 2
+    flat = area2 <= 1e-12 * scale2
+    order = np.lexsort((dist, flat, pairs[:, 0]))  # by kept vertex, proper and nearest first
     first = order[np.r_[True, np.diff(pairs[order, 0]) != 0]]
     if len(first) != len(lv) or not np.array_equal(pairs[first, 0], np.arange(len(lv))):
-        return None  # a kept vertex with no triangle (cannot happen for a valid mesh)
+        return None  # a kept vertex with no model triangle (a broken replay)
     best = pairs[first, 1]
-    w = trimesh.triangles.points_to_barycentric(cand[first], closest[first])
-    w = np.clip(np.nan_to_num(w, nan=1.0 / 3.0), 0.0, None)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = trimesh.triangles.points_to_barycentric(cand[first], closest[first])
+    bad = flat[first] | ~np.all(np.isfinite(w), axis=1)
+    if np.any(bad):  # the nearest corner of a degenerate triangle
+        d = np.linalg.norm(cand[first][bad] - closest[first][bad][:, None, :], axis=2)
+        w[bad] = np.eye(3)[np.argmin(d, axis=1)]
+    w = np.clip(w, 0.0, None)
     w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
     index = tris[best]
     uvs = None
