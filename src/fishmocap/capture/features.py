@@ -630,49 +630,37 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
     """
     k = c.shape[0]
     w = _FORK_WINDOW * total
-    if 2.0 * w < total:
-        # The points within w of contour arc of e, in contour order from e - w to e + w:
-        # walked from e both ways (s grows along the contour), no pass over all of it.
-        nb = 0
-        while nb + 1 < k and (s[e] - s[(e - nb - 1) % k]) % total <= w:
-            nb += 1
-        nf = 0
-        while nf + 1 < k - nb and (s[(e + nf + 1) % k] - s[e]) % total <= w:
-            nf += 1
-        nn = nb + 1 + nf
-        piece = np.empty(nn, np.int64)
-        rel = np.empty(nn)
-        for r in range(nn):
-            i = (e - nb + r) % k
-            piece[r] = i
-            fw = (s[i] - s[e]) % total
-            rel[r] = (fw + w) % total - w
-        # Points repeated across index 0 (a contour closed explicitly, c[-1] == c[0]) are
-        # at the same arc position: lower indices first among them, as a stable sort by
-        # position gives (the hull keeps the first of repeated points).
-        for q in range(1, nn):
-            if piece[q] == 0 and piece[q - 1] == k - 1:
-                if rel[q] == rel[q - 1]:
-                    a, b = q - 1, q
-                    while a > 0 and rel[a - 1] == rel[q]:
-                        a -= 1
-                    while b + 1 < nn and rel[b + 1] == rel[q]:
-                        b += 1
-                    run = np.concatenate((piece[q : b + 1], piece[a:q]))
-                    piece[a : b + 1] = run
-                break
-    else:  # a window wider than half the contour (never with _FORK_WINDOW < 0.5)
-        fwd = np.empty(k)
-        for i in range(k):
-            fwd[i] = (s[i] - s[e]) % total
-        key = np.empty(k)
-        for i in range(k):
-            key[i] = (fwd[i] + w) % total
-        piece = np.argsort(key, kind="mergesort")
-        nn = k
-        rel = np.empty(nn)
-        for r in range(nn):
-            rel[r] = (fwd[piece[r]] + w) % total - w
+    # The points within w of contour arc of e, in contour order from e - w to e + w:
+    # walked from e both ways (s grows along the contour), no pass over all of it; the
+    # two walks never meet, as 2 w < total (_FORK_WINDOW < 0.5).
+    nb = 0
+    while nb + 1 < k and (s[e] - s[(e - nb - 1) % k]) % total <= w:
+        nb += 1
+    nf = 0
+    while nf + 1 < k - nb and (s[(e + nf + 1) % k] - s[e]) % total <= w:
+        nf += 1
+    nn = nb + 1 + nf
+    piece = np.empty(nn, np.int64)
+    rel = np.empty(nn)
+    for r in range(nn):
+        i = (e - nb + r) % k
+        piece[r] = i
+        fw = (s[i] - s[e]) % total
+        rel[r] = (fw + w) % total - w
+    # Points repeated across index 0 (a contour closed explicitly, c[-1] == c[0]) are
+    # at the same arc position: lower indices first among them, as a stable sort by
+    # position gives (the hull keeps the first of repeated points).
+    for q in range(1, nn):
+        if piece[q] == 0 and piece[q - 1] == k - 1:
+            if rel[q] == rel[q - 1]:
+                a, b = q - 1, q
+                while a > 0 and rel[a - 1] == rel[q]:
+                    a -= 1
+                while b + 1 < nn and rel[b + 1] == rel[q]:
+                    b += 1
+                run = np.concatenate((piece[q : b + 1], piece[a:q]))
+                piece[a : b + 1] = run
+            break
     if nn < 4:
         return False, -1, -1, -1, False
     hv = _hull(c, piece)

@@ -201,6 +201,12 @@ def _normals_kernel(p, t, n):
             n[v, 0] += fx
             n[v, 1] += fy
             n[v, 2] += fz
+    _normalize_rows(n)
+
+
+@njit(cache=True, nogil=True)
+def _normalize_rows(n):
+    """Each row of ``n`` (V, 3) to unit length in place; a zero row becomes (0, 0, 1)."""
     for v in range(n.shape[0]):
         ln = np.sqrt(n[v, 0] * n[v, 0] + n[v, 1] * n[v, 1] + n[v, 2] * n[v, 2])
         if ln < 1e-20:
@@ -702,7 +708,7 @@ class Renderer:
     lod : bool
         Draw the model through a coarser mesh matched to its size on screen
         (:mod:`fishmocap.render.lod`: a picture's outline triangulated again with edges of
-        ~7 px, within 0.1 px of its own; a 3D mesh decimated to ~7 px edges; the live loop
+        ~7 px, within 0.1 px of its own; a 3D mesh decimated to ~4 px edges; the live loop
         uses it, since a software rasteriser pays per triangle). ``render`` still takes
         the model's vertices. No effect where it would not save a third of the triangles.
 
@@ -807,7 +813,6 @@ class Renderer:
                 self._model_rest_z = self._model_pos[:, 2].copy()
                 self._model_tris = np.ascontiguousarray(model.triangles, dtype=np.int32)
                 self._model_normals = np.empty_like(self._model_pos)
-                self._lod_normals = np.empty((n, 3), np.float64)
         self._positions = np.zeros((n, 3), dtype=np.float32)
         if self.is_3d:
             rest = model.vertices if self.lod is None else self.lod.positions(model.vertices)
@@ -876,7 +881,8 @@ class Renderer:
                     full[:, :2] = v
                     full[:, 2] = self._model_rest_z
                 _normals_kernel(full, self._model_tris, self._model_normals)
-                lod_normals = self.lod.positions(self._model_normals, out=self._lod_normals)
+                lod_normals = self.lod.positions(self._model_normals, out=self._normals)
+                _normalize_rows(lod_normals)
             v = self.lod.positions(v, out=self._lod_out[v.shape[1]])
         pos = self._positions
         if v.shape[1] == 3:
@@ -888,12 +894,7 @@ class Renderer:
             raise RenderError("vertices: contain non-finite coordinates")
         normals = None
         if lod_normals is not None:
-            normals = self._normals
-            normals[:] = lod_normals
-            ln = np.linalg.norm(normals, axis=1)
-            flat = ln < 1e-20  # opposite normals cancelled: (0, 0, 1), as _normals_kernel
-            normals /= np.where(flat, 1.0, ln)[:, None]
-            normals[flat] = (0.0, 0.0, 1.0)
+            normals = lod_normals
         elif self._shading:  # triangles checked once at construction: the kernel directly
             normals = self._normals
             _normals_kernel(pos, self._triangles, normals)

@@ -79,7 +79,9 @@ class RenderLOD:
 
     def positions(self, vertices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The render vertices for model vertices ``vertices`` ((V, D) float)."""
-        v = np.ascontiguousarray(vertices, dtype=np.float64)
+        v = vertices
+        if not (isinstance(v, np.ndarray) and v.dtype in (np.float32, np.float64) and v.flags.c_contiguous):
+            v = np.ascontiguousarray(v, dtype=np.float64)
         if out is None:
             out = np.empty((self.n_vertices, v.shape[1]), np.float64)
         _combine(v, self.index, self.weights, out)
@@ -282,14 +284,15 @@ def mesh_lod(
     target = max(int(min_triangles), _target_triangles(verts, tris, px_per_unit, edge_px))
     if target > MIN_SAVING * len(tris):
         return None
+    tris32 = tris.astype(np.int32)
     _, lt, collapses = fast_simplification.simplify(
         verts,
-        tris.astype(np.int32),
+        tris32,
         target_count=target,
         return_collapses=True,
         preserve_border=model.uvs is not None,
     )
-    lv, lt, mapping = fast_simplification.replay_simplification(verts, tris.astype(np.int32), collapses)
+    lv, lt, mapping = fast_simplification.replay_simplification(verts, tris32, collapses)
     lv = np.asarray(lv, np.float64)
     lt = np.asarray(lt, np.int64)
     mapping = np.asarray(mapping, np.int64)
