@@ -7,7 +7,6 @@ loops)::
     reader thread      decode (file) or grab (camera), grey    ─┐ hand-over slot
                        and colour images at processing scale    │ (latest wins when live)
     capture thread     background, filter, features (§III)     ─┤ queue (1–2 items)
-                       (3D models: and the retargeting)          │
     calling thread     Kalman filter (§V C), retarget (Alg. 2–3),─┤
                        render (the GL context lives here),       │ queue (2 items)
                        compose, window                           │
