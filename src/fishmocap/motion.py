@@ -217,11 +217,29 @@ class SourceInfo:
 
 @dataclass(frozen=True, eq=False)
 class MotionFrame:
-    """One video frame: ``pose`` is None when the fish was not tracked (that is data)."""
+    """One video frame: ``pose`` is None when the fish was not tracked (that is data).
+
+    ``confidence`` in [0, 1] says how sure the capture is of ``pose``: 0 for an untracked
+    frame; a tracked frame without one (files written before it existed, poses made by
+    hand) counts as 1. A frame the capture is unsure of is kept and marked low, not
+    dropped, so that downstream tools decide (docs/motion-format.md).
+    """
 
     index: int
     time: float
     pose: FishPose | None = None
+    confidence: float | None = None
+
+    def __post_init__(self) -> None:
+        c = self.confidence
+        if c is None:
+            c = 1.0 if self.pose is not None else 0.0
+        c = float(c)
+        if not (0.0 <= c <= 1.0):
+            raise ValueError(f"confidence: expected a number in [0, 1], got {self.confidence!r}")
+        if self.pose is None:
+            c = 0.0
+        object.__setattr__(self, "confidence", c)
 
     @property
     def tracked(self) -> bool:
@@ -239,6 +257,11 @@ class Motion:
     @property
     def tracked_frames(self) -> list[MotionFrame]:
         return [f for f in self.frames if f.pose is not None]
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """(n_frames,) per-frame capture confidence in [0, 1]; 0 where untracked."""
+        return np.array([f.confidence for f in self.frames], dtype=np.float64)
 
     @property
     def tracked_fraction(self) -> float:

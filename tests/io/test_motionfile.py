@@ -136,7 +136,7 @@ def test_layout_is_the_documented_one(tmp_path: Path) -> None:
     doc = json.loads(path.read_text())
     f0 = doc["frames"][0]
     assert list(f0) == [
-        "index", "time", "tracked", "center", "m_dir", "head", "tail", "l_fin", "r_fin",
+        "index", "time", "tracked", "confidence", "center", "m_dir", "head", "tail", "l_fin", "r_fin",
         "jun_tl", "jun_tr", "jun_bl", "jun_br", "up_axis", "low_axis", "contour",
     ]  # fmt: skip
     assert f0["center"] == [100.0, 50.0] and len(f0["up_axis"]) == 3 and len(f0["low_axis"]) == 15
@@ -359,3 +359,37 @@ def test_the_documented_example_is_a_valid_file(tmp_path: Path) -> None:
     assert np.linalg.norm(pose.low_axis[-1] - pose.tail) < np.linalg.norm(
         pose.low_axis[0] - pose.tail
     )
+
+
+def test_confidence_round_trips_and_old_files_read_as_one(tmp_path: Path) -> None:
+    m = make_motion()
+    frames = [
+        MotionFrame(f.index, f.time, f.pose, confidence=0.25 if f.index == 2 else None)
+        for f in m.frames
+    ]
+    m2 = Motion(source=m.source, params=m.params, frames=frames)
+    path = tmp_path / "c.motion.json"
+    save_motion(m2, path)
+    back = load_motion(path)
+    assert back.confidence.tolist() == [1.0, 0.0, 0.25, 1.0, 0.0, 1.0]
+    # a file written before the field existed: tracked frames read as fully confident
+    doc = json.loads(path.read_text())
+    for d in doc["frames"]:
+        d.pop("confidence", None)
+    assert motion_from_dict(doc).confidence.tolist() == [1.0, 0.0, 1.0, 1.0, 0.0, 1.0]
+
+
+@pytest.mark.parametrize("bad", [1.5, -0.1, "high", None])
+def test_confidence_out_of_range_is_a_one_line_error(bad: Any) -> None:
+    doc = motion_to_dict(make_motion())
+    doc["frames"][0]["confidence"] = bad
+    with pytest.raises(FormatError, match=r"frames\[0\].*confidence"):
+        motion_from_dict(doc)
+
+
+def test_an_untracked_frame_cannot_be_confident() -> None:
+    doc = motion_to_dict(make_motion())
+    doc["frames"][1]["confidence"] = 0.5
+    with pytest.raises(FormatError, match="confidence"):
+        motion_from_dict(doc)
+    assert MotionFrame(3, 0.1, None, confidence=0.7).confidence == 0.0

@@ -54,6 +54,7 @@ _SOURCE_KEYS = ("path", "width", "height", "fps", "frame_count")
 _POSE_KEYS = ("center", "m_dir", *POINT_NAMES[1:], "up_axis", "low_axis", "contour")
 _OPTIONAL_POSE_KEYS = ("smooth_contour", "medial_axis")
 _UNTRACKED_KEYS = ("index", "time", "tracked")
+_OPTIONAL_FRAME_KEYS = ("confidence",)
 _GZIP_MAGIC = b"\x1f\x8b"
 _UNIT_TOL = 1e-3  # m_dir is written with 6 decimals
 
@@ -205,6 +206,7 @@ def motion_to_dict(
             "tracked": f.pose is not None,
         }
         if f.pose is not None:
+            d["confidence"] = round(float(f.confidence), 4)
             d.update(f.pose.to_dict(include_extra=include_extra, ndigits=ndigits))
         frames.append(d)
     return {
@@ -290,7 +292,10 @@ def _pose(w: _Where, place: str, d: dict[str, Any], u_num: int, l_num: int) -> F
     missing = [k for k in _POSE_KEYS if k not in d]
     if missing:
         raise w.error(place, f"tracked frame is missing {', '.join(missing)}")
-    extra = sorted(set(d) - set(_POSE_KEYS) - set(_OPTIONAL_POSE_KEYS) - set(_UNTRACKED_KEYS))
+    extra = sorted(
+        set(d) - set(_POSE_KEYS) - set(_OPTIONAL_POSE_KEYS) - set(_UNTRACKED_KEYS)
+        - set(_OPTIONAL_FRAME_KEYS)
+    )
     if extra:
         raise w.error(place, f"unknown field {', '.join(extra)}")
     kw: dict[str, Any] = {name: w.points(place, name, d[name], rows=None) for name in POINT_NAMES}
@@ -393,14 +398,21 @@ def motion_from_dict(doc: Any, *, path: str = "<motion>") -> Motion:
         tracked = d["tracked"]
         if not isinstance(tracked, bool):
             raise w.expect(place, "tracked", "true or false", tracked)
+        confidence = None
+        if "confidence" in d:
+            confidence = w.number(place, "confidence", d["confidence"])
+            if not 0.0 <= confidence <= 1.0:
+                raise w.expect(place, "confidence", "a number in [0, 1]", d["confidence"])
         if tracked:
             pose: FishPose | None = _pose(w, place, d, u_num, l_num)
         else:
-            extra = sorted(set(d) - set(_UNTRACKED_KEYS))
+            extra = sorted(set(d) - set(_UNTRACKED_KEYS) - set(_OPTIONAL_FRAME_KEYS))
             if extra:
                 raise w.error(place, f"untracked frame has pose fields ({', '.join(extra)})")
             pose = None
-        frames.append(MotionFrame(index=index, time=t, pose=pose))
+            if confidence not in (None, 0.0):
+                raise w.expect(place, "confidence", "0 for an untracked frame", d["confidence"])
+        frames.append(MotionFrame(index=index, time=t, pose=pose, confidence=confidence))
         prev_index, prev_time = index, t
     return Motion(source=source, params=dict(params), frames=frames)
 
