@@ -34,6 +34,21 @@ JUNCTION_NAMES: tuple[str, ...] = ("jun_tl", "jun_tr", "jun_bl", "jun_br")
 FIN_NAMES: tuple[str, ...] = ("l_fin", "r_fin")
 
 
+def keypoint_names(u_num: int, l_num: int) -> tuple[str, ...]:
+    """The keypoints of a pose, in the one order every export and import uses.
+
+    :data:`POINT_NAMES` (the motion file's order), then ``up_axis_0 … up_axis_{u_num-1}``
+    (centre → head), then ``low_axis_0 … low_axis_{l_num-1}`` (centre → tail): e.g.
+    ``center, head, tail, l_fin, r_fin, jun_tl, jun_tr, jun_bl, jun_br, up_axis_0, …``
+    (docs/science.md).
+    """
+    return (
+        *POINT_NAMES,
+        *(f"up_axis_{i}" for i in range(int(u_num))),
+        *(f"low_axis_{i}" for i in range(int(l_num))),
+    )
+
+
 def _as_point(name: str, value: Any) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
@@ -126,6 +141,10 @@ class FishPose:
     @property
     def l_num(self) -> int:
         return int(self.low_axis.shape[0])
+
+    def keypoints(self) -> np.ndarray:
+        """(K, 2) float: every point in :func:`keypoint_names` order (``K = 9 + u_num + l_num``)."""
+        return np.vstack([*(getattr(self, n) for n in POINT_NAMES), self.up_axis, self.low_axis])
 
     def point(self, name: str) -> np.ndarray:
         """Return a single named point (see :data:`POINT_NAMES`)."""
@@ -274,3 +293,40 @@ class Motion:
     @property
     def l_num(self) -> int:
         return int(self.params.get("l_num", 15))
+
+    @property
+    def keypoint_names(self) -> tuple[str, ...]:
+        """The keypoints of this motion's poses (:func:`keypoint_names`; the first tracked
+        pose's axis lengths, else ``params``)."""
+        first = next((f.pose for f in self.frames if f.pose is not None), None)
+        if first is not None:
+            return keypoint_names(first.u_num, first.l_num)
+        return keypoint_names(self.u_num, self.l_num)
+
+    def keypoint_array(self) -> np.ndarray:
+        """(n_frames, K, 2) float64 of every frame's keypoints (:attr:`keypoint_names` order),
+        NaN for untracked frames; source pixels."""
+        out = np.full((len(self.frames), len(self.keypoint_names), 2), np.nan)
+        for k, f in enumerate(self.frames):
+            if f.pose is not None:
+                out[k] = f.pose.keypoints()
+        return out
+
+    def to_movement(self) -> Any:
+        """The ``movement`` poses dataset of this motion (needs ``fishmocap[science]``).
+
+        See :func:`fishmocap.science.export.to_movement`; imported here only when called,
+        so this module still depends on nothing else of ours at import.
+        """
+        from .science.export import to_movement
+
+        return to_movement(self)
+
+    def export(self, path: Any, fmt: str | None = None) -> Any:
+        """Write this motion as CSV, movement (.nc), DeepLabCut, SLEAP or NWB; returns the path.
+
+        See :func:`fishmocap.science.export.export_motion`.
+        """
+        from .science.export import export_motion
+
+        return export_motion(self, path, fmt)
