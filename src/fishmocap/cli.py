@@ -6,6 +6,7 @@ Examples
   fishmocap capture tank.mp4 -o fish.motion.json --overlay check.mp4
   fishmocap model carp.png -o carp.fishmodel --preview carp-preview.png
   fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4 --side-by-side
+  fishmocap export fish.motion.json -o fish.nwb      # or .csv .nc .h5 (DeepLabCut) ...
   fishmocap live 0 --model carp.fishmodel            # camera 0, in real time
   fishmocap edit myproject/                          # the browser editor
 """
@@ -20,6 +21,7 @@ from typing import Any
 
 from . import __version__
 from .errors import FishmocapError
+from .science.export import FORMATS as EXPORT_FORMATS
 
 # --------------------------------------------------------------------------- parsing helpers
 
@@ -196,9 +198,24 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         source=args.source,
         edits=args.edits,
         progress=args.progress,
+        pose_fps=args.fps,
+        pose_size=args.source_size,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:.1f} fps in {dt:.1f} s")
+    print(f"output:  {out}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from .io.motionfile import load_motion
+    from .science.export import export_motion, format_for_path
+
+    fmt = format_for_path(_out_path(args.output, (), "export"), args.format)  # before any work
+    motion = load_motion(args.motion)
+    out = export_motion(motion, args.output, fmt)
+    n, k = len(motion.frames), len(motion.tracked_frames)
+    print(f"{fmt}: {n} frames ({k} tracked), {len(motion.keypoint_names)} keypoints")
     print(f"output:  {out}")
     return 0
 
@@ -327,7 +344,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="motion + model → animation (paper §V, Alg. 2–3)",
         epilog="example: fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4",
     )
-    r.add_argument("motion", help="motion file from `fishmocap capture`")
+    r.add_argument(
+        "motion",
+        help="motion file from `fishmocap capture`, or a DeepLabCut/SLEAP/movement/NWB pose "
+        "file (.h5 .csv .slp .nc .nwb; keypoint mapping in docs/science.md)",
+    )
     r.add_argument("model", help="model file from `fishmocap model`")
     r.add_argument(
         "-o",
@@ -369,8 +390,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--source", help="the source video, if it moved since capture")
     r.add_argument("--edits", help="edits JSON from the editor")
+    r.add_argument(
+        "--fps", type=_float_range(0.0, 10000.0), help="pose files: frames per second (default: the file's)"
+    )
+    r.add_argument("--source-size", type=_size, help="pose files: source WxH (default: the data's extent)")
     _progress_flag(r)
     r.set_defaults(func=cmd_retarget)
+
+    x = sub.add_parser(
+        "export",
+        help="motion file → CSV, movement (.nc), DeepLabCut, SLEAP or NWB poses",
+        description="Write a motion as the field's pose formats (docs/science.md).",
+        epilog="examples:\n  fishmocap export fish.motion.json -o fish.nwb\n"
+        "  fishmocap export fish.motion.json -o fishDLC.csv --format dlc",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    x.add_argument("motion", help="motion file from `fishmocap capture`")
+    x.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="output: .csv (tidy) .nc (movement) .h5 (DeepLabCut) .analysis.h5 (SLEAP) .nwb",
+    )
+    x.add_argument(
+        "--format", choices=EXPORT_FORMATS, help="override the extension"
+    )
+    x.set_defaults(func=cmd_export)
 
     lv = sub.add_parser(
         "live",

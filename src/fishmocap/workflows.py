@@ -120,18 +120,29 @@ def retarget_to_file(
     source: PathLike | None = None,
     edits: PathLike | list[Any] | None = None,
     progress: bool = True,
+    pose_fps: float | None = None,
+    pose_size: tuple[int, int] | None = None,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
 
     ``.json`` writes the explicit model's control points per output frame, ``.glb`` a
     glTF 2.0 binary with the animation, anything else a rendered video/GIF/WebP/PNG folder.
+    ``motion_path`` may also be another tracker's pose file (DeepLabCut, SLEAP, movement,
+    NWB; :func:`fishmocap.science.poseimport.load_pose_file`, with ``pose_fps`` and
+    ``pose_size``), resampled to the model's axis counts.
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
     from .retarget.twolevel import retarget_motion
+    from .science.poseimport import is_pose_file, load_pose_file
 
-    motion = load_motion(motion_path)
     model = load_model(model_path)
+    if is_pose_file(motion_path):
+        motion = load_pose_file(
+            motion_path, fps=pose_fps, size=pose_size, u_num=model.rest.u_num, l_num=model.rest.l_num
+        )
+    else:
+        motion = load_motion(motion_path)
     edit_list = _load_edits(edits)
     anim = retarget_motion(
         motion,
