@@ -283,10 +283,23 @@ def _write_nwb(motion: Motion, path: Path) -> None:
     save_poses = require("movement.io.save_poses", "NWB export")
     nwb_mod = require("movement.io.nwb", "NWB export")
     pynwb = require("pynwb", "NWB export")
+    require("pynwb.image", "NWB export")
     ds = to_movement(motion)
     names = tuple(str(n) for n in ds.keypoints.values)
     edges = np.asarray(ds.attrs["skeleton_edges"], dtype=np.uint8).reshape(-1, 2)
     src = motion.source
+    # The captured video, linked (not copied) as an external ImageSeries.
+    video = pynwb.image.ImageSeries(
+        name="source_video",
+        description="the top-view video fishmocap captured",
+        external_file=[src.path],
+        format="external",
+        starting_frame=[0],
+        rate=float(src.fps),
+        dimension=[int(src.width), int(src.height)],
+        num_samples=int(src.frame_count),
+        unit="n/a",
+    )
     config = nwb_mod.NWBFileSaveConfig(
         nwbfile_kwargs={
             "session_description": f"fishmocap capture of {src.path}",
@@ -300,8 +313,7 @@ def _write_nwb(motion: Motion, path: Path) -> None:
                 f"Table I points, {', '.join(names)}; pixels, x right, y down"
             ),
             "source_software": "fishmocap",
-            "original_videos": [src.path],
-            "dimensions": np.array([[src.width, src.height]], dtype=np.uint16),
+            "source_video": video,
         },
         skeleton_kwargs={"name": "fish", "nodes": list(names), "edges": edges},
         pose_estimation_series_kwargs={
@@ -310,6 +322,7 @@ def _write_nwb(motion: Motion, path: Path) -> None:
         },
     )
     nwbfile = save_poses.to_nwb_file(ds, config)
+    nwbfile.add_acquisition(video)
     with atomic_path(path) as tmp, pynwb.NWBHDF5IO(str(tmp), mode="w") as nio:
         nio.write(nwbfile)
 
