@@ -136,13 +136,16 @@ def retarget_to_file(
     from .retarget.twolevel import retarget_motion
     from .science.poseimport import is_pose_file, load_pose_file
 
-    model = load_model(model_path)
-    if is_pose_file(motion_path):
+    if is_pose_file(motion_path):  # resampled to the model's axis counts, so the model first
+        if not Path(motion_path).is_file():
+            raise FileNotFoundError(f"pose file not found: {motion_path}")
+        model = load_model(model_path)
         motion = load_pose_file(
             motion_path, fps=pose_fps, size=pose_size, u_num=model.rest.u_num, l_num=model.rest.l_num
         )
     else:
         motion = load_motion(motion_path)
+        model = load_model(model_path)
     edit_list = _load_edits(edits)
     anim = retarget_motion(
         motion,
