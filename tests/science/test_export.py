@@ -43,19 +43,35 @@ def _truth_rows(motion):
 
 def test_keypoint_order_is_the_motion_files():
     names = keypoint_names(3, 15)
-    assert names[:9] == POINT_NAMES == ("center", "head", "tail", "l_fin", "r_fin", "jun_tl",
-                                        "jun_tr", "jun_bl", "jun_br")
+    assert (
+        names[:9]
+        == POINT_NAMES
+        == ("center", "head", "tail", "l_fin", "r_fin", "jun_tl", "jun_tr", "jun_bl", "jun_br")
+    )
     assert names[9:12] == ("up_axis_0", "up_axis_1", "up_axis_2")
     assert names[12] == "low_axis_0" and names[-1] == "low_axis_14" and len(names) == 27
 
 
 def test_skeleton_follows_the_fish():
     edges = skeleton_edges(3, 4)
-    chain = ["head", "up_axis_2", "up_axis_1", "up_axis_0", "center", "low_axis_0", "low_axis_1",
-             "low_axis_2", "low_axis_3", "tail"]
+    chain = [
+        "head",
+        "up_axis_2",
+        "up_axis_1",
+        "up_axis_0",
+        "center",
+        "low_axis_0",
+        "low_axis_1",
+        "low_axis_2",
+        "low_axis_3",
+        "tail",
+    ]
     assert edges[: len(chain) - 1] == list(zip(chain[:-1], chain[1:], strict=True))
     assert set(edges[len(chain) - 1 :]) == {
-        ("l_fin", "jun_tl"), ("l_fin", "jun_bl"), ("r_fin", "jun_tr"), ("r_fin", "jun_br")
+        ("l_fin", "jun_tl"),
+        ("l_fin", "jun_bl"),
+        ("r_fin", "jun_tr"),
+        ("r_fin", "jun_br"),
     }
     # Every keypoint is in the skeleton, and the midline is one path.
     assert {n for e in edges for n in e} == set(keypoint_names(3, 4))
@@ -244,7 +260,8 @@ def test_missing_extra_is_one_line_and_fishmocap_imports_without_it(motion, tmp_
         "fishmocap.science.poseimport\n"
         "fishmocap.cli.build_parser()\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, env={"PYTHONPATH": str(Path(__file__).parents[2] / "src")})
+    env = {"PYTHONPATH": str(Path(__file__).parents[2] / "src")}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
 
 
 def test_every_format_is_written(motion, tmp_path):

@@ -16,7 +16,6 @@ from fishmocap.science.export import export_motion
 from fishmocap.science.poseimport import load_pose_file, map_keypoints
 
 from ..retarget._fish import fish_model
-from .conftest import truth_motion
 
 pytest.importorskip("movement")
 
@@ -110,8 +109,13 @@ def _alias_file(motion, tmp_path, names, pick, *, suffix=".h5"):
     for k, f in enumerate(motion.frames):
         if f.pose is not None:
             pos[k, :, :, 0] = np.array([pick(f.pose, n) for n in names]).T
-    ds = load_poses.from_numpy(pos, np.ones(pos.shape[:1] + pos.shape[2:]), keypoint_names=names,
-                               individual_names=["id_0"], fps=motion.source.fps)
+    ds = load_poses.from_numpy(
+        pos,
+        np.ones(pos.shape[:1] + pos.shape[2:]),
+        keypoint_names=names,
+        individual_names=["id_0"],
+        fps=motion.source.fps,
+    )
     path = tmp_path / f"alias{suffix}"
     save_poses.to_dlc_file(ds, path, split_individuals=False)
     return path
@@ -123,9 +127,15 @@ def test_aliases_and_a_spine_chain_derive_the_rest(motion, tmp_path):
     # A zebrafish-style project: snout, four spine points, tail base, tail tip; no fins.
     def pick(pose, n):
         mid = np.vstack([pose.head, pose.up_axis[::-1], pose.center, pose.low_axis, pose.tail])
-        return {"snout": pose.head, "Tail Tip": pose.tail, "tail_base": pose.low_axis[12],
-                "spine1": mid[2], "spine2": pose.center, "spine3": pose.low_axis[3],
-                "spine4": pose.low_axis[8]}[n]
+        return {
+            "snout": pose.head,
+            "Tail Tip": pose.tail,
+            "tail_base": pose.low_axis[12],
+            "spine1": mid[2],
+            "spine2": pose.center,
+            "spine3": pose.low_axis[3],
+            "spine4": pose.low_axis[8],
+        }[n]
 
     names = ["snout", "spine1", "spine3", "spine2", "spine4", "tail_base", "Tail Tip"]
     roles = map_keypoints(names)
@@ -139,8 +149,9 @@ def test_aliases_and_a_spine_chain_derive_the_rest(motion, tmp_path):
         pa, pb = fa.pose, fb.pose
         np.testing.assert_array_equal(pb.head, pa.head)
         np.testing.assert_array_equal(pb.tail, pa.tail)
-        chain = np.vstack([pick(pa, n) for n in ("snout", "spine1", "spine2", "spine3", "spine4",
-                                                   "tail_base", "Tail Tip")])
+        chain = np.vstack(
+            [pick(pa, n) for n in ("snout", "spine1", "spine2", "spine3", "spine4", "tail_base", "Tail Tip")]
+        )
         # Centre at half the chain's arc length; axis samples on the chain, l_num of them.
         cum = np.r_[0, np.cumsum(np.hypot(*np.diff(chain, axis=0).T))]
         half = np.array([np.interp(cum[-1] / 2, cum, chain[:, i]) for i in (0, 1)])

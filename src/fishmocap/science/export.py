@@ -139,9 +139,7 @@ def format_for_path(path: str | os.PathLike[str], fmt: str | None = None) -> str
         if f not in FORMATS:
             raise FormatError(f"export format {fmt!r}: expected one of {', '.join(FORMATS)}")
         if not name.endswith(SUFFIXES[f]):
-            raise FormatError(
-                f"{os.fspath(path)}: a {f} file must end {' or '.join(SUFFIXES[f])}"
-            )
+            raise FormatError(f"{os.fspath(path)}: a {f} file must end {' or '.join(SUFFIXES[f])}")
         return f
     for f, suffix in (
         ("sleap", ".analysis.h5"),
@@ -304,7 +302,7 @@ def _write_nwb(motion: Motion, path: Path) -> None:
         nwbfile_kwargs={
             "session_description": f"fishmocap capture of {src.path}",
             "identifier": f"fishmocap:{Path(src.path).name}",
-            "session_start_time": datetime.datetime.now(datetime.timezone.utc),
+            "session_start_time": datetime.datetime.now(datetime.UTC),
         },
         pose_estimation_kwargs={
             "name": "PoseEstimation",

@@ -73,10 +73,30 @@ ALIASES: dict[str, str] = {
     **{k: "head" for k in ("snout", "nose", "mouth", "head_tip", "headtip", "rostrum")},
     **{k: "tail" for k in ("tail_tip", "tailtip", "tail_end", "tailend", "caudal_fin", "tail_fin")},
     **{k: "center" for k in ("centre", "centroid", "body_center", "body_centre", "midbody")},
-    **{k: "l_fin" for k in ("left_fin", "lfin", "fin_l", "left_pectoral", "l_pectoral",
-                            "pectoral_l", "left_pectoral_fin")},
-    **{k: "r_fin" for k in ("right_fin", "rfin", "fin_r", "right_pectoral", "r_pectoral",
-                            "pectoral_r", "right_pectoral_fin")},
+    **{
+        k: "l_fin"
+        for k in (
+            "left_fin",
+            "lfin",
+            "fin_l",
+            "left_pectoral",
+            "l_pectoral",
+            "pectoral_l",
+            "left_pectoral_fin",
+        )
+    },
+    **{
+        k: "r_fin"
+        for k in (
+            "right_fin",
+            "rfin",
+            "fin_r",
+            "right_pectoral",
+            "r_pectoral",
+            "pectoral_r",
+            "right_pectoral_fin",
+        )
+    },
     **{k: "tail_base" for k in ("tail_base", "tailbase", "peduncle", "caudal_peduncle")},
 }
 _SPINE = re.compile(r"^(?:spine|midline|body)_?(\d+)$")
@@ -137,7 +157,7 @@ def _cum(poly: np.ndarray) -> np.ndarray:
     return np.r_[0.0, np.cumsum(np.hypot(*np.diff(poly, axis=0).T))]
 
 
-def _at(poly: np.ndarray, cum: np.ndarray, s: np.ndarray) -> np.ndarray:
+def _at(poly: np.ndarray, cum: np.ndarray, s: Any) -> np.ndarray:
     s = np.clip(np.asarray(s, dtype=np.float64), 0.0, cum[-1])
     return np.column_stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])])
 
@@ -159,9 +179,7 @@ def _insert_on(poly: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, int]:
     return np.vstack([poly[: k + 1], p, poly[k + 1 :]]), k + 1
 
 
-def pose_from_points(
-    pts: dict[str, np.ndarray], *, u_num: int, l_num: int
-) -> FishPose | None:
+def pose_from_points(pts: dict[str, np.ndarray], *, u_num: int, l_num: int) -> FishPose | None:
     """One frame's :class:`FishPose` from its finite mapped points (role → (2,)), or None.
 
     ``pts`` holds the roles of :func:`map_keypoints` whose coordinates are finite this
@@ -252,14 +270,26 @@ def pose_from_points(
         got[fin] = pts.get(fin, tip)
     contour = np.array(
         [
-            head, got["jun_tl"], got["l_fin"], got["jun_bl"], tail,
-            got["jun_br"], got["r_fin"], got["jun_tr"],
+            head,
+            got["jun_tl"],
+            got["l_fin"],
+            got["jun_bl"],
+            tail,
+            got["jun_br"],
+            got["r_fin"],
+            got["jun_tr"],
         ]
     )
     try:
         return FishPose(
-            center=center, m_dir=m_dir, head=head, tail=tail, up_axis=up, low_axis=low,
-            contour=contour, **got,
+            center=center,
+            m_dir=m_dir,
+            head=head,
+            tail=tail,
+            up_axis=up,
+            low_axis=low,
+            contour=contour,
+            **got,
         )
     except ValueError:
         return None
@@ -367,9 +397,7 @@ def load_pose_file(
     names = [str(n) for n in ds.keypoints.values]
     roles = map_keypoints(names)
     if "head" not in roles or "tail" not in roles:
-        raise FormatError(
-            f"{p}: keypoints {', '.join(names)} do not map onto a fish: need {_NEEDED}"
-        )
+        raise FormatError(f"{p}: keypoints {', '.join(names)} do not map onto a fish: need {_NEEDED}")
     inds = [str(i) for i in ds.individuals.values] if "individuals" in ds.dims else []
     pos = ds.position
     conf = ds.confidence if "confidence" in ds else None
@@ -410,9 +438,20 @@ def load_pose_file(
             vals = cf[k, [col[r] for r in pts]]
             vals = vals[np.isfinite(vals)]
             c = float(np.clip(vals.mean(), 0.0, 1.0)) if vals.size else 1.0
-            lengths.append(float(np.sum(np.hypot(*np.diff(
-                np.vstack([pose.head, pose.up_axis[::-1], pose.center, pose.low_axis, pose.tail]),
-                axis=0).T))))
+            lengths.append(
+                float(
+                    np.sum(
+                        np.hypot(
+                            *np.diff(
+                                np.vstack(
+                                    [pose.head, pose.up_axis[::-1], pose.center, pose.low_axis, pose.tail]
+                                ),
+                                axis=0,
+                            ).T
+                        )
+                    )
+                )
+            )
         frames.append(MotionFrame(int(index[k]), float(index[k] / rate), pose, c))
     if not lengths:
         raise FormatError(f"{p}: no frame has both a head and a tail ({roles['head']}, {roles['tail']})")
