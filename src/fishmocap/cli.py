@@ -410,7 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
         "-o",
         "--output",
         required=True,
-        help="output: .csv (tidy) .nc (movement) .h5 (DeepLabCut) .analysis.h5 (SLEAP) .nwb",
+        help="output: .csv (tidy) .nc (movement) .h5 (DeepLabCut) .analysis.h5 .slp (SLEAP) .nwb",
     )
     x.add_argument(
         "--format", choices=EXPORT_FORMATS, help="override the extension"

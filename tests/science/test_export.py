@@ -84,6 +84,7 @@ def test_format_from_extension_or_option(tmp_path):
     assert format_for_path("a.h5") == "dlc"
     assert format_for_path("a.analysis.h5") == "sleap"
     assert format_for_path("a.h5", "sleap") == "sleap"
+    assert format_for_path("a.slp") == "sleap"
     assert format_for_path("a.nwb") == "nwb"
     with pytest.raises(FormatError, match="unknown export extension"):
         format_for_path("a.txt")
@@ -154,11 +155,20 @@ def test_deeplabcut_round_trips_through_movement_and_pandas(motion, tmp_path, su
     np.testing.assert_array_equal(df.xs("x", axis=1, level="coords").to_numpy(), pos[..., 0])
 
 
-def test_sleap_analysis_round_trips_through_sleap_io(motion, tmp_path):
+@pytest.mark.parametrize("name", ["fish.analysis.h5", "fish.slp"])
+def test_sleap_round_trips_through_sleap_io(motion, tmp_path, name):
     sio = pytest.importorskip("sleap_io")
-    out = export_motion(motion, tmp_path / "fish.analysis.h5")
-    labels = sio.load_analysis_h5(str(out))
-    assert [n.name for n in labels.skeleton.nodes] == list(motion.keypoint_names)
+    out = export_motion(motion, tmp_path / name)
+    labels = sio.load_analysis_h5(str(out)) if name.endswith(".h5") else sio.load_slp(str(out))
+    names = list(motion.keypoint_names)
+    assert [n.name for n in labels.skeleton.nodes] == names
+    edges = {(names[a], names[b]) for a, b in labels.skeleton.edge_inds}
+    assert edges == set(skeleton_edges(motion.u_num, motion.l_num))
+    if name.endswith(".slp"):  # the analysis file keeps no symmetries
+        assert {tuple(sorted(p)) for p in labels.skeleton.symmetry_names} == {
+            ("l_fin", "r_fin"), ("jun_tl", "jun_tr"), ("jun_bl", "jun_br")
+        }
+        assert labels.video.filename == motion.source.path
     pos, conf = _truth_rows(motion)
     arr = labels.numpy()  # (frames, tracks, nodes, 2)
     tracked = [f.index for f in motion.frames if f.tracked]
@@ -168,7 +178,7 @@ def test_sleap_analysis_round_trips_through_sleap_io(motion, tmp_path):
     np.testing.assert_array_equal(np.round(arr[tracked, 0].astype(np.float64), 3), pos[tracked])
     scores = {lf.frame_idx: lf.instances[0].numpy(scores=True)[:, 2] for lf in labels.labeled_frames}
     for i in tracked:
-        np.testing.assert_allclose(scores[i], conf[i])
+        np.testing.assert_allclose(scores[i], conf[i], rtol=1e-6)
 
 
 def test_nwb_has_the_skeleton_and_every_series(motion, tmp_path):
@@ -224,7 +234,7 @@ def test_cli_export_and_errors(motion, tmp_path, capsys):
 
 
 def test_a_failing_writer_leaves_nothing_behind(motion, tmp_path, monkeypatch):
-    from movement.io import save_poses
+    sio = pytest.importorskip("sleap_io")
 
     target = tmp_path / "fish.analysis.h5"
     target.write_bytes(b"old")
@@ -232,7 +242,7 @@ def test_a_failing_writer_leaves_nothing_behind(motion, tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(save_poses, "to_sleap_analysis_file", boom)
+    monkeypatch.setattr(sio, "save_analysis_h5", boom)
     with pytest.raises(RuntimeError):
         export_motion(motion, target)
     assert target.read_bytes() == b"old"

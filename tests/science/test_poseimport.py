@@ -61,21 +61,12 @@ def test_deeplabcut_import_retargets_like_the_original(motion, tmp_path, name):
 
 @pytest.mark.parametrize("name", ["fish.nc", "fish.analysis.h5", "fish.nwb", "fish.slp"])
 def test_every_format_imports_back(motion, tmp_path, name):
-    if name.endswith(".slp"):  # a real SLEAP project file, written by sleap-io
-        sio = pytest.importorskip("sleap_io")
-        labels = sio.load_analysis_h5(str(export_motion(motion, tmp_path / "x.analysis.h5")))
-        video = sio.Video(filename=motion.source.path, open_backend=False)
-        labels.replace_videos(new_videos=[video])
-        path = tmp_path / name
-        sio.save_slp(labels, str(path))
-    else:
-        path = export_motion(motion, tmp_path / name)
+    path = export_motion(motion, tmp_path / name)
     back = load_pose_file(path, fps=None if name.endswith((".nc", ".nwb")) else motion.source.fps)
     _same_points(motion, back)
     assert back.source.fps == motion.source.fps
     np.testing.assert_allclose([f.time for f in back.frames], [f.time for f in motion.frames], atol=1e-6)
-    if not name.endswith(".slp"):  # sleap-io keeps no point scores for its copy
-        np.testing.assert_allclose(back.confidence, motion.confidence, atol=1e-6)
+    np.testing.assert_allclose(back.confidence, motion.confidence, atol=1e-6)
 
 
 def test_cli_retargets_a_pose_file(motion, tmp_path, capsys):

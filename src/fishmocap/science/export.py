@@ -10,8 +10,8 @@ pixels (x right, y down), times in seconds (docs/science.md).
 * ``movement`` — :func:`to_movement`'s xarray dataset saved as netCDF (``.nc``).
 * ``dlc`` — DeepLabCut ``.h5`` or ``.csv`` (scorer / bodyparts / coords header), laid out
   by ``movement.io.save_poses.to_dlc_style_df``.
-* ``sleap`` — SLEAP's analysis HDF5 (``.h5``), written by
-  ``movement.io.save_poses.to_sleap_analysis_file``.
+* ``sleap`` — SLEAP's analysis HDF5 (``.analysis.h5``) or labels file (``.slp``), written
+  by sleap-io with the fish skeleton (edges and left/right symmetries).
 * ``nwb`` — NWB with ndx-pose (``.nwb``): a PoseEstimation of one PoseEstimationSeries per
   keypoint and a Skeleton (:func:`skeleton_edges`), built by
   ``movement.io.save_poses.to_nwb_file`` and written by pynwb.
@@ -47,6 +47,7 @@ __all__ = [
     "FORMATS",
     "INDIVIDUAL",
     "SUFFIXES",
+    "SYMMETRIES",
     "export_motion",
     "format_for_path",
     "keypoint_names",
@@ -63,11 +64,13 @@ SUFFIXES: dict[str, tuple[str, ...]] = {
     "csv": (".csv",),
     "movement": (".nc",),
     "dlc": (".h5", ".csv"),
-    "sleap": (".analysis.h5", ".h5"),
+    "sleap": (".analysis.h5", ".h5", ".slp"),
     "nwb": (".nwb",),
 }
 #: The individual's name in movement / DeepLabCut / SLEAP / NWB files.
 INDIVIDUAL = "fish"
+#: Left/right keypoint pairs (SLEAP's skeleton symmetries: flipping the image swaps them).
+SYMMETRIES: tuple[tuple[str, str], ...] = (("l_fin", "r_fin"), ("jun_tl", "jun_tr"), ("jun_bl", "jun_br"))
 #: Package each optional module comes from (for the install hint).
 _PACKAGES = {
     "movement": "movement",
@@ -131,7 +134,7 @@ def format_for_path(path: str | os.PathLike[str], fmt: str | None = None) -> str
     """The export format of ``path``: ``fmt`` if given (checked), else from the extension.
 
     ``.csv`` → ``csv`` (tidy; ``fmt="dlc"`` for DeepLabCut's CSV), ``.nc`` → ``movement``,
-    ``.analysis.h5`` → ``sleap``, other ``.h5`` → ``dlc``, ``.nwb`` → ``nwb``.
+    ``.analysis.h5`` and ``.slp`` → ``sleap``, other ``.h5`` → ``dlc``, ``.nwb`` → ``nwb``.
     """
     name = Path(path).name.lower()
     if fmt is not None:
@@ -143,6 +146,7 @@ def format_for_path(path: str | os.PathLike[str], fmt: str | None = None) -> str
         return f
     for f, suffix in (
         ("sleap", ".analysis.h5"),
+        ("sleap", ".slp"),
         ("csv", ".csv"),
         ("movement", ".nc"),
         ("dlc", ".h5"),
@@ -151,8 +155,8 @@ def format_for_path(path: str | os.PathLike[str], fmt: str | None = None) -> str
         if name.endswith(suffix):
             return f
     raise FormatError(
-        f"{os.fspath(path)}: unknown export extension; expected .csv, .nc, .h5, .analysis.h5 "
-        f"or .nwb (or give the format: one of {', '.join(FORMATS)})"
+        f"{os.fspath(path)}: unknown export extension; expected .csv, .nc, .h5, .analysis.h5, "
+        f".slp or .nwb (or give the format: one of {', '.join(FORMATS)})"
     )
 
 
@@ -270,11 +274,37 @@ def _write_dlc(motion: Motion, path: Path) -> None:
             df.to_hdf(tmp, key="df_with_missing", format="table", mode="w")
 
 
+def _sleap_labels(motion: Motion) -> Any:
+    """The motion as sleap-io ``Labels``: one track, the fish skeleton (edges, left/right
+    symmetries), the captured video (not opened); frames without the fish hold no instance."""
+    sio = require("sleap_io", "SLEAP export")
+    pos, conf = _dense(motion)
+    names = list(motion.keypoint_names)
+    u_num = sum(n.startswith("up_axis_") for n in names)
+    skeleton = sio.Skeleton(
+        nodes=names,
+        edges=skeleton_edges(u_num, len(names) - 9 - u_num),
+        symmetries=list(SYMMETRIES),
+        name=INDIVIDUAL,
+    )
+    arr = np.concatenate([pos, np.broadcast_to(conf[:, None, None], (*pos.shape[:2], 1))], axis=-1)
+    return sio.Labels.from_numpy(
+        arr[:, None],  # (frames, tracks, nodes, x/y/score)
+        videos=[sio.Video(filename=motion.source.path, open_backend=False)],
+        skeletons=skeleton,
+        tracks=[sio.Track(INDIVIDUAL)],
+        return_confidence=True,
+    )
+
+
 def _write_sleap(motion: Motion, path: Path) -> None:
-    save_poses = require("movement.io.save_poses", "SLEAP export")
-    ds = to_movement(motion)
+    sio = require("sleap_io", "SLEAP export")
+    labels = _sleap_labels(motion)
     with _fresh_path(path) as fresh:
-        save_poses.to_sleap_analysis_file(ds, fresh)
+        if path.name.lower().endswith(".slp"):
+            sio.save_slp(labels, str(fresh))
+        else:
+            sio.save_analysis_h5(labels, str(fresh))
 
 
 def _write_nwb(motion: Motion, path: Path) -> None:
