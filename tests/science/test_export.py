@@ -278,3 +278,18 @@ def test_every_format_is_written(motion, tmp_path):
     for fmt, name in zip(FORMATS, ["a.csv", "a.nc", "a.h5", "a.analysis.h5", "a.nwb"], strict=True):
         assert export_motion(motion, tmp_path / name).stat().st_size > 0
         assert format_for_path(name) == fmt
+
+
+def test_the_docs_examples_run(motion, tmp_path, monkeypatch):
+    """Every Python block of docs/science.md runs on files this module wrote."""
+    import re
+
+    text = (Path(__file__).parents[2] / "docs" / "science.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) >= 6
+    save_motion(motion, tmp_path / "fish.motion.json")
+    for name in ("fish.csv", "fish.nc", "fishDLC.h5", "fish.analysis.h5", "fish.slp", "fish.nwb"):
+        export_motion(motion, tmp_path / name)
+    monkeypatch.chdir(tmp_path)
+    for block in blocks:
+        exec(compile(block, "docs/science.md", "exec"), {})
