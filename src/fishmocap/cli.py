@@ -342,7 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "retarget",
         help="motion + model → animation (paper §V, Alg. 2–3)",
-        epilog="example: fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4",
+        epilog="examples:\n  fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4\n"
+        "  fishmocap retarget fishDLC.h5 carp.fishmodel -o carp.mp4 --fps 30   # DeepLabCut poses",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     r.add_argument(
         "motion",
