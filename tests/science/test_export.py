@@ -166,7 +166,9 @@ def test_sleap_round_trips_through_sleap_io(motion, tmp_path, name):
     assert edges == set(skeleton_edges(motion.u_num, motion.l_num))
     if name.endswith(".slp"):  # the analysis file keeps no symmetries
         assert {tuple(sorted(p)) for p in labels.skeleton.symmetry_names} == {
-            ("l_fin", "r_fin"), ("jun_tl", "jun_tr"), ("jun_bl", "jun_br")
+            ("l_fin", "r_fin"),
+            ("jun_tl", "jun_tr"),
+            ("jun_bl", "jun_br"),
         }
         assert labels.video.filename == motion.source.path
     pos, conf = _truth_rows(motion)

@@ -59,10 +59,11 @@ def test_deeplabcut_import_retargets_like_the_original(motion, tmp_path, name):
     np.testing.assert_allclose(b.vertices, a.vertices, atol=1e-4)
 
 
-@pytest.mark.parametrize("name", ["fish.nc", "fish.analysis.h5", "fish.nwb", "fish.slp"])
+@pytest.mark.parametrize("name", ["fish.nc", "fish.analysis.h5", "fish.nwb", "fish.slp", "fish.csv"])
 def test_every_format_imports_back(motion, tmp_path, name):
     path = export_motion(motion, tmp_path / name)
-    back = load_pose_file(path, fps=None if name.endswith((".nc", ".nwb")) else motion.source.fps)
+    # movement, NWB and our CSV state the frame rate; DeepLabCut and SLEAP files do not.
+    back = load_pose_file(path, fps=None if name.endswith((".nc", ".nwb", ".csv")) else motion.source.fps)
     _same_points(motion, back)
     assert back.source.fps == motion.source.fps
     np.testing.assert_allclose([f.time for f in back.frames], [f.time for f in motion.frames], atol=1e-6)

@@ -2,7 +2,8 @@
 
 A DeepLabCut (``.h5`` / ``.csv``), SLEAP (``.slp`` or analysis ``.h5``), movement
 (``.nc``) or NWB/ndx-pose (``.nwb``) file is read by ``movement``
-(``movement.io.load_dataset``, the successor of ``load_poses.from_file``), its
+(``movement.io.load_dataset``, the successor of ``load_poses.from_file``; fishmocap's
+own tidy CSV with pandas), its
 keypoints are mapped onto the paper's Table I points, and each frame becomes a
 :class:`~fishmocap.motion.FishPose`. The resulting motion is checked exactly as a motion
 file is (:func:`fishmocap.io.motionfile.motion_from_dict`).
@@ -316,7 +317,12 @@ def _software(path: Path) -> str:
     if name.endswith(".nc"):
         return "movement"
     if name.endswith(".csv"):
-        return "DeepLabCut"
+        try:
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                first = fh.readline()
+        except OSError as exc:
+            raise FormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+        return "fishmocap CSV" if first.startswith("frame,time,tracked,") else "DeepLabCut"
     if name.endswith(".h5"):
         h5py = require("h5py", "reading pose files")
         try:
@@ -328,6 +334,33 @@ def _software(path: Path) -> str:
         f"{path}: unknown pose file type; expected {', '.join(POSE_SUFFIXES)} "
         "(DeepLabCut, SLEAP, movement, NWB)"
     )
+
+
+def _tidy_csv_dataset(path: Path) -> Any:
+    """``fishmocap export``'s own tidy CSV as a movement dataset (frame numbers as time)."""
+    pd = require("pandas", "reading CSV pose files")
+    load_poses = require("movement.io.load_poses", "reading CSV pose files")
+    try:
+        df = pd.read_csv(path)
+        names = [c[:-2] for c in df.columns if c.endswith("_x") and c != "m_dir_x"]
+        xy = np.stack([df[[f"{n}_x", f"{n}_y"]].to_numpy(np.float64) for n in names], axis=2)
+        frame = df["frame"].to_numpy(np.float64)
+        t = df["time"].to_numpy(np.float64)
+        conf = np.repeat(df["confidence"].to_numpy(np.float64)[:, None], len(names), axis=1)
+    except (KeyError, ValueError) as exc:
+        raise FormatError(f"{path}: not a fishmocap tidy CSV ({exc})") from None
+    ds = load_poses.from_numpy(
+        xy[..., None],
+        conf[..., None],
+        individual_names=["fish"],
+        keypoint_names=names,
+        source_software="fishmocap",
+    )
+    ds = ds.assign_coords(time=frame)
+    if len(t) > 1 and t[-1] > t[0]:
+        # times have 6 decimals: the rate to 4 (29.97 stays 29.97, 30 becomes 30 again)
+        ds.attrs["fps"] = round(float((frame[-1] - frame[0]) / (t[-1] - t[0])), 4)
+    return ds
 
 
 def _read_dataset(path: Path) -> tuple[Any, str]:
@@ -344,6 +377,8 @@ def _read_dataset(path: Path) -> tuple[Any, str]:
                 "dimensions time, space, keypoints, individuals)"
             )
         return ds, software
+    if software == "fishmocap CSV":
+        return _tidy_csv_dataset(path), software
     load = require("movement.io", "reading pose files")
     try:
         ds = load.load_dataset(path, source_software=software)
