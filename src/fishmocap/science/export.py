@@ -119,7 +119,7 @@ def skeleton_edges(u_num: int, l_num: int) -> list[tuple[str, str]]:
 
 def _edge_indices(names: tuple[str, ...], edges: list[tuple[str, str]]) -> np.ndarray:
     pos = {n: i for i, n in enumerate(names)}
-    return np.array([[pos[a], pos[b]] for a, b in edges], dtype=np.uint8)
+    return np.array([[pos[a], pos[b]] for a, b in edges], dtype=np.int64)
 
 
 def tidy_columns(motion: Motion) -> list[str]:
@@ -167,13 +167,14 @@ def _dense(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     """(T, K, 2) positions and (T,) confidence on the video's frame grid 0 … last index."""
     if not motion.frames:
         raise FormatError(f"{motion.source.path}: the motion has no frames to export")
-    kp = motion.keypoint_array()
+    k = len(motion.keypoint_names)
     for f in motion.tracked_frames:
-        assert f.pose is not None
-        if f.pose.keypoints().shape[0] != kp.shape[1]:
+        if f.pose is not None and 9 + f.pose.u_num + f.pose.l_num != k:
             raise FormatError(
-                f"frame {f.index}: up_axis/low_axis lengths differ from the first tracked frame's"
+                f"{motion.source.path}: frame {f.index}: up_axis/low_axis lengths differ from "
+                "the first tracked frame's"
             )
+    kp = motion.keypoint_array()
     # The motion file's precision: every format then holds the file's own numbers.
     kp = np.round(kp, _NDIGITS)
     n = motion.frames[-1].index + 1
@@ -314,7 +315,10 @@ def _write_nwb(motion: Motion, path: Path) -> None:
     require("pynwb.image", "NWB export")
     ds = to_movement(motion)
     names = tuple(str(n) for n in ds.keypoints.values)
-    edges = np.asarray(ds.attrs["skeleton_edges"], dtype=np.uint8).reshape(-1, 2)
+    edges = np.asarray(ds.attrs["skeleton_edges"]).reshape(-1, 2)
+    if len(names) > 256:  # ndx-pose stores edges as uint8 node indices
+        raise FormatError(f"NWB export: ndx-pose skeletons hold at most 256 nodes, got {len(names)}")
+    edges = edges.astype(np.uint8)
     src = motion.source
     # The captured video, linked (not copied) as an external ImageSeries.
     video = pynwb.image.ImageSeries(
