@@ -191,8 +191,8 @@ def pose_from_points(pts: dict[str, np.ndarray], *, u_num: int, l_num: int) -> F
 
     if "head" not in pts or "tail" not in pts:
         return None
-    ups = [pts[f"up_axis_{i}"] for i in range(100) if f"up_axis_{i}" in pts]
-    lows = [pts[f"low_axis_{i}"] for i in range(200) if f"low_axis_{i}" in pts]
+    ups = [pts[f"up_axis_{i}"] for i in sorted(int(r[8:]) for r in pts if r.startswith("up_axis_"))]
+    lows = [pts[f"low_axis_{i}"] for i in sorted(int(r[9:]) for r in pts if r.startswith("low_axis_"))]
     have_all_axis = (
         "center" in pts
         and all(f"up_axis_{i}" in pts for i in range(u_num))
@@ -210,7 +210,7 @@ def pose_from_points(pts: dict[str, np.ndarray], *, u_num: int, l_num: int) -> F
         if ups or lows:
             mid = [*ups[::-1], *([pts["center"]] if "center" in pts else []), *lows]
         else:
-            spines = [pts[f"spine_{k}"] for k in range(200) if f"spine_{k}" in pts]
+            spines = [pts[f"spine_{k}"] for k in sorted(int(r[6:]) for r in pts if r.startswith("spine_"))]
             mid = spines + ([pts["tail_base"]] if "tail_base" in pts else [])
         poly = np.vstack([head, *mid, tail]) if mid else np.vstack([head, tail])
         # Repeated points (a tracker's collapsed keypoints) would make zero-length segments.
@@ -465,8 +465,9 @@ def load_pose_file(
     col = {role: names.index(n) for role, n in roles.items()}
     frames: list[MotionFrame] = []
     lengths: list[float] = []
+    finite = np.isfinite(xy).all(axis=2)  # (T, K)
     for k in range(xy.shape[0]):
-        pts = {r: xy[k, j] for r, j in col.items() if np.all(np.isfinite(xy[k, j]))}
+        pts = {r: xy[k, j] for r, j in col.items() if finite[k, j]}
         pose = pose_from_points(pts, u_num=u_num, l_num=l_num)
         c = None
         if pose is not None:
