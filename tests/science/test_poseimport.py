@@ -201,3 +201,47 @@ def test_size_from_option_or_extent(motion, tmp_path):
     xy = motion.keypoint_array()
     assert np.nanmax(xy[..., 0]) < back.source.width < np.nanmax(xy[..., 0]) + 12
     assert np.nanmax(xy[..., 1]) < back.source.height < np.nanmax(xy[..., 1]) + 12
+
+
+def test_multi_animal_centroid_alias_and_no_scores(motion, tmp_path):
+    """Two animals (the better-tracked one is taken), a `centroid` put on the spine chain,
+    given fins kept and their junctions derived, and no confidence scores (→ 1)."""
+    from movement.io import load_poses
+
+    names = ["nose", "centroid", "spine1", "spine2", "tailtip", "left_fin", "right_fin"]
+
+    def pick(pose, n):
+        return {
+            "nose": pose.head,
+            "centroid": pose.center,
+            "spine1": pose.up_axis[1],
+            "spine2": pose.low_axis[7],
+            "tailtip": pose.tail,
+            "left_fin": pose.l_fin,
+            "right_fin": pose.r_fin,
+        }[n]
+
+    pos = np.full((len(motion.frames), 2, len(names), 2), np.nan)
+    for k, f in enumerate(motion.frames):
+        if f.pose is not None:
+            pos[k, :, :, 1] = np.array([pick(f.pose, n) for n in names]).T
+            if k < 3:
+                pos[k, :, :, 0] = pos[k, :, :, 1] + 40.0  # a second fish, seen in 3 frames
+    ds = load_poses.from_numpy(
+        pos, None, keypoint_names=names, individual_names=["a", "b"], fps=30, source_software="x"
+    )
+    path = tmp_path / "two.nc"
+    ds.to_netcdf(path)
+    back = load_pose_file(path)
+    assert back.params["individual"] == "b"
+    assert np.all(back.confidence[[f.tracked for f in back.frames]] == 1.0)
+    for fa, fb in zip(motion.tracked_frames, back.tracked_frames, strict=True):
+        pa, pb = fa.pose, fb.pose
+        np.testing.assert_array_equal(pb.center, pa.center)
+        np.testing.assert_array_equal(pb.l_fin, pa.l_fin)
+        np.testing.assert_array_equal(pb.r_fin, pa.r_fin)
+        # The centre splits the chain: up_axis between centre and head, low_axis after it.
+        assert np.all((pb.up_axis - pb.center) @ pb.m_dir > 0)
+        assert np.all((pb.low_axis - pb.center) @ pb.m_dir < 0)
+    with pytest.raises(FormatError, match="individual 'c' not in the file"):
+        load_pose_file(path, individual="c")
