@@ -1,0 +1,1 @@
+"""Tools for fish biologists: poses in the field's formats, swimming kinematics, reports."""
