@@ -8,6 +8,8 @@ Examples
   fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4 --side-by-side
   fishmocap live 0 --model carp.fishmodel            # camera 0, in real time
   fishmocap edit myproject/                          # the browser editor
+  fishmocap kinematics fish.motion.json -o report/   # swimming kinematics, tables + figures
+  fishmocap batch "videos/*.mp4" -o results/ --kinematics --workers 2
 """
 
 from __future__ import annotations
@@ -270,6 +272,44 @@ def cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_kinematics(args: argparse.Namespace) -> int:
+    from .science.kinematics import KinematicsParams, kinematics_report
+
+    kin, paths = kinematics_report(
+        args.motion, args.output, params=KinematicsParams(px_per_mm=args.px_per_mm), figures=args.figures
+    )
+    s = kin.summary()
+    u = kin.unit
+
+    def f(v: Any, fmt: str) -> str:
+        return "-" if v is None else format(v, fmt)
+
+    print(
+        f"{s['frames']} frames, tracked {100 * s['tracked_fraction']:.1f} %; mean speed "
+        f"{f(s[f'mean_path_speed_{u}_per_s'], '.1f')} {u}/s; {s['tail_beats']} tail beats at "
+        f"{f(s['tail_beat_frequency_hz'], '.2f')} Hz, amplitude {f(s[f'tail_amplitude_{u}'], '.2f')} {u}"
+    )
+    print(f"report:  {Path(args.output)} ({len(paths)} files)")
+    return 0
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from .batch import BatchOptions, run_batch
+
+    opts = BatchOptions(
+        models=tuple(args.model or ()),
+        exports=tuple(x for x in (args.export or "").split(",") if x),
+        kinematics=args.kinematics,
+        px_per_mm=args.px_per_mm,
+        select_csv=args.select,
+    )
+    report = run_batch(
+        args.videos, args.output, opts, workers=args.workers, scheduler=args.scheduler, progress=args.progress
+    )
+    print(report.text())
+    return 0 if report.ok else 1
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -409,6 +449,37 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video")
     _progress_flag(d)
     d.set_defaults(func=cmd_demo)
+
+    k = sub.add_parser(
+        "kinematics",
+        help="motion → swimming kinematics: CSV tables, summary and figures",
+        epilog="example: fishmocap kinematics fish.motion.json -o report/ --px-per-mm 4.2",
+    )
+    k.add_argument("motion", help="motion file from `fishmocap capture`")
+    k.add_argument("-o", "--output", required=True, help="report folder (created)")
+    k.add_argument("--px-per-mm", type=_float_range(0.0, 1e6), help="source pixels per mm (lengths in mm)")
+    k.add_argument("--no-figures", dest="figures", action="store_false", help="tables only (no matplotlib)")
+    k.set_defaults(func=cmd_kinematics)
+
+    b = sub.add_parser(
+        "batch",
+        help="capture (and more) every video of a glob on Dask distributed, resumable",
+        description="One task per video on a Dask cluster (a local one by default). Per video, "
+        "RESULTS/<name>/ gets the motion file, exports, kinematics and retargeted outputs, "
+        "written atomically; a rerun skips videos already done. Exit code 1 if any video failed.",
+        epilog='example: fishmocap batch "videos/*.mp4" -o results/ --kinematics --export csv --workers 2',
+    )
+    b.add_argument("videos", nargs="+", help="video files or globs (quote them)")
+    b.add_argument("-o", "--output", required=True, help="results folder (created)")
+    b.add_argument("--model", action="append", help="model file to retarget onto (repeatable; an MP4 each)")
+    b.add_argument("--export", help="comma-separated export formats, e.g. csv,nwb")
+    b.add_argument("--kinematics", action="store_true", help="write each video's kinematics report")
+    b.add_argument("--px-per-mm", type=_float_range(0.0, 1e6), help="pixels per mm for the kinematics")
+    b.add_argument("--workers", type=_int_range(1, 1024), default=2, help="local worker processes (default 2)")
+    b.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:8786)")
+    b.add_argument("--select", help="CSV of video,x,y: a point on the fish to track, per video")
+    _progress_flag(b)
+    b.set_defaults(func=cmd_batch)
 
     s = sub.add_parser("synth", help="generate a synthetic top-view fish video with exact ground truth")
     s.add_argument("output", help="video to write (.mp4); the truth goes beside it")
