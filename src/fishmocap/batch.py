@@ -105,6 +105,7 @@ class VideoResult:
     tail_beat_hz: float = math.nan
     seconds: float = math.nan
     worker_peak_rss_mb: float = math.nan
+    worker: str = ""
     error: str = ""
 
     @classmethod
@@ -221,6 +222,15 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
 
 
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except Exception:  # called outside a worker
+        return ""
+
+
 def _publish(msg: tuple[Any, ...]) -> None:
     with contextlib.suppress(Exception):  # no worker (called directly): no progress
         from distributed import get_worker
@@ -241,7 +251,7 @@ def process_video(
     Never raises for a bad video: the failure is the returned row's ``error``.
     """
     t0 = time.perf_counter()
-    res = VideoResult(video=video, name=name, status="failed")
+    res = VideoResult(video=video, name=name, status="failed", worker=_worker_address())
     final = Path(results_dir) / name
     if (final / DONE_MARKER).is_file():
         return _done_row(final, video, "skipped")
