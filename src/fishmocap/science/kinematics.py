@@ -362,6 +362,37 @@ def _extrema(x: np.ndarray, prominence: float, distance: int) -> tuple[np.ndarra
     return np.asarray(keep_i, dtype=np.int64), np.asarray(keep_s)
 
 
+def path_offset(points: np.ndarray, path: np.ndarray, reach: float) -> np.ndarray:
+    """Signed distance of ``points`` (N, K, 2) from the polyline ``path`` (N, 2).
+
+    For frame ``i`` only the part of the path within ``reach`` (arc length) of
+    ``path[i]`` is searched, so a loop of the path elsewhere is never the nearest.
+    Positive toward the path's left (its direction of travel; x right, y down).
+    """
+    n, k = points.shape[0], points.shape[1]
+    out = np.full((n, k), np.nan)
+    if n < 2:
+        return out
+    seg_a, seg_b = path[:-1], path[1:]
+    ab = seg_b - seg_a
+    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    s = np.concatenate([[0.0], np.cumsum(np.sqrt(ab2))])
+    lo = np.searchsorted(s, s - reach, side="left")
+    hi = np.searchsorted(s, s + reach, side="right")
+    for i in range(n):
+        j0, j1 = max(min(lo[i], n - 2), 0), max(min(hi[i], n - 1), lo[i] + 1)
+        a, d, d2 = seg_a[j0:j1], ab[j0:j1], ab2[j0:j1]
+        rel = points[i][:, None, :] - a[None]  # (K, S, 2)
+        t = np.clip(np.einsum("ksj,sj->ks", rel, d) / d2, 0.0, 1.0)
+        diff = rel - t[..., None] * d[None]
+        dist2 = np.einsum("ksj,ksj->ks", diff, diff)
+        best = np.argmin(dist2, axis=1)
+        dd = d[best]
+        cross = diff[np.arange(k), best, 0] * dd[:, 1] - diff[np.arange(k), best, 1] * dd[:, 0]
+        out[i] = np.sign(cross) * np.sqrt(dist2[np.arange(k), best])
+    return out
+
+
 # --------------------------------------------------------------------------- main
 
 
@@ -526,7 +557,13 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
         path_vel[a:b] = _savgol(path[a:b], win, 1, dt)
     path_speed = np.linalg.norm(path_vel, axis=1)
     left = np.stack([path_dir[:, 1], -path_dir[:, 0]], axis=1)  # the path's left (x right, y down)
+    # Resting: from the line through the centre along the heading; swimming: from the
+    # path curve itself (a turning fish's tail trails along the curve, not the tangent).
     lateral = np.einsum("npk,nk->np", mid - path[:, None, :], left)
+    for a, b in segs:
+        moving = np.flatnonzero(np.nan_to_num(path_speed[a:b]) > p.rest_speed * body_length)
+        if moving.size:
+            lateral[a + moving] = path_offset(mid[a:b], path[a:b], 1.2 * body_length)[moving]
 
     # Per-beat amplitudes: the fundamental of each cycle.
     B = len(cycles)

@@ -19,6 +19,7 @@ from ..motion import Motion, MotionFrame, SourceInfo
 from ..synth.body import FishShape, truth_pose
 from ..synth.fishvideo import _default_body_length
 from ..synth.swim import SwimParams, swim
+from .kinematics import path_offset
 
 __all__ = ["GeneratorSwim", "generator_swim", "fundamental_amplitude"]
 
@@ -36,7 +37,8 @@ class GeneratorSwim:
     heading : (N, 2) float
         Unit vector of the generator's heading (its direction of travel).
     tail_lateral : (N,) float
-        The tail tip's excursion from the path toward the path's left, px.
+        The tail tip's signed distance from the path (the curve ``path`` traces),
+        toward the path's left, px.
     body_length : float
         ``BL``, px.
     params : SwimParams
@@ -72,7 +74,7 @@ def generator_swim(
     frames: list[MotionFrame] = []
     path = np.empty((n, 2))
     heading = np.empty((n, 2))
-    tail_lat = np.empty(n)
+    tails = np.empty((n, 2))
     bodies = swim(
         streams[3], width=width, height=height, fps=float(fps), frames=n, body_length=bl, shape=shape, params=sp
     )
@@ -85,8 +87,11 @@ def generator_swim(
         h = np.array([np.cos(th), np.sin(th)])
         pose = truth_pose(body, u_num=u_num, l_num=l_num)
         path[i], heading[i] = pos, h
-        tail_lat[i] = float(np.dot(pose.tail - pos, [h[1], -h[0]]))
+        tails[i] = pose.tail
         frames.append(MotionFrame(index=i, time=i / float(fps), pose=pose))
+    # The distance from the generator's own path (the kinematics' definition, applied to
+    # the generator's exact path rather than to a low-passed centre).
+    tail_lat = path_offset(tails[:, None, :], path, 1.2 * bl)[:, 0]
     truth = Motion(
         source=SourceInfo(path="<generator>", width=width, height=height, fps=float(fps), frame_count=n),
         params={"u_num": u_num, "l_num": l_num, "synthetic": True, "seed": int(seed), "body_length": bl},
