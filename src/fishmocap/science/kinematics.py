@@ -147,7 +147,10 @@ class Kinematics:
         ``tail_angle_amplitude`` (deg), ``tail_amplitude`` (``unit``), ``side`` (+1 when
         the cycle starts on the left), and ``body_amplitude`` (B, P) along the midline.
     fin_beat_frequency : (2,) float
-        Left, right pectoral fin-beat frequency, Hz (NaN when no fin beats).
+        Left, right pectoral fin-beat frequency, Hz: the median period between the fin
+        angle's maxima. NaN when the fin does not beat, or when its angle jitters from
+        frame to frame like noise (second differences larger than first differences: a
+        fin the capture cannot follow).
     bouts : list of dict
         ``{"kind": "swim"|"rest", "start": s, "end": s}``.
     """
@@ -589,9 +592,21 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
         beats["body_amplitude"][j] = amp
         beats["tail_amplitude"][j] = amp[-1]
 
-    # Pectoral fin beats: maxima of each fin's (smoothed) angle.
+    # Pectoral fin beats: maxima of each fin's (smoothed) angle. Not where the angle
+    # jumps about more from frame to frame than it swings (fins too small or too blurred
+    # for the capture to follow): NaN there, rather than counting noise as beats.
     fin_freq = np.full(2, np.nan)
     for fi in range(2):
+        x_all = fin_angle[valid, fi]
+        if x_all.size < 9:
+            continue
+        swing = float(np.percentile(x_all, 95) - np.percentile(x_all, 5))
+        # A sampled sine's second differences are 2 pi f / fps times its first (< 1 up to
+        # fps / 6); white noise's are larger than its first differences.
+        d1 = float(np.median(np.abs(np.diff(x_all))))
+        d2 = float(np.median(np.abs(np.diff(x_all, 2))))
+        if swing < 2.0 * p.min_fin_amplitude or d2 > d1:
+            continue
         periods: list[float] = []
         for a, b in segs:
             x = fin_angle[a:b, fi]
