@@ -276,7 +276,8 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
     from .science.kinematics import KinematicsParams, kinematics_report
 
     kin, paths = kinematics_report(
-        args.motion, args.output, params=KinematicsParams(px_per_mm=args.px_per_mm), figures=args.figures
+        args.motion, args.output, params=KinematicsParams(px_per_mm=args.px_per_mm, fps=args.fps, smooth_window=args.smooth),
+        figures=args.figures,
     )
     s = kin.summary()
     u = kin.unit
@@ -458,6 +459,15 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("motion", help="motion file from `fishmocap capture`")
     k.add_argument("-o", "--output", required=True, help="report folder (created)")
     k.add_argument("--px-per-mm", type=_float_range(0.0, 1e6), help="source pixels per mm (lengths in mm)")
+    k.add_argument(
+        "--fps", type=_float_range(0.0, 1e6), help="the frame rate it was recorded at, if the file says otherwise"
+    )
+    k.add_argument(
+        "--smooth",
+        type=_float_range(0.0, 10.0),
+        default=0.1,
+        help="smoothing window, s (default 0.1; under a third of a tail beat, e.g. 0.01 for larvae)",
+    )
     k.add_argument("--no-figures", dest="figures", action="store_false", help="tables only (no matplotlib)")
     k.set_defaults(func=cmd_kinematics)
 

@@ -53,13 +53,18 @@ class KinematicsParams:
     ----------
     px_per_mm : float or None
         Source pixels per millimetre; lengths are then reported in mm (else px).
+    fps : float or None
+        The frame rate the video was *recorded* at, when its file says otherwise (a
+        high-speed camera's clip played back at 30 fps); times become ``index / fps``.
     min_confidence : float
         Frames whose capture confidence is below this are treated as untracked.
     max_gap : float
         Longest gap of untracked frames that is interpolated, s.
     smooth_window : float
-        Savitzky–Golay window for the derivatives (velocity, acceleration, turning
-        rate), s; at least 5 frames.
+        Savitzky–Golay window (cubic) for the derivatives (velocity, acceleration,
+        turning rate) and for the tail angle the beats are found on, s; at least 5
+        frames. Keep it under about a third of the shortest tail-beat period (the default
+        suits adult fish; larvae at 1000 fps beat at 30-100 Hz: ~0.01 s).
     min_beat_amplitude : float
         Smallest tail-angle amplitude that counts as a beat, degrees (the extrema's
         prominence must be at least twice this).
@@ -75,6 +80,7 @@ class KinematicsParams:
     """
 
     px_per_mm: float | None = None
+    fps: float | None = None
     min_confidence: float = 0.5
     max_gap: float = 0.1
     smooth_window: float = 0.1
@@ -85,8 +91,10 @@ class KinematicsParams:
     min_fin_amplitude: float = 3.0
 
     def __post_init__(self) -> None:
-        if self.px_per_mm is not None and not (math.isfinite(self.px_per_mm) and self.px_per_mm > 0):
-            raise FishmocapError(f"px_per_mm: expected a positive number, got {self.px_per_mm!r}")
+        for name in ("px_per_mm", "fps"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise FishmocapError(f"{name}: expected a positive number, got {v!r}")
         if not 0.0 <= self.min_confidence <= 1.0:
             raise FishmocapError(f"min_confidence: expected 0..1, got {self.min_confidence!r}")
         for name in ("max_gap", "smooth_window", "max_beat_period", "min_bout"):
@@ -419,7 +427,7 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
     """
     p = params or KinematicsParams()
     frames = motion.frames
-    fps = float(motion.source.fps)
+    fps = float(p.fps or motion.source.fps)
     if not frames:
         raise FishmocapError("kinematics: the motion has no frames")
     if not (math.isfinite(fps) and fps > 0):
@@ -508,7 +516,7 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
     win = max(5, int(round(p.smooth_window * fps)) | 1)
     for a, b in segs:
         velocity[a:b] = _savgol(center[a:b], win, 1, dt)
-        smooth_tail[a:b] = _savgol(tail_angle[a:b], 5, 0, dt) if b - a >= 5 else tail_angle[a:b]
+        smooth_tail[a:b] = _savgol(tail_angle[a:b], win, 0, dt) if b - a >= 5 else tail_angle[a:b]
     speed = np.linalg.norm(velocity, axis=1)
     for a, b in segs:
         speed_acc[a:b] = _savgol(speed[a:b], win, 1, dt)
@@ -625,7 +633,12 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
     active |= np.nan_to_num(path_speed) > p.rest_speed * body_length
     for _, t0, t2, _ in cycles:
         active[int(t0 * fps) : int(math.ceil(t2 * fps)) + 1] = True
-    t_first = float(frames[0].time)
+    times = (
+        np.array([f.index for f in frames], dtype=np.float64) / fps
+        if p.fps
+        else np.array([f.time for f in frames], dtype=np.float64)
+    )
+    t_first = float(times[0])
     bouts = _bouts(active, valid, segs, fps, p.min_bout, t_first)
     beats["start"] = beats["start"] + t_first
     beats["end"] = beats["end"] + t_first
@@ -635,7 +648,7 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
         fps=fps,
         body_length=body_length,
         frame=np.array([f.index for f in frames], dtype=np.int64),
-        time=np.array([f.time for f in frames], dtype=np.float64),
+        time=times,
         valid=valid,
         interpolated=interpolated,
         confidence=conf,
