@@ -53,12 +53,18 @@ def main(argv: list[str] | None = None) -> int:
         vids.mkdir()
         t0 = time.perf_counter()
         for i in range(a.videos):
-            generate_fish_video(vids / f"fish{i:02d}.mp4", width=w, height=h, fps=a.fps, seconds=a.seconds, seed=i)
-        print(f"generated {a.videos} videos of {a.seconds:g} s at {w}x{h} in {time.perf_counter() - t0:.1f} s")
+            generate_fish_video(
+                vids / f"fish{i:02d}.mp4", width=w, height=h, fps=a.fps, seconds=a.seconds, seed=i
+            )
+        print(
+            f"generated {a.videos} videos of {a.seconds:g} s at {w}x{h} in {time.perf_counter() - t0:.1f} s"
+        )
         frames = a.videos * round(a.seconds * a.fps)
 
         # 1. throughput with 1 and 2 workers
-        print(f"\n{'workers':>7} {'wall s':>7} {'videos/min':>10} {'frames/s':>9} {'speed-up':>8} {'peak RSS/worker MB':>18}")
+        print(
+            f"\n{'workers':>7} {'wall s':>7} {'videos/min':>10} {'frames/s':>9} {'speed-up':>8} {'peak RSS/worker MB':>18}"
+        )
         base = None
         for n in (1, 2):
             t0 = time.perf_counter()
@@ -67,27 +73,37 @@ def main(argv: list[str] | None = None) -> int:
             assert rep.ok, rep.text()
             base = base or dt
             rss = max(r.worker_peak_rss_mb for r in rep.results)
-            print(f"{n:>7} {dt:>7.1f} {60 * a.videos / dt:>10.2f} {frames / dt:>9.1f} {base / dt:>8.2f} {rss:>18.0f}")
+            print(
+                f"{n:>7} {dt:>7.1f} {60 * a.videos / dt:>10.2f} {frames / dt:>9.1f} {base / dt:>8.2f} {rss:>18.0f}"
+            )
 
         # 2. memory per worker against the video's length
         if not a.skip_memory:
-            print(f"\n{'video s':>7} {'frames':>6} {'peak RSS MB':>11} {'motion file MB':>14} {'capture s':>9}")
+            print(
+                f"\n{'video s':>7} {'frames':>6} {'peak RSS MB':>11} {'motion file MB':>14} {'capture s':>9}"
+            )
             for sec in a.memory_seconds:
                 mv = root / f"long{int(sec)}"
                 mv.mkdir()
-                generate_fish_video(mv / f"long{int(sec)}.mp4", width=w, height=h, fps=a.fps, seconds=sec, seed=99)
+                generate_fish_video(
+                    mv / f"long{int(sec)}.mp4", width=w, height=h, fps=a.fps, seconds=sec, seed=99
+                )
                 rep = run_batch(str(mv / "*.mp4"), root / f"mem-{int(sec)}", workers=1, progress=False)
                 r = rep.results[0]
                 assert r.status == "done", r
                 size = (root / f"mem-{int(sec)}" / r.name / "fish.motion.json").stat().st_size / 2**20
-                print(f"{sec:>7g} {r.frames:>6} {r.worker_peak_rss_mb:>11.0f} {size:>14.2f} {r.seconds:>9.1f}")
+                print(
+                    f"{sec:>7g} {r.frames:>6} {r.worker_peak_rss_mb:>11.0f} {size:>14.2f} {r.seconds:>9.1f}"
+                )
 
         # 3. killed in the middle, then resumed
         if not a.skip_kill:
             out = root / "results-kill"
             cmd = [sys.executable, "-m", "fishmocap", "batch", str(vids / "*.mp4"), "-o", str(out), "--workers", "1",
                    "--no-progress"]  # fmt: skip
-            proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            proc = subprocess.Popen(
+                cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
             want = max(1, a.videos // 3)
             deadline = time.monotonic() + 600
             while time.monotonic() < deadline and len(list(out.glob("*/done.json"))) < want:

@@ -42,7 +42,10 @@ def errors(kin, g, sp: SwimParams, fps: float) -> dict[str, float]:  # type: ign
     f_true = sp.tail_beat_hz[0]
     t = np.arange(len(g.tail_lateral)) / fps
     truth = np.array(
-        [fundamental_amplitude(t, g.tail_lateral, s, e, f_true) for s, e in zip(kin.beats["start"], kin.beats["end"])]
+        [
+            fundamental_amplitude(t, g.tail_lateral, s, e, f_true)
+            for s, e in zip(kin.beats["start"], kin.beats["end"], strict=True)
+        ]
     )
     ok = np.isfinite(kin.beats["tail_amplitude"]) & (truth > 0)
     f = float(np.median(kin.beats["frequency"])) if kin.n_beats else float("nan")
@@ -53,7 +56,9 @@ def errors(kin, g, sp: SwimParams, fps: float) -> dict[str, float]:  # type: ign
         "f": f,
         "f_err": abs(f - f_true) / f_true,
         "amp_true": float(np.median(truth[ok])) / g.body_length if ok.any() else float("nan"),
-        "amp": float(np.median(kin.beats["tail_amplitude"][ok])) / g.body_length if ok.any() else float("nan"),
+        "amp": float(np.median(kin.beats["tail_amplitude"][ok])) / g.body_length
+        if ok.any()
+        else float("nan"),
         "amp_err": abs(float(np.median(ratio)) - 1.0) if ok.any() else float("nan"),
         "fin_err": float(np.max(np.abs(kin.fin_beat_frequency - sp.fin_hz[0]) / sp.fin_hz[0])),
     }
@@ -84,10 +89,12 @@ def main(argv: list[str] | None = None) -> int:
                     t0 = time.perf_counter()
                     video = generate_fish_video(Path(tmp) / f"{name}{seed}.mp4", width=w, height=h, fps=a.fps,
                                                 seconds=a.seconds, seed=seed, swim_params=sp)  # fmt: skip
-                    gv = generator_swim(seed=seed, seconds=a.seconds, fps=a.fps, width=w, height=h, swim_params=sp)
+                    gv = generator_swim(
+                        seed=seed, seconds=a.seconds, fps=a.fps, width=w, height=h, swim_params=sp
+                    )
                     same = all(
                         np.allclose(x.pose.medial_axis, y.pose.medial_axis)
-                        for x, y in zip(video.truth.frames, gv.truth.frames)
+                        for x, y in zip(video.truth.frames, gv.truth.frames, strict=True)
                     )
                     if not same:
                         print("the generator replay differs from the video's truth", file=sys.stderr)

@@ -26,7 +26,9 @@ def batch_run(tmp_path_factory):  # type: ignore[no-untyped-def]
     vids.mkdir()
     truth = {}
     for seed in (1, 2):
-        v = generate_fish_video(vids / f"fish{seed}.mp4", width=192, height=144, fps=FPS, seconds=SECONDS, seed=seed)
+        v = generate_fish_video(
+            vids / f"fish{seed}.mp4", width=192, height=144, fps=FPS, seconds=SECONDS, seed=seed
+        )
         truth[f"fish{seed}"] = v
     (vids / "broken.mp4").write_bytes(b"this is not a video\n" * 10)
     # fish2 is tracked from a point on it (its first truth centre).
@@ -34,9 +36,7 @@ def batch_run(tmp_path_factory):  # type: ignore[no-untyped-def]
     sel = root / "select.csv"
     sel.write_text(f"video,x,y\nfish2.mp4,{c[0]:.1f},{c[1]:.1f}\n")
     out = root / "results"
-    report = run_batch(
-        str(vids / "*.mp4"), out, BatchOptions(select_csv=str(sel)), workers=2, progress=False
-    )
+    report = run_batch(str(vids / "*.mp4"), out, BatchOptions(select_csv=str(sel)), workers=2, progress=False)
     return root, vids, out, report, truth
 
 
@@ -89,7 +89,9 @@ def test_joins_an_existing_cluster(batch_run, tmp_path) -> None:  # type: ignore
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        rep = run_batch(str(vids / "fish1.mp4"), tmp_path / "r", scheduler=cluster.scheduler_address, progress=False)
+        rep = run_batch(
+            str(vids / "fish1.mp4"), tmp_path / "r", scheduler=cluster.scheduler_address, progress=False
+        )
         assert rep.ok and rep.results[0].status == "done"
         assert (tmp_path / "r" / "fish1" / "done.json").is_file()
         # The work ran on that cluster's worker.
@@ -99,7 +101,9 @@ def test_joins_an_existing_cluster(batch_run, tmp_path) -> None:  # type: ignore
 def test_export_in_batch(batch_run, tmp_path) -> None:  # type: ignore[no-untyped-def]
     pytest.importorskip("fishmocap.science.export")
     root, vids, out, report, truth = batch_run
-    rep = run_batch(str(vids / "fish1.mp4"), tmp_path / "r", BatchOptions(exports=("csv",)), workers=1, progress=False)
+    rep = run_batch(
+        str(vids / "fish1.mp4"), tmp_path / "r", BatchOptions(exports=("csv",)), workers=1, progress=False
+    )
     assert rep.ok
     assert (tmp_path / "r" / "fish1" / "motion.csv").stat().st_size > 0
 
@@ -120,3 +124,29 @@ def test_bad_glob_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-unty
     err = capsys.readouterr().err.strip()
     assert err.startswith("fishmocap: error:") and "matches no file" in err
     assert not (tmp_path / "r").exists()
+
+
+def test_task_writes_kinematics_and_retargeted_model(batch_run, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # The worker's task itself (no cluster): a model and the kinematics report.
+    pytest.importorskip("matplotlib")
+    from importlib import resources
+
+    from fishmocap.batch import process_video
+    from fishmocap.workflows import model_to_files
+
+    root, vids, out, report, truth = batch_run
+    pic = resources.files("fishmocap") / "data" / "cartoon_fish.png"
+    with resources.as_file(pic) as p:
+        model_to_files(p, tmp_path / "cartoon.fishmodel", density=0.3)
+    opts = BatchOptions(models=(str(tmp_path / "cartoon.fishmodel"),), kinematics=True, px_per_mm=2.0)
+    r = process_video(str(vids / "fish1.mp4"), str(tmp_path), "fish1", opts)
+    assert r.status == "done", r.error
+    folder = tmp_path / "fish1"
+    assert (folder / "cartoon.mp4").stat().st_size > 1000
+    assert (folder / "kinematics" / "summary.png").is_file()
+    s = json.loads((folder / "kinematics" / "summary.json").read_text())
+    assert s["unit"] == "mm" and r.speed_unit == "mm/s"
+    assert r.mean_speed == pytest.approx(s["mean_path_speed_mm_per_s"])
+    assert json.loads((folder / "done.json").read_text())["status"] == "done"
+    # A second call finds it done and does nothing.
+    assert process_video(str(vids / "fish1.mp4"), str(tmp_path), "fish1", opts).status == "skipped"

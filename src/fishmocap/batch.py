@@ -111,7 +111,8 @@ class VideoResult:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> VideoResult:
         names = {f.name for f in fields(cls)}
-        return cls(**{k: (math.nan if v is None else v) for k, v in d.items() if k in names})
+        kw: dict[str, Any] = {k: (math.nan if v is None else v) for k, v in d.items() if k in names}
+        return cls(**kw)
 
 
 @dataclass
@@ -179,13 +180,17 @@ def load_select_csv(path: str | os.PathLike[str]) -> dict[str, tuple[float, floa
             if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
                 continue
             if len(row) != 3:
-                raise FormatError(f"select file {p}, line {lineno}: expected video,x,y, got {len(row)} fields")
+                raise FormatError(
+                    f"select file {p}, line {lineno}: expected video,x,y, got {len(row)} fields"
+                )
             try:
                 x, y = float(row[1]), float(row[2])
             except ValueError:
                 if lineno == 1:
                     continue  # a header
-                raise FormatError(f"select file {p}, line {lineno}: x,y must be numbers, got {row[1:]!r}") from None
+                raise FormatError(
+                    f"select file {p}, line {lineno}: x,y must be numbers, got {row[1:]!r}"
+                ) from None
             out[row[0].strip()] = (x, y)
     return out
 
@@ -270,10 +275,12 @@ def process_video(
         from .science.kinematics import KinematicsParams, compute_kinematics, kinematics_report
 
         kp = KinematicsParams(px_per_mm=options.px_per_mm)
+        kin: Any = None
         if options.kinematics:
             kin, _ = kinematics_report(motion, stage / "kinematics", params=kp, title=video)
         else:
-            kin = compute_kinematics(motion, kp) if motion.tracked_frames else None
+            if motion.tracked_frames:
+                kin = compute_kinematics(motion, kp)
         if kin is not None:
             s = kin.summary()
             res.speed_unit = f"{kin.unit}/s"
@@ -283,7 +290,9 @@ def process_video(
             from .workflows import retarget_to_file
 
             for model in options.models:
-                retarget_to_file(stage / MOTION_NAME, model, stage / f"{Path(model).stem}.mp4", progress=False)
+                retarget_to_file(
+                    stage / MOTION_NAME, model, stage / f"{Path(model).stem}.mp4", progress=False
+                )
         res.status = "done"
         res.seconds = time.perf_counter() - t0
         res.worker_peak_rss_mb = _peak_rss_mb()
@@ -367,7 +376,9 @@ def _require_distributed() -> Any:
     try:
         import distributed
     except ImportError:
-        raise MissingDependencyError("batch runs need Dask distributed: pip install 'fishmocap[batch]'") from None
+        raise MissingDependencyError(
+            "batch runs need Dask distributed: pip install 'fishmocap[batch]'"
+        ) from None
     return distributed
 
 
@@ -450,7 +461,9 @@ def run_batch(
 
     from tqdm import tqdm
 
-    overall = tqdm(total=len(vids), initial=len(rows), desc="videos", unit="video", disable=not progress, position=0)
+    overall = tqdm(
+        total=len(vids), initial=len(rows), desc="videos", unit="video", disable=not progress, position=0
+    )
     bars: dict[str, Any] = {}
     lock = threading.Lock()
 

@@ -276,7 +276,9 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
     from .science.kinematics import KinematicsParams, kinematics_report
 
     kin, paths = kinematics_report(
-        args.motion, args.output, params=KinematicsParams(px_per_mm=args.px_per_mm, fps=args.fps, smooth_window=args.smooth),
+        args.motion,
+        args.output,
+        params=KinematicsParams(px_per_mm=args.px_per_mm, fps=args.fps, smooth_window=args.smooth),
         figures=args.figures,
     )
     s = kin.summary()

@@ -26,13 +26,18 @@ TURNS = SwimParams(tail_beat_hz=(2.5, 2.5), fin_hz=(1.0, 1.0), speed_variation=0
 
 def _swim(seed: int, params: SwimParams, seconds: float = 6.0):  # type: ignore[no-untyped-def]
     # A big empty frame: no wall ever makes the generator slow down or turn back.
-    return generator_swim(seed=seed, seconds=seconds, fps=FPS, width=4000, height=4000, body_length=100, swim_params=params)
+    return generator_swim(
+        seed=seed, seconds=seconds, fps=FPS, width=4000, height=4000, body_length=100, swim_params=params
+    )
 
 
 def _truth_amplitudes(g, kin, freq: float) -> np.ndarray:  # type: ignore[no-untyped-def]
     t = np.arange(len(g.tail_lateral)) / FPS
     return np.array(
-        [fundamental_amplitude(t, g.tail_lateral, s, e, freq) for s, e in zip(kin.beats["start"], kin.beats["end"])]
+        [
+            fundamental_amplitude(t, g.tail_lateral, s, e, freq)
+            for s, e in zip(kin.beats["start"], kin.beats["end"], strict=True)
+        ]
     )
 
 
@@ -76,7 +81,9 @@ def test_sign_and_size_of_a_uniform_bend(bend: float) -> None:
     # A fish bent into an arc of curvature bend/BL, positive toward its left.
     _, pose = render_fish_picture(size=512, seed=3, bend=bend, angle=30.0)
     frames = [MotionFrame(index=i, time=i / FPS, pose=pose) for i in range(10)]
-    motion = Motion(source=SourceInfo("<arc>", 512, 512, FPS, 10), params={"u_num": 3, "l_num": 15}, frames=frames)
+    motion = Motion(
+        source=SourceInfo("<arc>", 512, 512, FPS, 10), params={"u_num": 3, "l_num": 15}, frames=frames
+    )
     kin = compute_kinematics(motion)
     c = np.nanmedian(kin.curvature * kin.body_length, axis=0)
     assert np.all(np.sign(c) == np.sign(bend))
@@ -133,8 +140,12 @@ def test_swim_and_rest_bouts() -> None:
     g = _swim(6, STRAIGHT, seconds=2.0)
     still = g.truth.frames[-1].pose
     n = len(g.truth.frames)
-    frames = list(g.truth.frames) + [MotionFrame(index=n + i, time=(n + i) / FPS, pose=still) for i in range(60)]
-    motion = Motion(source=replace(g.truth.source, frame_count=len(frames)), params=g.truth.params, frames=frames)
+    frames = list(g.truth.frames) + [
+        MotionFrame(index=n + i, time=(n + i) / FPS, pose=still) for i in range(60)
+    ]
+    motion = Motion(
+        source=replace(g.truth.source, frame_count=len(frames)), params=g.truth.params, frames=frames
+    )
     kin = compute_kinematics(motion)
     kinds = [b["kind"] for b in kin.bouts]
     assert kinds == ["swim", "rest"]
@@ -154,10 +165,14 @@ def test_report_files_and_cli(tmp_path) -> None:  # type: ignore[no-untyped-def]
     for name in ("per_frame.csv", "beats.csv", "bouts.csv", "summary.json", "summary.csv", "trajectory.png",
                  "tail_angle.png", "curvature.png", "summary.png", "summary.pdf"):  # fmt: skip
         assert (out / name).stat().st_size > 100 or name == "bouts.csv", name
-    assert (out / "summary.png").read_bytes()[:4] == b"\x89PNG" and (out / "summary.pdf").read_bytes()[:4] == b"%PDF"
+    assert (out / "summary.png").read_bytes()[:4] == b"\x89PNG" and (out / "summary.pdf").read_bytes()[
+        :4
+    ] == b"%PDF"
     rows = list(csv.DictReader((out / "per_frame.csv").open()))
     assert len(rows) == len(g.truth.frames)
-    assert {"time_s", "speed_mm_per_s", "tail_angle_deg", "curvature_1_per_mm", "fin_angle_left_deg"} <= set(rows[0])
+    assert {"time_s", "speed_mm_per_s", "tail_angle_deg", "curvature_1_per_mm", "fin_angle_left_deg"} <= set(
+        rows[0]
+    )
     beats = list(csv.DictReader((out / "beats.csv").open()))
     assert abs(np.median([float(b["frequency_hz"]) for b in beats]) - 3.0) < 0.06
     s = json.loads((out / "summary.json").read_text())
@@ -192,10 +207,14 @@ def test_import_needs_no_optional_extras() -> None:
         "        if name.split('.')[0] in ('dask', 'distributed', 'matplotlib', 'xarray'):\n"
         "            raise ImportError(name)\n"
         "sys.meta_path.insert(0, Block())\n"
-        "import fishmocap, fishmocap.cli, fishmocap.batch, fishmocap.science.kinematics, fishmocap.science.plots\n"
+        "import fishmocap, fishmocap.cli, fishmocap.batch\n"
+        "import fishmocap.science.kinematics, fishmocap.science.plots\n"
         "from fishmocap.cli import main\n"
         "sys.exit(main(['batch', 'x.mp4', '-o', 'out-never-made']))\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stderr
-    assert r.stderr.strip() == "fishmocap: error: batch runs need Dask distributed: pip install 'fishmocap[batch]'"
+    assert (
+        r.stderr.strip()
+        == "fishmocap: error: batch runs need Dask distributed: pip install 'fishmocap[batch]'"
+    )

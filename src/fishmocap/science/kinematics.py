@@ -222,7 +222,9 @@ class Kinematics:
             f"mean_speed_{u}_per_s": mean(self.speed),
             f"mean_path_speed_{u}_per_s": mean(self.path_speed),
             "mean_speed_bl_per_s": mean(self.path_speed) / self.body_length,
-            f"max_speed_{u}_per_s": float(np.nanmax(self.speed)) if np.isfinite(self.speed).any() else float("nan"),
+            f"max_speed_{u}_per_s": float(np.nanmax(self.speed))
+            if np.isfinite(self.speed).any()
+            else float("nan"),
             "mean_abs_turning_rate_deg_per_s": mean(np.abs(self.turning_rate)),
             "tail_beats": self.n_beats,
             "tail_beat_frequency_hz": med(b["frequency"]),
@@ -442,7 +444,7 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
     P = first.u_num + first.l_num + 3
 
     conf = np.array([f.confidence for f in frames], dtype=np.float64)
-    good = np.array([f.pose is not None and f.confidence >= p.min_confidence for f in frames])
+    good = np.array([f.pose is not None and float(f.confidence or 0.0) >= p.min_confidence for f in frames])
     mid = np.full((N, P, 2), np.nan)
     fins = np.full((N, 2, 2), np.nan)  # left/right fin tip
     bases = np.full((N, 2, 2), np.nan)  # left/right fin base: middle of its junctions
@@ -451,7 +453,9 @@ def compute_kinematics(motion: Motion, params: KinematicsParams | None = None) -
             pose = f.pose
             pts = midline_points(pose)
             if pts.shape[0] != P:
-                raise FishmocapError(f"kinematics: frame {f.index} has {pts.shape[0]} midline points, expected {P}")
+                raise FishmocapError(
+                    f"kinematics: frame {f.index} has {pts.shape[0]} midline points, expected {P}"
+                )
             mid[i] = pts
             fins[i, 0], fins[i, 1] = pose.l_fin, pose.r_fin
             bases[i, 0] = 0.5 * (pose.jun_tl + pose.jun_bl)
@@ -750,9 +754,10 @@ def per_frame_table(kin: Kinematics) -> tuple[list[str], list[list[Any]]]:
         rows.append(
             [
                 int(kin.frame[i]), _g(kin.time[i]), int(kin.valid[i]), int(kin.interpolated[i]),
-                _g(kin.confidence[i]), _g(kin.position[i, 0]), _g(kin.position[i, 1]), _g(kin.speed[i]),
-                _g(kin.path_speed[i]), _g(kin.acceleration[i]), _g(kin.heading[i]), _g(kin.turning_rate[i]),
-                _g(kin.tail_angle[i]), _g(kin.lateral[i, -1]), _g(kin.fin_angle[i, 0]), _g(kin.fin_angle[i, 1]),
+                _g(kin.confidence[i]), _g(kin.position[i, 0]), _g(kin.position[i, 1]),
+                _g(kin.speed[i]), _g(kin.path_speed[i]), _g(kin.acceleration[i]), _g(kin.heading[i]),
+                _g(kin.turning_rate[i]), _g(kin.tail_angle[i]), _g(kin.lateral[i, -1]),
+                _g(kin.fin_angle[i, 0]), _g(kin.fin_angle[i, 1]),
                 bout[i],
                 *[_g(v) for v in kin.segment_angle[i]],
                 *[_g(v) for v in kin.curvature[i]],
@@ -779,11 +784,12 @@ def write_tables(kin: Kinematics, outdir: str | Any) -> dict[str, Any]:
     write_text_atomic(paths["per_frame"], _csv_text(header, rows))
     b = kin.beats
     P = kin.lateral.shape[1]
-    bh = ["beat", "start_s", "end_s", "frequency_hz", "side", "tail_angle_amplitude_deg", f"tail_amplitude_{u}",
-          "tail_amplitude_bl", *[f"amplitude_{i}_{u}" for i in range(P)]]  # fmt: skip
+    bh = ["beat", "start_s", "end_s", "frequency_hz", "side", "tail_angle_amplitude_deg",
+          f"tail_amplitude_{u}", "tail_amplitude_bl", *[f"amplitude_{i}_{u}" for i in range(P)]]  # fmt: skip
     brows = [
-        [j, _g(b["start"][j]), _g(b["end"][j]), _g(b["frequency"][j]), "left" if b["side"][j] > 0 else "right",
-         _g(b["tail_angle_amplitude"][j]), _g(b["tail_amplitude"][j]), _g(b["tail_amplitude"][j] / kin.body_length),
+        [j, _g(b["start"][j]), _g(b["end"][j]), _g(b["frequency"][j]),
+         "left" if b["side"][j] > 0 else "right", _g(b["tail_angle_amplitude"][j]),
+         _g(b["tail_amplitude"][j]), _g(b["tail_amplitude"][j] / kin.body_length),
          *[_g(v) for v in b["body_amplitude"][j]]]
         for j in range(kin.n_beats)
     ]  # fmt: skip
@@ -794,7 +800,10 @@ def write_tables(kin: Kinematics, outdir: str | Any) -> dict[str, Any]:
         paths["bouts"],
         _csv_text(
             ["bout", "kind", "start_s", "end_s", "duration_s"],
-            [[j, x["kind"], _g(x["start"]), _g(x["end"]), _g(x["end"] - x["start"])] for j, x in enumerate(kin.bouts)],
+            [
+                [j, x["kind"], _g(x["start"]), _g(x["end"]), _g(x["end"] - x["start"])]
+                for j, x in enumerate(kin.bouts)
+            ],
         ),
     )
     s = kin.summary()
@@ -804,7 +813,9 @@ def write_tables(kin: Kinematics, outdir: str | Any) -> dict[str, Any]:
     write_text_atomic(paths["summary_json"], json.dumps(s, indent=1) + "\n")
     flat = {k: v for k, v in s.items() if not isinstance(v, (list, dict))}
     paths["summary_csv"] = out / "summary.csv"
-    write_text_atomic(paths["summary_csv"], _csv_text(list(flat), [[("" if v is None else v) for v in flat.values()]]))
+    write_text_atomic(
+        paths["summary_csv"], _csv_text(list(flat), [[("" if v is None else v) for v in flat.values()]])
+    )
     return paths
 
 

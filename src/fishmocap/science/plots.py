@@ -105,7 +105,9 @@ def plot_curvature(kin: Kinematics, ax: Any) -> Any:
     extent_t = (t[0] - 0.5 * dt, t[-1] + 0.5 * dt)
     edges = np.concatenate([[0.0], 0.5 * (arc[1:] + arc[:-1]), [1.0]])
     tt = np.concatenate([[extent_t[0]], 0.5 * (t[1:] + t[:-1]), [extent_t[1]]])
-    m = ax.pcolormesh(tt, edges, np.ma.masked_invalid(c.T), cmap="RdBu_r", vmin=-lim, vmax=lim, shading="flat")
+    m = ax.pcolormesh(
+        tt, edges, np.ma.masked_invalid(c.T), cmap="RdBu_r", vmin=-lim, vmax=lim, shading="flat"
+    )
     ax.set_ylim(1.0, 0.0)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position along the body (head 0 → tail 1)")
@@ -142,14 +144,19 @@ def summary_figure(kin: Kinematics, *, title: str | None = None) -> Any:
     def f(v: Any, fmt: str) -> str:
         return "–" if v is None else format(v, fmt)
 
+    bl = s[f"body_length_{u}"]
+    speed = s[f"mean_path_speed_{u}_per_s"]
+    tail = s[f"tail_amplitude_{u}"]
+    fins = f"{f(s['fin_beat_frequency_left_hz'], '.2f')} / {f(s['fin_beat_frequency_right_hz'], '.2f')}"
     text = (
-        f"{s['frames']} frames, {s['duration_s']:.2f} s at {s['fps']:.4g} fps, tracked {100 * s['tracked_fraction']:.1f} %\n"
-        f"body length {f(s[f'body_length_{u}'], '.1f')} {u}; mean speed {f(s[f'mean_path_speed_{u}_per_s'], '.1f')} {u}/s "
+        f"{s['frames']} frames, {s['duration_s']:.2f} s at {s['fps']:.4g} fps, "
+        f"tracked {100 * s['tracked_fraction']:.1f} %\n"
+        f"body length {f(bl, '.1f')} {u}; mean speed {f(speed, '.1f')} {u}/s "
         f"({f(s['mean_speed_bl_per_s'], '.2f')} BL/s)\n"
-        f"{s['tail_beats']} tail beats: {f(s['tail_beat_frequency_hz'], '.2f')} Hz, tail {f(s[f'tail_amplitude_{u}'], '.2f')} {u} "
+        f"{s['tail_beats']} tail beats: {f(s['tail_beat_frequency_hz'], '.2f')} Hz, "
+        f"tail {f(tail, '.2f')} {u} "
         f"({f(s['tail_amplitude_bl'], '.3f')} BL), {f(s['tail_angle_amplitude_deg'], '.1f')}°\n"
-        f"fin beats L/R {f(s['fin_beat_frequency_left_hz'], '.2f')} / {f(s['fin_beat_frequency_right_hz'], '.2f')} Hz; "
-        f"bouts: {s['swim_bouts']} swim, {s['rest_bouts']} rest"
+        f"fin beats L/R {fins} Hz; bouts: {s['swim_bouts']} swim, {s['rest_bouts']} rest"
     )
     ax.set_title("tail-beat amplitude along the body (median)")
     fig.suptitle((title + "\n" if title else "") + text, fontsize=9, ha="left", x=0.01)
@@ -162,7 +169,9 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def save_figures(kin: Kinematics, outdir: str | os.PathLike[str], *, title: str | None = None) -> dict[str, Path]:
+def save_figures(
+    kin: Kinematics, outdir: str | os.PathLike[str], *, title: str | None = None
+) -> dict[str, Path]:
     """Write the figures into ``outdir`` (created); returns their paths by name."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)

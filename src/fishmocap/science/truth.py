@@ -76,7 +76,14 @@ def generator_swim(
     heading = np.empty((n, 2))
     tails = np.empty((n, 2))
     bodies = swim(
-        streams[3], width=width, height=height, fps=float(fps), frames=n, body_length=bl, shape=shape, params=sp
+        streams[3],
+        width=width,
+        height=height,
+        fps=float(fps),
+        frames=n,
+        body_length=bl,
+        shape=shape,
+        params=sp,
     )
     for i, body in enumerate(bodies):
         ml = body.midline
@@ -97,7 +104,9 @@ def generator_swim(
         params={"u_num": u_num, "l_num": l_num, "synthetic": True, "seed": int(seed), "body_length": bl},
         frames=frames,
     )
-    return GeneratorSwim(truth=truth, path=path, heading=heading, tail_lateral=tail_lat, body_length=bl, params=sp)
+    return GeneratorSwim(
+        truth=truth, path=path, heading=heading, tail_lateral=tail_lat, body_length=bl, params=sp
+    )
 
 
 def fundamental_amplitude(t: np.ndarray, y: np.ndarray, start: float, end: float, freq: float) -> float:
