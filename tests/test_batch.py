@@ -126,7 +126,7 @@ def test_bad_glob_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-unty
     assert not (tmp_path / "r").exists()
 
 
-def test_task_writes_kinematics_and_retargeted_model(batch_run, tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_task_writes_kinematics_and_retargeted_model(tmp_path) -> None:  # type: ignore[no-untyped-def]
     # The worker's task itself (no cluster): a model and the kinematics report.
     pytest.importorskip("matplotlib")
     from importlib import resources
@@ -134,12 +134,12 @@ def test_task_writes_kinematics_and_retargeted_model(batch_run, tmp_path) -> Non
     from fishmocap.batch import process_video
     from fishmocap.workflows import model_to_files
 
-    root, vids, out, report, truth = batch_run
+    video = generate_fish_video(tmp_path / "short.mp4", width=192, height=144, fps=FPS, seconds=0.7, seed=3)
     pic = resources.files("fishmocap") / "data" / "cartoon_fish.png"
     with resources.as_file(pic) as p:
         model_to_files(p, tmp_path / "cartoon.fishmodel", density=0.3)
     opts = BatchOptions(models=(str(tmp_path / "cartoon.fishmodel"),), kinematics=True, px_per_mm=2.0)
-    r = process_video(str(vids / "fish1.mp4"), str(tmp_path), "fish1", opts)
+    r = process_video(str(video.path), str(tmp_path), "fish1", opts)
     assert r.status == "done", r.error
     folder = tmp_path / "fish1"
     assert (folder / "cartoon.mp4").stat().st_size > 1000
@@ -149,4 +149,4 @@ def test_task_writes_kinematics_and_retargeted_model(batch_run, tmp_path) -> Non
     assert r.mean_speed == pytest.approx(s["mean_path_speed_mm_per_s"])
     assert json.loads((folder / "done.json").read_text())["status"] == "done"
     # A second call finds it done and does nothing.
-    assert process_video(str(vids / "fish1.mp4"), str(tmp_path), "fish1", opts).status == "skipped"
+    assert process_video(str(video.path), str(tmp_path), "fish1", opts).status == "skipped"
