@@ -40,6 +40,15 @@ def batch_run(tmp_path_factory):  # type: ignore[no-untyped-def]
     return root, vids, out, report, truth
 
 
+@pytest.fixture(scope="module")
+def cluster():  # type: ignore[no-untyped-def]
+    """An existing cluster to join (one in-process worker: no process start-up)."""
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as c:
+        yield c
+
+
 def test_every_video_in_the_summary(batch_run) -> None:  # type: ignore[no-untyped-def]
     root, vids, out, report, truth = batch_run
     assert not report.ok  # one failed: the CLI exits 1
@@ -66,7 +75,7 @@ def test_every_video_in_the_summary(batch_run) -> None:  # type: ignore[no-untyp
     assert "failed: " in report.text() and "broken.mp4" in report.text()
 
 
-def test_rerun_skips_done_and_resumes(batch_run) -> None:  # type: ignore[no-untyped-def]
+def test_rerun_skips_done_and_resumes(batch_run, cluster) -> None:  # type: ignore[no-untyped-def]
     root, vids, out, report, truth = batch_run
     before = (out / "fish1" / "fish.motion.json").stat().st_mtime_ns
     # As after a crash: fish2's results gone, a stale staging folder left behind.
@@ -75,7 +84,12 @@ def test_rerun_skips_done_and_resumes(batch_run) -> None:  # type: ignore[no-unt
     shutil.rmtree(out / "fish2")
     (out / ".fish2.partial-dead0000").mkdir()
     (out / ".fish2.partial-dead0000" / "fish.motion.json").write_text("half")
-    again = run_batch([str(vids / "fish1.mp4"), str(vids / "fish2.mp4")], out, workers=1, progress=False)
+    again = run_batch(
+        [str(vids / "fish1.mp4"), str(vids / "fish2.mp4")],
+        out,
+        scheduler=cluster.scheduler_address,
+        progress=False,
+    )
     status = {r.name: r.status for r in again.results}
     assert status == {"fish1": "skipped", "fish2": "done"}
     assert again.ok
@@ -84,25 +98,23 @@ def test_rerun_skips_done_and_resumes(batch_run) -> None:  # type: ignore[no-unt
     assert not list(out.glob(".*partial*"))
 
 
-def test_joins_an_existing_cluster(batch_run, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    root, vids, out, report, truth = batch_run
-    with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
-    ) as cluster:
-        rep = run_batch(
-            str(vids / "fish1.mp4"), tmp_path / "r", scheduler=cluster.scheduler_address, progress=False
-        )
-        assert rep.ok and rep.results[0].status == "done"
-        assert (tmp_path / "r" / "fish1" / "done.json").is_file()
-        # The work ran on that cluster's worker.
-        assert rep.results[0].worker in cluster.scheduler.workers
-
-
-def test_export_in_batch(batch_run, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    pytest.importorskip("fishmocap.science.export")
+def test_joins_an_existing_cluster(batch_run, cluster, tmp_path) -> None:  # type: ignore[no-untyped-def]
     root, vids, out, report, truth = batch_run
     rep = run_batch(
-        str(vids / "fish1.mp4"), tmp_path / "r", BatchOptions(exports=("csv",)), workers=1, progress=False
+        str(vids / "fish1.mp4"), tmp_path / "r", scheduler=cluster.scheduler_address, progress=False
+    )
+    assert rep.ok and rep.results[0].status == "done"
+    assert (tmp_path / "r" / "fish1" / "done.json").is_file()
+    # The work ran on that cluster's worker.
+    assert rep.results[0].worker in cluster.scheduler.workers
+
+
+def test_export_in_batch(batch_run, cluster, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("fishmocap.science.export")
+    root, vids, out, report, truth = batch_run
+    opts = BatchOptions(exports=("csv",))
+    rep = run_batch(
+        str(vids / "fish1.mp4"), tmp_path / "r", opts, scheduler=cluster.scheduler_address, progress=False
     )
     assert rep.ok
     assert (tmp_path / "r" / "fish1" / "motion.csv").stat().st_size > 0

@@ -54,13 +54,13 @@ _PROGRESS_TOPIC = "fishmocap-batch-progress"
 #: File names of the exports, by format (others: ``motion.<fmt>``).
 EXPORT_NAMES = {
     "csv": "motion.csv",
-    "nc": "motion.nc",
     "movement": "motion.nc",
     "nwb": "motion.nwb",
     "dlc": "motion.dlc.h5",
-    "dlc-csv": "motion.dlc.csv",
-    "sleap": "motion.sleap.h5",
+    "sleap": "motion.analysis.h5",
 }
+#: Other names accepted for export formats.
+EXPORT_ALIASES = {"nc": "movement", "netcdf": "movement", "deeplabcut": "dlc"}
 
 
 @dataclass(frozen=True)
@@ -266,11 +266,12 @@ def process_video(
         motion = _capture(video, stage, options, select, name if report_progress else None)
         res.frames = len(motion.frames)
         res.tracked_percent = 100.0 * motion.tracked_fraction
-        for fmt in options.exports:
+        for name_ in options.exports:
             # The exporter lives in fishmocap.science.export (the export work; imported
             # late so that a batch without --export never needs it or its dependencies).
             from .science.export import export_motion  # type: ignore[import-not-found]
 
+            fmt = EXPORT_ALIASES.get(name_, name_)
             export_motion(motion, stage / EXPORT_NAMES.get(fmt, f"motion.{fmt}"), fmt=fmt)
         from .science.kinematics import KinematicsParams, compute_kinematics, kinematics_report
 
@@ -395,6 +396,12 @@ def _check_options(options: BatchOptions) -> None:
             found = False
         if not found:
             raise MissingDependencyError("--export needs fishmocap.science.export, which this install lacks")
+        from .science import export  # type: ignore[attr-defined]
+
+        known = tuple(getattr(export, "FORMATS", ()))
+        for name_ in options.exports:
+            if known and EXPORT_ALIASES.get(name_, name_) not in known:
+                raise FishmocapError(f"--export {name_!r}: expected one of {', '.join(known)} (or nc)")
     if options.kinematics:
         from .science.plots import require_matplotlib
 
@@ -446,7 +453,8 @@ def run_batch(
     _check_options(opts)
     select = load_select_csv(opts.select_csv) if opts.select_csv else {}
     out = Path(results_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise FishmocapError(f"results folder {str(out)!r} is a file")
     for stale in out.glob(".*.partial-*"):  # staging folders of a run that was killed
         shutil.rmtree(stale, ignore_errors=True)
     names = _names(vids)
@@ -482,53 +490,65 @@ def run_batch(
     def ordered() -> list[VideoResult]:
         return [rows[i] for i in sorted(rows)]
 
+    def run(client: Any) -> None:
+        out.mkdir(parents=True, exist_ok=True)  # once the cluster is there
+        if progress:
+            client.subscribe_topic(_PROGRESS_TOPIC, on_progress)
+        futures = {}
+        for i in todo:
+            fut = client.submit(
+                process_video,
+                vids[i],
+                str(out.resolve()),
+                names[i],
+                opts,
+                _select_for(vids[i], select),
+                progress,
+                key=f"fishmocap-video-{names[i]}-{uuid.uuid4().hex[:6]}",
+                pure=False,
+                retries=0,
+            )
+            futures[fut] = i
+        for fut in distributed.as_completed(list(futures)):
+            i = futures[fut]
+            try:
+                rows[i] = fut.result()
+            except Exception as exc:  # the worker died (killed, out of memory)
+                rows[i] = VideoResult(vids[i], names[i], "failed", error=_one_line(exc))
+            with lock:
+                bar = bars.pop(names[i], None)
+                if bar is not None:
+                    bar.close()
+            overall.update(1)
+            _write_summary(summary, ordered())  # kept current: a crash keeps the rows so far
+        if progress:
+            with contextlib.suppress(Exception):
+                client.unsubscribe_topic(_PROGRESS_TOPIC)
+
     try:
-        with contextlib.ExitStack() as stack:
-            if scheduler:
-                client = stack.enter_context(distributed.Client(scheduler, timeout="20s"))
-            else:
-                cluster = stack.enter_context(
-                    distributed.LocalCluster(
-                        n_workers=workers,
-                        threads_per_worker=1,
-                        processes=True,
-                        dashboard_address=None,
-                        silence_logs=logging.ERROR,
-                    )
-                )
-                client = stack.enter_context(distributed.Client(cluster))
-            if progress:
-                client.subscribe_topic(_PROGRESS_TOPIC, on_progress)
-            futures = {}
-            for i in todo:
-                fut = client.submit(
-                    process_video,
-                    vids[i],
-                    str(out.resolve()),
-                    names[i],
-                    opts,
-                    _select_for(vids[i], select),
-                    progress,
-                    key=f"fishmocap-video-{names[i]}-{uuid.uuid4().hex[:6]}",
-                    pure=False,
-                    retries=0,
-                )
-                futures[fut] = i
-            for fut in distributed.as_completed(list(futures)):
-                i = futures[fut]
-                try:
-                    rows[i] = fut.result()
-                except Exception as exc:  # the worker died (killed, out of memory)
-                    rows[i] = VideoResult(video=vids[i], name=names[i], status="failed", error=_one_line(exc))
-                with lock:
-                    bar = bars.pop(names[i], None)
-                    if bar is not None:
-                        bar.close()
-                overall.update(1)
-                _write_summary(summary, ordered())  # kept current: a crash keeps the rows so far
-            if progress:
-                with contextlib.suppress(Exception):
-                    client.unsubscribe_topic(_PROGRESS_TOPIC)
+        if not todo:
+            out.mkdir(parents=True, exist_ok=True)
+        elif scheduler:
+            try:
+                client = distributed.Client(scheduler, timeout="20s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise FishmocapError(
+                    f"--scheduler {scheduler!r}: cannot join it ({_one_line(exc)})"
+                ) from None
+            with client:
+                run(client)
+        else:
+            with (
+                distributed.LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                ) as cluster,
+                distributed.Client(cluster) as client,
+            ):
+                run(client)
     finally:
         overall.close()
         for bar in bars.values():
