@@ -33,8 +33,8 @@ from fishmocap.science.truth import fundamental_amplitude, generator_swim
 from fishmocap.synth import SwimParams, generate_fish_video
 
 SCENARIOS = {
-    "straight": SwimParams(tail_beat_hz=(3.0, 3.0), fin_hz=(1.2, 1.2), speed_variation=0.0, turn_rate=0.0),
-    "turns": SwimParams(tail_beat_hz=(2.5, 2.5), fin_hz=(1.0, 1.0), speed_variation=0.0, turn_rate=1.5),
+    "straight": SwimParams(tail_beat_hz=(3.3, 3.3), fin_hz=(1.3, 1.3), speed_variation=0.0, turn_rate=0.0),
+    "turns": SwimParams(tail_beat_hz=(2.7, 2.7), fin_hz=(1.1, 1.1), speed_variation=0.0, turn_rate=1.5),
 }
 
 

@@ -20,8 +20,8 @@ from fishmocap.science.truth import fundamental_amplitude, generator_swim
 from fishmocap.synth import SwimParams, render_fish_picture
 
 FPS = 30.0
-STRAIGHT = SwimParams(tail_beat_hz=(3.0, 3.0), fin_hz=(1.2, 1.2), speed_variation=0.0, turn_rate=0.0)
-TURNS = SwimParams(tail_beat_hz=(2.5, 2.5), fin_hz=(1.0, 1.0), speed_variation=0.0, turn_rate=1.5)
+STRAIGHT = SwimParams(tail_beat_hz=(3.3, 3.3), fin_hz=(1.3, 1.3), speed_variation=0.0, turn_rate=0.0)
+TURNS = SwimParams(tail_beat_hz=(2.7, 2.7), fin_hz=(1.1, 1.1), speed_variation=0.0, turn_rate=1.5)
 
 
 def _swim(seed: int, params: SwimParams, seconds: float = 6.0):  # type: ignore[no-untyped-def]
@@ -46,13 +46,15 @@ def test_tail_beats_match_the_generator(params: SwimParams, seed: int) -> None:
     g = _swim(seed, params)
     kin = compute_kinematics(g.truth)
     f_true = params.tail_beat_hz[0]
-    assert kin.n_beats >= 12  # 6 s at 2.5-3 Hz, none lost
+    assert kin.n_beats >= 14  # 6 s at 2.7-3.3 Hz, none lost
+    # The targets are 2 % and 5 %; on exact poses the kinematics do much better, and
+    # these tighter bounds catch a regression (e.g. whole-frame peak times: 1 %).
     f = float(np.median(kin.beats["frequency"]))
-    assert abs(f - f_true) / f_true < 0.02
+    assert abs(f - f_true) / f_true < 0.005
     amp = kin.beats["tail_amplitude"]
     truth = _truth_amplitudes(g, kin, f_true)
     assert np.all(truth > 0.03 * g.body_length)  # a real oscillation, not noise
-    assert abs(float(np.median(amp / truth)) - 1.0) < 0.05
+    assert abs(float(np.median(amp / truth)) - 1.0) < 0.03
     # The fins beat at the generator's frequency too.
     g_true = params.fin_hz[0]
     assert np.all(np.abs(kin.fin_beat_frequency - g_true) / g_true < 0.05)
@@ -115,7 +117,7 @@ def test_gaps_and_low_confidence() -> None:
         assert np.isnan(a[list(long_)]).all()
     t0, t1 = long_[0] / FPS, long_[-1] / FPS
     assert not np.any((kin.beats["start"] < t1) & (kin.beats["end"] > t0))
-    assert abs(np.median(kin.beats["frequency"]) - 3.0) / 3.0 < 0.02
+    assert abs(np.median(kin.beats["frequency"]) - 3.3) / 3.3 < 0.02
     # Lowering the threshold brings the low-confidence frames back.
     kin2 = compute_kinematics(motion, KinematicsParams(min_confidence=0.1))
     assert kin2.valid[[i for i in long_ if i % 2]].all()
@@ -174,7 +176,7 @@ def test_report_files_and_cli(tmp_path) -> None:  # type: ignore[no-untyped-def]
         rows[0]
     )
     beats = list(csv.DictReader((out / "beats.csv").open()))
-    assert abs(np.median([float(b["frequency_hz"]) for b in beats]) - 3.0) < 0.06
+    assert abs(np.median([float(b["frequency_hz"]) for b in beats]) - 3.3) < 0.066
     s = json.loads((out / "summary.json").read_text())
     assert s["unit"] == "mm" and abs(s["body_length_mm"] - g.body_length / 2) < 1.0
     assert not list(out.glob(".*part*"))  # every file written atomically
