@@ -196,6 +196,9 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         source=args.source,
         edits=args.edits,
         progress=args.progress,
+        fps=args.fps,
+        glb=args.glb,
+        correctives=args.correctives,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:.1f} fps in {dt:.1f} s")
@@ -369,6 +372,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--source", help="the source video, if it moved since capture")
     r.add_argument("--edits", help="edits JSON from the editor")
+    r.add_argument(
+        "--fps",
+        type=_float_range(0.0, 1000.0),
+        help=".glb: key rate (default: the source's rate, keys on whole frames of a scene at that rate)",
+    )
+    r.add_argument(
+        "--glb",
+        choices=("rig", "exact"),
+        default="rig",
+        help=".glb layout: rig (skeleton on the control points, skin weights, corrective shape "
+        "keys; for Blender) or exact (every output frame as morph targets, 0.05 %% BL)",
+    )
+    r.add_argument(
+        "--correctives",
+        type=_int_range(0, 64),
+        default=12,
+        help=".glb rig: corrective shape keys for what the skin leaves (0: none; default 12)",
+    )
     _progress_flag(r)
     r.set_defaults(func=cmd_retarget)
 

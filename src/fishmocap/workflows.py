@@ -120,11 +120,16 @@ def retarget_to_file(
     source: PathLike | None = None,
     edits: PathLike | list[Any] | None = None,
     progress: bool = True,
+    fps: float | None = None,
+    glb: str = "rig",
+    correctives: int = 12,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
 
     ``.json`` writes the explicit model's control points per output frame, ``.glb`` a
     glTF 2.0 binary with the animation, anything else a rendered video/GIF/WebP/PNG folder.
+    ``fps``: the output's rate (None: see :func:`write_animation`); ``glb``: ``"rig"``
+    (skeleton + skin + ``correctives`` shape keys) or ``"exact"`` (morph targets).
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
@@ -154,6 +159,9 @@ def retarget_to_file(
         side_by_side=side_by_side,
         source=source,
         progress=progress,
+        fps=fps,
+        glb=glb,
+        correctives=correctives,
     )
     return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
 
@@ -169,8 +177,15 @@ def write_animation(
     side_by_side: bool = False,
     source: PathLike | None = None,
     progress: bool = True,
+    fps: float | None = None,
+    glb: str = "rig",
+    correctives: int = 12,
 ) -> None:
-    """Write an already retargeted animation, the format chosen by ``output``'s extension."""
+    """Write an already retargeted animation, the format chosen by ``output``'s extension.
+
+    ``fps``: a .glb's key rate (None: the source's rate for the rig, every output frame
+    for the exact layout).
+    """
     out = Path(output)
     name = out.name.lower()
     if name.endswith(".json"):
@@ -180,7 +195,17 @@ def write_animation(
     elif name.endswith(".glb"):
         from .render.gltf import export_glb
 
-        export_glb(model, anim, out)
+        if glb not in ("rig", "exact"):
+            raise FishmocapError(f"glb layout: expected 'rig' or 'exact', got {glb!r}")
+        info = export_glb(model, anim, out, rig=glb == "rig", fps=fps, correctives=correctives)
+        if glb == "rig":
+            print(
+                f"glTF rig: {info.n_bones} bones, {info.n_targets} corrective shape keys, "
+                f"{info.n_frames} keys at {info.fps:g} fps (set the scene to {info.fps:g} fps); "
+                f"vertex error max {100 * info.max_error_fraction:.2f} % / median "
+                f"{100 * info.median_error_fraction:.3f} % BL (skin alone "
+                f"{100 * info.max_error_skin_fraction:.2f} % / {100 * info.median_error_skin_fraction:.3f} %)"
+            )
     else:
         from .render.animate import render_animation
 

@@ -56,7 +56,7 @@ def _accessor(g: pygltflib.GLTF2, blob: bytes, index: int) -> np.ndarray:
     acc = g.accessors[index]
     view = g.bufferViews[acc.bufferView]
     dtype = {5126: np.float32, 5123: np.uint16, 5125: np.uint32, 5121: np.uint8}[acc.componentType]
-    ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[acc.type]
+    ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc.type]
     start = (view.byteOffset or 0) + (acc.byteOffset or 0)
     stride = view.byteStride or np.dtype(dtype).itemsize * ncomp
     assert stride == np.dtype(dtype).itemsize * ncomp  # tightly packed
@@ -101,7 +101,7 @@ def reconstruct(path, key: int) -> np.ndarray:
 
     Evaluates every channel at t = key / fps (each with its own sampler input), the node
     hierarchy, the morph targets and, when the mesh is skinned, linear-blend skinning
-    (inverse bind matrices identity when absent).
+    (inverse bind matrices identity when absent; weights float or normalised bytes).
     """
     g = pygltflib.GLTF2().load(str(path))
     blob = g.binary_blob()
@@ -138,10 +138,15 @@ def reconstruct(path, key: int) -> np.ndarray:
     else:
         assert node.translation is None and node.rotation is None and mesh_node not in parent
         skin = g.skins[node.skin]
-        assert skin.inverseBindMatrices is None
-        mats = np.stack([world(j) for j in skin.joints])
+        if skin.inverseBindMatrices is None:
+            ibm = np.broadcast_to(np.eye(4), (len(skin.joints), 4, 4))
+        else:  # column-major MAT4s
+            ibm = _accessor(g, blob, skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+        mats = np.stack([world(j) @ ibm[i] for i, j in enumerate(skin.joints)])
         joints = _accessor(g, blob, prim.attributes.JOINTS_0).astype(int)
-        w = _accessor(g, blob, prim.attributes.WEIGHTS_0) / 255.0
+        w = _accessor(g, blob, prim.attributes.WEIGHTS_0).astype(np.float64)
+        if g.accessors[prim.attributes.WEIGHTS_0].componentType == 5121:
+            w = w / 255.0
         out = np.zeros_like(hom)
         for c in range(4):
             out += w[:, c : c + 1] * np.einsum("vij,vj->vi", mats[joints[:, c]], hom)

@@ -38,8 +38,9 @@ from .._atomic import write_bytes_atomic
 from ..errors import FishmocapError
 from ..model import TargetModel
 from .gl import DEFAULT_MESH_COLOR, vertex_normals
+from .rig import fit_rig, rest_points
 
-__all__ = ["GlbInfo", "GltfExportError", "export_glb", "glb_world_mapping"]
+__all__ = ["GlbInfo", "GltfExportError", "export_glb", "glb_world_mapping", "resample_frames", "source_fps"]
 
 PathLike = str | os.PathLike[str]
 
@@ -78,6 +79,14 @@ class GlbInfo:
         when the morph targets alone meet the tolerance (then the file has no skin).
     n_residual_keys : int
         Keys on the residual joints' translation channels, all joints together.
+    fps : float
+        Key rate (keys at ``k / fps`` s).
+    n_bones : int
+        Rig only: bones of the skeleton (``n_targets`` are then its corrective shape keys).
+    max_error_skin_fraction, median_error_fraction, median_error_skin_fraction : float
+        Rig only: the largest error with the skin alone, and the median vertex error with
+        and without the correctives, over all keys and vertices, as fractions of the body
+        length (``max_error_fraction`` is the largest with them).
     """
 
     n_frames: int
@@ -87,6 +96,11 @@ class GlbInfo:
     n_bytes: int
     n_joints: int = 0
     n_residual_keys: int = 0
+    fps: float = 0.0
+    n_bones: int = 0
+    max_error_skin_fraction: float = float("nan")
+    median_error_fraction: float = float("nan")
+    median_error_skin_fraction: float = float("nan")
 
 
 def glb_world_mapping(
@@ -370,6 +384,85 @@ def _png_bytes(texture: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _surface(
+    out: _Bin, model: TargetModel, base32: np.ndarray, normals: np.ndarray, name: str
+) -> tuple[dict[str, int], dict[str, Any], tuple[list[str], list[Any], list[Any], list[Any]]]:
+    """POSITION / NORMAL / TEXCOORD_0 or COLOR_0 accessors and the material (texture embedded)."""
+    attrs: dict[str, int] = {
+        "POSITION": out.accessor(base32, kind="VEC3", target=_ARRAY_BUFFER, minmax=True),
+        "NORMAL": out.accessor(normals, kind="VEC3", target=_ARRAY_BUFFER),
+    }
+    material: dict[str, Any] = {
+        "name": f"{name}-material",
+        "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0},
+        "doubleSided": True,
+    }
+    extensions_used: list[str] = []
+    images: list[dict[str, Any]] = []
+    textures: list[dict[str, Any]] = []
+    samplers: list[dict[str, Any]] = []
+    blend = False
+    if model.texture is not None and model.uvs is not None:
+        attrs["TEXCOORD_0"] = out.accessor(
+            np.asarray(model.uvs, np.float32), kind="VEC2", target=_ARRAY_BUFFER
+        )
+        tex = np.asarray(model.texture)
+        blend = tex.shape[2] == 4 and bool((tex[:, :, 3] < 255).any())
+        images.append({"bufferView": out.view(_png_bytes(tex)), "mimeType": "image/png"})
+        samplers.append(
+            {
+                "magFilter": _LINEAR,
+                "minFilter": _LINEAR_MIPMAP_LINEAR,
+                "wrapS": _CLAMP,
+                "wrapT": _CLAMP,
+            }
+        )
+        textures.append({"sampler": 0, "source": 0})
+        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
+    elif model.colors is not None:
+        col = np.ascontiguousarray(model.colors, dtype=np.uint8)
+        attrs["COLOR_0"] = out.accessor(col, kind="VEC4", target=_ARRAY_BUFFER, normalized=True)
+        blend = bool((col[:, 3] < 255).any())
+    else:
+        material["pbrMetallicRoughness"]["baseColorFactor"] = list(DEFAULT_MESH_COLOR)
+    material["alphaMode"] = "BLEND" if blend else "OPAQUE"
+    if not model.is_3d:
+        material["extensions"] = {"KHR_materials_unlit": {}}
+        extensions_used.append("KHR_materials_unlit")
+    return attrs, material, (extensions_used, images, textures, samplers)
+
+
+def _oriented_triangles(model: TargetModel, ref: np.ndarray) -> np.ndarray:
+    """Triangles: pictures face +Z (the viewer), 3D meshes keep their winding."""
+    tris = np.asarray(model.triangles, dtype=np.int64).copy()
+    if not model.is_3d:
+        a, b, c = ref[tris[:, 0]], ref[tris[:, 1]], ref[tris[:, 2]]
+        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+        flip = area < 0
+        tris[flip] = tris[flip][:, [0, 2, 1]]
+    return tris
+
+
+def _glb_bytes(doc: dict[str, Any], out: _Bin) -> bytes:
+    """The JSON document and the binary chunk as one .glb."""
+    blob = out.blob()
+    doc["buffers"] = [{"byteLength": len(blob)}]
+    doc["bufferViews"] = out.views
+    doc["accessors"] = out.accessors
+    js = json.dumps(doc, separators=(",", ":")).encode("utf-8")
+    js += b" " * ((-len(js)) % 4)
+    total = 12 + 8 + len(js) + 8 + len(blob)
+    return b"".join(
+        [
+            struct.pack("<4sII", b"glTF", 2, total),
+            struct.pack("<I4s", len(js), b"JSON"),
+            js,
+            struct.pack("<I4s", len(blob), b"BIN\0"),
+            blob,
+        ]
+    )
+
+
 def export_glb(
     model: TargetModel,
     animation: Any,
@@ -380,6 +473,9 @@ def export_glb(
     max_targets: int = 128,
     residual_joints: bool = True,
     name: str = "fish",
+    rig: bool = False,
+    fps: float | None = None,
+    correctives: int = 12,
 ) -> GlbInfo:
     """Write ``model`` and its animation as one glTF 2.0 binary file (atomic).
 
@@ -408,11 +504,25 @@ def export_glb(
         tolerance (the file is still written).
     name : str
         Node, mesh and animation name.
+    rig : bool
+        Write an editable rig instead of the exact layout: a skeleton on the control
+        points (about 20 bones named as in the motion file), fitted skin weights (≤ 4
+        bones a vertex), bone rotations/translations per key and ``correctives`` PCA
+        shape keys for what the skin leaves (:mod:`fishmocap.render.rig`). Needs the
+        animation's ``controls``. ``tolerance``, ``max_targets`` and ``residual_joints``
+        do not apply; the error is reported instead (``GlbInfo``).
+    fps : float or None
+        Key rate. None: every output frame for the exact layout; the source's rate
+        (``animation.fps / (interp + 1)``) for the rig, so that keys land on whole frames
+        of a scene at that rate. Otherwise the animation is resampled (linearly) to keys
+        at ``k / fps`` s over the clip's duration.
+    correctives : int
+        Rig only: corrective shape keys (0: none).
 
     Returns
     -------
     GlbInfo
-        Key count, morph targets, residual joints and the measured reconstruction error.
+        Key count, morph targets, residual joints (or bones) and the measured error.
     """
     if not isinstance(model, TargetModel):
         raise GltfExportError(f"model: expected a TargetModel, got {type(model).__name__}")
@@ -426,6 +536,7 @@ def export_glb(
         raise GltfExportError("animation.vertices: no frames")
     if not np.all(np.isfinite(verts)):
         raise GltfExportError("animation.vertices: contain non-finite coordinates")
+    key_fps = fps
     fps = float(animation.fps)
     if not (np.isfinite(fps) and fps > 0):
         raise GltfExportError(f"animation.fps: expected a positive number, got {fps!r}")
@@ -436,6 +547,16 @@ def export_glb(
     if int(max_targets) != max_targets or max_targets < 0:
         raise GltfExportError(f"max_targets: expected an integer >= 0, got {max_targets!r}")
     max_targets = int(max_targets)
+    if int(correctives) != correctives or correctives < 0:
+        raise GltfExportError(f"correctives: expected an integer >= 0, got {correctives!r}")
+    controls = {k: np.asarray(v, np.float64) for k, v in (getattr(animation, "controls", None) or {}).items()}
+    if rig and key_fps is None:
+        key_fps = source_fps(animation)
+    if key_fps is not None:
+        if not (np.isfinite(key_fps) and key_fps > 0):
+            raise GltfExportError(f"fps: expected a positive number, got {key_fps!r}")
+        fps = float(key_fps)
+        verts, controls = resample_frames(verts, controls, float(animation.fps), fps)
     n_frames = verts.shape[0]
     if verts.shape[2] == 2:
         z = model.vertices[:, 2] if model.is_3d else np.zeros(n_v)
@@ -447,6 +568,10 @@ def export_glb(
     s = float(metres_per_unit)
     body_len = float(model.skeleton.body_len)
     tol = tolerance * body_len * s  # in metres
+    if rig:
+        glb, info = _rig_glb(model, animation, g, controls, scale, fps, int(correctives), name)
+        write_bytes_atomic(path, glb)
+        return info
 
     # reference shape: the model at rest, in glTF axes, centred
     ref = np.zeros((n_v, 3))
@@ -520,58 +645,12 @@ def export_glb(
             stacklevel=2,
         )
 
-    # triangles: pictures face +Z (the viewer), 3D meshes keep their winding
-    tris = np.asarray(model.triangles, dtype=np.int64).copy()
-    if not model.is_3d:
-        p = ref
-        a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
-        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-        flip = area < 0
-        tris[flip] = tris[flip][:, [0, 2, 1]]
+    tris = _oriented_triangles(model, ref)
     normals = vertex_normals(base32, tris)
 
     out = _Bin()
-    attrs: dict[str, int] = {
-        "POSITION": out.accessor(base32, kind="VEC3", target=_ARRAY_BUFFER, minmax=True),
-        "NORMAL": out.accessor(normals, kind="VEC3", target=_ARRAY_BUFFER),
-    }
-    material: dict[str, Any] = {
-        "name": f"{name}-material",
-        "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0},
-        "doubleSided": True,
-    }
-    extensions_used: list[str] = []
-    images: list[dict[str, Any]] = []
-    textures: list[dict[str, Any]] = []
-    samplers: list[dict[str, Any]] = []
-    blend = False
-    if model.texture is not None and model.uvs is not None:
-        attrs["TEXCOORD_0"] = out.accessor(
-            np.asarray(model.uvs, np.float32), kind="VEC2", target=_ARRAY_BUFFER
-        )
-        tex = np.asarray(model.texture)
-        blend = tex.shape[2] == 4 and bool((tex[:, :, 3] < 255).any())
-        images.append({"bufferView": out.view(_png_bytes(tex)), "mimeType": "image/png"})
-        samplers.append(
-            {
-                "magFilter": _LINEAR,
-                "minFilter": _LINEAR_MIPMAP_LINEAR,
-                "wrapS": _CLAMP,
-                "wrapT": _CLAMP,
-            }
-        )
-        textures.append({"sampler": 0, "source": 0})
-        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
-    elif model.colors is not None:
-        col = np.ascontiguousarray(model.colors, dtype=np.uint8)
-        attrs["COLOR_0"] = out.accessor(col, kind="VEC4", target=_ARRAY_BUFFER, normalized=True)
-        blend = bool((col[:, 3] < 255).any())
-    else:
-        material["pbrMetallicRoughness"]["baseColorFactor"] = list(DEFAULT_MESH_COLOR)
-    material["alphaMode"] = "BLEND" if blend else "OPAQUE"
-    if not model.is_3d:
-        material["extensions"] = {"KHR_materials_unlit": {}}
-        extensions_used.append("KHR_materials_unlit")
+    attrs, material, extras = _surface(out, model, base32, normals, name)
+    extensions_used, images, textures, samplers = extras
     if len(jv):
         # skin: joint 0 is the root (the global motion), joint 1 + j moves vertex jv[j]
         joints = np.zeros((n_v, 4), np.uint16 if len(jv) + 1 > 256 else np.uint8)
@@ -704,23 +783,7 @@ def export_glb(
         doc.update(images=images, textures=textures, samplers=samplers)
     if extensions_used:
         doc["extensionsUsed"] = extensions_used
-    blob = out.blob()
-    doc["buffers"] = [{"byteLength": len(blob)}]
-    doc["bufferViews"] = out.views
-    doc["accessors"] = out.accessors
-
-    js = json.dumps(doc, separators=(",", ":")).encode("utf-8")
-    js += b" " * ((-len(js)) % 4)
-    total = 12 + 8 + len(js) + 8 + len(blob)
-    glb = b"".join(
-        [
-            struct.pack("<4sII", b"glTF", 2, total),
-            struct.pack("<I4s", len(js), b"JSON"),
-            js,
-            struct.pack("<I4s", len(blob), b"BIN\0"),
-            blob,
-        ]
-    )
+    glb = _glb_bytes(doc, out)
     write_bytes_atomic(path, glb)
     return GlbInfo(
         n_frames=int(n_frames),
@@ -730,4 +793,256 @@ def export_glb(
         n_bytes=len(glb),
         n_joints=int(len(jv)),
         n_residual_keys=int(n_keys),
+        fps=fps,
     )
+
+
+def source_fps(animation: Any) -> float:
+    """The source video's frame rate: the output rate over ``interp + 1`` (Alg. 3's in-betweens)."""
+    interp = int((getattr(animation, "meta", None) or {}).get("interp", 0) or 0)
+    return float(animation.fps) / (interp + 1)
+
+
+def resample_frames(
+    verts: np.ndarray, controls: dict[str, np.ndarray], fps_in: float, fps_out: float
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Frames at ``k / fps_out`` s (k = 0 … ⌊duration · fps_out⌋) from frames at ``i / fps_in``.
+
+    Linear interpolation between the two nearest input frames; the same frames when the
+    rates are equal. ``verts`` (N, V, C), ``controls`` name → (N, 2).
+    """
+    n = verts.shape[0]
+    duration = (n - 1) / fps_in
+    n_out = int(np.floor(duration * fps_out + 1e-6)) + 1
+    pos = np.arange(n_out) * (fps_in / fps_out)
+    if n_out == n and np.allclose(pos, np.arange(n), atol=1e-9):
+        return verts, controls
+    i0 = np.clip(np.floor(pos + 1e-9).astype(np.int64), 0, n - 1)
+    i1 = np.minimum(i0 + 1, n - 1)
+    a = np.clip(pos - i0, 0.0, 1.0)
+    v = verts[i0] * (1 - a)[:, None, None] + verts[i1] * a[:, None, None]
+    c = {k: x[i0] * (1 - a)[:, None] + x[i1] * a[:, None] for k, x in controls.items()}
+    return v, c
+
+
+def _quat_z(a: np.ndarray) -> np.ndarray:
+    """Rotations about +Z by angles (…,) as (…, 4) x, y, z, w quaternions, float32."""
+    q = np.zeros((*np.shape(a), 4), np.float32)
+    q[..., 2] = np.sin(np.asarray(a) / 2)
+    q[..., 3] = np.cos(np.asarray(a) / 2)
+    return q
+
+
+def _rig_glb(
+    model: TargetModel,
+    animation: Any,
+    g: np.ndarray,
+    controls: dict[str, np.ndarray],
+    scale: np.ndarray,
+    fps: float,
+    n_correctives: int,
+    name: str,
+) -> tuple[bytes, GlbInfo]:
+    """The rig layout (see :func:`export_glb`'s ``rig``): skeleton, skin, correctives."""
+    if not controls:
+        raise GltfExportError("rig: the animation has no control points (controls) to put bones on")
+    n_frames, n_v = g.shape[:2]
+    s = float(scale[0])
+    body_len = float(model.skeleton.body_len)
+    _, offset = glb_world_mapping(tuple(animation.world_size), s)
+    # bind pose: the model at rest, centred in x, y (z kept, so the bones need no z)
+    bind = np.zeros((n_v, 3))
+    bind[:, : model.vertices.shape[1]] = model.vertices
+    bind = bind * scale
+    shift = bind[:, :2].mean(axis=0)
+    bind[:, :2] -= shift
+    rest = {k: v * scale[:2] - shift for k, v in rest_points(model.rest).items()}
+    pts = {k: v * scale[:2] + offset[:2] for k, v in controls.items()}
+    try:
+        r = fit_rig(
+            bind,
+            g,
+            pts,
+            rest,
+            u_num=len(model.rest.up_axis),
+            l_num=len(model.rest.low_axis),
+            body_len=body_len * s,
+            n_correctives=n_correctives,
+        )
+    except ValueError as exc:
+        raise GltfExportError(f"rig: {exc}") from None
+    bones = r.bones
+    n_b = len(bones)
+    k = r.correctives.shape[0]
+
+    base32 = bind.astype(np.float32)
+    tris = _oriented_triangles(model, bind)
+    normals = vertex_normals(base32, tris)
+    out = _Bin()
+    attrs, material, (extensions_used, images, textures, samplers) = _surface(
+        out, model, base32, normals, name
+    )
+    attrs["JOINTS_0"] = out.accessor(
+        r.joints.astype(np.uint8 if n_b < 256 else np.uint16), kind="VEC4", target=_ARRAY_BUFFER
+    )  # indices into the skin's joints (bone b is node 1 + b)
+    attrs["WEIGHTS_0"] = out.accessor(r.weights.astype(np.float32), kind="VEC4", target=_ARRAY_BUFFER)
+    if n_v < 65535:
+        idx = out.accessor(tris.astype(np.uint16).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+    else:
+        idx = out.accessor(tris.astype(np.uint32).ravel(), kind="SCALAR", target=_ELEMENT_ARRAY_BUFFER)
+    primitive: dict[str, Any] = {"attributes": attrs, "indices": idx, "material": 0, "mode": 4}
+    mesh: dict[str, Any] = {"name": name, "primitives": [primitive]}
+    # Blender's importer (4.4) widens a shape key's slider range from the first key only
+    # (animation_weight.py: ``min(coords[1:2])``) and clamps the rest to [0, 1]: each
+    # corrective is written as a pair, +D weighted by max(c, 0) and −D by max(−c, 0),
+    # both in [0, 1]; their LINEAR blend is c's own interpolation (exact at and between keys)
+    shapes, cols, names = [], [], []
+    for j in range(k):
+        c = r.corrective_weights[:, j]
+        for sign, tag in ((1.0, "+"), (-1.0, "-")):
+            part = np.maximum(sign * c, 0.0)
+            if part.max() > 0:
+                shapes.append(sign * r.correctives[j])
+                cols.append(part)
+                names.append(f"corrective_{j:02d}{tag}")
+    n_t = len(shapes)
+    cw32 = np.column_stack(cols).astype(np.float32) if n_t else np.zeros((n_frames, 0), np.float32)
+    if n_t:
+        primitive["targets"] = [
+            {"POSITION": out.accessor(d.astype(np.float32), kind="VEC3", target=_ARRAY_BUFFER, minmax=True)}
+            for d in shapes
+        ]
+        mesh["weights"] = [0.0] * n_t
+        mesh["extras"] = {"targetNames": names}
+
+    # bones as nodes 1 … B (node 0 is the mesh); local pose = parent⁻¹ · world, about Z
+    def local(start: np.ndarray, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lt = np.zeros((*angle.shape, 3))
+        la = angle.copy()
+        for b, bone in enumerate(bones):
+            if bone.parent < 0:
+                lt[..., b, :2] = start[..., b, :]
+                continue
+            pa = angle[..., bone.parent]
+            d = start[..., b, :] - start[..., bone.parent, :]
+            c, sn = np.cos(pa), np.sin(pa)
+            lt[..., b, 0] = c * d[..., 0] + sn * d[..., 1]
+            lt[..., b, 1] = -sn * d[..., 0] + c * d[..., 1]
+            la[..., b] = angle[..., b] - pa
+        return lt, la
+
+    rest_t, rest_a = local(r.rest_start, r.rest_angle)
+    key_t, key_a = local(r.start, r.angle)
+    children: dict[int, list[int]] = {}
+    for b, bone in enumerate(bones):
+        if bone.parent >= 0:
+            children.setdefault(bone.parent, []).append(1 + b)
+    nodes: list[dict[str, Any]] = [{"name": name, "mesh": 0, "skin": 0}]
+    for b, bone in enumerate(bones):
+        nd: dict[str, Any] = {
+            "name": bone.name,
+            "translation": [float(x) for x in rest_t[b].astype(np.float32)],
+            "rotation": [float(x) for x in _quat_z(rest_a[b])],
+        }
+        if b in children:
+            nd["children"] = children[b]
+        nodes.append(nd)
+    if n_t:
+        nodes[0]["weights"] = [0.0] * n_t
+    ibm = np.zeros((n_b, 4, 4), np.float32)  # inverse of each bone's bind (rest) world pose
+    c, sn = np.cos(r.rest_angle), np.sin(r.rest_angle)
+    ibm[:, 0, 0], ibm[:, 0, 1], ibm[:, 1, 0], ibm[:, 1, 1] = c, sn, -sn, c
+    ibm[:, 0, 3] = -(c * r.rest_start[:, 0] + sn * r.rest_start[:, 1])
+    ibm[:, 1, 3] = -(-sn * r.rest_start[:, 0] + c * r.rest_start[:, 1])
+    ibm[:, 2, 2] = ibm[:, 3, 3] = 1.0
+    ibm_acc = out.accessor(np.ascontiguousarray(ibm.transpose(0, 2, 1)).reshape(-1), kind="SCALAR")
+    out.accessors[ibm_acc].update(type="MAT4", count=n_b)
+
+    times = (np.arange(n_frames, dtype=np.float64) / fps).astype(np.float32)
+    t_acc = out.accessor(times, kind="SCALAR", minmax=True)
+    samplers_anim: list[dict[str, Any]] = []
+    channels: list[dict[str, Any]] = []
+
+    def channel(node: int, path: str, values: np.ndarray, kind: str) -> None:
+        samplers_anim.append(
+            {
+                "input": t_acc,
+                "output": out.accessor(values.astype(np.float32), kind=kind),
+                "interpolation": "LINEAR",
+            }
+        )
+        channels.append({"sampler": len(samplers_anim) - 1, "target": {"node": node, "path": path}})
+
+    for b in range(n_b):
+        tb = key_t[:, b].astype(np.float32)
+        if b == 0 or np.abs(tb - tb[:1]).max() > 1e-7:
+            channel(1 + b, "translation", tb, "VEC3")
+        channel(1 + b, "rotation", _quat_z(key_a[:, b]), "VEC4")
+    if n_t:
+        channel(0, "weights", cw32.ravel(), "SCALAR")
+
+    err_full, err_skin = r.error_full / (body_len * s), r.error_skin / (body_len * s)
+    report = {
+        "max_vertex_error_fraction_of_body_length": float(err_full.max()),
+        "median_vertex_error_fraction_of_body_length": float(np.median(err_full)),
+        "skin_only_max_vertex_error_fraction_of_body_length": float(err_skin.max()),
+        "skin_only_median_vertex_error_fraction_of_body_length": float(np.median(err_skin)),
+    }
+    from .. import __version__
+
+    doc: dict[str, Any] = {
+        "asset": {"version": "2.0", "generator": f"fishmocap {__version__}"},
+        "scene": 0,
+        "scenes": [
+            {
+                "name": name,
+                "nodes": [0, 1],
+                "extras": {
+                    "fishmocap": {
+                        "layout": "rig",
+                        "world_size": [float(x) for x in animation.world_size],
+                        "metres_per_unit": s,
+                        "axes": "X = (x - w/2) * s, Y = (h/2 - y) * s, Z = z * s",
+                        "bind_shift_xy": [float(x) for x in shift],
+                        "fps": fps,
+                        "frames": int(n_frames),
+                        "bones": [bone.name for bone in bones],
+                        "correctives": int(k),
+                        **report,
+                    }
+                },
+            }
+        ],
+        "nodes": nodes,
+        "meshes": [mesh],
+        "materials": [material],
+        "skins": [
+            {
+                "name": f"{name}-skeleton",
+                "joints": list(range(1, 1 + n_b)),
+                "skeleton": 1,
+                "inverseBindMatrices": ibm_acc,
+            }
+        ],
+        "animations": [
+            {"name": f"{name}-swim", "samplers": samplers_anim, "channels": channels, "extras": {"fps": fps}}
+        ],
+    }
+    if images:
+        doc.update(images=images, textures=textures, samplers=samplers)
+    if extensions_used:
+        doc["extensionsUsed"] = extensions_used
+    glb = _glb_bytes(doc, out)
+    info = GlbInfo(
+        n_frames=int(n_frames),
+        n_targets=int(n_t),
+        max_error=float(r.error_full.max()) / s,
+        max_error_fraction=report["max_vertex_error_fraction_of_body_length"],
+        n_bytes=len(glb),
+        fps=fps,
+        n_bones=n_b,
+        max_error_skin_fraction=report["skin_only_max_vertex_error_fraction_of_body_length"],
+        median_error_fraction=report["median_vertex_error_fraction_of_body_length"],
+        median_error_skin_fraction=report["skin_only_median_vertex_error_fraction_of_body_length"],
+    )
+    return glb, info
