@@ -116,6 +116,51 @@ class Animation:
             return np.zeros((self.n_frames, 0, 2))
         return np.stack([v for _, v in items], axis=1)
 
+    @property
+    def source_fps(self) -> float:
+        """The source's frame rate: ``fps / (interp + 1)`` (``meta['interp']``, 0 if absent)."""
+        return self.fps / (int(self.meta.get("interp", 0) or 0) + 1)
+
+    def resampled(self, fps: float) -> Animation:
+        """This animation at ``fps``, over the source's duration (its frames × 1 / source_fps).
+
+        Output frame k is at ``times[0] + k / fps``, for k < round(duration × fps), where
+        the duration counts the last source frame's own 1 / source_fps (so a video of it
+        lasts as long as the source); vertices, controls and ``source_index`` are linearly
+        interpolated between the two nearest frames (the last one held past the end),
+        ``tracked`` taken from the nearest. The same object when nothing changes.
+        """
+        fps = float(fps)
+        if not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps: expected a positive number, got {fps!r}")
+        n = self.n_frames
+        duration = (n - 1) / self.fps + 1.0 / self.source_fps
+        n_out = max(1, int(round(duration * fps)))
+        pos = np.minimum(np.arange(n_out) * (self.fps / fps), n - 1)
+        if n_out == n and np.allclose(pos, np.arange(n), atol=1e-9):
+            return self
+        i0 = np.minimum(np.floor(pos + 1e-9).astype(np.int64), n - 1)
+        i1 = np.minimum(i0 + 1, n - 1)
+        a = np.clip(pos - i0, 0.0, 1.0)
+        near = np.where(a < 0.5, i0, i1)
+
+        def mix(x: np.ndarray) -> np.ndarray:
+            w = a.reshape(-1, *([1] * (x.ndim - 1)))
+            return x[i0] * (1 - w) + x[i1] * w
+
+        from dataclasses import replace
+
+        return replace(
+            self,
+            fps=fps,
+            times=self.times[0] + np.arange(n_out) / fps,
+            source_index=mix(self.source_index),
+            vertices=mix(self.vertices.astype(np.float64)).astype(np.float32),
+            controls={k: mix(v) for k, v in self.controls.items()},
+            tracked=self.tracked[near],
+            meta={**self.meta, "resampled_from_fps": self.fps},
+        )
+
     def frame_controls(self, i: int) -> dict[str, np.ndarray]:
         """Control points of output frame ``i``: name → (2,) float64."""
         return {k: v[i] for k, v in self.controls.items()}

@@ -201,7 +201,15 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         correctives=args.correctives,
     )
     dt = time.perf_counter() - t0
-    print(f"{info['frames']} output frames at {info['fps']:.1f} fps in {dt:.1f} s")
+    print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
+    g = info.get("glb")
+    if g is not None and g.n_bones:
+        print(
+            f"glTF rig: {g.n_bones} bones, {g.n_targets} corrective shape keys, keys at {g.fps:g} fps "
+            f"(import with the scene at {g.fps:g} fps); vertex error max {100 * g.max_error_fraction:.2f} % "
+            f"/ median {100 * g.median_error_fraction:.3f} % BL (skin alone "
+            f"{100 * g.max_error_skin_fraction:.2f} % / {100 * g.median_error_skin_fraction:.3f} %)"
+        )
     print(f"output:  {out}")
     return 0
 
@@ -244,7 +252,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .workflows import run_demo
 
-    outputs = run_demo(Path(args.output), progress=args.progress, seconds=args.seconds)
+    outputs = run_demo(Path(args.output), progress=args.progress, seconds=args.seconds, fps=args.fps)
     print("demo outputs:")
     for label, path in outputs.items():
         print(f"  {label:<12} {path}")
@@ -375,7 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--fps",
         type=_float_range(0.0, 1000.0),
-        help=".glb: key rate (default: the source's rate, keys on whole frames of a scene at that rate)",
+        help="output frame rate; plays at the source's speed at any rate (default: videos the "
+        "animation's rate up to 60 fps, GIF 50; .glb keys at the source's rate, on whole frames "
+        "of a scene at that rate)",
     )
     r.add_argument(
         "--glb",
@@ -428,6 +438,11 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output", default="fishmocap-demo", help="output folder (default ./fishmocap-demo)"
     )
     d.add_argument("--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video")
+    d.add_argument(
+        "--fps",
+        type=_float_range(0.0, 1000.0),
+        help="the side-by-side video's frame rate (default: 60, at the source's speed)",
+    )
     _progress_flag(d)
     d.set_defaults(func=cmd_demo)
 

@@ -149,7 +149,7 @@ def retarget_to_file(
         progress=progress,
         angles=angles,  # type: ignore[arg-type]
     )
-    write_animation(
+    written = write_animation(
         model,
         anim,
         output,
@@ -163,7 +163,7 @@ def retarget_to_file(
         glb=glb,
         correctives=correctives,
     )
-    return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
+    return {**written, "animation": anim}
 
 
 def write_animation(
@@ -180,11 +180,14 @@ def write_animation(
     fps: float | None = None,
     glb: str = "rig",
     correctives: int = 12,
-) -> None:
+) -> dict[str, Any]:
     """Write an already retargeted animation, the format chosen by ``output``'s extension.
 
-    ``fps``: a .glb's key rate (None: the source's rate for the rig, every output frame
-    for the exact layout).
+    ``fps``: the output's rate. A video's is resampled over the source's duration
+    (None: the animation's rate up to 60 fps, GIF 50 — it plays at the source's speed
+    either way); a .glb's key rate (None: the source's rate for the rig, every output
+    frame for the exact layout); ignored for .json. Returns ``{"frames": …, "fps": …}``:
+    the frames (or keys) written and their rate (and ``"glb"``: the export's ``GlbInfo``).
     """
     out = Path(output)
     name = out.name.lower()
@@ -192,24 +195,18 @@ def write_animation(
         from .io.animationfile import save_controls_json
 
         save_controls_json(anim, out, motion=motion)
+        return {"frames": anim.n_frames, "fps": anim.fps}
     elif name.endswith(".glb"):
         from .render.gltf import export_glb
 
         if glb not in ("rig", "exact"):
             raise FishmocapError(f"glb layout: expected 'rig' or 'exact', got {glb!r}")
         info = export_glb(model, anim, out, rig=glb == "rig", fps=fps, correctives=correctives)
-        if glb == "rig":
-            print(
-                f"glTF rig: {info.n_bones} bones, {info.n_targets} corrective shape keys, "
-                f"{info.n_frames} keys at {info.fps:g} fps (set the scene to {info.fps:g} fps); "
-                f"vertex error max {100 * info.max_error_fraction:.2f} % / median "
-                f"{100 * info.median_error_fraction:.3f} % BL (skin alone "
-                f"{100 * info.max_error_skin_fraction:.2f} % / {100 * info.median_error_skin_fraction:.3f} %)"
-            )
+        return {"frames": info.n_frames, "fps": info.fps, "glb": info}
     else:
         from .render.animate import render_animation
 
-        render_animation(
+        return render_animation(
             model,
             anim,
             out,
@@ -219,6 +216,7 @@ def write_animation(
             side_by_side=side_by_side,
             source=source,
             progress=progress,
+            fps=fps,
         )
 
 
@@ -233,7 +231,7 @@ def _load_edits(edits: PathLike | list[Any] | None) -> list[Any] | None:
 
 
 def run_demo(
-    outdir: PathLike, *, progress: bool = True, seconds: float = 6.0, seed: int = 7
+    outdir: PathLike, *, progress: bool = True, seconds: float = 6.0, seed: int = 7, fps: float | None = None
 ) -> dict[str, Path]:
     """The whole pipeline on the bundled default: synthetic video → capture → model → retarget."""
     from importlib import resources
@@ -285,7 +283,7 @@ def run_demo(
 
     say("[4/4] retargeting the motion onto it (paper §V) and rendering …")
     anim_path = out / "cartoon_fish_side_by_side.mp4"
-    info = retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress)
+    info = retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress, fps=fps)
     outputs["animation"] = anim_path
     glb_path = out / "cartoon_fish.glb"
     with warnings.catch_warnings(record=True) as caught:

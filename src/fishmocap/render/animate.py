@@ -126,12 +126,24 @@ def render_animation(
     side_by_side: bool = False,
     source: PathLike | None = None,
     progress: bool = True,
-) -> None:
-    """Render every frame of ``anim`` and write ``output`` (format by extension, atomic)."""
+    fps: float | None = None,
+) -> dict[str, Any]:
+    """Render ``anim`` and write ``output`` (format by extension, atomic); returns the
+    ``frames`` written and their ``fps``.
+
+    ``fps``: the output's frame rate; the animation is resampled to it over the source's
+    duration, so the output plays at the source's speed whatever the rate. None: the
+    animation's own rate (the source's × (interp + 1)) up to what the format plays as
+    written (:func:`~fishmocap.render.writers.playable_fps`: 60, GIF 50), e.g. 60 fps
+    for a 30 fps source with interp 5, not 180.
+    """
     from tqdm import tqdm
 
     from .gl import Renderer
-    from .writers import open_writer
+    from .writers import open_writer, playable_fps
+
+    out_fps = playable_fps(output, anim.fps) if fps is None else float(fps)
+    anim = anim.resampled(out_fps)
 
     if size is None:
         if motion is not None:
@@ -199,3 +211,4 @@ def render_animation(
     close = getattr(renderer, "close", None)
     if close:
         close()
+    return {"frames": n, "fps": float(anim.fps)}

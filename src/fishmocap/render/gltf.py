@@ -87,6 +87,9 @@ class GlbInfo:
         Rig only: the largest error with the skin alone, and the median vertex error with
         and without the correctives, over all keys and vertices, as fractions of the body
         length (``max_error_fraction`` is the largest with them).
+    p99_error_fraction, p99_error_skin_fraction : float
+        Rig only: the 99th percentile of the vertex errors, with and without correctives
+        (the largest is a single vertex-frame: a torn frame of the MLS result shows there).
     """
 
     n_frames: int
@@ -101,6 +104,8 @@ class GlbInfo:
     max_error_skin_fraction: float = float("nan")
     median_error_fraction: float = float("nan")
     median_error_skin_fraction: float = float("nan")
+    p99_error_fraction: float = float("nan")
+    p99_error_skin_fraction: float = float("nan")
 
 
 def glb_world_mapping(
@@ -987,6 +992,8 @@ def _rig_glb(
         "median_vertex_error_fraction_of_body_length": float(np.median(err_full)),
         "skin_only_max_vertex_error_fraction_of_body_length": float(err_skin.max()),
         "skin_only_median_vertex_error_fraction_of_body_length": float(np.median(err_skin)),
+        "p99_vertex_error_fraction_of_body_length": float(np.percentile(err_full, 99)),
+        "skin_only_p99_vertex_error_fraction_of_body_length": float(np.percentile(err_skin, 99)),
     }
     from .. import __version__
 
@@ -1044,5 +1051,7 @@ def _rig_glb(
         max_error_skin_fraction=report["skin_only_max_vertex_error_fraction_of_body_length"],
         median_error_fraction=report["median_vertex_error_fraction_of_body_length"],
         median_error_skin_fraction=report["skin_only_median_vertex_error_fraction_of_body_length"],
+        p99_error_fraction=report["p99_vertex_error_fraction_of_body_length"],
+        p99_error_skin_fraction=report["skin_only_p99_vertex_error_fraction_of_body_length"],
     )
     return glb, info

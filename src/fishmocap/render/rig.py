@@ -182,7 +182,8 @@ def fit_rig(
     l_num: int,
     body_len: float,
     n_correctives: int = 12,
-    fit_frames: int = 150,
+    fit_frames: int = 100,
+    refine: int = 1,
 ) -> Rig:
     """Fit bones, skin weights and correctives so that the skinned ``bind`` follows ``target``.
 
@@ -201,6 +202,8 @@ def fit_rig(
         Corrective shape keys (0: none).
     fit_frames : int
         Keys (evenly spread) the skin weights are fitted on.
+    refine : int
+        Rounds of (bone poses refitted to the mesh, weights refitted).
     """
     bones = rig_bones(points.keys(), u_num, l_num)
     min_len = 1e-6 * body_len
@@ -223,46 +226,27 @@ def fit_rig(
     n_cand = min(_CANDIDATES, len(skin_bones))
     cand = skin_bones[np.argsort(dist, axis=1)[:, :n_cand]]  # (V, n_cand), nearest first
 
-    # the weights: min Σ_f |Σ_j w_j M_j(f) x - y(f)|², w ≥ 0, Σ w = 1 (as a heavy row);
-    # positions relative to the nearest bone's (Σ w = 1 makes that exact), so the
-    # problem is on the body's scale wherever the fish is
     sel = np.unique(np.linspace(0, n - 1, min(n, fit_frames)).round().astype(int))
-    r_all, t_all = _skin_transforms(start[sel], angle[sel], rest_start, rest_angle)
-    lam = 10.0 * body_len * np.sqrt(len(sel))
-    joints = np.zeros((n_v, MAX_INFLUENCES), np.int64)
-    weights = np.zeros((n_v, MAX_INFLUENCES))
-    for v0 in range(0, n_v, 512):
-        vs = slice(v0, min(n_v, v0 + 512))
-        cb = cand[vs]  # (Vb, C)
-        q = np.einsum("fvcij,vj->vcfi", r_all[:, cb], bind[vs, :2]) + t_all[:, cb].transpose(1, 2, 0, 3)
-        y = target[sel][:, vs, :2].transpose(1, 0, 2)  # (Vb, F, 2)
-        ref = q[:, :1].copy()
-        q -= ref
-        y = y - ref[:, 0]
-        for i, v in enumerate(range(vs.start, vs.stop)):
-            c = cb[i]
-            a = q[i].reshape(len(c), -1).T  # (2F, C)
-            rhs = y[i].ravel()
-            w = _nnls_sum1(a, rhs, lam)
-            if np.count_nonzero(w > 1e-6) > MAX_INFLUENCES:
-                keep = np.argsort(-w)[:MAX_INFLUENCES]
-                w2 = _nnls_sum1(a[:, keep], rhs, lam)
-                w = np.zeros_like(w)
-                w[keep] = w2
-            order = np.argsort(-w)[:MAX_INFLUENCES]
-            wv = np.where(w[order] > 1e-6, w[order], 0.0)
-            if wv.sum() <= 0:
-                wv = np.zeros(len(order))
-                wv[0] = 1.0
-            joints[v, : len(order)] = c[order]
-            weights[v, : len(order)] = wv / wv.sum()
-    joints[weights == 0] = np.broadcast_to(joints[:, :1], joints.shape)[weights == 0]
+    joints, weights = _fit_weights(
+        bind, target[sel], cand, start[sel], angle[sel], rest_start, rest_angle, body_len
+    )
+    # the bones where the mesh is: where the fold guard relaxed a frame, or a fin was
+    # limited, the mesh is not where the control points put it; each bone's pose is
+    # refitted to the vertices it carries (weighted 2D Procrustes), then the weights again
+    for _ in range(refine):
+        start, angle = _refit_poses(bind, target, joints, weights, start, angle, rest_start, rest_angle)
+        joints, weights = _fit_weights(
+            bind, target[sel], cand, start[sel], angle[sel], rest_start, rest_angle, body_len
+        )
 
     # every key: skinned positions, residual, and the residual in bind space
     skin_pos, lin = skin_positions(bind, joints, weights, start, angle, rest_start, rest_angle)
     resid = target - skin_pos
     err_skin = np.linalg.norm(resid, axis=2)
-    inv = np.linalg.inv(lin)  # (N, V, 2, 2): blended rotations are invertible unless bones oppose
+    # (N, V, 2, 2): a blend of rotations is invertible unless its bones nearly oppose
+    det = lin[..., 0, 0] * lin[..., 1, 1] - lin[..., 0, 1] * lin[..., 1, 0]
+    lin_safe = np.where((det > 1e-3)[..., None, None], lin, np.eye(2))
+    inv = np.linalg.inv(lin_safe)
     e = resid.copy()
     e[..., :2] = np.einsum("nvij,nvj->nvi", inv, resid[..., :2])
     k = int(min(max(n_correctives, 0), n, 3 * n_v))
@@ -276,7 +260,7 @@ def fit_rig(
         cweights = cw / amp
         d = np.einsum("nc,cvi->nvi", cweights, correctives)
         full = skin_pos.copy()
-        full[..., :2] += np.einsum("nvij,nvj->nvi", lin, d[..., :2])
+        full[..., :2] += np.einsum("nvij,nvj->nvi", lin, d[..., :2])  # the file's semantics
         full[..., 2] += d[..., 2]
         err_full = np.linalg.norm(target - full, axis=2)
     else:
@@ -296,6 +280,107 @@ def fit_rig(
         error_skin=err_skin,
         error_full=err_full,
     )
+
+
+def _fit_weights(
+    bind: np.ndarray,
+    target: np.ndarray,
+    cand: np.ndarray,
+    start: np.ndarray,
+    angle: np.ndarray,
+    rest_start: np.ndarray,
+    rest_angle: np.ndarray,
+    body_len: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Skin weights: per vertex min Σ_f |Σ_j w_j M_j(f) x − y(f)|², w ≥ 0, Σ w = 1, ≤ 4 bones.
+
+    Among the vertex's candidate bones ``cand`` (V, C); Σ w = 1 as a heavy row. Positions
+    are taken relative to the first candidate's (Σ w = 1 makes that exact), so the
+    problem is on the body's scale wherever the fish is. Returns joints (V, 4), weights (V, 4).
+    """
+    n_v = len(bind)
+    r_all, t_all = _skin_transforms(start, angle, rest_start, rest_angle)
+    lam = 10.0 * body_len * np.sqrt(len(start))
+    joints = np.zeros((n_v, MAX_INFLUENCES), np.int64)
+    weights = np.zeros((n_v, MAX_INFLUENCES))
+    for v0 in range(0, n_v, 512):
+        vs = slice(v0, min(n_v, v0 + 512))
+        cb = cand[vs]  # (Vb, C)
+        q = np.einsum("fvcij,vj->vcfi", r_all[:, cb], bind[vs, :2]) + t_all[:, cb].transpose(1, 2, 0, 3)
+        y = target[:, vs, :2].transpose(1, 0, 2)  # (Vb, F, 2)
+        ref = q[:, :1].copy()
+        q -= ref
+        y = y - ref[:, 0]
+        # the normal equations, with Σ w = 1 as a row of weight lam: G = AᵀA + lam² 11ᵀ,
+        # h = Aᵀb + lam² 1; NNLS on the Cholesky factor (min |Lᵀw − L⁻¹h|) is the same
+        # problem on C × C instead of 2F × C
+        a_ = q.reshape(q.shape[0], q.shape[1], -1)
+        g = np.einsum("vcf,vdf->vcd", a_, a_) + lam * lam
+        h = np.einsum("vcf,vf->vc", a_, y.reshape(len(y), -1)) + lam * lam
+        g += np.eye(g.shape[1]) * (1e-12 * np.trace(g, axis1=1, axis2=2))[:, None, None]
+        chol = np.linalg.cholesky(g)
+        z = np.linalg.solve(chol, h[..., None])[..., 0]
+        for i, v in enumerate(range(vs.start, vs.stop)):
+            c = cb[i]
+            lt = chol[i].T
+            w, _ = nnls(lt, z[i], maxiter=50 * len(c))
+            if np.count_nonzero(w > 1e-6) > MAX_INFLUENCES:
+                keep = np.argsort(-w)[:MAX_INFLUENCES]
+                gk = g[i][np.ix_(keep, keep)]
+                ck = np.linalg.cholesky(gk)
+                w2, _ = nnls(ck.T, np.linalg.solve(ck, h[i, keep]), maxiter=50 * len(keep))
+                w = np.zeros_like(w)
+                w[keep] = w2
+            order = np.argsort(-w)[:MAX_INFLUENCES]
+            wv = np.where(w[order] > 1e-6, w[order], 0.0)
+            if wv.sum() <= 0:
+                wv = np.zeros(len(order))
+                wv[0] = 1.0
+            joints[v, : len(order)] = c[order]
+            weights[v, : len(order)] = wv / wv.sum()
+    joints[weights == 0] = np.broadcast_to(joints[:, :1], joints.shape)[weights == 0]
+    return joints, weights
+
+
+def _refit_poses(
+    bind: np.ndarray,
+    target: np.ndarray,
+    joints: np.ndarray,
+    weights: np.ndarray,
+    start: np.ndarray,
+    angle: np.ndarray,
+    rest_start: np.ndarray,
+    rest_angle: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each bone's pose on every key from the vertices it carries (weighted 2D Procrustes).
+
+    A bone carrying fewer than 3 vertices with weight ≥ 0.5 keeps its pose. The rotation
+    keeps the old angle's branch, so the unwrapped curves stay continuous.
+    """
+    start, angle = start.copy(), angle.copy()
+    for b in range(start.shape[1]):
+        m = np.where(joints == b, weights, 0.0).sum(axis=1)
+        vs = np.flatnonzero(m >= 0.5)
+        if len(vs) < 3:
+            continue
+        w = m[vs] ** 2
+        x = bind[vs, :2]
+        cx = w @ x / w.sum()
+        y = target[:, vs, :2]
+        cy = np.einsum("v,nvi->ni", w, y) / w.sum()
+        xc, yc = x - cx, y - cy[:, None, :]
+        h00 = np.einsum("v,v,nv->n", w, xc[:, 0], yc[..., 0])
+        h11 = np.einsum("v,v,nv->n", w, xc[:, 1], yc[..., 1])
+        h01 = np.einsum("v,v,nv->n", w, xc[:, 0], yc[..., 1])
+        h10 = np.einsum("v,v,nv->n", w, xc[:, 1], yc[..., 0])
+        theta = np.arctan2(h01 - h10, h00 + h11)  # the rest → key rotation
+        new = theta + rest_angle[b]
+        new += 2 * np.pi * np.round((angle[:, b] - new) / (2 * np.pi))
+        rot = _rot(theta)
+        t = cy - np.einsum("nij,j->ni", rot, cx)
+        start[:, b] = np.einsum("nij,j->ni", rot, rest_start[b]) + t
+        angle[:, b] = new
+    return start, angle
 
 
 def skin_positions(
@@ -319,11 +404,3 @@ def skin_positions(
         pos[fs, :, :2] = np.einsum("nvij,vj->nvi", lin[fs], bind[:, :2]) + tr
     pos[..., 2] = bind[:, 2]
     return pos, lin
-
-
-def _nnls_sum1(a: np.ndarray, rhs: np.ndarray, lam: float) -> np.ndarray:
-    """min |a w - rhs|, w ≥ 0, with Σ w = 1 enforced by a row of weight ``lam``."""
-    aa = np.vstack([a, np.full((1, a.shape[1]), lam)])
-    bb = np.concatenate([rhs, [lam]])
-    w, _ = nnls(aa, bb, maxiter=50 * a.shape[1])
-    return w

@@ -44,6 +44,7 @@ __all__ = [
     "WriterError",
     "known_formats",
     "open_writer",
+    "playable_fps",
     "register_writer",
 ]
 
@@ -104,6 +105,8 @@ class FrameWriter(ABC):
     """
 
     extensions: ClassVar[tuple[str, ...]] = ()
+    #: the highest rate players show as written (GIF: browsers slow frames under 20 ms down)
+    max_playable_fps: ClassVar[float] = 60.0
     #: whether the format needs even width and height (frames are padded by one pixel)
     even_size: ClassVar[bool] = False
 
@@ -317,6 +320,8 @@ class GifWriter(FrameWriter):
     Frames with any alpha below 255 are written with a transparent palette index
     (alpha < 128 ⇒ transparent; GIF has no partial transparency).
     """
+
+    max_playable_fps: ClassVar[float] = 50.0  # 20 ms a frame: browsers play 10 ms frames at 100 ms
 
     def _open(self) -> None:
         self._tmp = self._temp_file()
@@ -546,3 +551,12 @@ def open_writer(path: PathLike, *, fps: float, size: tuple[int, int]) -> FrameWr
     if not p.parent.is_dir():
         raise WriterError(f"{text}: output folder does not exist: {p.parent}")
     return cls(p, fps=fps_f, size=(w, h))
+
+
+def playable_fps(path: PathLike, fps: float) -> float:
+    """The default output rate for ``path``: ``fps``, at most what its format plays as written
+    (60 fps; 50 for GIF, whose 10 ms frames browsers show for 100 ms)."""
+    name = Path(path).name.lower()
+    cls = next((c for ext, c in _WRITERS.items() if name.endswith(ext)), None)
+    cap = cls.max_playable_fps if cls is not None else FrameWriter.max_playable_fps
+    return float(min(float(fps), cap))
