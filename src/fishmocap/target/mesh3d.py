@@ -219,9 +219,7 @@ def clean_mesh(
     return v, f.astype(np.int32), uvs, colors, notes
 
 
-def load_mesh(
-    path: str | os.PathLike[str], *, texture: str | os.PathLike[str] | None = None
-) -> Mesh3D:
+def load_mesh(path: str | os.PathLike[str], *, texture: str | os.PathLike[str] | None = None) -> Mesh3D:
     """Read an OBJ / GLB / glTF / PLY / STL / OFF mesh with its texture or vertex colours.
 
     Parameters
@@ -244,6 +242,15 @@ def load_mesh(
         raise MeshError(f"mesh {p}: file not found")
     if p.stat().st_size == 0:
         raise MeshError(f"mesh {p}: the file is empty")
+    draco = p.suffix.lower() in (".glb", ".gltf") and _uses_draco(p)
+    if draco:
+        try:
+            import DracoPy  # noqa: F401  (trimesh decodes KHR_draco_mesh_compression with it)
+        except ImportError:
+            raise MeshError(
+                f"mesh {p}: Draco-compressed glTF (KHR_draco_mesh_compression) needs DracoPy: "
+                "pip install 'fishmocap[draco]'"
+            ) from None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -259,6 +266,9 @@ def load_mesh(
         mesh = loaded
     else:
         raise MeshError(f"mesh {p}: contains no triangle mesh (got {type(loaded).__name__})")
+    if draco and not np.any(np.asarray(mesh.vertices)):
+        # trimesh warns and leaves zeros where a Draco primitive does not decode
+        raise MeshError(f"mesh {p}: its Draco-compressed data does not decode")
     notes: list[str] = []
     material: dict[str, Any] = {}
     uvs = colors = None
@@ -283,6 +293,14 @@ def load_mesh(
             material["diffuse"] = [int(c) for c in np.asarray(diffuse).ravel()[:4]]
     elif getattr(vis, "kind", None) in ("vertex", "face"):
         colors = np.asarray(vis.vertex_colors, dtype=np.uint8)
+    else:
+        # a glTF material with a base colour and no texture: the model's own colour
+        base = getattr(getattr(vis, "material", None), "baseColorFactor", None)
+        if base is not None:
+            rgba = np.asarray(base).ravel()[:4]
+            rgba = np.round(rgba * 255) if rgba.dtype.kind == "f" and rgba.max() <= 1.0 else rgba
+            colors = np.tile(np.clip(rgba, 0, 255).astype(np.uint8), (len(mesh.vertices), 1))
+            material["diffuse"] = [int(c) for c in colors[0]]
     if uvs is not None and tex is None:
         tpath = Path(texture) if texture is not None else _sibling_texture(p)
         if tpath is not None:
@@ -290,14 +308,10 @@ def load_mesh(
             if raw is None or raw.ndim not in (2, 3):
                 raise MeshError(f"texture {tpath}: not a readable image")
             if raw.dtype != np.uint8:
-                raw = (
-                    (raw / 257).astype(np.uint8) if raw.dtype == np.uint16 else raw.astype(np.uint8)
-                )
+                raw = (raw / 257).astype(np.uint8) if raw.dtype == np.uint16 else raw.astype(np.uint8)
             if raw.ndim == 2:
                 raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2RGB)
-            tex = _rgba(
-                cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB)
-            )
+            tex = _rgba(cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB))
             material["texture_file"] = tpath.name
             if texture is None:
                 notes.append(f"mesh {p.name}: names no texture; using {tpath.name} beside it")
@@ -324,9 +338,26 @@ def load_mesh(
     )
 
 
-def _surface_samples(
-    v: np.ndarray, f: np.ndarray, n: int, seed: int = 0
-) -> tuple[np.ndarray, np.ndarray]:
+def _uses_draco(p: Path) -> bool:
+    """Whether a .glb / .gltf declares Draco-compressed meshes (reads the JSON only)."""
+    import json
+    import struct
+
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(20)
+            if head[:4] == b"glTF" and len(head) == 20:
+                (length,) = struct.unpack_from("<I", head, 12)
+                doc = json.loads(fh.read(length))
+            else:
+                doc = json.loads(head + fh.read())
+    except (ValueError, OSError, struct.error):
+        return False  # trimesh says what is wrong with the file
+    used = doc.get("extensionsUsed") if isinstance(doc, dict) else None
+    return isinstance(used, list) and "KHR_draco_mesh_compression" in used
+
+
+def _surface_samples(v: np.ndarray, f: np.ndarray, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted face centroids (weights) and ``n`` uniform surface samples."""
     p = v[f]
     area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
@@ -334,11 +365,7 @@ def _surface_samples(
     idx = rng.choice(len(f), size=n, p=area / area.sum())
     r1, r2 = rng.random(n), rng.random(n)
     s = np.sqrt(r1)
-    pts = (
-        (1 - s)[:, None] * p[idx, 0]
-        + (s * (1 - r2))[:, None] * p[idx, 1]
-        + (s * r2)[:, None] * p[idx, 2]
-    )
+    pts = (1 - s)[:, None] * p[idx, 0] + (s * (1 - r2))[:, None] * p[idx, 1] + (s * r2)[:, None] * p[idx, 2]
     return area, pts
 
 
@@ -438,15 +465,11 @@ def align_mesh(
         score = _mirror_asymmetry(sub, tree, np.cos(th)[:, None] * e2 + np.sin(th)[:, None] * e3)
         t0 = th[int(np.argmin(score))]
         fine = t0 + np.radians(np.arange(-5.0, 5.01, 0.5))
-        score = _mirror_asymmetry(
-            sub, tree, np.cos(fine)[:, None] * e2 + np.sin(fine)[:, None] * e3
-        )
+        score = _mirror_asymmetry(sub, tree, np.cos(fine)[:, None] * e2 + np.sin(fine)[:, None] * e3)
         t = fine[int(np.argmin(score))]
         z = np.cross(e1, np.cos(t) * e2 + np.sin(t) * e3)
     else:
-        raise ValueError(
-            f"z_axis: expected auto, file, symmetry, thinnest or middle, got {z_axis!r}"
-        )
+        raise ValueError(f"z_axis: expected auto, file, symmetry, thinnest or middle, got {z_axis!r}")
     z = z / np.linalg.norm(z)
     if z @ hint < 0 or (abs(z @ hint) < 1e-9 and z[int(np.argmax(np.abs(z)))] < 0):
         z = -z  # up = the side the file's up points to
@@ -498,9 +521,7 @@ class Snapshot:
         return np.asarray(px, np.float64) @ a[:, :2].T + a[:, 2]
 
 
-def top_view_snapshot(
-    vertices: np.ndarray, faces: np.ndarray, *, size: int = 400, pad: int = 8
-) -> Snapshot:
+def top_view_snapshot(vertices: np.ndarray, faces: np.ndarray, *, size: int = 400, pad: int = 8) -> Snapshot:
     """Rasterise the mesh seen from +z (looking down) into a mask (§V's "2D snapshot").
 
     Parameters
