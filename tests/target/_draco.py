@@ -57,7 +57,7 @@ def write_draco_glb(
     dv = add(draco)
     v = np.asarray(vertices, np.float32)
     attrs = {"POSITION": 0}
-    draco_attrs = {"POSITION": ids[0]}  # DracoPy attribute types: 0 position, 3 texture coordinates
+    draco_attrs = {"POSITION": ids[0]}  # DracoPy types: 0 position, 3 texture coordinates
     accessors = [
         {
             "componentType": 5126,

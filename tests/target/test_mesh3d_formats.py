@@ -11,7 +11,6 @@ the ``draco`` extra).
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
