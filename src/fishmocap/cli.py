@@ -199,6 +199,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         fps=args.fps,
         glb=args.glb,
         correctives=args.correctives,
+        upright=args.upright,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
@@ -386,6 +387,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="output frame rate; plays at the source's speed at any rate (default: videos the "
         "animation's rate up to 60 fps, GIF 50; .glb keys at the source's rate, on whole frames "
         "of a scene at that rate)",
+    )
+    r.add_argument(
+        "--upright",
+        choices=("mirror", "rotate"),
+        help="how a picture follows the heading in videos: mirror (default for pictures: belly "
+        "kept down, mirrored with a smooth turn when the fish heads the other way) or rotate "
+        "(turned with the heading, upside down when heading the other way; 3D models always)",
     )
     r.add_argument(
         "--glb",

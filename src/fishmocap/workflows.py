@@ -123,6 +123,7 @@ def retarget_to_file(
     fps: float | None = None,
     glb: str = "rig",
     correctives: int = 12,
+    upright: str | None = None,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
 
@@ -130,6 +131,9 @@ def retarget_to_file(
     glTF 2.0 binary with the animation, anything else a rendered video/GIF/WebP/PNG folder.
     ``fps``: the output's rate (None: see :func:`write_animation`); ``glb``: ``"rig"``
     (skeleton + skin + ``correctives`` shape keys) or ``"exact"`` (morph targets).
+    ``upright``: how a side-view picture follows the heading in rendered outputs
+    (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
+    .glb and .json keep the rotation (a skin cannot mirror).
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
@@ -149,9 +153,27 @@ def retarget_to_file(
         progress=progress,
         angles=angles,  # type: ignore[arg-type]
     )
+    shown = anim
+    name = Path(output).name.lower()
+    if not name.endswith((".glb", ".json")):
+        from .retarget.upright import mirror_model, resolve_upright, upright_blend
+
+        if resolve_upright(model, upright) == "mirror":
+            mirrored = retarget_motion(
+                motion,
+                mirror_model(model),
+                interp=interp,
+                smooth=smooth,
+                deform=deform,
+                first_frame=first_frame,
+                edits=edit_list,
+                progress=progress,
+                angles=angles,  # type: ignore[arg-type]
+            )
+            shown = upright_blend(model, anim, mirrored)
     written = write_animation(
         model,
-        anim,
+        shown,
         output,
         motion=motion,
         size=size,
