@@ -135,29 +135,38 @@ def cmd_capture(args: argparse.Namespace) -> int:
 
 
 def cmd_model(args: argparse.Namespace) -> int:
+    import warnings
+
     from .workflows import model_to_files
 
     out = _out_path(args.output, (".fishmodel",), "model file")
     preview = _out_path(args.preview, (".png",), "preview") if args.preview else None
     t0 = time.perf_counter()
-    model = model_to_files(
-        args.input,
-        out,
-        preview=preview,
-        points=args.points,
-        density=args.density,
-        flip=args.flip,
-        flip_up=args.flip_up,
-        texture=args.texture,
-        u_num=args.u_num,
-        l_num=args.l_num,
-        harmonics=args.harmonics,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = model_to_files(
+            args.input,
+            out,
+            preview=preview,
+            points=args.points,
+            density=args.density,
+            flip=args.flip,
+            flip_up=args.flip_up,
+            texture=args.texture,
+            u_num=args.u_num,
+            l_num=args.l_num,
+            harmonics=args.harmonics,
+        )
+    for w in caught:  # one plain line each (an unsure head/tail placement among them)
+        print(f"warning: {w.message}", file=sys.stderr)
     dt = time.perf_counter() - t0
     print(
         f"{model.kind} model: {model.n_vertices} vertices, {model.n_triangles} triangles, "
         f"body length {model.skeleton.body_len:.1f}, built in {1000 * dt:.0f} ms"
     )
+    pc = model.meta.get("placement")
+    if pc:
+        print(f"placement confidence {pc['confidence']:.2f} (1: sure; under 0.5 check the preview)")
     if model.manual_points:
         print(f"points set by hand: {', '.join(model.manual_points)}")
     print(f"model:   {out}")

@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -35,9 +36,14 @@ __all__ = [
     "BODY_CONTROL_NAMES",
     "FIN_CONTROL_NAMES",
     "PICTURE_FIN_ZONE",
+    "UNSURE_BELOW",
     "apply_points",
     "build_model",
+    "placement_confidence",
 ]
+
+#: placement confidence under which ``build_model`` warns (and ``fishmocap model`` says so)
+UNSURE_BELOW = 0.5
 
 #: I.C of Eq. 8: the body control points (the implicit model's).
 BODY_CONTROL_NAMES: tuple[str, ...] = ("center", "head", "tail", "up_axis", "low_axis")
@@ -52,6 +58,53 @@ _LIST_NAMES = ("up_axis", "low_axis")
 #: view (pectoral fins, which still stand out farthest ahead of the peduncle). 3D models
 #: are seen from the top (§V), so their snapshots keep the video's front zone.
 PICTURE_FIN_ZONE = "body"
+
+
+def placement_confidence(rest: FishPose, body_len: float) -> dict[str, Any]:
+    """How sure the automatic head / tail / axis placement looks, from the shape alone.
+
+    Two checks a fish's placement passes and a misplaced one fails (the tropical-fish
+    picture with its head on the lower tail lobe): the medial axis (centre, ``up_axis``,
+    ``low_axis``) lies inside the silhouette (within 1 % of the body length), and head and
+    tail span the shape (their distance / its largest diameter). Each maps to 0 … 1
+    (inside 50 → 90 %, span 50 → 85 %); ``confidence`` is the smaller.
+
+    Returns a dict: ``confidence``, ``axis_inside`` (fraction), ``span`` (fraction).
+    """
+    from scipy.spatial.distance import pdist
+
+    c = np.asarray(rest.contour, np.float32).reshape(-1, 1, 2)
+    pts = np.vstack([rest.up_axis, [rest.center], rest.low_axis])
+    tol = 0.01 * float(body_len)
+    inside = float(
+        np.mean([cv2.pointPolygonTest(c, (float(x), float(y)), True) >= -tol for x, y in pts[:, :2]])
+    )
+    hull = cv2.convexHull(c)[:, 0].astype(np.float64)
+    diameter = float(pdist(hull).max()) if len(hull) > 1 else 0.0
+    span = float(np.hypot(*(np.asarray(rest.head) - np.asarray(rest.tail))[:2]) / max(diameter, 1e-12))
+    conf = min(np.clip((inside - 0.5) / 0.4, 0.0, 1.0), np.clip((span - 0.5) / 0.35, 0.0, 1.0))
+    return {"confidence": round(float(conf), 3), "axis_inside": round(inside, 3), "span": round(span, 3)}
+
+
+def _unsure_note(name: str, pc: dict[str, Any]) -> str:
+    return (
+        f"{name}: unsure of the head/tail placement (confidence {pc['confidence']:.2f}: "
+        f"{100 * (1 - pc['axis_inside']):.0f} % of the medial axis lies outside the silhouette, "
+        f"head to tail spans {100 * pc['span']:.0f} % of its length); check the preview and "
+        "fix it with --flip or --points"
+    )
+
+
+def _check_placement(
+    meta: dict[str, Any], rest: FishPose, body_len: float, manual: tuple[str, ...], name: str
+) -> None:
+    """Record the placement confidence in ``meta``; warn (and note) when it is low."""
+    pc = placement_confidence(rest, body_len)
+    meta["placement"] = pc
+    if pc["confidence"] < UNSURE_BELOW and not ({"head", "tail"} & set(manual)):
+        note = _unsure_note(name, pc)
+        meta["notes"].append(note)
+        warnings.warn(note, stacklevel=4)
 
 
 def _extract(
@@ -99,22 +152,16 @@ def _point(name: str, value: Any) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise FormatError(
-            f"points: {name} must be an [x, y] pair of numbers, got {value!r}"
-        ) from None
+        raise FormatError(f"points: {name} must be an [x, y] pair of numbers, got {value!r}") from None
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise FormatError(f"points: {name} must be a finite [x, y] pair, got {value!r}")
     return arr
 
 
-def _split_points(
-    points: Mapping[str, Any], *, u_num: int, l_num: int
-) -> tuple[dict[str, Any], list[str]]:
+def _split_points(points: Mapping[str, Any], *, u_num: int, l_num: int) -> tuple[dict[str, Any], list[str]]:
     """Validate a points override; return attribute → value and the names as given."""
     if not isinstance(points, Mapping):
-        raise FormatError(
-            f"points: expected a mapping of names to [x, y], got {type(points).__name__}"
-        )
+        raise FormatError(f"points: expected a mapping of names to [x, y], got {type(points).__name__}")
     allowed = (*POINT_NAMES, "m_dir", *_LIST_NAMES)
     counts = {"up_axis": u_num, "low_axis": l_num}
     out: dict[str, Any] = {}
@@ -128,9 +175,7 @@ def _split_points(
             try:
                 idx = int(rest[:-1])
             except ValueError:
-                raise FormatError(
-                    f"points: {name!r} has a bad index (expected e.g. up_axis[0])"
-                ) from None
+                raise FormatError(f"points: {name!r} has a bad index (expected e.g. up_axis[0])") from None
             if base not in _LIST_NAMES:
                 raise FormatError(f"points: {name!r}: only up_axis[i] / low_axis[i] take an index")
             if not 0 <= idx < counts[base]:
@@ -405,6 +450,7 @@ def _build_picture(
             "params": {"u_num": u_num, "l_num": l_num, "harmonics": harmonics, "flip": flip},
             "notes": list(sil.notes),
         }
+        _check_placement(meta, rest, skeleton.body_len, manual, p.name)
         bar.update()
     return TargetModel(
         kind="picture",
@@ -476,6 +522,7 @@ def _build_mesh(
             "params": {"u_num": u_num, "l_num": l_num, "harmonics": harmonics, "flip": flip},
             "notes": list(m.notes),
         }
+        _check_placement(meta, pose, skeleton.body_len, manual, p.name)
         bar.update()
     return TargetModel(
         kind="mesh3d",
