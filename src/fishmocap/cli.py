@@ -212,6 +212,8 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
+    if info.get("distortion") is not None:
+        print(info["distortion"].summary())
     g = info.get("glb")
     if g is not None and g.n_bones:
         print(

@@ -185,7 +185,9 @@ def retarget_to_file(
         glb=glb,
         correctives=correctives,
     )
-    return {**written, "animation": anim}
+    from .retarget.distortion import distortion_report
+
+    return {**written, "animation": anim, "distortion": distortion_report(model, anim)}
 
 
 def write_animation(
