@@ -312,7 +312,12 @@ def run_demo(
     glb_path = out / "cartoon_fish.glb"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        write_animation(model, info["animation"], glb_path, motion=motion, progress=False)  # same animation
+        g = write_animation(model, info["animation"], glb_path, motion=motion, progress=False)["glb"]
+    say(
+        f"      glTF rig: {g.n_bones} bones, {g.n_targets} corrective shape keys, keys at {g.fps:g} fps "
+        f"(import into a {g.fps:g} fps Blender scene); vertex error median "
+        f"{100 * g.median_error_fraction:.2f} % BL"
+    )
     for w in caught:  # one plain line each, not a warning with a source line
         say(f"      note: {w.message}")
     outputs["glTF"] = glb_path
