@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.web.conftest import VIDEO
+
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 CHROMIUM_ARGS = [
@@ -184,6 +186,8 @@ def test_scrub_drag_reload_export(page: Any, server: Any, project_dir: Path) -> 
                 str(project_dir / "carp.fishmodel"),
                 "-o",
                 str(plain),
+                "--upright",
+                "rotate",  # the editor shows, edits and exports the rotated picture
                 "--no-progress",
             ],
             check=True,
@@ -195,22 +199,32 @@ def test_scrub_drag_reload_export(page: Any, server: Any, project_dir: Path) -> 
     n_out = 29 * 6 + 1
     assert len(ours) == len(theirs) == n_out
     in_span = np.array([abs(f["source_index"] - 12) < span for f in ours])
-    key = int(np.argmin([abs(f["source_index"] - 12) for f in ours]))
     # control points: exactly the output frames within the span changed, the rest are identical
     differs = np.array([a != b for a, b in zip(ours, theirs, strict=True)])
     assert np.array_equal(differs, in_span)
+
+    # videos play at the source's speed (GIF 50 fps, MP4 60 fps, resampled from the 90 fps
+    # animation): video frame k shows source frame k * 15 / rate; resampled frames blend
+    # two output frames, so the span is one output frame wider there
+    def video_span(n: int, rate: float) -> tuple[np.ndarray, int]:
+        src = ours[0]["source_index"] + np.arange(n) * VIDEO["fps"] / rate
+        return np.abs(src - 12) < span + 1.0 / 6, int(np.argmin(np.abs(src - 12)))
+
     # GIF (lossless once quantised): changed pictures only within the span, clearly at the key
     gif_e, gif_p = decode_gif(exported["gif"]), decode_gif(project_dir / "plain.gif")
-    assert len(gif_e) == len(gif_p) == n_out
+    assert len(gif_e) == len(gif_p) >= 90  # 2 s at 50 fps (Pillow merges the held last frames)
     changed = np.array([(np.abs(a - b).max(axis=2) > 0).sum() for a, b in zip(gif_e, gif_p, strict=True)])
-    assert changed[key] > 100
-    assert changed[~in_span].max() == 0
+    gif_span, gif_key = video_span(len(gif_e), 50.0)
+    assert changed[gif_key] > 100
+    assert changed[~gif_span].max() == 0
     # MP4 is lossy: x264's look-ahead and P-frames spread a little codec noise around a
     # changed stretch, so only check that the difference peaks within the span and that
     # frames well before it (beyond the look-ahead) are bit-identical
     mp4_e, mp4_p = decode(exported["mp4"]), decode(project_dir / "plain.mp4")
-    assert len(mp4_e) == len(mp4_p) == n_out
+    assert len(mp4_e) == len(mp4_p) == 120  # 2 s at 60 fps
     sad = np.array([np.abs(a - b).sum() for a, b in zip(mp4_e, mp4_p, strict=True)])
+    mp4_span, _ = video_span(len(mp4_e), 60.0)
+    in_span = mp4_span
     assert in_span[int(np.argmax(sad))]
     assert sad[: max(0, int(np.flatnonzero(in_span)[0]) - 40)].max(initial=0) == 0
 

@@ -252,8 +252,14 @@ def fit_rig(
     k = int(min(max(n_correctives, 0), n, 3 * n_v))
     if k:
         flat = e.reshape(n, -1)
-        _, _, vt = np.linalg.svd(flat[sel] if n > 4 * fit_frames else flat, full_matrices=False)
-        basis = vt[:k]  # (k, 3V), orthonormal
+        # PCA from the keys' Gram matrix (N × N; LAPACK's SVD of the wide N × 3V block took
+        # 40 s for 300 keys of 3 k vertices on a shared host, this 0.1 s)
+        sub = flat if n <= 2000 else flat[np.linspace(0, n - 1, 2000).round().astype(int)]
+        ev, u = np.linalg.eigh(sub @ sub.T)
+        keep = np.argsort(ev)[::-1][:k]
+        keep = keep[ev[keep] > max(float(ev.max()), 0.0) * 1e-12]
+        basis = (u[:, keep].T @ sub) / np.sqrt(ev[keep])[:, None]  # (k, 3V), orthonormal rows
+        k = len(basis)
         cw = flat @ basis.T  # (N, k)
         amp = np.maximum(np.abs(cw).max(axis=0), 1e-30)
         correctives = (basis * amp[:, None]).reshape(k, n_v, 3)

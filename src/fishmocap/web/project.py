@@ -799,6 +799,7 @@ class Project:
             source=self.video_spec if r["background"] == "video" else None,
             edits=edits or None,
             progress=progress,
+            upright="rotate",  # as the editor shows and edits it
         )
         job.result()
         return out
