@@ -214,6 +214,8 @@ def test_export_is_fishmocap_retarget_with_the_edits(server: Any, project_dir: P
                 str(theirs),
                 "--edits",
                 str(project_dir / "edits.json"),
+                "--upright",
+                "rotate",  # the editor exports what it shows
                 "--no-progress",
             ],
             check=True,
@@ -232,11 +234,11 @@ def test_export_is_fishmocap_retarget_with_the_edits(server: Any, project_dir: P
                     decoded[f.name] = [
                         x.to_ndarray(format="rgb24").astype(np.int16) for x in c.decode(video=0)
                     ]
-    n = 29 * 6 + 1
-    assert len(decoded["ours.gif"]) == len(decoded["cli.gif"]) == n
+    # 2 s at the playable rates: GIF 50 fps (Pillow merges the held last frames), MP4 60 fps
+    assert len(decoded["ours.gif"]) == len(decoded["cli.gif"]) >= 90
     assert all(np.array_equal(a, b) for a, b in zip(decoded["ours.gif"], decoded["cli.gif"], strict=True))
     # x264 is not bit-reproducible from run to run here (±1–2 levels in a few pixels)
-    assert len(decoded["ours.mp4"]) == len(decoded["cli.mp4"]) == n
+    assert len(decoded["ours.mp4"]) == len(decoded["cli.mp4"]) == 120
     assert max(np.abs(a - b).max() for a, b in zip(decoded["ours.mp4"], decoded["cli.mp4"], strict=True)) <= 6
 
 

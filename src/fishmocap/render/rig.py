@@ -183,7 +183,7 @@ def fit_rig(
     body_len: float,
     n_correctives: int = 12,
     fit_frames: int = 100,
-    refine: int = 1,
+    refine: int = 2,
 ) -> Rig:
     """Fit bones, skin weights and correctives so that the skinned ``bind`` follows ``target``.
 
