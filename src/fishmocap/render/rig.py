@@ -25,6 +25,7 @@ exact rigid transforms that Blender and three.js apply as they are.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +54,7 @@ class RigBone:
     end: tuple[str, ...]
 
 
-def rig_bones(names: set[str] | list[str], u_num: int, l_num: int) -> list[RigBone]:
+def rig_bones(names: Iterable[str], u_num: int, l_num: int) -> list[RigBone]:
     """The bone list for a model with ``u_num`` / ``l_num`` axis samples (Table I names)."""
     names = set(names)
     up = [f"up_axis[{i}]" for i in range(u_num)]
