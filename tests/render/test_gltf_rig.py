@@ -168,3 +168,18 @@ def test_blender_imports_one_armature_on_whole_frames(rigged) -> None:
         errs.append(float(np.linalg.norm(ev - want, axis=1).max()) / body)
     print(f"Blender import {r['import_s']:.2f} s; evaluated-mesh error (fraction of BL) {errs}")
     assert max(errs) < 0.01, errs
+
+
+@pytest.mark.parametrize("fps", [30.0, 24.0, 30000 / 1001, 12.5])
+def test_scene_rate_for_blenders_importer(fps: float) -> None:
+    """Blender's rate is render.fps / fps_base; its 4.4 importer multiplies by fps_base."""
+    from types import SimpleNamespace
+
+    from fishmocap.render.blender import _set_rate
+
+    scene = SimpleNamespace(render=SimpleNamespace(fps=24, fps_base=1.0))
+    _set_rate(scene, fps, for_importer=True)
+    assert isinstance(scene.render.fps, int)
+    assert scene.render.fps * scene.render.fps_base == pytest.approx(fps)  # what the importer uses
+    _set_rate(scene, fps, for_importer=False)
+    assert scene.render.fps / scene.render.fps_base == pytest.approx(fps)  # the scene's real rate
