@@ -139,29 +139,38 @@ def cmd_capture(args: argparse.Namespace) -> int:
 
 
 def cmd_model(args: argparse.Namespace) -> int:
+    import warnings
+
     from .workflows import model_to_files
 
     out = _out_path(args.output, (".fishmodel",), "model file")
     preview = _out_path(args.preview, (".png",), "preview") if args.preview else None
     t0 = time.perf_counter()
-    model = model_to_files(
-        args.input,
-        out,
-        preview=preview,
-        points=args.points,
-        density=args.density,
-        flip=args.flip,
-        flip_up=args.flip_up,
-        texture=args.texture,
-        u_num=args.u_num,
-        l_num=args.l_num,
-        harmonics=args.harmonics,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = model_to_files(
+            args.input,
+            out,
+            preview=preview,
+            points=args.points,
+            density=args.density,
+            flip=args.flip,
+            flip_up=args.flip_up,
+            texture=args.texture,
+            u_num=args.u_num,
+            l_num=args.l_num,
+            harmonics=args.harmonics,
+        )
+    for w in caught:  # one plain line each (an unsure head/tail placement among them)
+        print(f"warning: {w.message}", file=sys.stderr)
     dt = time.perf_counter() - t0
     print(
         f"{model.kind} model: {model.n_vertices} vertices, {model.n_triangles} triangles, "
         f"body length {model.skeleton.body_len:.1f}, built in {1000 * dt:.0f} ms"
     )
+    pc = model.meta.get("placement")
+    if pc:
+        print(f"placement confidence {pc['confidence']:.2f} (1: sure; under 0.5 check the preview)")
     if model.manual_points:
         print(f"points set by hand: {', '.join(model.manual_points)}")
     print(f"model:   {out}")
@@ -200,11 +209,25 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         source=args.source,
         edits=args.edits,
         progress=args.progress,
-        pose_fps=args.fps,
+        pose_fps=args.pose_fps,
         pose_size=args.source_size,
+        fps=args.fps,
+        glb=args.glb,
+        correctives=args.correctives,
+        upright=args.upright,
     )
     dt = time.perf_counter() - t0
-    print(f"{info['frames']} output frames at {info['fps']:.1f} fps in {dt:.1f} s")
+    print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
+    if info.get("distortion") is not None:
+        print(info["distortion"].summary())
+    g = info.get("glb")
+    if g is not None and g.n_bones:
+        print(
+            f"glTF rig: {g.n_bones} bones, {g.n_targets} corrective shape keys, keys at {g.fps:g} fps "
+            f"(import with the scene at {g.fps:g} fps); vertex error max {100 * g.max_error_fraction:.2f} % "
+            f"/ median {100 * g.median_error_fraction:.3f} % BL (skin alone "
+            f"{100 * g.max_error_skin_fraction:.2f} % / {100 * g.median_error_skin_fraction:.3f} %)"
+        )
     print(f"output:  {out}")
     return 0
 
@@ -260,7 +283,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .workflows import run_demo
 
-    outputs = run_demo(Path(args.output), progress=args.progress, seconds=args.seconds)
+    outputs = run_demo(Path(args.output), progress=args.progress, seconds=args.seconds, fps=args.fps)
     print("demo outputs:")
     for label, path in outputs.items():
         print(f"  {label:<12} {path}")
@@ -386,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
         "retarget",
         help="motion + model → animation (paper §V, Alg. 2–3)",
         epilog="examples:\n  fishmocap retarget fish.motion.json carp.fishmodel -o carp.mp4\n"
-        "  fishmocap retarget fishDLC.h5 carp.fishmodel -o carp.mp4 --fps 30   # DeepLabCut poses",
+        "  fishmocap retarget fishDLC.h5 carp.fishmodel -o carp.mp4 --pose-fps 30   # DeepLabCut poses",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     r.add_argument(
@@ -436,9 +459,39 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--source", help="the source video, if it moved since capture")
     r.add_argument("--edits", help="edits JSON from the editor")
     r.add_argument(
-        "--fps", type=_float_range(0.0, 10000.0), help="pose files: frames per second (default: the file's)"
+        "--pose-fps",
+        type=_float_range(0.0, 10000.0),
+        help="pose files (DeepLabCut, SLEAP, ...): the frames per second they were recorded at "
+        "(default: the file's)",
     )
     r.add_argument("--source-size", type=_size, help="pose files: source WxH (default: the data's extent)")
+    r.add_argument(
+        "--fps",
+        type=_float_range(0.0, 1000.0),
+        help="output frame rate; plays at the source's speed at any rate (default: videos the "
+        "animation's rate up to 60 fps, GIF 50; .glb keys at the source's rate, on whole frames "
+        "of a scene at that rate)",
+    )
+    r.add_argument(
+        "--upright",
+        choices=("mirror", "rotate"),
+        help="how a picture follows the heading in videos: mirror (default for pictures: belly "
+        "kept down, mirrored with a smooth turn when the fish heads the other way) or rotate "
+        "(turned with the heading, upside down when heading the other way; 3D models always)",
+    )
+    r.add_argument(
+        "--glb",
+        choices=("rig", "exact"),
+        default="rig",
+        help=".glb layout: rig (skeleton on the control points, skin weights, corrective shape "
+        "keys; for Blender) or exact (every output frame as morph targets, 0.05 %% BL)",
+    )
+    r.add_argument(
+        "--correctives",
+        type=_int_range(0, 64),
+        default=12,
+        help=".glb rig: corrective shape keys for what the skin leaves (0: none; default 12)",
+    )
     _progress_flag(r)
     r.set_defaults(func=cmd_retarget)
 
@@ -497,6 +550,11 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output", default="fishmocap-demo", help="output folder (default ./fishmocap-demo)"
     )
     d.add_argument("--seconds", type=_float_range(0.5, 120.0), default=6.0, help="length of the demo video")
+    d.add_argument(
+        "--fps",
+        type=_float_range(0.0, 1000.0),
+        help="the side-by-side video's frame rate (default: 60, at the source's speed)",
+    )
     _progress_flag(d)
     d.set_defaults(func=cmd_demo)
 

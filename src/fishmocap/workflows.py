@@ -122,6 +122,10 @@ def retarget_to_file(
     progress: bool = True,
     pose_fps: float | None = None,
     pose_size: tuple[int, int] | None = None,
+    fps: float | None = None,
+    glb: str = "rig",
+    correctives: int = 12,
+    upright: str | None = None,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
 
@@ -130,6 +134,11 @@ def retarget_to_file(
     ``motion_path`` may also be another tracker's pose file (DeepLabCut, SLEAP, movement,
     NWB; :func:`fishmocap.science.poseimport.load_pose_file`, with ``pose_fps`` and
     ``pose_size``), resampled to the model's axis counts.
+    ``fps``: the output's rate (None: see :func:`write_animation`); ``glb``: ``"rig"``
+    (skeleton + skin + ``correctives`` shape keys) or ``"exact"`` (morph targets).
+    ``upright``: how a side-view picture follows the heading in rendered outputs
+    (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
+    .glb and .json keep the rotation (a skin cannot mirror).
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
@@ -158,9 +167,27 @@ def retarget_to_file(
         progress=progress,
         angles=angles,  # type: ignore[arg-type]
     )
-    write_animation(
+    shown = anim
+    name = Path(output).name.lower()
+    if not name.endswith((".glb", ".json")):
+        from .retarget.upright import mirror_model, resolve_upright, upright_blend
+
+        if resolve_upright(model, upright) == "mirror":
+            mirrored = retarget_motion(
+                motion,
+                mirror_model(model),
+                interp=interp,
+                smooth=smooth,
+                deform=deform,
+                first_frame=first_frame,
+                edits=edit_list,
+                progress=progress,
+                angles=angles,  # type: ignore[arg-type]
+            )
+            shown = upright_blend(model, anim, mirrored)
+    written = write_animation(
         model,
-        anim,
+        shown,
         output,
         motion=motion,
         size=size,
@@ -168,8 +195,13 @@ def retarget_to_file(
         side_by_side=side_by_side,
         source=source,
         progress=progress,
+        fps=fps,
+        glb=glb,
+        correctives=correctives,
     )
-    return {"frames": int(len(anim.times)), "fps": float(anim.fps), "animation": anim}
+    from .retarget.distortion import distortion_report
+
+    return {**written, "animation": anim, "distortion": distortion_report(model, anim)}
 
 
 def write_animation(
@@ -183,22 +215,36 @@ def write_animation(
     side_by_side: bool = False,
     source: PathLike | None = None,
     progress: bool = True,
-) -> None:
-    """Write an already retargeted animation, the format chosen by ``output``'s extension."""
+    fps: float | None = None,
+    glb: str = "rig",
+    correctives: int = 12,
+) -> dict[str, Any]:
+    """Write an already retargeted animation, the format chosen by ``output``'s extension.
+
+    ``fps``: the output's rate. A video's is resampled over the source's duration
+    (None: the animation's rate up to 60 fps, GIF 50 — it plays at the source's speed
+    either way); a .glb's key rate (None: the source's rate for the rig, every output
+    frame for the exact layout); ignored for .json. Returns ``{"frames": …, "fps": …}``:
+    the frames (or keys) written and their rate (and ``"glb"``: the export's ``GlbInfo``).
+    """
     out = Path(output)
     name = out.name.lower()
     if name.endswith(".json"):
         from .io.animationfile import save_controls_json
 
         save_controls_json(anim, out, motion=motion)
+        return {"frames": anim.n_frames, "fps": anim.fps}
     elif name.endswith(".glb"):
         from .render.gltf import export_glb
 
-        export_glb(model, anim, out)
+        if glb not in ("rig", "exact"):
+            raise FishmocapError(f"glb layout: expected 'rig' or 'exact', got {glb!r}")
+        info = export_glb(model, anim, out, rig=glb == "rig", fps=fps, correctives=correctives)
+        return {"frames": info.n_frames, "fps": info.fps, "glb": info}
     else:
         from .render.animate import render_animation
 
-        render_animation(
+        return render_animation(
             model,
             anim,
             out,
@@ -208,6 +254,7 @@ def write_animation(
             side_by_side=side_by_side,
             source=source,
             progress=progress,
+            fps=fps,
         )
 
 
@@ -222,7 +269,7 @@ def _load_edits(edits: PathLike | list[Any] | None) -> list[Any] | None:
 
 
 def run_demo(
-    outdir: PathLike, *, progress: bool = True, seconds: float = 6.0, seed: int = 7
+    outdir: PathLike, *, progress: bool = True, seconds: float = 6.0, seed: int = 7, fps: float | None = None
 ) -> dict[str, Path]:
     """The whole pipeline on the bundled default: synthetic video → capture → model → retarget."""
     from importlib import resources
@@ -274,12 +321,17 @@ def run_demo(
 
     say("[4/4] retargeting the motion onto it (paper §V) and rendering …")
     anim_path = out / "cartoon_fish_side_by_side.mp4"
-    info = retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress)
+    info = retarget_to_file(motion_path, model_path, anim_path, side_by_side=True, progress=progress, fps=fps)
     outputs["animation"] = anim_path
     glb_path = out / "cartoon_fish.glb"
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        write_animation(model, info["animation"], glb_path, motion=motion, progress=False)  # same animation
+        g = write_animation(model, info["animation"], glb_path, motion=motion, progress=False)["glb"]
+    say(
+        f"      glTF rig: {g.n_bones} bones, {g.n_targets} corrective shape keys, keys at {g.fps:g} fps "
+        f"(import into a {g.fps:g} fps Blender scene); vertex error median "
+        f"{100 * g.median_error_fraction:.2f} % BL"
+    )
     for w in caught:  # one plain line each, not a warning with a source line
         say(f"      note: {w.message}")
     outputs["glTF"] = glb_path

@@ -78,7 +78,7 @@ def test_cli_retargets_a_pose_file(motion, tmp_path, capsys):
     dlc = export_motion(motion, tmp_path / "fishDLC.h5")
     args = ["--interp", "0", "--smooth", "none", "--no-progress"]
     assert main(["retarget", str(src), str(model_path), "-o", str(tmp_path / "a.json"), *args]) == 0
-    more = ["--fps", "30", "--source-size", "320x240"]
+    more = ["--pose-fps", "30", "--source-size", "320x240"]
     assert main(["retarget", str(dlc), str(model_path), "-o", str(tmp_path / "b.json"), *more, *args]) == 0
     a = json.loads((tmp_path / "a.json").read_text())
     b = json.loads((tmp_path / "b.json").read_text())
@@ -90,7 +90,7 @@ def test_cli_retargets_a_pose_file(motion, tmp_path, capsys):
     # A DeepLabCut file states no frame rate: one line asking for it.
     assert main(["retarget", str(dlc), str(model_path), "-o", str(tmp_path / "c.json"), *args]) == 1
     err = capsys.readouterr().err
-    assert "states no frame rate; give --fps" in err and err.count("\n") == 1
+    assert "states no frame rate; give --pose-fps" in err and err.count("\n") == 1
 
 
 def _alias_file(motion, tmp_path, names, pick, *, suffix=".h5"):
@@ -188,7 +188,7 @@ def test_unmappable_keypoints_are_one_line_listing_what_is_needed(motion, tmp_pa
     assert "need head (or snout" in msg and "tail (or tail_tip" in msg and "\n" not in msg
     model_path = tmp_path / "m.fishmodel"
     save_model(fish_model(n_vertices=300), model_path)
-    assert main(["retarget", str(path), str(model_path), "-o", str(tmp_path / "o.json"), "--fps", "30"]) == 1
+    assert main(["retarget", str(path), str(model_path), "-o", str(tmp_path / "o.json"), "--pose-fps", "30"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("fishmocap: error: ") and err.count("\n") == 1
     assert not (tmp_path / "o.json").exists()

@@ -455,7 +455,7 @@ def load_pose_file(
     file_fps = float(file_fps) if file_fps is not None and np.isfinite(file_fps) else None
     rate = float(fps) if fps is not None else file_fps
     if rate is None or not rate > 0:
-        raise FormatError(f"{p}: the {software} file states no frame rate; give --fps")
+        raise FormatError(f"{p}: the {software} file states no frame rate; give --pose-fps")
     t = np.asarray(ds.time.values, dtype=np.float64)
     in_seconds = ds.attrs.get("time_unit", "frames") == "seconds"
     index = np.rint(t * (file_fps or rate)).astype(np.int64) if in_seconds else np.rint(t).astype(np.int64)
