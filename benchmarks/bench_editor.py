@@ -102,7 +102,12 @@ def main() -> int:
         t, size = [], 0
         for _ in range(50):
             t0 = time.perf_counter()
-            conn.request("POST", "/api/preview", body, {"Content-Type": "application/json"})
+            conn.request(
+                "POST",
+                "/api/preview",
+                body,
+                {"Content-Type": "application/json", "X-Fishmocap-Token": srv.token},
+            )
             size = len(conn.getresponse().read())
             t.append((time.perf_counter() - t0) * 1e3)
         http_ms = summary(t)

@@ -65,7 +65,9 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture
 def page(browser: Any) -> Iterator[Any]:
-    ctx = browser.new_context(viewport={"width": 1280, "height": 860})
+    # playwright's wait_for_function evaluates its predicate with eval, which the editor's
+    # CSP forbids; test_page_works_under_its_csp checks the page with the CSP enforced
+    ctx = browser.new_context(viewport={"width": 1280, "height": 860}, bypass_csp=True)
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
@@ -264,7 +266,7 @@ def _start_server(project: Path, port: int = 0) -> tuple[subprocess.Popen[str], 
     def read() -> None:
         for line in proc.stdout:  # type: ignore[union-attr]
             lines.append(line)
-            m = re.search(r"(http://127\.0\.0\.1:\d+/)", line)
+            m = re.search(r"(http://127\.0\.0\.1:\d+/\S*)", line)
             if m:
                 result.append(m.group(1))
                 return
@@ -289,13 +291,18 @@ def test_kill_9_loses_no_saved_edit(page: Any, project_dir: Path) -> None:
         drag_handle(page, "model", "tail", 20, -15)
         wait_edits(page, 2)
         saved = page.evaluate("fishEditor.edits.map(e => [e.frame, e.point, e.target])")
-        page.evaluate("fetch('/api/session', {method: 'PUT', body: JSON.stringify({frame: 20})})")
+        page.evaluate(
+            "fetch('/api/session', {method: 'PUT', headers: {'Content-Type': 'application/json'}, "
+            "body: JSON.stringify({frame: 20})})"
+        )
         page.wait_for_timeout(400)
     finally:
         os.kill(proc.pid, signal.SIGKILL)  # no shutdown handler runs
         proc.wait(10)
     assert json.loads((project_dir / "edits.json").read_text())["format"] == "fishmocap.edits"
-    port = int(url.rsplit(":", 1)[1].strip("/"))
+    from urllib.parse import urlsplit
+
+    port = int(urlsplit(url).port or 0)
     proc2, url2 = _start_server(project_dir, port)
     try:
         open_editor(page, url2)
@@ -308,3 +315,33 @@ def test_kill_9_loses_no_saved_edit(page: Any, project_dir: Path) -> None:
     finally:
         proc2.terminate()
         proc2.wait(10)
+
+
+def test_page_works_under_its_csp(browser: Any, server: Any) -> None:
+    """The page loads, draws and edits with the CSP enforced (no inline script or eval),
+    through the token URL → cookie → redirect; without the token it gets a 403."""
+    ctx = browser.new_context(viewport={"width": 1280, "height": 860})
+    pg = ctx.new_page()
+    problems: list[str] = []
+    pg.on("pageerror", lambda e: problems.append(str(e)))
+    pg.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    try:
+        resp = pg.goto(server.base_url)
+        assert resp is not None and resp.status == 403
+        problems.clear()  # the 403 itself is logged as a console error
+        pg.goto(server.url)
+        assert pg.url == server.base_url  # the token left the address bar for a cookie
+        deadline = time.monotonic() + 30
+        while pg.evaluate("document.body.dataset.ready") != "1":
+            assert time.monotonic() < deadline, problems
+            time.sleep(0.1)
+        n = pg.evaluate("fishEditor.edits.length")
+        st = pg.evaluate(
+            """async () => (await fetch('/api/edits', {method: 'POST',
+                 headers: {'Content-Type': 'application/json'},
+                 body: JSON.stringify({frame: 4, point: 'head', target: [100, 90], span: 1})})).status"""
+        )
+        assert st == 201 and n == 0
+        assert problems == [], problems
+    finally:
+        ctx.close()

@@ -24,7 +24,8 @@ def test_run_editor_creates_a_project_from_video_and_picture(
     def ready(srv: Any) -> None:
         def probe() -> None:
             try:
-                with urllib.request.urlopen(srv.url + "api/project", timeout=30) as r:
+                req = urllib.request.Request(srv.base_url + "api/project", headers={"X-Fishmocap-Token": srv.token})
+                with urllib.request.urlopen(req, timeout=30) as r:
                     seen["info"] = json.loads(r.read())
             finally:
                 srv.shutdown()

@@ -32,8 +32,11 @@ def call(
     host, port = srv.server_address[:2]
     conn = http.client.HTTPConnection(host, port, timeout=60)
     data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-    hdrs = {"Content-Type": "application/json"} if data is not None else {}
+    hdrs = {"X-Fishmocap-Token": srv.token}  # what a script with the printed token sends
+    if data is not None or method not in ("GET", "HEAD"):
+        hdrs["Content-Type"] = "application/json"
     hdrs.update(headers or {})
+    hdrs = {k: v for k, v in hdrs.items() if v is not None}  # None: leave that header out
     conn.request(method, path, body=data, headers=hdrs)
     r = conn.getresponse()
     payload = r.read()
@@ -266,6 +269,7 @@ def test_oversized_malformed_and_unknown_requests(server: Any) -> None:
     host, port = server.server_address[:2]
     conn = http.client.HTTPConnection(host, port, timeout=30)
     conn.putrequest("POST", "/api/edits")
+    conn.putheader("X-Fishmocap-Token", server.token)
     conn.putheader("Content-Type", "application/json")
     conn.putheader("Content-Length", str(5 << 20))
     conn.endheaders()
@@ -339,10 +343,12 @@ def test_upload_a_picture_as_a_new_model(server: Any, base_project: Path) -> Non
         ("/api/models/.hidden", png, 400),
         ("/api/models/bad", b"GIF89a not accepted", 400),
     ]:
-        assert call(server, "POST", path, raw=raw)[0] == want
+        assert call(server, "POST", path, raw=raw, headers={"Content-Type": "image/png"})[0] == want
     host, port = server.server_address[:2]
     conn = http.client.HTTPConnection(host, port, timeout=30)
     conn.putrequest("POST", "/api/models/huge")
+    conn.putheader("X-Fishmocap-Token", server.token)
+    conn.putheader("Content-Type", "image/png")
     conn.putheader("Content-Length", str(64 << 20))
     conn.endheaders()
     r2 = conn.getresponse()

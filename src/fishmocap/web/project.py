@@ -241,6 +241,35 @@ def create_project(
 
 
 # -- edits in the store ------------------------------------------------------------------
+#: Largest decoded picture accepted for a new model (pixels, not bytes: a small PNG can
+#: decode to gigabytes — a decompression bomb).
+MAX_UPLOAD_PIXELS = 16_000_000
+
+
+def check_picture_size(data: bytes, *, max_pixels: int = MAX_UPLOAD_PIXELS) -> tuple[int, int]:
+    """The (width, height) of an encoded picture, read from its header without decoding it.
+
+    Raises ``ValueError`` when it cannot be read or has more than ``max_pixels`` pixels.
+    """
+    from PIL import Image
+
+    try:
+        with Image.open(io.BytesIO(data)) as im:  # reads the header only
+            w, h = im.size
+    except Image.DecompressionBombError:
+        raise ValueError(
+            f"upload: the picture decodes to far more than {max_pixels / 1e6:.0f} Mpx (the editor's limit)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"upload: not a readable picture ({exc})") from None
+    if w * h > max_pixels:
+        raise ValueError(
+            f"upload: the picture is {w}x{h} ({w * h / 1e6:.0f} Mpx) when decoded; "
+            f"the editor takes at most {max_pixels / 1e6:.0f} Mpx"
+        )
+    return w, h
+
+
 def _edits_module() -> Any:
     from ..retarget import edits
 
@@ -681,6 +710,25 @@ class Project:
         """Check an edit against this project (frame range, tracked key, point names)."""
         if not isinstance(raw, dict):
             return  # the store's validation says what is wrong
+        for key in ("frame", "span"):
+            v = raw.get(key)
+            if key in raw and (isinstance(v, bool) or not isinstance(v, int | float)):
+                raise ValueError(f"edit {key}: expected a number, got {v!r}")
+        src = self.motion.source
+        size = max(int(src.width or 0), int(src.height or 0), 1)
+        target = raw.get("target")
+        if isinstance(target, list | tuple):
+            if len(target) != 2 or any(isinstance(v, bool) or not isinstance(v, int | float) for v in target):
+                raise ValueError(f"edit target: expected [x, y] numbers, got {target!r}")
+            # capture space: source px, within a frame's size of the picture; model space:
+            # world units (source px × k, Eq. 11) — anything beyond is a typo or an attack
+            # that would overflow the renderer's integer pixels
+            limit = size * (2 if raw.get("space", "capture") == "capture" else 100)
+            if not all(math.isfinite(v) and abs(v) <= limit for v in target):
+                raise ValueError(f"edit target {target!r}: expected coordinates within ±{limit}")
+        span = raw.get("span")
+        if isinstance(span, int | float) and not isinstance(span, bool) and span > self.n_frames:
+            raise ValueError(f"edit span {span}: expected at most the {self.n_frames} frames of the motion")
         frame = raw.get("frame")
         if isinstance(frame, int | float) and not isinstance(frame, bool):
             if not 0 <= frame <= self.n_frames - 1:
@@ -747,6 +795,7 @@ class Project:
         ext = next((e for magic, e in kinds.items() if data.startswith(magic)), None)
         if ext is None or (ext == ".webp" and data[8:12] != b"WEBP"):
             raise ValueError("upload: expected a PNG, JPEG or WebP picture")
+        check_picture_size(data)
         with self._lock:
             if name in self.models:
                 raise ValueError(f"model {name!r} already exists in the project")

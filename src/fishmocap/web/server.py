@@ -1,7 +1,11 @@
 """The editor's HTTP server: Python's stdlib ``ThreadingHTTPServer`` and a JSON API.
 
-Bound to 127.0.0.1 unless asked otherwise. Every error is a JSON object
+Bound to 127.0.0.1 unless asked otherwise. Every request needs the launch's token and
+an allowed ``Host``; writes need the editor's own ``Origin`` and a JSON content type
+(:mod:`fishmocap.web.security`). Every error is a JSON object
 ``{"error": "<one line>"}`` with a proper status code, and the server keeps serving.
+Idle or slow connections are closed after :data:`REQUEST_TIMEOUT` seconds and at most
+:data:`MAX_CONNECTIONS` are served at once.
 
 API (all JSON unless stated)
 ----------------------------
@@ -13,7 +17,7 @@ GET      /api/motion                         per-frame captured points and motio
 GET      /api/frame/<i>.jpg[?overlay=0]      source frame JPEG with the capture overlay
 GET      /api/model/<m>                      mesh: vertices, triangles, UVs, rest points
 GET      /api/model/<m>/texture.png          its texture (PNG)
-POST     /api/models/<m>                     upload a picture (≤ 32 MB) → new model <m>
+POST     /api/models/<m>                     upload a picture (≤ 32 MB, ≤ 16 Mpx) → model <m>
 GET      /api/vertices/<m>/<i>               retargeted vertices + controls at frame i
 POST     /api/preview                        {model, frame, point, space, position}
 GET      /api/edits                          {edits, can_undo, can_redo, version}
@@ -47,6 +51,7 @@ from urllib.parse import parse_qs, unquote, urlsplit
 
 from ..errors import FishmocapError
 from .project import PathRefused, Project, ProjectError, create_project, read_layout
+from .security import CSP, Guard, is_loopback
 
 PathLike = str | os.PathLike[str]
 
@@ -54,6 +59,10 @@ PathLike = str | os.PathLike[str]
 MAX_BODY = 1 << 20
 #: Largest picture upload accepted (a new target model).
 MAX_UPLOAD = 32 << 20
+#: Seconds a connection may sit idle or take to send a request before it is closed.
+REQUEST_TIMEOUT = 30.0
+#: Connections served at once (one thread each); more are closed at once.
+MAX_CONNECTIONS = 32
 
 STATIC_FILES = {
     "index.html": "text/html; charset=utf-8",
@@ -114,6 +123,8 @@ class EditorHandler(BaseHTTPRequestHandler):
     # headers and body go out in two writes; with Nagle + delayed ACK each reply would
     # wait ~40 ms on loopback — far too long for dragging
     disable_nagle_algorithm = True
+    #: socket timeout: a held idle connection (or a slow-loris body) is closed, not kept forever
+    timeout = REQUEST_TIMEOUT
 
     # -- plumbing ------------------------------------------------------------------------
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
@@ -126,6 +137,9 @@ class EditorHandler(BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
         self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Content-Security-Policy", CSP)
+        self.send_header("X-Frame-Options", "DENY")
+        self.send_header("Referrer-Policy", "same-origin")
         for k, v in (extra or {}).items():
             self.send_header(k, v)
         self.end_headers()
@@ -177,6 +191,15 @@ class EditorHandler(BaseHTTPRequestHandler):
             if "\x00" in path or any(seg in ("..", ".") for seg in path.split("/")) or "\\" in path:
                 raise ApiError(HTTPStatus.BAD_REQUEST, f"path {url.path!r}: no '..', '.' or '\\' segments")
             self.query = {k: v[-1] for k, v in parse_qs(url.query).items()}
+            why = self.server.guard.refusal(self.command, path, self.headers, self.query)
+            if why is not None:
+                self.close_connection = True  # an unread body may follow
+                raise ApiError(HTTPStatus.FORBIDDEN, why)
+            if path == "/" and "token" in self.query and self.command in ("GET", "HEAD"):
+                # swap the token in the URL for a cookie and drop it from the address bar
+                cookie = self.server.guard.set_cookie()
+                self._send(HTTPStatus.SEE_OTHER, b"", "text/plain", extra={"Location": "/", "Set-Cookie": cookie})
+                return
             allowed = []
             for method, pattern, handler in ROUTES:
                 m = pattern.match(path)
@@ -364,18 +387,57 @@ class EditorServer(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
 
-    def __init__(self, address: tuple[str, int], project: Project, *, verbose: bool = False) -> None:
+    def __init__(
+        self,
+        address: tuple[str, int],
+        project: Project,
+        *,
+        verbose: bool = False,
+        token: str | None = None,
+        max_connections: int = MAX_CONNECTIONS,
+    ) -> None:
         self.project = project
         self.verbose = verbose
+        self._slots = threading.BoundedSemaphore(max_connections)
         super().__init__(address, EditorHandler)
+        host, port = self.server_address[:2]
+        self.guard = Guard(str(host), int(port)) if token is None else Guard(str(host), int(port), token)
 
     @property
-    def url(self) -> str:
+    def token(self) -> str:
+        """This launch's secret (in :attr:`url`)."""
+        return self.guard.token
+
+    @property
+    def base_url(self) -> str:
+        """The editor's address without the token."""
         host, port = self.server_address[:2]
         host = str(host)
         if ":" in host:
             host = f"[{host}]"
         return f"http://{host}:{port}/"
+
+    @property
+    def url(self) -> str:
+        """The page's address with the token: what is printed and opened."""
+        return f"{self.base_url}?token={self.token}"
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        # one thread per connection, but a bounded number of them: the rest are closed
+        if not self._slots.acquire(blocking=False):
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self._slots.release()
+            raise
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
 
 
 def make_server(
@@ -385,17 +447,19 @@ def make_server(
     host: str = "127.0.0.1",
     video: PathLike | None = None,
     verbose: bool = False,
+    token: str | None = None,
 ) -> EditorServer:
     """An editor server for an existing project folder, bound but not yet serving.
 
     Call ``serve_forever()`` (e.g. in a thread) and ``shutdown()``; ``server.url`` is the
-    page's address (``port=0`` picks a free port). ``video`` overrides the project's
+    page's address with this launch's token (``port=0`` picks a free port), ``server.token``
+    the token itself (a fresh random one unless given). ``video`` overrides the project's
     source video (when it moved).
     """
     if not isinstance(port, int) or not 0 <= port <= 65535:
         raise ValueError(f"port: expected 0..65535, got {port!r}")
     project = Project(project_dir, video=video)
-    return EditorServer((host, port), project, verbose=verbose)
+    return EditorServer((host, port), project, verbose=verbose, token=token)
 
 
 def _needs_creation(project_dir: Path) -> bool:
@@ -441,8 +505,12 @@ def run_editor(
     server = make_server(root, port=port, host=host, video=video)
     url = server.url
     print(f"fishmocap editor: {url}  (project {server.project.root}; Ctrl-C to stop)", flush=True)
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        print("warning: the editor is reachable from other machines; it has no authentication", flush=True)
+    if not is_loopback(host):
+        print(
+            f"warning: the editor listens on {host}, so other machines can reach it; anyone who "
+            "has the URL above (its token) can read and change this project",
+            flush=True,
+        )
     if ready is not None:
         ready(server)
     if open_browser:

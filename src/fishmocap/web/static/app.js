@@ -19,8 +19,9 @@ function setStatus(text, cls = "") {
   const el = $("#status"); el.textContent = text; el.className = cls;
 }
 async function api(method, url, body) {
-  const opt = { method, headers: {} };
-  if (body !== undefined) { opt.body = JSON.stringify(body); opt.headers["Content-Type"] = "application/json"; }
+  // writes always say JSON (the editor refuses other content types: no cross-site "simple" requests)
+  const opt = { method, headers: method === "GET" ? {} : { "Content-Type": "application/json" } };
+  if (body !== undefined) opt.body = JSON.stringify(body);
   const r = await fetch(url, opt);
   const ctype = r.headers.get("Content-Type") || "";
   const data = ctype.includes("json") ? await r.json() : await r.blob();
@@ -334,7 +335,7 @@ $("#add-model").onchange = async () => {
   const name = file.name.replace(/\.[^.]*$/, "").replace(/[^A-Za-z0-9_.-]/g, "_").replace(/^[.]+/, "") || "model";
   setStatus(`building model ${name} from ${file.name}…`, "busy");
   try {
-    const r = await fetch(`/api/models/${encodeURIComponent(name)}`, { method: "POST", body: file });
+    const r = await fetch(`/api/models/${encodeURIComponent(name)}`, { method: "POST", body: file, headers: { "Content-Type": file.type || "application/octet-stream" } });
     const data = await r.json();
     if (!r.ok) throw new Error(data.error || `upload failed: HTTP ${r.status}`);
     S.info.models[name] = data;
