@@ -13,6 +13,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -78,6 +79,14 @@ def _out_path(path: str, allowed: tuple[str, ...], what: str) -> Path:
     if not parent.is_dir():
         raise FishmocapError(f"{what} {path!r}: output folder {str(parent)!r} does not exist")
     return p
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the house style for usage errors: one line, exit status 1."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        line = message.splitlines()[0] if message else "bad arguments"
+        self.exit(1, f"fishmocap: error: {line} (see `{self.prog} --help`)\n")
 
 
 def _add_feature_options(p: argparse.ArgumentParser) -> None:
@@ -180,6 +189,11 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         )
     if not out.is_dir():
         _out_path(args.output, RETARGET_OUTPUTS, "output")
+        if out.name.lower().endswith(".png") and "%" not in out.name:
+            raise FishmocapError(
+                f"output {args.output!r}: a PNG sequence is a folder or a numbered name such as "
+                "frame_%05d.png, not one .png file"
+            )
     t0 = time.perf_counter()
     info = retarget_to_file(
         args.motion,
@@ -204,8 +218,10 @@ def cmd_retarget(args: argparse.Namespace) -> int:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
+    from ._atomic import check_outputs
     from .live.loop import run_live
 
+    check_outputs({"recording": args.record, "stats": args.stats}, {"source": args.source, "model": args.model})
     if args.record:
         _out_path(args.record, (".mp4", ".gif", ".webp"), "recording")
     if args.stats:
@@ -252,7 +268,11 @@ def cmd_synth(args: argparse.Namespace) -> int:
     from .io.motionfile import save_motion
     from .synth import generate_fish_video
 
+    from ._atomic import check_outputs
+
     out = _out_path(args.output, (".mp4",), "video")
+    truth = out.with_name(out.name[: -len(".mp4")] + ".truth.motion.json")
+    check_outputs({"video": out, "truth": truth})
     w, h = args.size
     vid = generate_fish_video(
         out,
@@ -263,7 +283,6 @@ def cmd_synth(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=args.progress,
     )
-    truth = out.with_name(out.name[: -len(".mp4")] + ".truth.motion.json")
     save_motion(vid.truth, truth)
     print(f"video:   {out} ({len(vid.truth.frames)} frames, body length {vid.body_length:.1f} px)")
     print(f"truth:   {truth}")
@@ -274,9 +293,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="fishmocap", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = _Parser(prog="fishmocap", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"fishmocap {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
@@ -305,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser(
         "model",
         help="picture or 3D mesh → target model (paper §III, §V)",
-        epilog="example: fishmocap model carp.png -o carp.fishmodel --preview carp.png",
+        epilog="example: fishmocap model carp.png -o carp.fishmodel --preview carp-preview.png",
     )
     m.add_argument("input", help="picture (PNG/JPG) or 3D mesh (OBJ/GLB/glTF/PLY)")
     m.add_argument("-o", "--output", required=True, help="model file to write (.fishmodel)")
@@ -415,13 +432,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=_size, default=(960, 544))
     s.add_argument("--fps", type=_float_range(0.0, 1000.0), default=30.0)
     s.add_argument("--seconds", type=_float_range(0.0, 600.0), default=10.0)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_int_range(0, 2**32 - 1), default=0, help="random seed, 0..2^32-1")
     _progress_flag(s)
     s.set_defaults(func=cmd_synth)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    for stream in (sys.stdout, sys.stderr):  # a file name that is not UTF-8 still prints
+        if getattr(stream, "errors", None) == "strict":
+            with contextlib.suppress(AttributeError, ValueError, OSError):
+                stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -429,9 +450,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (FishmocapError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+    except FishmocapError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"fishmocap: error: {msg}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # read-only or full disk, permissions, …: the old output is intact
+        from ._atomic import os_error_message
+
+        print(f"fishmocap: error: {os_error_message(exc)}", file=sys.stderr)
+        return 1
+    except UnicodeError as exc:  # e.g. a file name that is not UTF-8 where text must be
+        print(f"fishmocap: error: {type(exc).__name__}: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("fishmocap: interrupted", file=sys.stderr)

@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from ._atomic import check_outputs
 from .errors import FishmocapError, FormatError
 from .model import TargetModel
 from .motion import Motion
@@ -35,6 +36,7 @@ def capture_to_files(
     from .render.overlay import draw_overlay
     from .render.writers import open_writer
 
+    check_outputs({"motion file": output, "overlay": overlay}, {"video": _input_file(video)})
     with open_source(video) as src:
         writer_cm = (
             open_writer(overlay, fps=src.fps, size=(src.width, src.height))
@@ -72,6 +74,10 @@ def model_to_files(
     from .target.build import build_model
     from .target.preview import save_preview
 
+    check_outputs(
+        {"model file": output, "preview": preview},
+        {"picture or mesh": source, "points file": _input_file(points), "texture": texture},
+    )
     pts = load_points(points) if isinstance(points, (str, os.PathLike)) else points
     model = build_model(
         source,
@@ -131,6 +137,17 @@ def retarget_to_file(
     from .retarget.twolevel import retarget_motion
 
     motion = load_motion(motion_path)
+    bg = background if isinstance(background, str) and os.path.isfile(background) else None
+    check_outputs(
+        {"output": output},
+        {
+            "motion file": motion_path,
+            "model file": model_path,
+            "edits file": _input_file(edits),
+            "source video": source if source is not None else (motion.source.path or None),
+            "background picture": bg,
+        },
+    )
     model = load_model(model_path)
     edit_list = _load_edits(edits)
     anim = retarget_motion(
@@ -195,6 +212,11 @@ def write_animation(
             source=source,
             progress=progress,
         )
+
+
+def _input_file(value: Any) -> PathLike | None:
+    """A path argument that names an input file (not a camera index, a dict or a list)."""
+    return value if isinstance(value, (str, os.PathLike)) else None
 
 
 def _load_edits(edits: PathLike | list[Any] | None) -> list[Any] | None:

@@ -254,7 +254,13 @@ def save_motion(
     """
     doc = motion_to_dict(motion, include_extra=include_extra, ndigits=ndigits)
     motion_from_dict(doc, path=f"cannot save motion to {os.fspath(path)}")
-    data = _dumps(doc).encode("utf-8")
+    text = _dumps(doc)
+    try:
+        data = text.encode("utf-8")
+    except UnicodeEncodeError:
+        # a source file name that is not UTF-8 (its bytes kept by Python as surrogates):
+        # write them as JSON's \udcXX escapes, which read back as the same name
+        data = text.encode("utf-8", "backslashreplace")
     if str(path).lower().endswith(".gz"):
         data = gzip.compress(data, compresslevel=6, mtime=0)
     try:
@@ -286,6 +292,17 @@ def _read_text(path: str) -> str:
         raise FormatError(
             f"{path}: not a motion file (not UTF-8 text at byte {exc.start})"
         ) from None
+
+
+#: Frame rates a motion file may state: a frame per 1000 s (time-lapse) to 100 kHz.
+FPS_RANGE = (1e-3, 1e5)
+
+
+def _fps(w: _Where, value: Any) -> float:
+    fps = w.number("source", "fps", value, positive=True)
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise w.expect("source", "fps", f"a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}", value)
+    return fps
 
 
 def _pose(w: _Where, place: str, d: dict[str, Any], u_num: int, l_num: int) -> FishPose:
@@ -357,7 +374,7 @@ def motion_from_dict(doc: Any, *, path: str = "<motion>") -> Motion:
         path=src["path"],
         width=w.integer("source", "width", src["width"], minimum=1),
         height=w.integer("source", "height", src["height"], minimum=1),
-        fps=w.number("source", "fps", src["fps"], positive=True),
+        fps=_fps(w, src["fps"]),
         frame_count=w.integer("source", "frame_count", src["frame_count"], minimum=0),
     )
 
