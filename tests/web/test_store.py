@@ -16,7 +16,7 @@ from fishmocap.web.store import EditStore, SessionStore
 def make_store(tmp_path: Path) -> EditStore:
     return EditStore(
         tmp_path / "edits.json",
-        tmp_path / ".editor" / "history.json",
+        tmp_path / ".editor" / "history.log",
         validate=validate_edit,
         dump=dump_edits,
         load=load_edits_doc,
@@ -87,7 +87,7 @@ def test_history_of_other_edits_is_dropped(tmp_path: Path) -> None:
 def test_damaged_history_costs_only_undo(tmp_path: Path) -> None:
     s = make_store(tmp_path)
     s.add(edit())
-    (tmp_path / ".editor" / "history.json").write_text("{not json")
+    (tmp_path / ".editor" / "history.log").write_text("{not json")
     s2 = make_store(tmp_path)
     assert len(s2.list()) == 1 and not s2.state()["can_undo"]
 
@@ -134,3 +134,89 @@ def test_session_round_trip_and_checks(tmp_path: Path) -> None:
             ss.update(bad)
     (tmp_path / ".editor" / "session.json").write_text("garbage")
     assert SessionStore(tmp_path / ".editor" / "session.json").get()["frame"] == 0
+
+
+# -- the undo history as an append-only log (issue 16, item 4) -----------------------------
+def test_history_costs_a_line_per_edit_and_undo_is_fast(tmp_path: Path) -> None:
+    import time
+
+    s = make_store(tmp_path)
+    log = tmp_path / ".editor" / "history.log"
+    sizes = []
+    for i in range(400):
+        s.add(edit(frame=i, x=float(i)))
+        sizes.append(log.stat().st_size)
+    first = (sizes[19] - sizes[9]) / 10
+    late = (sizes[399] - sizes[389]) / 10
+    assert late < 1.2 * first and sizes[-1] < 400 * 1000, (first, late, sizes[-1])  # was MBs
+    t0 = time.perf_counter()
+    for _ in range(200):
+        assert s.undo()
+    assert time.perf_counter() - t0 < 10  # was 148 s for 200 undos at ~750 edits
+    assert len(s.list()) == 200
+    again = make_store(tmp_path)
+    assert again.list() == s.list() and again.state()["can_redo"] and again.state()["can_undo"]
+    assert again.redo() and len(again.list()) == 201
+
+
+def test_kill_between_the_log_and_the_edits_keeps_the_history(tmp_path: Path) -> None:
+    s = make_store(tmp_path)
+    s.add(edit(frame=1))
+    s.add(edit(frame=2))
+    before = (tmp_path / "edits.json").read_bytes()
+    s.add(edit(frame=3))
+    # kill -9 after the log line, before edits.json was replaced: the old edits.json stays
+    (tmp_path / "edits.json").write_bytes(before)
+    s2 = make_store(tmp_path)
+    assert [e["frame"] for e in s2.list()] == [1.0, 2.0]
+    assert s2.undo() and [e["frame"] for e in s2.list()] == [1.0]
+    s2.add(edit(frame=4))
+    # killed half-way through appending a line: the torn line is ignored
+    with open(tmp_path / ".editor" / "history.log", "ab") as f:
+        f.write(b'{"op":"do","cha')
+    s3 = make_store(tmp_path)
+    assert [e["frame"] for e in s3.list()] == [1.0, 4.0]
+    assert s3.undo() and s3.undo() and s3.list() == []
+    assert s3.redo() and s3.redo() and [e["frame"] for e in s3.list()] == [1.0, 4.0]
+
+
+def test_a_failed_write_changes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from fishmocap.web import store as store_mod
+
+    s = make_store(tmp_path)
+    s.add(edit(frame=1))
+    log = (tmp_path / ".editor" / "history.log").read_bytes()
+
+    def full(*a: object, **k: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(store_mod, "write_text_atomic", full)
+    with pytest.raises(OSError):
+        s.add(edit(frame=2))
+    with pytest.raises(OSError):
+        s.undo()
+    assert [e["frame"] for e in s.list()] == [1.0] and s.state()["can_undo"]
+    assert (tmp_path / ".editor" / "history.log").read_bytes() == log
+    monkeypatch.undo()
+    assert s.undo() and s.list() == [] and make_store(tmp_path).list() == []
+
+
+def test_an_older_projects_history_json_still_opens(tmp_path: Path) -> None:
+    """history.json of earlier versions: undo/redo stacks of whole edit lists."""
+    import hashlib
+
+    a, b, c = (validate_edit(edit(frame=f)) for f in (1, 2, 3))
+    current = [a, b]
+    (tmp_path / "edits.json").write_text(json.dumps(dump_edits(current)))
+    blob = json.dumps(current, sort_keys=True, separators=(",", ":")).encode()
+    (tmp_path / ".editor").mkdir()
+    (tmp_path / ".editor" / "history.json").write_text(
+        json.dumps({"digest": hashlib.sha256(blob).hexdigest(), "undo": [[], [a]], "redo": [[a, b, c]]})
+    )
+    s = make_store(tmp_path)
+    assert s.list() == current and s.state()["can_redo"]
+    assert s.redo() and [e["frame"] for e in s.list()] == [1.0, 2.0, 3.0]
+    assert s.undo() and s.undo() and [e["frame"] for e in s.list()] == [1.0]
+    assert s.undo() and s.list() == [] and not s.undo()
+    assert not (tmp_path / ".editor" / "history.json").exists()
+    assert make_store(tmp_path).redo()

@@ -287,8 +287,9 @@ def validate_edit(raw: Any) -> dict[str, Any]:
 
 def dump_edits(edits: list[dict[str, Any]]) -> Any:
     """The edit list → the ``fishmocap.edits`` JSON document (what ``--edits`` reads)."""
-    mod = _edits_module()
-    return mod.edits_to_dict(mod.coerce_edits(edits))
+    # the store's edits are validate_edit's output already (PoseEdit.to_dict()): no need
+    # to parse them all again on every write
+    return {"format": "fishmocap.edits", "version": 1, "edits": edits}
 
 
 def load_edits_doc(doc: Any) -> list[Any]:
@@ -487,7 +488,7 @@ class Project:
         (self.root / STATE_DIR).mkdir(exist_ok=True)
         self.edits = EditStore(
             self.root / EDITS_FILE,
-            self.root / STATE_DIR / "history.json",
+            self.root / STATE_DIR / "history.log",
             validate=validate_edit,
             dump=dump_edits,
             load=load_edits_doc,
