@@ -130,9 +130,9 @@ def cmd_capture(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as exc:
         raise FishmocapError(f"capture options: {exc}") from None
     t0 = time.perf_counter()
-    motion = capture_to_files(args.video, params, out, overlay=overlay, progress=args.progress)
+    summary = capture_to_files(args.video, params, out, overlay=overlay, progress=args.progress)
     dt = time.perf_counter() - t0
-    n, k = len(motion.frames), len(motion.tracked_frames)
+    n, k = summary.n_frames, summary.n_tracked
     print(
         f"tracked {k}/{n} frames ({100 * k / max(n, 1):.1f} %) in {dt:.1f} s "
         f"({n / max(dt, 1e-9):.1f} frames/s)"

@@ -10,6 +10,7 @@ import contextlib
 import json
 import os
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,28 @@ from .motion import Motion
 PathLike = str | os.PathLike[str]
 
 
+@dataclass(frozen=True)
+class CaptureSummary:
+    """What :func:`capture_to_files` wrote: counts and paths (the poses are in the file:
+    ``load_motion(summary.motion_path)``)."""
+
+    motion_path: Path
+    overlay_path: Path | None
+    n_frames: int
+    n_tracked: int
+    source: Any  # SourceInfo
+    params: dict[str, Any]
+
+    @property
+    def tracked_fraction(self) -> float:
+        return self.n_tracked / self.n_frames if self.n_frames else 0.0
+
+    def load(self) -> Motion:
+        from .io.motionfile import load_motion
+
+        return load_motion(self.motion_path)
+
+
 def capture_to_files(
     video: PathLike | int,
     params: Any,
@@ -28,31 +51,47 @@ def capture_to_files(
     *,
     overlay: PathLike | None = None,
     progress: bool = True,
-) -> Motion:
-    """Capture ``video`` with ``params`` (a CaptureParams); write the motion file and an overlay."""
+    compact: bool | None = None,
+) -> CaptureSummary:
+    """Capture ``video`` with ``params`` (a CaptureParams); write the motion file and an overlay.
+
+    The poses stream to the motion file as they are captured (memory does not grow with
+    the video's length); ``compact`` (default: for more than
+    :data:`~fishmocap.io.motionfile.COMPACT_ABOVE_FRAMES` frames or a camera) writes the
+    contours as chain codes.
+    """
     from .capture.pipeline import capture_video
-    from .io.motionfile import save_motion
+    from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
     from .io.sources import open_source
     from .render.overlay import draw_overlay
     from .render.writers import open_writer
 
     check_outputs({"motion file": output, "overlay": overlay}, {"video": _input_file(video)})
     with open_source(video) as src:
+        if compact is None:
+            compact = src.frame_count is None or src.frame_count > COMPACT_ABOVE_FRAMES
         writer_cm = (
             open_writer(overlay, fps=src.fps, size=(src.width, src.height))
             if overlay is not None
             else contextlib.nullcontext(None)
         )
-        with writer_cm as writer:
+        with writer_cm as writer, MotionWriter(output, compact=compact) as poses:
             on_frame = None
             if writer is not None:
 
                 def on_frame(frame: Any, result: Any) -> None:
                     writer.write(draw_overlay(frame.image, result.pose))
 
-            motion = capture_video(src, params, progress=progress, on_frame=on_frame)
-    save_motion(motion, output)
-    return motion
+            motion = capture_video(src, params, progress=progress, on_frame=on_frame, sink=poses.write)
+            poses.finish(motion.source, motion.params)
+    return CaptureSummary(
+        Path(output),
+        Path(overlay) if overlay is not None else None,
+        poses.n_frames,
+        poses.n_tracked,
+        motion.source,
+        dict(motion.params),
+    )
 
 
 def model_to_files(
@@ -257,10 +296,11 @@ def run_demo(
     say("[2/4] capturing its motion (paper §III–IV) …")
     motion_path = out / "fish.motion.json"
     overlay_path = out / "capture_overlay.mp4"
-    motion = capture_to_files(video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress)
+    summary = capture_to_files(video, CaptureParams(), motion_path, overlay=overlay_path, progress=progress)
+    motion = summary.load()
     outputs["motion"] = motion_path
     outputs["overlay"] = overlay_path
-    say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")
+    say(f"      tracked {summary.n_tracked}/{summary.n_frames} frames")
     from .synth.score import score_capture
 
     sc = score_capture(motion, synth.truth, body_length=synth.body_length, skip_seconds=1.0)
@@ -295,6 +335,7 @@ def run_demo(
 
 
 __all__ = [
+    "CaptureSummary",
     "FishmocapError",
     "capture_to_files",
     "load_points",

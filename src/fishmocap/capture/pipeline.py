@@ -18,6 +18,7 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 
 from __future__ import annotations
 
+import collections
 import math
 import queue
 import threading
@@ -604,6 +605,7 @@ def capture_video(
     *,
     progress: bool = True,
     on_frame: Callable[[Any, CaptureResult], None] | None = None,
+    sink: Callable[[MotionFrame], None] | None = None,
 ) -> Motion:
     """Capture the fish's motion from a video, image sequence or camera.
 
@@ -616,6 +618,10 @@ def capture_video(
         Show a tqdm progress bar.
     on_frame : callable(frame, result), optional
         Called for every processed frame (e.g. to draw the overlay).
+    sink : callable(MotionFrame), optional
+        Given, every frame goes to it (e.g. :class:`fishmocap.io.motionfile.MotionWriter`)
+        and none is kept: memory stays flat however long the video, and the returned
+        Motion has no frames.
 
     Returns
     -------
@@ -655,6 +661,8 @@ def capture_video(
             reader.prepare = session.prepare  # grey conversion in the reader thread
         total = None if src.frame_count is None else max(src.frame_count - params.start, 0)
         frames: list[MotionFrame] = []
+        n_frames = n_tracked = 0
+        recent: collections.deque[bool] = collections.deque(maxlen=50)  # tracked, for the bar
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
         frames_in: Any = ((fr, None) for fr in src) if reader is None else reader
@@ -665,11 +673,16 @@ def capture_video(
                     continue
                 res = session.process(fr.image, fr.index, fr.time, prepared)
                 frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
+                n_frames += 1
+                n_tracked += res.pose is not None
+                recent.append(res.pose is not None)
+                if sink is not None:  # streamed, not kept
+                    sink(frames.pop())
                 if on_frame is not None:
                     on_frame(fr, res)
                 bar.update(1)
                 if res.pose is not None:
-                    bar.set_postfix(tracked=sum(f.pose is not None for f in frames[-50:]), refresh=False)
+                    bar.set_postfix(tracked=sum(recent), refresh=False)
         finally:
             bar.close()
     finally:
@@ -684,11 +697,11 @@ def capture_video(
             RuntimeWarning,
             stacklevel=2,
         )
-    if not frames:
+    if not n_frames:
         raise NoFishError(f"video {src.path}: no frames at or after start frame {params.start}")
-    if not any(f.pose is not None for f in frames):
+    if not n_tracked:
         raise NoFishError(
-            f"video {src.path}: no fish found in {len(frames)} frames from frame {params.start}"
+            f"video {src.path}: no fish found in {n_frames} frames from frame {params.start}"
         )
     info = SourceInfo(
         path=str(src.path),

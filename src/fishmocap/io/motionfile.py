@@ -40,6 +40,9 @@ __all__ = [
     "VERSION",
     "save_motion",
     "load_motion",
+    "MotionWriter",
+    "contour_to_chain",
+    "chain_to_contour",
     "motion_to_dict",
     "motion_from_dict",
 ]
@@ -176,7 +179,7 @@ def _jsonable(value: Any, where: str) -> Any:
 
 
 def motion_to_dict(
-    motion: Motion, *, include_extra: bool = False, ndigits: int = 3
+    motion: Motion, *, include_extra: bool = False, ndigits: int = 3, compact: bool = False
 ) -> dict[str, Any]:
     """The motion-file layout of ``motion`` as plain Python data (not yet validated).
 
@@ -187,6 +190,9 @@ def motion_to_dict(
         Also write each pose's ``smooth_contour`` and ``medial_axis`` when present.
     ndigits : int
         Decimals kept for pixel coordinates (``m_dir`` keeps 6, ``time`` 6).
+    compact : bool
+        Write each contour that is a pixel chain as ``contour_chain`` (:func:`contour_to_chain`,
+        lossless; ~15x shorter).
 
     Notes
     -----
@@ -197,18 +203,10 @@ def motion_to_dict(
     first = next((f.pose for f in motion.frames if f.pose is not None), None)
     params.setdefault("u_num", first.u_num if first is not None else motion.u_num)
     params.setdefault("l_num", first.l_num if first is not None else motion.l_num)
-    frames: list[dict[str, Any]] = []
-    for k, f in enumerate(motion.frames):
-        t = _jsonable(f.time, f"frames[{k}].time")
-        d: dict[str, Any] = {
-            "index": _jsonable(f.index, f"frames[{k}].index"),
-            "time": round(t, 6) if isinstance(t, float) else t,
-            "tracked": f.pose is not None,
-        }
-        if f.pose is not None:
-            d["confidence"] = round(float(f.confidence), 4)
-            d.update(f.pose.to_dict(include_extra=include_extra, ndigits=ndigits))
-        frames.append(d)
+    frames = [
+        frame_to_dict(f, k, include_extra=include_extra, ndigits=ndigits, compact=compact)
+        for k, f in enumerate(motion.frames)
+    ]
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -216,6 +214,74 @@ def motion_to_dict(
         "params": params,
         "frames": frames,
     }
+
+
+#: Chain-code letters: the 8 steps (dx, dy) of a pixel chain, counter-clockwise from +x.
+_CHAIN_STEPS = np.array([(1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1)], np.float64)
+
+
+def contour_to_chain(contour: np.ndarray, *, ndigits: int = 3) -> dict[str, Any] | None:
+    """A contour that is a chain of boundary pixels as a chain code, or None if it is not.
+
+    ``{"start": [x, y], "step": s, "codes": "0076…"}``: each letter one step of ``s`` px
+    in one of 8 directions (``0`` = +x, counter-clockwise in 45° steps with y down:
+    ``2`` = −y). The capture's contours are such chains (``s`` = 1 / processing scale),
+    so this is lossless after rounding to ``ndigits``, and ~15x shorter than the points.
+    """
+    c = np.round(np.asarray(contour, dtype=np.float64), ndigits)
+    if len(c) < 2:
+        return None
+    d = np.diff(c, axis=0)
+    s = float(np.max(np.abs(d)))
+    if s <= 0:
+        return None
+    unit = d / s
+    codes = np.full(len(d), -1)
+    for k, st in enumerate(_CHAIN_STEPS):
+        codes[np.all(np.abs(unit - st) < 1e-9, axis=1)] = k
+    if np.any(codes < 0):
+        return None
+    chain = {"start": c[0].tolist(), "step": round(s, 9), "codes": "".join(map(str, codes.tolist()))}
+    if not np.array_equal(chain_to_contour(chain, ndigits=ndigits), c):
+        return None  # rounding would not give the same points back: keep them as they are
+    return chain
+
+
+def chain_to_contour(chain: Any, *, ndigits: int | None = None) -> np.ndarray:
+    """Inverse of :func:`contour_to_chain`: the (K, 2) contour."""
+    if not isinstance(chain, dict) or set(chain) != {"start", "step", "codes"}:
+        raise ValueError('expected {"start": [x, y], "step": s, "codes": "..."}')
+    start = np.asarray(chain["start"], dtype=np.float64)
+    step, codes = chain["step"], chain["codes"]
+    if start.shape != (2,) or not np.isfinite(start).all():
+        raise ValueError("start: expected [x, y]")
+    if isinstance(step, bool) or not isinstance(step, int | float) or not (0 < step < 1e6):
+        raise ValueError(f"step: expected a positive number of pixels, got {step!r}")
+    if not isinstance(codes, str) or not codes or codes.strip("01234567"):
+        raise ValueError("codes: expected a string of the digits 0-7")
+    idx = np.frombuffer(codes.encode("ascii"), np.uint8) - ord("0")
+    pts = np.vstack([start, start + np.cumsum(_CHAIN_STEPS[idx] * float(step), axis=0)])
+    return np.round(pts, ndigits) if ndigits is not None else pts
+
+
+def frame_to_dict(
+    f: MotionFrame, k: int = 0, *, include_extra: bool = False, ndigits: int = 3, compact: bool = False
+) -> dict[str, Any]:
+    """One frame's line of the motion file (``k`` names it in error messages)."""
+    t = _jsonable(f.time, f"frames[{k}].time")
+    d: dict[str, Any] = {
+        "index": _jsonable(f.index, f"frames[{k}].index"),
+        "time": round(t, 6) if isinstance(t, float) else t,
+        "tracked": f.pose is not None,
+    }
+    if f.pose is not None:
+        d["confidence"] = round(float(f.confidence), 4)
+        d.update(f.pose.to_dict(include_extra=include_extra, ndigits=ndigits))
+        chain = contour_to_chain(f.pose.contour, ndigits=ndigits) if compact else None
+        if chain is not None:
+            del d["contour"]
+            d["contour_chain"] = chain
+    return d
 
 
 def _dumps(doc: dict[str, Any]) -> str:
@@ -231,8 +297,18 @@ def _dumps(doc: dict[str, Any]) -> str:
     return head + ("\n" + body + "\n ]}\n" if body else "]}\n")
 
 
+#: Recordings longer than this many frames (a minute at 30 fps) are written compact by
+#: default (``contour_chain``), a motion file being mostly its contours.
+COMPACT_ABOVE_FRAMES = 1800
+
+
 def save_motion(
-    motion: Motion, path: str | os.PathLike[str], *, include_extra: bool = False, ndigits: int = 3
+    motion: Motion,
+    path: str | os.PathLike[str],
+    *,
+    include_extra: bool = False,
+    ndigits: int = 3,
+    compact: bool | None = None,
 ) -> None:
     """Write ``motion`` to ``path`` atomically; gzip-compressed when ``path`` ends ``.gz``.
 
@@ -241,8 +317,9 @@ def save_motion(
     motion : Motion
     path : str or PathLike
         Target file; its folder must exist.
-    include_extra, ndigits
-        See :func:`motion_to_dict`.
+    include_extra, ndigits, compact
+        See :func:`motion_to_dict`; ``compact=None`` (default) is compact for motions of
+        more than :data:`COMPACT_ABOVE_FRAMES` frames.
 
     Raises
     ------
@@ -252,7 +329,9 @@ def save_motion(
         ``up_axis`` length differs from ``params["u_num"]``, indices not increasing,
         times going back, params that are not JSON data.
     """
-    doc = motion_to_dict(motion, include_extra=include_extra, ndigits=ndigits)
+    if compact is None:
+        compact = len(motion.frames) > COMPACT_ABOVE_FRAMES
+    doc = motion_to_dict(motion, include_extra=include_extra, ndigits=ndigits, compact=compact)
     motion_from_dict(doc, path=f"cannot save motion to {os.fspath(path)}")
     text = _dumps(doc)
     try:
@@ -267,6 +346,123 @@ def save_motion(
         write_bytes_atomic(path, data)
     except FileNotFoundError as exc:
         raise FormatError(f"cannot save motion to {path}: {exc}") from None
+
+
+class MotionWriter:
+    """Write a motion file frame by frame, so that memory does not grow with its length.
+
+    Each frame is checked and encoded as it comes (:meth:`write`) into an unnamed
+    temporary file beside ``path``; :meth:`finish` writes the header (known only at the
+    end: the frame count of a camera, the processing size) and copies the frames behind
+    it into ``path`` atomically. Leaving the ``with`` block without :meth:`finish` (an
+    error, Ctrl-C) writes nothing, and a ``kill -9`` leaves nothing behind.
+
+    Examples
+    --------
+    >>> with MotionWriter("fish.motion.json") as w:  # doctest: +SKIP
+    ...     for frame in frames:
+    ...         w.write(frame)
+    ...     w.finish(source, params)
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        compact: bool = True,
+        include_extra: bool = False,
+        ndigits: int = 3,
+    ) -> None:
+        import tempfile
+
+        self.path = Path(path)
+        if not self.path.parent.is_dir():
+            raise FormatError(f"cannot save motion to {path}: folder {self.path.parent} does not exist")
+        self.compact, self.include_extra, self.ndigits = compact, include_extra, ndigits
+        self._spool = tempfile.TemporaryFile(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".part")
+        self.n_frames = 0
+        self.n_tracked = 0
+        self._axes: tuple[int, int] | None = None
+        self._prev: tuple[int, float] = (-1, -math.inf)
+
+    def write(self, frame: MotionFrame) -> None:
+        """Check and append one frame (indices increasing, times not going back)."""
+        d = frame_to_dict(
+            frame, self.n_frames, include_extra=self.include_extra, ndigits=self.ndigits, compact=self.compact
+        )
+        if frame.pose is not None:
+            axes = (frame.pose.u_num, frame.pose.l_num)
+            self._axes = self._axes or axes
+            if axes != self._axes:
+                raise FormatError(
+                    f"cannot save motion to {self.path}: frame {frame.index} has u_num/l_num {axes}, "
+                    f"the earlier frames {self._axes}"
+                )
+            self.n_tracked += 1
+        u, l_ = self._axes or (3, 15)
+        probe = {
+            "format": FORMAT,
+            "version": VERSION,
+            "source": {"path": "", "width": 1, "height": 1, "fps": 1.0, "frame_count": 0},
+            "params": {"u_num": u, "l_num": l_},
+            "frames": [d],
+        }
+        motion_from_dict(probe, path=f"cannot save motion to {self.path}")  # the loader's checks
+        if frame.index <= self._prev[0] or frame.time < self._prev[1]:
+            raise FormatError(
+                f"cannot save motion to {self.path}: frame {frame.index} at {frame.time:g} s comes "
+                f"after frame {self._prev[0]} at {self._prev[1]:g} s"
+            )
+        self._prev = (frame.index, frame.time)
+        sep = b"\n  " if self.n_frames == 0 else b",\n  "
+        line = json.dumps(d, separators=(",", ":"), allow_nan=False, ensure_ascii=False)
+        self._spool.write(sep + line.encode("utf-8", "backslashreplace"))
+        self.n_frames += 1
+
+    def finish(self, source: SourceInfo, params: Mapping[str, Any]) -> None:
+        """Write the file: header, then the frames written so far."""
+        import shutil
+
+        from .._atomic import atomic_path
+
+        p = _jsonable(dict(params), "params")
+        u, l_ = self._axes or (3, 15)
+        p.setdefault("u_num", u)
+        p.setdefault("l_num", l_)
+        head_doc = {"format": FORMAT, "version": VERSION, "source": _jsonable(source.to_dict(), "source"),
+                    "params": p, "frames": []}
+        motion_from_dict(head_doc, path=f"cannot save motion to {self.path}")
+        if self._axes is not None and (p["u_num"], p["l_num"]) != self._axes:
+            raise FormatError(
+                f"cannot save motion to {self.path}: params u_num/l_num {(p['u_num'], p['l_num'])}, "
+                f"the frames {self._axes}"
+            )
+        head = _dumps(head_doc)
+        head = head[: head.rindex("[") + 1]  # up to '"frames": ['
+        tail = "\n ]}\n" if self.n_frames else "]}\n"
+        self._spool.flush()
+        self._spool.seek(0)
+        with atomic_path(self.path) as tmp, open(tmp, "wb") as raw:
+            out: Any = (
+                gzip.GzipFile(filename="", fileobj=raw, mode="wb", compresslevel=6, mtime=0)
+                if str(self.path).lower().endswith(".gz")
+                else raw
+            )
+            out.write(head.encode("utf-8", "backslashreplace"))
+            shutil.copyfileobj(self._spool, out, 1 << 20)
+            out.write(tail.encode())
+            if out is not raw:
+                out.close()
+        self.close()
+
+    def close(self) -> None:
+        self._spool.close()
+
+    def __enter__(self) -> MotionWriter:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
 
 
 # ----------------------------------------------------------------------------- reading
@@ -306,6 +502,12 @@ def _fps(w: _Where, value: Any) -> float:
 
 
 def _pose(w: _Where, place: str, d: dict[str, Any], u_num: int, l_num: int) -> FishPose:
+    if "contour_chain" in d and "contour" not in d:  # the compact encoding (contour_to_chain)
+        d = dict(d)
+        try:
+            d["contour"] = chain_to_contour(d.pop("contour_chain"), ndigits=6).tolist()
+        except (ValueError, TypeError) as exc:
+            raise w.error(place, f"contour_chain: {exc}") from None
     missing = [k for k in _POSE_KEYS if k not in d]
     if missing:
         raise w.error(place, f"tracked frame is missing {', '.join(missing)}")

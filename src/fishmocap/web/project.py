@@ -226,9 +226,9 @@ def create_project(
     stem = re.sub(r"[^A-Za-z0-9_.\-]", "_", video_p.stem) or "video"
     motion_path = root_p / f"{stem}{MOTION_SUFFIX}"
     say(f"[1/2] capturing the fish's motion from {video_p.name} …")
-    motion = capture_to_files(vid_dst, CaptureParams(), motion_path, progress=progress)
-    say(f"      tracked {len(motion.tracked_frames)}/{len(motion.frames)} frames")
-    if not motion.tracked_frames:
+    summary = capture_to_files(vid_dst, CaptureParams(), motion_path, progress=progress)
+    say(f"      tracked {summary.n_tracked}/{summary.n_frames} frames")
+    if not summary.n_tracked:
         raise ProjectError(f"video {video}: the fish was not tracked in any frame")
     mname = re.sub(r"[^A-Za-z0-9_.\-]", "_", picture_p.stem).lstrip(".") or "model"
     model_path = root_p / f"{mname}{MODEL_SUFFIX}"

@@ -319,8 +319,11 @@ class EditorHandler(BaseHTTPRequestHandler):
         self._json(self.project.preview(name, frame, point, pos, space))
 
     # -- edits ---------------------------------------------------------------------------
+    def _edits_state(self, status: int = 200, **extra: Any) -> None:
+        self._send(status, self.project.edits.state_json(**extra), "application/json")
+
     def h_edits_list(self) -> None:
-        self._json(self.project.edits.state())
+        self._edits_state()
 
     def _check_edit_frame(self, body: Any) -> None:
         self.project.check_edit(body)
@@ -329,7 +332,7 @@ class EditorHandler(BaseHTTPRequestHandler):
         b = self._body()
         self._check_edit_frame(b)
         eid = self.project.edits.add(b)
-        self._json(dict(self.project.edits.state(), id=eid), 201)
+        self._edits_state(201, id=eid)
 
     def h_edits_update(self, id: str) -> None:  # noqa: A002
         b = self._body()
@@ -337,19 +340,19 @@ class EditorHandler(BaseHTTPRequestHandler):
         if isinstance(b, dict) and 0 <= int(id) < len(edits):
             self.project.check_edit(dict(edits[int(id)], **b))
         self.project.edits.update(int(id), b)
-        self._json(self.project.edits.state())
+        self._edits_state()
 
     def h_edits_delete(self, id: str) -> None:  # noqa: A002
         self.project.edits.delete(int(id))
-        self._json(self.project.edits.state())
+        self._edits_state()
 
     def h_undo(self) -> None:
         done = self.project.edits.undo()
-        self._json(dict(self.project.edits.state(), done=done))
+        self._edits_state(done=done)
 
     def h_redo(self) -> None:
         done = self.project.edits.redo()
-        self._json(dict(self.project.edits.state(), done=done))
+        self._edits_state(done=done)
 
     def h_session_get(self) -> None:
         self._json(self.project.session.get())

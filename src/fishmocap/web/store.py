@@ -384,6 +384,14 @@ class EditStore:
                 "version": self.version,
             }
 
+    def state_json(self, **extra: Any) -> bytes:
+        """:meth:`state` (plus ``extra`` keys) as JSON bytes, joined from the edits' cached
+        text: the API's reply costs no re-encoding of every edit."""
+        with self._lock:
+            items = ",".join(f'{t[:-1]}, "id": {i}}}' for i, t in enumerate(self._edits.texts))
+            tail = {"can_undo": bool(self._undo), "can_redo": bool(self._redo), "version": self.version, **extra}
+            return f'{{"edits": [{items}], {json.dumps(tail)[1:]}'.encode()
+
     # -- operations ----------------------------------------------------------------
     def _index(self, edit_id: int) -> int:
         if not 0 <= edit_id < len(self._edits):
@@ -395,9 +403,10 @@ class EditStore:
         in the same space replaces the old one (dragging a point again refines its key).
         Returns the edit's id."""
         edit = self._validate(raw)
+        key = _key(edit)
         with self._lock:
             for i, e in enumerate(self._edits):
-                if _same_key(e, edit):
+                if _key(e) == key:
                     self._commit({"i": i, "old": e, "new": edit})
                     return i
             self._commit({"i": len(self._edits), "old": None, "new": edit})
@@ -452,6 +461,10 @@ def _default_load(doc: Any) -> list[Any]:
     if isinstance(doc, dict) and isinstance(doc.get("edits"), list):
         return doc["edits"]
     raise FormatError("edits file: expected a list of edits or {'edits': [...]}")
+
+
+def _key(e: EditDict) -> tuple[Any, Any, Any]:
+    return (e.get("frame"), e.get("point"), e.get("space"))
 
 
 def _same_key(a: EditDict, b: EditDict) -> bool:
