@@ -55,10 +55,19 @@ def bench_capture(tmp: Path, size: tuple[int, int], lengths: list[float]) -> lis
         generate_fish_video(video, width=size[0], height=size[1], fps=30.0, seconds=seconds, seed=5)
         out = tmp / f"fish_{int(seconds)}s.motion.json"
         peak, wall = capture_peak_mb(video, out)
-        rows.append({"seconds": seconds, "peak_mb": round(peak, 1), "wall_s": round(wall, 1),
-                     "motion_bytes": out.stat().st_size})
-        print(f"capture {seconds:>5.0f} s at {size[0]}x{size[1]}: peak RSS {peak:7.1f} MB "
-              f"({wall:5.1f} s, motion file {out.stat().st_size / 1e6:.2f} MB)", flush=True)
+        rows.append(
+            {
+                "seconds": seconds,
+                "peak_mb": round(peak, 1),
+                "wall_s": round(wall, 1),
+                "motion_bytes": out.stat().st_size,
+            }
+        )
+        print(
+            f"capture {seconds:>5.0f} s at {size[0]}x{size[1]}: peak RSS {peak:7.1f} MB "
+            f"({wall:5.1f} s, motion file {out.stat().st_size / 1e6:.2f} MB)",
+            flush=True,
+        )
         video.unlink()
     base = rows[0]["peak_mb"]
     worst = max(r["peak_mb"] for r in rows)
@@ -74,8 +83,11 @@ def bench_motion_size(tmp: Path, seconds: float = 20.0) -> dict:
     video = tmp / "big.mp4"
     generate_fish_video(video, width=960, height=544, fps=30.0, seconds=seconds, seed=5)
     per_min = {}
-    for label, name, compact in [("plain", "p.motion.json", False), ("compact", "c.motion.json", True),
-                                 ("compact+gzip", "c.motion.json.gz", True)]:
+    for label, name, compact in [
+        ("plain", "p.motion.json", False),
+        ("compact", "c.motion.json", True),
+        ("compact+gzip", "c.motion.json.gz", True),
+    ]:
         capture_to_files(video, CaptureParams(), tmp / name, progress=False, compact=compact)
         per_min[label] = (tmp / name).stat().st_size * 60.0 / seconds
         print(f"motion file at 960x544, {label:<13}: {per_min[label] / 1e6:6.2f} MB per minute", flush=True)
@@ -109,8 +121,13 @@ def bench_edits(tmp: Path, repeat: int) -> dict:
     def post() -> float:
         i = counter[0]
         counter[0] += 1
-        e = {"frame": (i % 29) + (i // 29) * 1e-3, "point": names[i % len(names)], "space": "model",
-             "target": [100.0 + i % 50, 90.0], "span": 2}
+        e = {
+            "frame": (i % 29) + (i // 29) * 1e-3,
+            "point": names[i % len(names)],
+            "space": "model",
+            "target": [100.0 + i % 50, 90.0],
+            "span": 2,
+        }
         t0 = time.perf_counter()
         conn.request("POST", "/api/edits", json.dumps(e), hdrs)
         r = conn.getresponse()
@@ -127,8 +144,15 @@ def bench_edits(tmp: Path, repeat: int) -> dict:
             post()
         at10 = median([post() for _ in range(repeat)])
         while len(srv.project.edits.list()) < 1000:
-            srv.project.edits.add({"frame": (counter[0] * 1e-3) % 29, "point": "tail",
-                                   "space": "model", "target": [1.0, 2.0], "span": 1})
+            srv.project.edits.add(
+                {
+                    "frame": (counter[0] * 1e-3) % 29,
+                    "point": "tail",
+                    "space": "model",
+                    "target": [1.0, 2.0],
+                    "span": 1,
+                }
+            )
             counter[0] += 1
         at1000 = median([post() for _ in range(repeat)])
         undo_t0 = time.perf_counter()
@@ -141,9 +165,11 @@ def bench_edits(tmp: Path, repeat: int) -> dict:
         srv.shutdown()
         srv.server_close()
     log = root / ".editor" / "history.log"
-    print(f"editor POST /api/edits: {at10:.1f} ms at 10 edits, {at1000:.1f} ms at ~1000 "
-          f"(ratio {at1000 / at10:.2f}, target <= 2); 200 undos {undo_s:.1f} s; "
-          f"history.log {log.stat().st_size / 1e3:.0f} kB")
+    print(
+        f"editor POST /api/edits: {at10:.1f} ms at 10 edits, {at1000:.1f} ms at ~1000 "
+        f"(ratio {at1000 / at10:.2f}, target <= 2); 200 undos {undo_s:.1f} s; "
+        f"history.log {log.stat().st_size / 1e3:.0f} kB"
+    )
     return {"ms_at_10": at10, "ms_at_1000": at1000, "undo_200_s": undo_s, "history_bytes": log.stat().st_size}
 
 

@@ -12,7 +12,6 @@ import hashlib
 import json
 import os
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -34,7 +33,9 @@ def run_cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch)
     def run(*args: str, cwd: Path | None = None) -> Run:
         if cwd is not None:
             monkeypatch.chdir(cwd)
-        argv = list(args) + (["--no-progress"] if args and args[0] in ("capture", "retarget", "synth") else [])
+        argv = list(args) + (
+            ["--no-progress"] if args and args[0] in ("capture", "retarget", "synth") else []
+        )
         capsys.readouterr()
         try:
             rc = main(argv)
@@ -72,7 +73,13 @@ def job(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     pic = d / "pic.png"
     pic.write_bytes((resources.files("fishmocap") / "data" / "cartoon_fish.png").read_bytes())
     model_to_files(pic, d / "f.fishmodel", density=0.3)
-    return {"dir": d, "video": d / "src.mp4", "motion": d / "src.motion.json", "pic": pic, "model": d / "f.fishmodel"}
+    return {
+        "dir": d,
+        "video": d / "src.mp4",
+        "motion": d / "src.motion.json",
+        "pic": pic,
+        "model": d / "f.fishmodel",
+    }
 
 
 @pytest.mark.parametrize(
@@ -83,7 +90,10 @@ def job(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         (lambda j: ["model", "pic.png", "-o", "p.fishmodel", "--preview", "pic.png"], "pic"),
         (lambda j: ["model", "pic.png", "-o", "f.fishmodel", "--preview", "link.png"], "pic"),
         (lambda j: ["retarget", "src.motion.json", "f.fishmodel", "-o", "src.motion.json"], "motion"),
-        (lambda j: ["retarget", "src.motion.json", "f.fishmodel", "-o", "src.mp4", "--side-by-side"], "video"),
+        (
+            lambda j: ["retarget", "src.motion.json", "f.fishmodel", "-o", "src.mp4", "--side-by-side"],
+            "video",
+        ),
         (lambda j: ["retarget", "src.motion.json", "f.fishmodel", "-o", "hard.mp4"], "video"),
     ],
 )
@@ -110,7 +120,12 @@ def test_model_help_example_keeps_the_picture(run_cli) -> None:  # type: ignore[
 
 
 def test_usage_errors_are_one_line_with_exit_1(run_cli) -> None:  # type: ignore[no-untyped-def]
-    for args in (["capture"], ["synth", "s.mp4", "--seed", "-1"], ["retarget", "--interp", "x"], ["nonsense"]):
+    for args in (
+        ["capture"],
+        ["synth", "s.mp4", "--seed", "-1"],
+        ["retarget", "--interp", "x"],
+        ["nonsense"],
+    ):
         one_line_error(run_cli(*args))
 
 
@@ -118,9 +133,15 @@ def test_absurd_numbers_get_one_line(job: dict[str, Path], run_cli, tmp_path: Pa
     doc = json.loads(job["motion"].read_text())
     doc["source"]["fps"] = 1e-9
     (tmp_path / "slow.motion.json").write_text(json.dumps(doc))
-    line = one_line_error(run_cli("retarget", str(tmp_path / "slow.motion.json"), str(job["model"]), "-o", str(tmp_path / "x.mp4")))
+    line = one_line_error(
+        run_cli(
+            "retarget", str(tmp_path / "slow.motion.json"), str(job["model"]), "-o", str(tmp_path / "x.mp4")
+        )
+    )
     assert "fps" in line
-    line = one_line_error(run_cli("retarget", str(job["motion"]), str(job["model"]), "-o", str(tmp_path / "x.png")))
+    line = one_line_error(
+        run_cli("retarget", str(job["motion"]), str(job["model"]), "-o", str(tmp_path / "x.png"))
+    )
     assert "numbered" in line and not list(tmp_path.glob("*.png"))
 
 
@@ -158,7 +179,9 @@ def tmpfs(tmp_path: Path) -> Iterator[Path]:
     mnt = tmp_path / "mnt"
     mnt.mkdir()
     try:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True, timeout=30)
+        r = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)], capture_output=True, timeout=30
+        )
     except (OSError, subprocess.TimeoutExpired):
         pytest.skip("cannot run mount")
     if r.returncode != 0:
@@ -180,12 +203,21 @@ def _fill(mnt: Path) -> None:
         os.close(fd)
 
 
-def test_read_only_output_folder_is_refused_before_the_work(job: dict[str, Path], run_cli, tmpfs: Path) -> None:  # type: ignore[no-untyped-def]
+def test_read_only_output_folder_is_refused_before_the_work(
+    job: dict[str, Path], run_cli, tmpfs: Path
+) -> None:  # type: ignore[no-untyped-def]
     (tmpfs / "m.motion.json").write_text("old")
     subprocess.run(["mount", "-o", "remount,ro", str(tmpfs)], check=True, timeout=30)
     for args in (
         ["capture", str(job["video"]), "-o", str(tmpfs / "m.motion.json")],
-        ["capture", str(job["video"]), "-o", str(job["dir"] / "ok.motion.json"), "--overlay", str(tmpfs / "o.mp4")],
+        [
+            "capture",
+            str(job["video"]),
+            "-o",
+            str(job["dir"] / "ok.motion.json"),
+            "--overlay",
+            str(tmpfs / "o.mp4"),
+        ],
         ["model", str(job["pic"]), "-o", str(tmpfs / "p.fishmodel")],
         ["retarget", str(job["motion"]), str(job["model"]), "-o", str(tmpfs / "a.glb")],
         ["synth", str(tmpfs / "s.mp4"), "--seconds", "1"],
@@ -202,7 +234,14 @@ def test_full_disk_is_one_line_and_keeps_the_old_output(job: dict[str, Path], ru
     _fill(tmpfs)
     for args in (
         ["capture", str(job["video"]), "-o", str(tmpfs / "m.motion.json")],
-        ["capture", str(job["video"]), "-o", str(job["dir"] / "x.motion.json"), "--overlay", str(tmpfs / "o.mp4")],
+        [
+            "capture",
+            str(job["video"]),
+            "-o",
+            str(job["dir"] / "x.motion.json"),
+            "--overlay",
+            str(tmpfs / "o.mp4"),
+        ],
         ["retarget", str(job["motion"]), str(job["model"]), "-o", str(tmpfs / "o.mp4")],
         ["retarget", str(job["motion"]), str(job["model"]), "-o", str(tmpfs / "a.glb")],
         ["retarget", str(job["motion"]), str(job["model"]), "-o", str(tmpfs / "c.json")],

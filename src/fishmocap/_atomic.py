@@ -159,7 +159,9 @@ def check_outputs(
         seen.append((what, out))
         folder = out if out.is_dir() else (out.parent if str(out.parent) else Path("."))
         if not folder.is_dir():
-            raise FishmocapError(f"{what} {os.fsdecode(out)!r}: output folder {os.fsdecode(folder)!r} does not exist")
+            raise FishmocapError(
+                f"{what} {os.fsdecode(out)!r}: output folder {os.fsdecode(folder)!r} does not exist"
+            )
         try:  # the only sure test (a read-only mount, ACLs, quotas): make a file there
             fd, probe = tempfile.mkstemp(prefix=".fishmocap-write-test.", dir=folder)
             os.close(fd)

@@ -221,7 +221,9 @@ def cmd_live(args: argparse.Namespace) -> int:
     from ._atomic import check_outputs
     from .live.loop import run_live
 
-    check_outputs({"recording": args.record, "stats": args.stats}, {"source": args.source, "model": args.model})
+    check_outputs(
+        {"recording": args.record, "stats": args.stats}, {"source": args.source, "model": args.model}
+    )
     if args.record:
         _out_path(args.record, (".mp4", ".gif", ".webp"), "recording")
     if args.stats:
@@ -265,10 +267,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
+    from ._atomic import check_outputs
     from .io.motionfile import save_motion
     from .synth import generate_fish_video
-
-    from ._atomic import check_outputs
 
     out = _out_path(args.output, (".mp4",), "video")
     truth = out.with_name(out.name[: -len(".mp4")] + ".truth.motion.json")

@@ -24,7 +24,9 @@ def test_run_editor_creates_a_project_from_video_and_picture(
     def ready(srv: Any) -> None:
         def probe() -> None:
             try:
-                req = urllib.request.Request(srv.base_url + "api/project", headers={"X-Fishmocap-Token": srv.token})
+                req = urllib.request.Request(
+                    srv.base_url + "api/project", headers={"X-Fishmocap-Token": srv.token}
+                )
                 with urllib.request.urlopen(req, timeout=30) as r:
                     seen["info"] = json.loads(r.read())
             finally:

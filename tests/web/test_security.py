@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import http.client
-import io
-import json
 import socket
 import time
 from pathlib import Path
@@ -55,7 +53,12 @@ def test_hostile_requests_are_refused_and_the_project_untouched(server: Any, pro
         ("GET", "/api/project", None, {"X-Fishmocap-Token": "guess"}),
         ("POST", "/api/undo", None, {"X-Fishmocap-Token": None, "Origin": own}),
         # the cookie alone, with no Origin or Referer to show where the request came from
-        ("POST", "/api/undo", None, {"X-Fishmocap-Token": None, "Cookie": f"{server.guard.cookie_name}={server.token}"}),
+        (
+            "POST",
+            "/api/undo",
+            None,
+            {"X-Fishmocap-Token": None, "Cookie": f"{server.guard.cookie_name}={server.token}"},
+        ),
     ]
     for method, path, body, headers in hostile:
         st, r, ctype = call(server, method, path, body, headers=headers)

@@ -379,7 +379,9 @@ class MotionWriter:
         if not self.path.parent.is_dir():
             raise FormatError(f"cannot save motion to {path}: folder {self.path.parent} does not exist")
         self.compact, self.include_extra, self.ndigits = compact, include_extra, ndigits
-        self._spool = tempfile.TemporaryFile(dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".part")
+        self._spool = tempfile.TemporaryFile(
+            dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".part"
+        )
         self.n_frames = 0
         self.n_tracked = 0
         self._axes: tuple[int, int] | None = None
@@ -429,8 +431,13 @@ class MotionWriter:
         u, l_ = self._axes or (3, 15)
         p.setdefault("u_num", u)
         p.setdefault("l_num", l_)
-        head_doc = {"format": FORMAT, "version": VERSION, "source": _jsonable(source.to_dict(), "source"),
-                    "params": p, "frames": []}
+        head_doc = {
+            "format": FORMAT,
+            "version": VERSION,
+            "source": _jsonable(source.to_dict(), "source"),
+            "params": p,
+            "frames": [],
+        }
         motion_from_dict(head_doc, path=f"cannot save motion to {self.path}")
         if self._axes is not None and (p["u_num"], p["l_num"]) != self._axes:
             raise FormatError(

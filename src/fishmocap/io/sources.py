@@ -168,6 +168,31 @@ def _even_indices(count: int, n: int) -> list[int]:
 # --------------------------------------------------------------------------- video files
 
 
+_CV2_ROTATE = {1: cv2.ROTATE_90_COUNTERCLOCKWISE, 2: cv2.ROTATE_180, 3: cv2.ROTATE_90_CLOCKWISE}
+
+
+def _display_quarter_turns(container: Any, stream: Any) -> int:
+    """Counter-clockwise quarter turns (0-3) the video is to be shown with.
+
+    From the display matrix (FFmpeg's ``av_display_rotation_get``: the angle the frame is
+    turned counter-clockwise; PyAV's ``VideoFrame.rotation``) of the first frame, or the
+    legacy ``rotate`` tag (clockwise degrees) of the stream's metadata.
+    """
+    tag = (stream.metadata or {}).get("rotate")
+    if tag is not None:
+        try:
+            return int(round(-float(tag) / 90.0)) % 4
+        except ValueError:
+            pass
+    try:
+        for frame in container.decode(stream):
+            angle = float(getattr(frame, "rotation", 0) or 0)
+            return int(round(angle / 90.0)) % 4 if np.isfinite(angle) else 0
+    except (av.FFmpegError, ValueError):
+        return 0  # the full decode reports the problem
+    return 0
+
+
 class VideoFileSource(FrameSource):
     """A video file (mp4, avi, mov, mkv, ... anything FFmpeg reads) decoded with PyAV.
 
@@ -220,6 +245,12 @@ class VideoFileSource(FrameSource):
                 raise SourceError(
                     f"video {self.path}: frame size unknown ({self.width}x{self.height})"
                 )
+            #: Quarter turns counter-clockwise that display the frames upright (the
+            #: container's display matrix, e.g. a phone held upright); frames and sizes
+            #: are reported as displayed, so coordinates are the ones the user sees.
+            self.rotation = _display_quarter_turns(container, s)
+            if self.rotation % 2:
+                self.width, self.height = self.height, self.width
             rate = s.average_rate or s.guessed_rate or s.base_rate
             self._stream_fps = float(rate) if rate else DEFAULT_SEQUENCE_FPS
             self._time_base = float(s.time_base) if s.time_base else None
@@ -239,6 +270,12 @@ class VideoFileSource(FrameSource):
             )
         self._fps_override = float(fps) if fps is not None else None
         self.fps = self._fps_override or self._stream_fps
+
+    def _orient(self, image: np.ndarray) -> np.ndarray:
+        """A decoded frame turned as the display matrix says (:attr:`rotation`)."""
+        if not self.rotation:
+            return image
+        return cv2.rotate(image, _CV2_ROTATE[self.rotation])
 
     def _container(self) -> Any:
         try:
@@ -269,9 +306,8 @@ class VideoFileSource(FrameSource):
             try:
                 for packet in c.demux(stream):
                     for frame in packet.decode():
-                        yield Frame(
-                            index, self._time(frame, index), frame.to_ndarray(format="rgb24")
-                        )
+                        image = self._orient(frame.to_ndarray(format="rgb24"))
+                        yield Frame(index, self._time(frame, index), image)
                         index += 1
             except av.FFmpegError as exc:
                 raise SourceError(
@@ -308,7 +344,7 @@ class VideoFileSource(FrameSource):
                     c.seek(int(round(target)), stream=stream, backward=True, any_frame=False)
                     for frame in c.decode(stream):
                         if frame.pts is None or frame.pts >= target - half:
-                            out.append(frame.to_ndarray(format="rgb24"))
+                            out.append(self._orient(frame.to_ndarray(format="rgb24")))
                             break
                 except av.FFmpegError as exc:
                     raise SourceError(
@@ -362,7 +398,9 @@ class VideoFileSource(FrameSource):
                 ) from None
             wanted = {p.pts for _, p in packets}
             return [
-                f.to_ndarray(format="rgb24") for f in decoded if f.pts is None or f.pts in wanted
+                self._orient(f.to_ndarray(format="rgb24"))
+                for f in decoded
+                if f.pts is None or f.pts in wanted
             ]
         finally:
             self._release(c)

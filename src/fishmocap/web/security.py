@@ -156,7 +156,8 @@ class Guard:
         ctype = (headers.get("Content-Type") or "").split(";")[0].strip().lower()
         if path.startswith("/api/models/"):
             if ctype not in IMAGE_TYPES:
-                return f"upload Content-Type {ctype or 'none'!r}: expected one of {', '.join(sorted(IMAGE_TYPES))}"
+                want = ", ".join(sorted(IMAGE_TYPES))
+                return f"upload Content-Type {ctype or 'none'!r}: expected one of {want}"
         elif ctype != "application/json":
             return f"Content-Type {ctype or 'none'!r}: the API takes application/json only"
         return None

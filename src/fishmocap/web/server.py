@@ -198,7 +198,9 @@ class EditorHandler(BaseHTTPRequestHandler):
             if path == "/" and "token" in self.query and self.command in ("GET", "HEAD"):
                 # swap the token in the URL for a cookie and drop it from the address bar
                 cookie = self.server.guard.set_cookie()
-                self._send(HTTPStatus.SEE_OTHER, b"", "text/plain", extra={"Location": "/", "Set-Cookie": cookie})
+                self._send(
+                    HTTPStatus.SEE_OTHER, b"", "text/plain", extra={"Location": "/", "Set-Cookie": cookie}
+                )
                 return
             allowed = []
             for method, pattern, handler in ROUTES:

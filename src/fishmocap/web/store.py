@@ -30,7 +30,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import os
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -268,7 +267,7 @@ class EditStore:
         # undo[k] is the list before change k+1; the top of undo is the state before now
         undo: list[Change] = []
         chain = [*undo_lists, self._edits]
-        for a, b in zip(chain, chain[1:]):
+        for a, b in zip(chain, chain[1:], strict=False):
             undo.append({"set": b, "was": a})
         upcoming: list[Change] = []  # the next redo first
         after = self._edits
@@ -281,8 +280,10 @@ class EditStore:
 
     def _clean_change(self, change: Any) -> Change:
         if "set" in change:
-            return {"set": [self._validate(e) for e in change["set"]],
-                    "was": [self._validate(e) for e in change["was"]]}
+            return {
+                "set": [self._validate(e) for e in change["set"]],
+                "was": [self._validate(e) for e in change["was"]],
+            }
         i = int(change["i"])
         old = None if change["old"] is None else self._validate(change["old"])
         new = None if change["new"] is None else self._validate(change["new"])
@@ -389,7 +390,12 @@ class EditStore:
         text: the API's reply costs no re-encoding of every edit."""
         with self._lock:
             items = ",".join(f'{t[:-1]}, "id": {i}}}' for i, t in enumerate(self._edits.texts))
-            tail = {"can_undo": bool(self._undo), "can_redo": bool(self._redo), "version": self.version, **extra}
+            tail = {
+                "can_undo": bool(self._undo),
+                "can_redo": bool(self._redo),
+                "version": self.version,
+                **extra,
+            }
             return f'{{"edits": [{items}], {json.dumps(tail)[1:]}'.encode()
 
     # -- operations ----------------------------------------------------------------
