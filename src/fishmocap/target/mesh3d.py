@@ -219,6 +219,52 @@ def clean_mesh(
     return v, f.astype(np.int32), uvs, colors, notes
 
 
+def _load_non_utf8_text(p: Path) -> Any:
+    """Load a text mesh (OBJ, …) whose bytes are not all UTF-8: the bad bytes (in comments
+    or names, the numbers being ASCII) become U+FFFD; MTL files and textures still resolve
+    beside it."""
+    import io
+
+    import trimesh
+
+    raw = p.read_bytes()
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        where = f"byte 0x{raw[exc.start]:02x} at offset {exc.start}"
+    else:
+        where = "in a file it references"
+    fixed = raw.decode("utf-8", errors="replace").encode("utf-8")
+    try:
+        return trimesh.load(
+            io.BytesIO(fixed),
+            file_type=p.suffix.lstrip(".").lower(),
+            resolver=trimesh.resolvers.FilePathResolver(p.parent),
+            process=False,
+        )
+    except (ImportError, UnicodeDecodeError):
+        raise MeshError(
+            f"mesh {p}: not UTF-8 text ({where}); save it (and its .mtl) as UTF-8"
+        ) from None
+
+
+_DRACO_MESSAGE = (
+    "mesh {p}: its geometry is Draco-compressed (KHR_draco_mesh_compression), which this "
+    "version cannot decode; export it without Draco compression"
+)
+
+
+def _uses_draco(p: Path) -> bool:
+    """Whether a glTF/GLB file declares Draco-compressed geometry."""
+    if p.suffix.lower() not in (".glb", ".gltf"):
+        return False
+    try:
+        head = p.read_bytes()[: 1 << 20]
+    except OSError:
+        return False
+    return b"KHR_draco_mesh_compression" in head
+
+
 def load_mesh(
     path: str | os.PathLike[str], *, texture: str | os.PathLike[str] | None = None
 ) -> Mesh3D:
@@ -247,8 +293,17 @@ def load_mesh(
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            loaded = trimesh.load(p, process=False)
+            try:
+                loaded = trimesh.load(p, process=False)
+            except (ImportError, UnicodeDecodeError):
+                # a text mesh that is not UTF-8 (a Latin-1 comment, say): trimesh would guess
+                # the encoding with charset_normalizer, an optional extra of its own
+                loaded = _load_non_utf8_text(p)
+    except MeshError:
+        raise
     except Exception as exc:  # trimesh raises many types for bad files
+        if _uses_draco(p):
+            raise MeshError(_DRACO_MESSAGE.format(p=p)) from None
         raise MeshError(f"mesh {p}: not a readable mesh ({type(exc).__name__}: {exc})") from None
     if isinstance(loaded, trimesh.Scene):
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
@@ -307,9 +362,14 @@ def load_mesh(
         tex = _limit_texture(tex, material)
     else:
         uvs = None if colors is not None or uvs is None else uvs
-    v, f, uvs, colors, cnotes = clean_mesh(
-        mesh.vertices, mesh.faces, uvs=uvs, colors=colors, name=f"mesh {p.name}"
-    )
+    try:
+        v, f, uvs, colors, cnotes = clean_mesh(
+            mesh.vertices, mesh.faces, uvs=uvs, colors=colors, name=f"mesh {p.name}"
+        )
+    except MeshError as exc:
+        if _uses_draco(p):
+            raise MeshError(_DRACO_MESSAGE.format(p=p)) from None
+        raise MeshError(str(exc)) from None
     notes += cnotes
     for n in notes:
         warnings.warn(n, stacklevel=2)
