@@ -24,11 +24,14 @@ import threading
 import time
 from pathlib import Path
 
+# VmHWM (this process image's peak RSS), not ru_maxrss: Linux carries ru_maxrss over
+# fork and exec, so a child would report its parent's peak when that was larger
 _PEAK = """
-import resource, sys
+import re, sys
 from fishmocap.cli import main
 rc = main(sys.argv[1:])
-print("PEAK_KB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, flush=True)
+hwm = re.search(r"VmHWM:\\s*(\\d+) kB", open("/proc/self/status").read()).group(1)
+print("PEAK_KB", hwm, flush=True)
 sys.exit(rc)
 """
 
