@@ -43,6 +43,17 @@ class CaptureSummary:
 
         return load_motion(self.motion_path)
 
+    def __getattr__(self, name: str) -> Any:
+        # callers of the earlier API used the returned Motion (frames, tracked_frames, …):
+        # read it from the file on first use (memory then grows with the length again)
+        if name.startswith("_"):
+            raise AttributeError(name)
+        cached = self.__dict__.get("_motion")
+        if cached is None:
+            cached = self.load()
+            object.__setattr__(self, "_motion", cached)
+        return getattr(cached, name)
+
 
 def capture_to_files(
     video: PathLike | int,
