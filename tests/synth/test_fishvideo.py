@@ -192,7 +192,9 @@ def test_left_right_front_back_conventions(clip) -> None:
         left = np.array([p.m_dir[1], -p.m_dir[0]])
         # Fin tips stand out far enough to be on their side of the whole fish.
         assert np.dot(p.l_fin - p.center, left) > 0 > np.dot(p.r_fin - p.center, left)
-        assert np.dot(p.head - p.center, p.m_dir) > 0 > np.dot(p.tail - p.center, p.m_dir)
+        # m_dir is the spine's heading: centre -> snout (a bent tail may lie ahead of
+        # the centre along it, so only the head's side is a convention).
+        np.testing.assert_allclose(p.m_dir, (p.head - p.center) / np.linalg.norm(p.head - p.center))
         # Junctions: on their side of the midline where they attach (local head direction).
         for name, sign in (("jun_tl", 1), ("jun_bl", 1), ("jun_tr", -1), ("jun_br", -1)):
             assert sign * _local_side(p.medial_axis, getattr(p, name)) > 0, name
@@ -220,7 +222,7 @@ def test_picture_head_up_has_left_fin_on_image_left() -> None:
     pic, pose = render_fish_picture(size=256, seed=1, angle=-90.0)
     assert pose.head[1] < pose.tail[1]  # head up
     assert pose.l_fin[0] < pose.center[0] < pose.r_fin[0]
-    np.testing.assert_allclose(pose.m_dir, [0.0, -1.0], atol=1e-9)  # straight: PCA = axis
+    np.testing.assert_allclose(pose.m_dir, [0.0, -1.0], atol=1e-9)  # straight: along the spine
 
 
 def test_axis_samples_are_spaced_along_the_midline(clip) -> None:
@@ -244,11 +246,16 @@ def test_center_is_the_silhouette_barycentre_on_the_midline(clip) -> None:
     ml = p.medial_axis
     d = np.linalg.norm(ml - bary, axis=1)
     assert np.linalg.norm(ml[np.argmin(d)] - p.center) < 1.5
-    # m_dir is the pixels' major axis.
-    cov = np.cov(np.vstack([xs, ys]))
-    w, v = np.linalg.eigh(cov)
-    major = v[:, np.argmax(w)]
-    assert abs(float(np.dot(major, p.m_dir))) > np.cos(np.radians(1.0))
+    # m_dir is the heading from the spine (centre -> snout), not the pixels' major axis
+    # (the capture's computation): the two agree for a nearly straight fish only.
+    np.testing.assert_allclose(p.m_dir, (p.head - p.center) / np.linalg.norm(p.head - p.center))
+    angles = []
+    for _, q, a, _ in clip:
+        ys, xs = np.nonzero(a > 0.5)
+        w, v = np.linalg.eigh(np.cov(np.vstack([xs, ys])))
+        angles.append(np.degrees(np.arccos(min(1.0, abs(float(v[:, np.argmax(w)] @ q.m_dir))))))
+    # The swimming wave yaws the head: the two differ by ~28 deg in the median here.
+    assert max(angles) > 5.0
 
 
 # --- determinism and output ----------------------------------------------------------

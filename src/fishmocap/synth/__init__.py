@@ -12,10 +12,13 @@ from .fishvideo import (
     render_fish_frames,
     render_fish_picture,
 )
+from .scene import SCENES, Scene
 from .swim import SwimParams
 
 __all__ = [
+    "SCENES",
     "FishShape",
+    "Scene",
     "SwimParams",
     "SyntheticVideo",
     "generate_fish_video",

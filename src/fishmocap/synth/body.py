@@ -83,6 +83,25 @@ class FishShape:
             fin_length=j(d.fin_length),
         )
 
+    @classmethod
+    def larva(cls, rng: np.random.Generator) -> FishShape:
+        """A larval zebrafish's proportions: a wide head with the eyes, a thin tail
+        (1–2 px wide at ~56 px BL), tiny pectoral fins, no caudal fork."""
+        def j(v: float, rel: float = 0.05) -> float:
+            return float(v * (1.0 + rel * rng.uniform(-1.0, 1.0)))
+
+        return cls(
+            widest_at=j(0.11),
+            half_width=j(0.065),
+            peduncle_at=0.97,
+            peduncle_half_width=j(0.012),
+            fork_half_span=0.014,
+            notch_depth=0.01,
+            fin_front=j(0.15, 0.03),
+            fin_back=j(0.19, 0.03),
+            fin_length=j(0.07),
+        )
+
     def body_half_width(self, u: np.ndarray) -> np.ndarray:
         """Half-width of the body (head to peduncle, then the caudal lobes' outer edge).
 
@@ -435,8 +454,10 @@ def truth_pose(body: FishBody, *, u_num: int = 3, l_num: int = 15) -> FishPose:
 
     * ``head``: the snout tip (midline start); ``tail``: midpoint of the fork tips, which
       is the midline's end;
-    * ``m_dir``: the major PCA axis of the silhouette (body and fins), toward the head;
     * ``center``: the silhouette barycentre projected onto the midline;
+    * ``m_dir``: the heading, taken from the spine: the unit vector from ``center`` to
+      the snout (not the silhouette's PCA, which is what the capture computes, so the
+      score of ``m_dir`` measures the heading rather than the mask);
     * ``up_axis`` / ``low_axis``: midline points from the centre toward the head / tail at
       arc-length fractions ``i/(u_num+1)`` / ``i/(l_num+1)`` of those segments;
     * fins, junctions: the pectoral fins' tips and front (``t``) / back (``b``)
@@ -454,12 +475,9 @@ def truth_pose(body: FishBody, *, u_num: int = 3, l_num: int = 15) -> FishPose:
     ml = body.midline
     head = ml.nodes[0].copy()
     tail = 0.5 * (body.fork_tips[0] + body.fork_tips[1])
-    _, bary, cov = polygon_moments(body.contour)
-    w, v = np.linalg.eigh(cov)
-    m_dir = v[:, int(np.argmax(w))]
-    if float(np.dot(m_dir, head - bary)) < 0.0:
-        m_dir = -m_dir
+    _, bary, _ = polygon_moments(body.contour)
     s_c, center = ml.project(bary)
+    m_dir = (head - center) / np.linalg.norm(head - center)
     bl = body.body_length
     up_s = s_c - s_c * np.arange(1, u_num + 1) / (u_num + 1)
     low_s = s_c + (bl - s_c) * np.arange(1, l_num + 1) / (l_num + 1)

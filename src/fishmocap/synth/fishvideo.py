@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -30,7 +30,9 @@ from .raster import (
     compose_frame,
     make_floor,
     render_fish_layer,
+    shadow_style,
 )
+from .scene import Scene, get_scene
 from .swim import SwimParams, swim
 
 __all__ = [
@@ -101,12 +103,14 @@ def _render(
     noise_sigma: float = 2.0,
     shadow: bool = True,
     supersample: int = 3,
+    scene: Scene | str | None = None,
 ) -> Iterator[tuple[np.ndarray, FishPose, np.ndarray, FishBody]]:
     """As :func:`render_fish_frames`; also yields the fish's coverage and body.
 
     The coverage is the anti-aliased silhouette as rendered, ``(height, width)`` float32
     in ``[0, 1]``.
     """
+    sc = get_scene(scene)
     _check_options(width, height, fps, seconds, u_num, l_num)
     if supersample < 1:
         raise ValueError(f"supersample: expected an integer >= 1, got {supersample!r}")
@@ -119,14 +123,22 @@ def _render(
     r_shape, r_look, r_floor, r_swim, r_noise, r_scene = (
         np.random.default_rng(c) for c in ss.spawn(6)
     )
-    shape = FishShape.random(r_shape)
-    look = FishLook.random(r_look)
-    floor = make_floor(r_floor, width, height)
+    shape = FishShape.larva(r_shape) if sc.fish == "larva" else FishShape.random(r_shape)
+    if sc.fish == "larva":
+        floor = make_floor(r_floor, width, height, kind=sc.floor, vignette=sc.vignette)
+        look = FishLook.of_kind("larva", r_look, floor_rgb=np.median(floor, axis=(0, 1)))
+    else:
+        look = FishLook.of_kind(sc.fish, r_look)
+        lum = np.array([0.299, 0.587, 0.114])
+        dark_to = float(np.clip(lum @ look.body_rgb / (lum @ [0.74, 0.69, 0.60]), 0.2, 0.95))
+        floor = make_floor(
+            r_floor, width, height, kind=sc.floor, vignette=sc.vignette, dark_to=dark_to
+        )
     light = r_scene.uniform(0.0, 2.0 * np.pi)
+    shade = shadow_style(sc.shadow if shadow else "none", bl, light)
     style = FrameStyle(
-        shadow_offset=0.05 * bl * np.array([np.cos(light), np.sin(light)]),
-        shadow_blur=max(0.8, 0.025 * bl),
-        shadow_strength=0.32 if shadow else 0.0,
+        **shade,  # type: ignore[arg-type]
+        flicker=sc.flicker,
         supersample=int(supersample),
     )
     noise = (
@@ -134,6 +146,9 @@ def _render(
     )
     flick_f = r_scene.uniform(0.2, 0.6)
     flick_p = r_scene.uniform(0.0, 2.0 * np.pi)
+    if sc.flicker_hz is not None:
+        flick_f = float(sc.flicker_hz)
+    params, others = _motion(sc, swim_params, width, height, fps, n_frames, bl)
     bodies = swim(
         r_swim,
         width=width,
@@ -142,12 +157,79 @@ def _render(
         frames=n_frames,
         body_length=bl,
         shape=shape,
-        params=swim_params or SwimParams(),
+        params=params,
     )
+    second = None
+    if others is not None:
+        r_shape2, r_look2, r_swim2 = (np.random.default_rng(c) for c in ss.spawn(3))
+        shape2 = FishShape.random(r_shape2)
+        look2 = FishLook.of_kind(sc.fish, r_look2)
+        second = (
+            swim(
+                r_swim2,
+                width=width,
+                height=height,
+                fps=float(fps),
+                frames=n_frames,
+                body_length=bl * 0.95,
+                shape=shape2,
+                params=others,
+            ),
+            look2,
+        )
     for i, body in enumerate(bodies):
         gain = 1.0 + style.flicker * np.sin(2.0 * np.pi * flick_f * i / fps + flick_p)
-        image, alpha = compose_frame(floor, body, look, style, gain=float(gain), noise=noise)
+        extra = () if second is None else ((next(second[0]), second[1]),)
+        image, alpha = compose_frame(
+            floor, body, look, style, gain=float(gain), noise=noise, others=extra
+        )
         yield image, truth_pose(body, u_num=u_num, l_num=l_num), alpha, body
+
+
+def _motion(
+    sc: Scene,
+    swim_params: SwimParams | None,
+    width: int,
+    height: int,
+    fps: float,
+    n_frames: int,
+    bl: float,
+) -> tuple[SwimParams, SwimParams | None]:
+    """The swimming options of a scene's motion (and of the second fish, if any)."""
+    p = swim_params or SwimParams()
+    if sc.motion == "swim":
+        return p, None
+    if sc.motion == "turning":
+        return replace(p, turn_rate=2.4, max_turn_rate=3.6), None
+    if sc.motion == "c-bend":
+        return replace(p, c_bend_every=1.0, speed=0.6, max_curvature=12.0), None
+    straight = replace(p, turn_rate=0.0, speed=0.6, speed_variation=0.0)
+    if sc.motion == "straight":
+        return replace(straight, start=(0.2 * width, 0.5 * height, 0.0)), None
+    if sc.motion == "wall":
+        # Along the top edge, pressed against it (the frame's edge is the tank's wall).
+        return (
+            replace(
+                straight,
+                start=(0.15 * width, 0.02 * height, 0.0),
+                wall_reach=0.05,
+                edge_margin=0.0,
+            ),
+            None,
+        )
+    # crossing: the second fish crosses the first one's path at the clip's middle,
+    # at 35 degrees, arriving at the crossing point at the same time.
+    v = straight.speed * bl
+    half = 0.5 * n_frames / fps
+    a = (0.2 * width, 0.5 * height)
+    cross = np.array([a[0] + v * half, a[1]])
+    heading = np.pi - np.radians(35.0)
+    d = np.array([np.cos(heading), np.sin(heading)])
+    b = cross - 0.95 * v * half * d
+    return (
+        replace(straight, start=(a[0], a[1], 0.0)),
+        replace(straight, start=(float(b[0]), float(b[1]), float(heading)), wall_reach=0.3),
+    )
 
 
 def render_fish_frames(
@@ -164,6 +246,7 @@ def render_fish_frames(
     noise_sigma: float = 2.0,
     shadow: bool = True,
     supersample: int = 3,
+    scene: Scene | str | None = None,
 ) -> Iterator[tuple[np.ndarray, FishPose]]:
     """Render a synthetic top-view video in memory, frame by frame, with its truth.
 
@@ -189,6 +272,12 @@ def render_fish_frames(
         Draw the fish's soft offset shadow.
     supersample : int
         Anti-aliasing supersampling factor (>= 1).
+    scene : Scene, str or None
+        A cell of the scene matrix (:data:`fishmocap.synth.SCENES`, or a
+        :class:`~fishmocap.synth.Scene`): floor, fish, motion, shadow. None: the default
+        (the same frames as before the matrix existed). The scene's ``size`` and
+        ``body_length`` are not applied here: pass them as ``width``/``height``/
+        ``body_length``.
 
     Yields
     ------
@@ -210,6 +299,7 @@ def render_fish_frames(
         noise_sigma=noise_sigma,
         shadow=shadow,
         supersample=supersample,
+        scene=scene,
     ):
         yield image, pose
 
@@ -231,6 +321,8 @@ def generate_fish_video(
     noise_sigma: float = 2.0,
     shadow: bool = True,
     supersample: int = 3,
+    scene: Scene | str | None = None,
+    keyframes: int | None = None,
 ) -> SyntheticVideo:
     """Write a synthetic top-view fish video (H.264 MP4, yuv420p) and return its truth.
 
@@ -244,8 +336,11 @@ def generate_fish_video(
         x264 constant rate factor (0–51; lower is better quality).
     progress : bool
         Show a tqdm progress bar.
+    keyframes : int or None
+        Keyframe interval, frames (None: the scene's, by default one a second; 250 is
+        x264's default, what ffmpeg writes unless told otherwise).
     width, height, fps, seconds, seed, body_length, u_num, l_num, swim_params,
-    noise_sigma, shadow, supersample
+    noise_sigma, shadow, supersample, scene
         As for :func:`render_fish_frames`.
 
     Returns
@@ -259,6 +354,10 @@ def generate_fish_video(
 
     if not (isinstance(crf, (int, np.integer)) and 0 <= crf <= 51):
         raise ValueError(f"crf: expected an integer in 0..51, got {crf!r}")
+    sc = get_scene(scene)
+    gop = keyframes if keyframes is not None else sc.keyframes
+    if gop is not None and not (isinstance(gop, (int, np.integer)) and gop >= 1):
+        raise ValueError(f"keyframes: expected an integer >= 1, got {gop!r}")
     target = Path(path)
     frames_iter = render_fish_frames(
         width=width,
@@ -273,6 +372,7 @@ def generate_fish_video(
         noise_sigma=noise_sigma,
         shadow=shadow,
         supersample=supersample,
+        scene=sc,
     )
     bl = _default_body_length(width, height, body_length)
     n_frames = max(1, int(round(seconds * fps)))
@@ -287,7 +387,9 @@ def generate_fish_video(
             # A keyframe every second, as phones and cameras write them (every 1-2 s),
             # not x264's default of one per 250 frames: seeking (FrameSource.sample_frames,
             # the capture's keyframe seeding) then costs what it costs on real footage.
-            stream.codec_context.gop_size = max(1, int(round(float(fps))))
+            stream.codec_context.gop_size = (
+                max(1, int(round(float(fps)))) if gop is None else int(gop)
+            )
             # One slice per frame, as phones and cameras write: PyAV's default slice
             # threading made x264 cut every frame into slices, which a decoder with
             # slice threads then decoded ~20 % faster than real footage decodes.

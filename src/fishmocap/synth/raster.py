@@ -25,6 +25,13 @@ __all__ = [
     "render_fish_layer",
 ]
 
+#: Fish kinds of the scene matrix (:meth:`FishLook.of_kind`).
+FISH_KINDS = ("dark", "orange", "pale", "larva")
+#: Floor kinds of the scene matrix (:func:`make_floor`).
+FLOOR_KINDS = ("gravel", "plain", "fine-gravel", "mottled", "dark")
+#: Shadow kinds of the scene matrix (:func:`shadow_style`).
+SHADOW_KINDS = ("soft", "none", "dark", "coloured", "hard")
+
 _SHIFT = 4  # fixed-point bits for sub-pixel polygon vertices
 _ONE = 1 << _SHIFT
 
@@ -50,6 +57,50 @@ class FishLook:
     fin_alpha: float
     spots: np.ndarray
     scale_shade: np.ndarray
+    tail_fade: tuple[float, float] | None = None
+    tail_fade_rgb: np.ndarray | None = None
+
+    @classmethod
+    def of_kind(
+        cls, kind: str, rng: np.random.Generator, *, floor_rgb: np.ndarray | None = None
+    ) -> FishLook:
+        """A fish of one of the scene matrix's kinds (:data:`FISH_KINDS`).
+
+        ``"dark"`` is :meth:`random` (the default fish). ``"orange"`` is a goldfish,
+        ``"pale"`` a fish barely darker than a sand floor, ``"larva"`` a bright larva
+        whose last third of the tail fades to 20–40 grey levels above ``floor_rgb`` (the
+        floor's colour under it, needed for that kind).
+        """
+        if kind == "dark":
+            return cls.random(rng)
+        if kind not in FISH_KINDS:
+            raise ValueError(f"fish: expected one of {FISH_KINDS}, got {kind!r}")
+        look = cls.random(rng)
+        jitter = rng.uniform(0.95, 1.05, 3)
+        if kind == "orange":
+            base = np.array([0.88, 0.47, 0.12]) * jitter
+            fin = np.clip(base * 1.08 + 0.04, 0.0, 1.0)
+            return cls(np.clip(base, 0, 1), fin, float(rng.uniform(0.55, 0.7)),
+                       look.spots[:2] * [1, 1, 1, 0.5], look.scale_shade)
+        if kind == "pale":
+            base = np.array([0.60, 0.57, 0.50]) * jitter
+            fin = np.clip(base * 1.06 + 0.03, 0.0, 1.0)
+            return cls(base, fin, float(rng.uniform(0.45, 0.6)),
+                       look.spots[:3] * [1, 1, 1, 0.4], look.scale_shade)
+        # larva: bright on dark, translucent fins, a faint tail tip.
+        if floor_rgb is None:
+            raise ValueError("fish 'larva': floor_rgb is needed (the tail fades toward it)")
+        base = np.array([0.80, 0.77, 0.70]) * jitter
+        above = float(rng.uniform(20.0, 40.0)) / 255.0
+        return cls(
+            np.clip(base, 0, 1),
+            np.clip(np.asarray(floor_rgb) + 0.25, 0, 1),
+            float(rng.uniform(0.35, 0.5)),
+            np.zeros((0, 4)),
+            look.scale_shade * 0.3,
+            tail_fade=(0.55, 0.68),
+            tail_fade_rgb=np.clip(np.asarray(floor_rgb, dtype=np.float64) + above, 0, 1),
+        )
 
     @classmethod
     def random(cls, rng: np.random.Generator) -> FishLook:
@@ -99,6 +150,9 @@ class FrameStyle:
         Relative amplitude of slow global illumination changes.
     supersample : int
         Supersampling factor of the fish (anti-aliasing).
+    shadow_rgb : (3,) float or None
+        Per-channel weights of the shadow's darkening (a coloured shadow); None: the
+        same in every channel.
     """
 
     shadow_offset: np.ndarray
@@ -106,6 +160,39 @@ class FrameStyle:
     shadow_strength: float = 0.32
     flicker: float = 0.01
     supersample: int = 3
+    shadow_rgb: np.ndarray | None = None
+
+
+def shadow_style(kind: str, body_length: float, light: float) -> dict[str, object]:
+    """Shadow options of :class:`FrameStyle` for one of :data:`SHADOW_KINDS`.
+
+    ``"soft"`` is the default (a proportional darkening of 32 %, never below 0.68 of
+    the floor, blurred over 2.5 % BL); ``"dark"`` removes 82 % of the light (darker than
+    the fish's own darkening of the floor); ``"coloured"`` darkens red and green less
+    than blue (a blue-grey shadow: the floor's hue changes); ``"hard"`` has a sharp edge
+    (sigma 0.4 px) and a longer offset.
+    """
+    if kind not in SHADOW_KINDS:
+        raise ValueError(f"shadow: expected one of {SHADOW_KINDS}, got {kind!r}")
+    d = np.array([np.cos(light), np.sin(light)])
+    out: dict[str, object] = {
+        "shadow_offset": 0.05 * body_length * d,
+        "shadow_blur": max(0.8, 0.025 * body_length),
+        "shadow_strength": 0.32,
+    }
+    if kind == "none":
+        out["shadow_strength"] = 0.0
+    elif kind == "dark":
+        out["shadow_offset"] = 0.08 * body_length * d
+        out["shadow_strength"] = 0.82
+    elif kind == "coloured":
+        out["shadow_strength"] = 0.5
+        out["shadow_rgb"] = np.array([0.55, 0.8, 1.0])
+    elif kind == "hard":
+        out["shadow_offset"] = 0.08 * body_length * d
+        out["shadow_blur"] = 0.4
+        out["shadow_strength"] = 0.55
+    return out
 
 
 class SensorNoise:
@@ -156,14 +243,40 @@ class SensorNoise:
         return self._fields[k][dy : dy + h, dx : dx + w]
 
 
-def make_floor(rng: np.random.Generator, width: int, height: int) -> np.ndarray:
+def make_floor(
+    rng: np.random.Generator,
+    width: int,
+    height: int,
+    *,
+    kind: str = "gravel",
+    vignette: float = 0.07,
+    dark_to: float = 0.33,
+) -> np.ndarray:
     """A smooth random gravel/sand floor with vignetting.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`FLOOR_KINDS`: ``"gravel"`` (the default: sand with pebbles up to
+        4.5 px), ``"plain"`` (sand, barely any texture), ``"fine-gravel"`` (dense
+        pebbles of 0.6–1.8 px with more contrast), ``"mottled"`` (coarse soft blotches
+        whose darkest patches reach ``dark_to`` of the sand's brightness, i.e. as dark as
+        the fish), ``"dark"`` (a dark dish, ~10 % grey, for a bright larva).
+    vignette : float
+        Darkening at the frame's corners relative to its centre (0.07 by default).
+    dark_to : float
+        For ``"mottled"``: brightness of the darkest patches (about 2.5 standard
+        deviations), relative to the sand.
 
     Returns
     -------
     (height, width, 3) float32
         RGB in ``[0, 1]``.
     """
+    if kind not in FLOOR_KINDS:
+        raise ValueError(f"floor: expected one of {FLOOR_KINDS}, got {kind!r}")
+    if kind != "gravel":
+        return _other_floor(rng, width, height, kind, vignette, dark_to)
     sand = np.array([0.74, 0.69, 0.60]) * rng.uniform(0.95, 1.05, 3)
 
     def blurred(sigma: float) -> np.ndarray:
@@ -196,7 +309,48 @@ def make_floor(rng: np.random.Generator, width: int, height: int) -> np.ndarray:
     img += peb
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
     r2 = ((xx - width / 2) / (width / 2)) ** 2 + ((yy - height / 2) / (height / 2)) ** 2
-    img *= (1.0 - 0.07 * r2)[..., None]
+    img *= (1.0 - vignette * r2)[..., None]
+    return np.clip(img, 0.0, 1.0)
+
+
+def _blurred(rng: np.random.Generator, shape: tuple[int, int], sigma: float) -> np.ndarray:
+    z = rng.standard_normal(shape).astype(np.float32)
+    z = cv2.GaussianBlur(z, (0, 0), sigma)
+    return z / (z.std() + 1e-9)
+
+
+def _other_floor(
+    rng: np.random.Generator, width: int, height: int, kind: str, vignette: float, dark_to: float
+) -> np.ndarray:
+    hw = (height, width)
+    if kind == "dark":
+        sand = np.array([0.10, 0.10, 0.11]) * rng.uniform(0.9, 1.1)
+        light = 1.0 + 0.06 * _blurred(rng, hw, width / 10.0) + 0.03 * _blurred(rng, hw, 1.0)
+    else:
+        sand = np.array([0.74, 0.69, 0.60]) * rng.uniform(0.95, 1.05, 3)
+        light = 1.0 + 0.01 * _blurred(rng, hw, width / 12.0) + 0.005 * _blurred(rng, hw, 1.0)
+        if kind == "mottled":
+            # Coarse soft blotches: at -2.5 sigma the floor is as dark as the fish.
+            z = _blurred(rng, hw, width / 28.0)
+            # (milder on the bright side, which would saturate).
+            z = np.where(z < 0, z, 0.35 * z)
+            light = light + (1.0 - dark_to) / 2.5 * np.clip(z, -3.0, 3.0)
+    img = np.empty((height, width, 3), np.float32)
+    img[:] = sand.astype(np.float32)
+    img *= light[..., None]
+    if kind == "fine-gravel":
+        n = width * height // 25
+        xs, ys = rng.uniform(0, width, n), rng.uniform(0, height, n)
+        ra = rng.uniform(0.6, 1.8, n)
+        tone = rng.normal(0.0, 0.12, n)
+        peb = np.zeros(hw, np.float32)
+        for i in range(n):
+            c = (int(xs[i] * _ONE), int(ys[i] * _ONE))
+            cv2.circle(peb, c, int(ra[i] * _ONE), float(tone[i]), -1, cv2.LINE_AA, _SHIFT)
+        img += cv2.GaussianBlur(peb, (0, 0), 0.5)[..., None]
+    yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
+    r2 = ((xx - width / 2) / (width / 2)) ** 2 + ((yy - height / 2) / (height / 2)) ** 2
+    img *= (1.0 - vignette * r2)[..., None]
     return np.clip(img, 0.0, 1.0)
 
 
@@ -295,6 +449,8 @@ def render_fish_layer(
     colour[:] = look.fin_rgb.astype(np.float32)
     colour[is_body] = look.body_rgb.astype(np.float32)
     colour *= shade_ss[..., None]
+    if look.tail_fade is not None and look.tail_fade_rgb is not None:
+        colour = _fade_tail(colour, body, look, org, ss)
     # Fin rays: darker lines fanning out from each fin's base.
     ray_col = tuple(float(v) for v in look.fin_rgb * 0.88)
     thick = max(1, int(round(0.004 * bl * ss)))
@@ -337,6 +493,26 @@ def render_fish_layer(
     return colour_1, alpha_1
 
 
+def _fade_tail(
+    colour: np.ndarray, body: FishBody, look: FishLook, org: np.ndarray, ss: int
+) -> np.ndarray:
+    """Blend the colour toward ``look.tail_fade_rgb`` along the body's arc length: from
+    ``u0`` on it ramps, from ``u1`` on to the tip it is that colour (a faint tail)."""
+    assert look.tail_fade is not None and look.tail_fade_rgb is not None
+    u0, u1 = look.tail_fade
+    h, w = colour.shape[:2]
+    nodes = body.midline.nodes
+    u_nodes = np.linspace(0.0, 1.0, len(nodes))
+    # Supersampled pixel centres in frame pixels.
+    gy, gx = np.mgrid[0:h, 0:w].astype(np.float64)
+    px = np.stack([(gx + 0.5) / ss - 0.5 + org[0], (gy + 0.5) / ss - 0.5 + org[1]], -1)
+    sub = nodes[::3]
+    d2 = ((px[:, :, None, :] - sub[None, None]) ** 2).sum(-1)
+    u = u_nodes[::3][np.argmin(d2, axis=2)]
+    m = np.clip((u - u0) / max(u1 - u0, 1e-6), 0.0, 1.0).astype(np.float32)[..., None]
+    return colour * (1.0 - m) + look.tail_fade_rgb.astype(np.float32) * m
+
+
 def _crop(
     lo: np.ndarray, hi: np.ndarray, pad: float, width: int, height: int
 ) -> tuple[int, int, int, int]:
@@ -355,6 +531,7 @@ def compose_frame(
     *,
     gain: float,
     noise: SensorNoise | None = None,
+    others: tuple[tuple[FishBody, FishLook], ...] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
     """One video frame: floor × shadow, the fish over it, sensor noise.
 
@@ -368,6 +545,8 @@ def compose_frame(
         Global illumination factor of this frame.
     noise : SensorNoise or None
         Sensor noise (None: a noiseless frame).
+    others : tuple of (FishBody, FishLook)
+        More fish drawn under the first one (the first is the one ``coverage`` shows).
 
     Returns
     -------
@@ -379,25 +558,34 @@ def compose_frame(
     height, width = floor.shape[:2]
     # Work in grey levels (0–255) in place: few full-frame passes, this is the hot loop.
     img = floor * np.float32(255.0 * gain)
-    lo, hi = body.contour.min(axis=0), body.contour.max(axis=0)
+    fishes = ((body, look), *others)
     # Soft offset shadow of the silhouette: lighter than the fish, darker than the floor.
     off = np.asarray(style.shadow_offset, dtype=np.float64)
     pad = 3.0 * style.shadow_blur + 2.0
-    x0, y0, x1, y1 = _crop(lo + off, hi + off, pad, width, height)
-    if x1 > x0 and y1 > y0 and style.shadow_strength > 0:
-        sm = np.zeros((y1 - y0, x1 - x0), np.float32)
-        pts = np.round((body.contour + off - (x0, y0)) * _ONE).astype(np.int32)
-        cv2.fillPoly(sm, [pts], 1.0, cv2.LINE_AA, _SHIFT)
-        sm = cv2.GaussianBlur(sm, (0, 0), style.shadow_blur)
-        img[y0:y1, x0:x1] *= (1.0 - style.shadow_strength * sm)[..., None]
-    x0, y0, x1, y1 = _crop(lo, hi, 2.0, width, height)
-    col, alpha = render_fish_layer(
-        body, look, origin=np.array([x0, y0]), size=(x1 - x0, y1 - y0), ss=style.supersample
-    )
-    region = img[y0:y1, x0:x1]
-    img[y0:y1, x0:x1] = region * (1.0 - alpha[..., None]) + col * np.float32(255.0)
+    for b, _ in fishes:
+        lo, hi = b.contour.min(axis=0), b.contour.max(axis=0)
+        x0, y0, x1, y1 = _crop(lo + off, hi + off, pad, width, height)
+        if x1 > x0 and y1 > y0 and style.shadow_strength > 0:
+            sm = np.zeros((y1 - y0, x1 - x0), np.float32)
+            pts = np.round((b.contour + off - (x0, y0)) * _ONE).astype(np.int32)
+            cv2.fillPoly(sm, [pts], 1.0, cv2.LINE_AA, _SHIFT)
+            sm = cv2.GaussianBlur(sm, (0, 0), style.shadow_blur)
+            if style.shadow_rgb is None:
+                img[y0:y1, x0:x1] *= (1.0 - style.shadow_strength * sm)[..., None]
+            else:
+                w_rgb = np.asarray(style.shadow_rgb, dtype=np.float32)
+                img[y0:y1, x0:x1] *= 1.0 - style.shadow_strength * sm[..., None] * w_rgb
     coverage = np.zeros((height, width), np.float32)
-    coverage[y0:y1, x0:x1] = alpha
+    for k, (b, lk) in reversed(list(enumerate(fishes))):
+        lo, hi = b.contour.min(axis=0), b.contour.max(axis=0)
+        x0, y0, x1, y1 = _crop(lo, hi, 2.0, width, height)
+        col, alpha = render_fish_layer(
+            b, lk, origin=np.array([x0, y0]), size=(x1 - x0, y1 - y0), ss=style.supersample
+        )
+        region = img[y0:y1, x0:x1]
+        img[y0:y1, x0:x1] = region * (1.0 - alpha[..., None]) + col * np.float32(255.0)
+        if k == 0:
+            coverage[y0:y1, x0:x1] = alpha
     if noise is not None:
         img += noise()
     else:

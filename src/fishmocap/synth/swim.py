@@ -49,6 +49,19 @@ class SwimParams:
         Range of the pectoral fins' angle from the rearward axis, degrees.
     segments : int
         Number of midline segments.
+    start : (x, y, heading) or None
+        Start position of the body's centre (pixels) and heading (radians); None: a
+        random place in the middle of the frame, a random heading.
+    wall_reach : float
+        Walls start steering the fish away at this distance from the point ahead of its
+        head, BL (small: the fish swims into the wall and along it).
+    edge_margin : float or None
+        The silhouette is kept at least this many pixels inside the frame (None: 3).
+    c_bend_every : float
+        Seconds between C-bends (0: none): the body curls into a C whose head-to-tail
+        distance falls to ``c_bend_chord`` BL, counter-bends and turns away (a C-start).
+    c_bend_chord : float
+        Head-to-tail distance at the C-bend's peak, BL.
     """
 
     speed: float = 0.9
@@ -62,6 +75,11 @@ class SwimParams:
     fin_hz: tuple[float, float] = (0.8, 1.6)
     fin_angle: tuple[float, float] = (38.0, 78.0)
     segments: int = 300
+    start: tuple[float, float, float] | None = None
+    wall_reach: float = 1.3
+    edge_margin: float | None = None
+    c_bend_every: float = 0.0
+    c_bend_chord: float = 0.4
 
 
 class _Smooth:
@@ -97,6 +115,36 @@ def _place(
     cr, sr = np.cos(rot), np.sin(rot)
     c_rot = np.array([cr * c[0] - sr * c[1], sr * c[0] + cr * c[1]])
     return local.transformed(rot, pos - c_rot)
+
+
+def _c_bend_curvature(chord: float) -> float:
+    """Uniform curvature (1/BL) whose arc of length 1 has this head-to-tail chord."""
+    # chord = sin(k/2) / (k/2) for an arc of length 1 and curvature k.
+    lo, hi = 1e-6, 2.0 * np.pi
+    for _ in range(60):
+        k = 0.5 * (lo + hi)
+        if np.sin(0.5 * k) / (0.5 * k) > chord:
+            lo = k
+        else:
+            hi = k
+    return 0.5 * (lo + hi)
+
+
+def _c_bend_profile(t: float, every: float) -> tuple[float, float]:
+    """(bend, turn rate factor) of a C-start at time ``t``: the first event at
+    ``0.5 every``; 0.2 s into the C, 0.15 s back through a counter-bend, 0.25 s out."""
+    if every <= 0:
+        return 0.0, 0.0
+    tau = (t - 0.5 * every) % every
+    if t < 0.5 * every or tau > 0.6:
+        return 0.0, 0.0
+    if tau < 0.2:
+        return float(np.sin(0.5 * np.pi * tau / 0.2)), 1.0
+    if tau < 0.35:
+        r = (tau - 0.2) / 0.15
+        return float(np.cos(np.pi * r) * (1.0 - 0.6 * r) - 0.0), 0.5
+    r = (tau - 0.35) / 0.25
+    return float(-0.4 * (1.0 - r)), 0.0
 
 
 def swim(
@@ -154,9 +202,16 @@ def swim(
     )
     heading = float(rng.uniform(-np.pi, np.pi))
     phase = float(rng.uniform(0.0, 2.0 * np.pi))
+    if p.start is not None:
+        pos = np.array(p.start[:2], dtype=np.float64)
+        heading = float(p.start[2])
+    if p.edge_margin is not None:
+        margin = float(p.edge_margin)
+    k_c = _c_bend_curvature(p.c_bend_chord) / bl if p.c_bend_every > 0 else 0.0
+    c_sign = 1.0
     omega = 0.0
     dt = 1.0 / fps
-    reach = 1.3 * bl  # walls start repelling at this distance
+    reach = p.wall_reach * bl  # walls start repelling at this distance
     fa0, fa1 = np.radians(p.fin_angle[0]), np.radians(p.fin_angle[1])
     for i in range(frames):
         t = i * dt
@@ -193,6 +248,15 @@ def swim(
         kappa = amp * envelope * np.sin(2.0 * np.pi * u_mid / p.wavelength - phase) + k_turn
         kmax = p.max_curvature / bl
         kappa = kmax * np.tanh(kappa / kmax)
+        if k_c:
+            bend, turn = _c_bend_profile(t, p.c_bend_every)
+            if bend == 0.0 and turn == 0.0:
+                c_sign = 1.0 if (int(t / p.c_bend_every) % 2 == 0) else -1.0
+            else:
+                # The C replaces the swimming wave (a C-start is a uniform curl).
+                a = abs(bend)
+                kappa = (1.0 - a) * kappa + bend * c_sign * k_c
+                omega = -c_sign * turn * 6.0
         midline = _place(kappa, ds, shape, heading, pos)
         fins = []
         for j in range(2):
