@@ -1,14 +1,24 @@
-"""Capture accuracy on synthetic top-view videos with exact ground truth.
+"""Capture accuracy over the generator's scene matrix, on seeds drawn fresh each run.
 
-For each seed a 960x544 clip is generated (``fishmocap.synth``), captured with every
-background method the pipeline offers, and scored in body lengths (BL) after a one-second
-warm-up. The table shows each target of ``fishmocap.synth.score.THRESHOLDS``; a ``*``
-marks a miss.
+Every cell of :data:`fishmocap.synth.SCENES` (floors, fish kinds, motions, shadow
+models, keyframe intervals) is generated for each seed, captured with the default
+options (what a user gets; the "crossing" cell selects the first fish at frame 0, as a
+user would with ``--select``) and scored against the generator's truth in body lengths
+(BL) after a one-second warm-up. The truth is the generator's geometry: the head is the
+snout, the tail the caudal fork's midpoint, ``m_dir`` the spine's heading (centre →
+snout), not the silhouette's PCA (which is what the capture computes).
+
+Seeds: by default one seed per run, drawn from the operating system's entropy and
+printed, so the figures are never those of seeds a tuning commit looked at; pass
+``--seeds`` to repeat a run. Each cell prints PASS or the targets it misses, and the
+overlays of its worst frames (largest head or tail error; capture in the usual Fig. 2
+colours, truth head/tail as green/blue rings) go to ``--out``.
 
 Examples
 --------
-    python benchmarks/accuracy_capture.py                       # seeds 0 1 2, 10 s, all methods
-    python benchmarks/accuracy_capture.py --seeds 0 --seconds 4 --backgrounds median knn
+    python benchmarks/accuracy_capture.py --seconds 4                 # every cell, 1 fresh seed
+    python benchmarks/accuracy_capture.py --quick                     # 6 cells, 3 s
+    python benchmarks/accuracy_capture.py --seeds 4 13 --cells c-bend larva --out worst/
     python benchmarks/accuracy_capture.py --json scores.json
 """
 
@@ -21,8 +31,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from fishmocap.synth import generate_fish_video
+import cv2
+import numpy as np
+
+from fishmocap.synth import SCENES, generate_fish_video
 from fishmocap.synth.score import THRESHOLDS, CaptureScore, score_capture
+
+QUICK = ("default", "orange-mottled", "larva", "c-bend", "crossing", "shadow-dark")
 
 COLUMNS = (
     ("tracked_fraction", "track%", 100.0, "{:6.1f}"),
@@ -31,92 +46,183 @@ COLUMNS = (
     ("tail_median", "tail50", 100.0, "{:6.2f}"),
     ("tail_p95", "tail95", 100.0, "{:6.2f}"),
     ("head_tail_swaps", "HTswp", 1.0, "{:5d}"),
+    ("fin_swaps", "LRswp", 1.0, "{:5d}"),
     ("axis_mean", "axis", 100.0, "{:5.2f}"),
     ("fin_median", "fin50", 100.0, "{:5.2f}"),
-    ("fin_swaps", "LRswp", 1.0, "{:5d}"),
-    ("m_dir_median_deg", "mdir°", 1.0, "{:5.2f}"),
-    ("junction_median", "jun50", 100.0, "{:5.2f}"),
-    ("center_median", "cen50", 100.0, "{:5.2f}"),
+    ("m_dir_median_deg", "mdir°", 1.0, "{:5.1f}"),
 )
 
 
 def _cell(fmt: str, v: float) -> str:
+    if not np.isfinite(v):
+        return "nan".rjust(len(_cell(fmt, 0)))
     return fmt.format(int(v)) if fmt.endswith("d}") else fmt.format(v)
 
 
-def _row(seed: int, method: str, s: CaptureScore, fps: float) -> str:
+def _row(cell: str, seed: int, s: CaptureScore) -> str:
     limits = {n: (op, lim) for n, op, lim in THRESHOLDS}
     cells = []
     for name, _, k, fmt in COLUMNS:
         v = getattr(s, name)
-        cell = _cell(fmt, v * k)
+        text = _cell(fmt, v * k)
         if name in limits:
             op, lim = limits[name]
             miss = not (v >= lim if op == ">=" else v <= lim)
-            cell += "*" if miss else " "
-        else:
-            cell += " "
-        cells.append(cell)
-    return f"{seed:4d} {method:>7s} " + " ".join(cells) + f" {fps:6.1f}"
+            text += "*" if miss else " "
+        cells.append(text)
+    verdict = "PASS" if not s.failures() else f"FAIL({len(s.failures())})"
+    return f"{cell:<23s}{seed:>11d} " + " ".join(cells) + f" {verdict}"
+
+
+def _frame_errors(motion, truth, bl: float, skip: float) -> list[tuple[float, int]]:
+    got = {f.index: f for f in motion.frames}
+    out = []
+    for tf in truth.frames:
+        if tf.time < skip:
+            continue
+        cf = got.get(tf.index)
+        if cf is None or cf.pose is None:
+            out.append((np.inf, tf.index))
+            continue
+        e = max(
+            np.linalg.norm(cf.pose.head - tf.pose.head), np.linalg.norm(cf.pose.tail - tf.pose.tail)
+        )
+        out.append((float(e / bl), tf.index))
+    return out
+
+
+def _write_worst(video, motion, errors, out: Path, stem: str, k: int) -> list[Path]:
+    """Overlays of the ``k`` worst frames: crop around the fish, capture + truth."""
+    from fishmocap.render.overlay import draw_overlay
+
+    worst = sorted(errors, key=lambda e: -e[0])[:k]
+    want = {i: e for e, i in worst}
+    got = {f.index: f for f in motion.frames}
+    truth = {f.index: f for f in video.truth.frames}
+    bl = video.body_length
+    cap = cv2.VideoCapture(str(video.path))
+    paths = []
+    i = 0
+    while want:
+        ok, bgr = cap.read()
+        if not ok:
+            break
+        if i in want:
+            rgb = bgr[..., ::-1]
+            cf, tf = got.get(i), truth[i]
+            pose = cf.pose if cf is not None else None
+            img = draw_overlay(rgb, pose, label=False, text=f"{stem} frame {i} err {want[i] * 100:.1f}% BL")
+            zoom = 2.0 if bl < 120 else 1.0
+            for p, col in ((tf.pose.head, (0, 255, 0)), (tf.pose.tail, (0, 128, 255))):
+                cv2.circle(img, (int(round(p[0])), int(round(p[1]))), max(4, int(0.04 * bl)), col, 2)
+            # Crop around the true fish and the captured points (wherever they went).
+            pts = [tf.pose.contour]
+            if pose is not None:
+                pts.append(np.vstack([pose.head, pose.tail, pose.center]))
+            allp = np.vstack(pts)
+            m = 0.25 * bl
+            h, w = img.shape[:2]
+            x0, y0 = (max(0, int(v - m)) for v in allp.min(axis=0))
+            x1, y1 = int(min(w, allp[:, 0].max() + m)), int(min(h, allp[:, 1].max() + m))
+            crop = img[y0:y1, x0:x1]
+            crop = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
+            path = out / f"{stem}-f{i:04d}.png"
+            cv2.imwrite(str(path), np.ascontiguousarray(crop[..., ::-1]))
+            paths.append(path)
+            del want[i]
+        i += 1
+    cap.release()
+    return paths
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--size", default="960x544", help="WIDTHxHEIGHT (default 960x544)")
-    ap.add_argument("--backgrounds", nargs="+", default=None, help="default: every method")
+    ap.add_argument("--seeds", type=int, nargs="+", default=None,
+                    help="seeds to run (default: draw --n-seeds fresh ones and print them)")
+    ap.add_argument("--n-seeds", type=int, default=1, help="fresh seeds to draw (default 1)")
+    ap.add_argument("--seconds", type=float, default=4.0, help="clip length (default 4)")
+    ap.add_argument("--cells", nargs="+", default=None, help=f"cells (default all: {list(SCENES)})")
+    ap.add_argument("--quick", action="store_true", help=f"only {QUICK}, 3 s clips")
+    ap.add_argument("--background", default=None, help="background method (default: the default)")
     ap.add_argument("--warmup", type=float, default=1.0, help="seconds not scored")
+    ap.add_argument("--out", type=Path, default=Path("accuracy-worst"),
+                    help="folder for the worst frames' overlays (default ./accuracy-worst)")
+    ap.add_argument("--worst", type=int, default=3, help="overlays per cell and seed")
     ap.add_argument("--json", type=Path, default=None, help="also write the scores here")
     ap.add_argument("--keep", type=Path, default=None, help="keep the videos in this folder")
     args = ap.parse_args(argv)
 
-    from fishmocap.capture.background import BACKGROUND_METHODS
     from fishmocap.capture.pipeline import CaptureParams, capture_video
 
-    width, height = (int(v) for v in args.size.lower().split("x"))
-    methods = args.backgrounds or list(BACKGROUND_METHODS)
-    unknown = [m for m in methods if m not in BACKGROUND_METHODS]
+    cells = list(QUICK) if args.quick else (args.cells or list(SCENES))
+    unknown = [c for c in cells if c not in SCENES]
     if unknown:
-        print(f"error: unknown background {unknown}; expected {list(BACKGROUND_METHODS)}")
+        print(f"error: unknown cell {unknown}; expected {list(SCENES)}")
         return 2
+    seconds = 3.0 if args.quick and args.seconds == 4.0 else args.seconds
+    if args.seeds is None:
+        entropy = np.random.SeedSequence().entropy
+        seeds = [int(s) for s in np.random.default_rng(entropy).integers(100, 2**31, args.n_seeds)]
+    else:
+        seeds = list(args.seeds)
+    args.out.mkdir(parents=True, exist_ok=True)
     print(
-        f"capture accuracy, {width}x{height}, {args.seconds:g} s per seed, first "
-        f"{args.warmup:g} s skipped; lengths in % BL, * = misses its target"
+        f"capture accuracy over the scene matrix, {seconds:g} s per clip, first "
+        f"{args.warmup:g} s skipped; seeds {seeds}; lengths in % BL, * = misses its target"
     )
     print("targets: " + ", ".join(f"{n} {op} {lim:g}" for n, op, lim in THRESHOLDS))
     heads = [f"{h:>{len(_cell(f, 0))}s} " for _, h, _, f in COLUMNS]
-    print("seed  method " + " ".join(heads) + "    fps")
+    print(f"{'cell':<23s}{'seed':>11s} " + " ".join(heads) + " verdict")
     results = []
-    misses = 0
+    n_fail = 0
+    t_start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        for seed in args.seeds:
-            video = generate_fish_video(
-                folder / f"synthetic-seed{seed}.mp4",
-                width=width,
-                height=height,
-                seconds=args.seconds,
-                seed=seed,
-            )
-            for method in methods:
-                t0 = time.perf_counter()
-                motion = capture_video(
-                    str(video.path), CaptureParams(background=method), progress=False
+        for name in cells:
+            sc = SCENES[name]
+            w, h = sc.size or (960, 544)
+            for seed in seeds:
+                video = generate_fish_video(
+                    folder / f"{name}-seed{seed}.mp4",
+                    width=w,
+                    height=h,
+                    seconds=seconds,
+                    seed=seed,
+                    body_length=sc.body_length,
+                    scene=sc,
                 )
-                fps = len(motion.frames) / (time.perf_counter() - t0)
+                kw = {} if args.background is None else {"background": args.background}
+                if sc.motion == "crossing":
+                    c0 = video.truth.frames[0].pose.center
+                    kw["select"] = (float(c0[0]), float(c0[1]))
+                t0 = time.perf_counter()
+                motion = capture_video(str(video.path), CaptureParams(**kw), progress=False)
+                dt = time.perf_counter() - t0
                 s = score_capture(
                     motion, video.truth, body_length=video.body_length, skip_seconds=args.warmup
                 )
-                misses += bool(s.failures())
-                print(_row(seed, method, s, fps), flush=True)
+                n_fail += bool(s.failures())
+                print(_row(name, seed, s), flush=True)
+                errs = _frame_errors(motion, video.truth, video.body_length, args.warmup)
+                pngs = _write_worst(video, motion, errs, args.out, f"{name}-seed{seed}", args.worst)
                 results.append(
-                    {"seed": seed, "background": method, "capture_fps": fps, **s.to_dict()}
+                    {
+                        "cell": name,
+                        "seed": seed,
+                        "seconds": seconds,
+                        "capture_s": dt,
+                        "failures": s.failures(),
+                        "worst_frames": [str(p) for p in pngs],
+                        **s.to_dict(),
+                    }
                 )
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
-    print(f"{misses} of {len(results)} runs miss at least one target")
+    print(
+        f"{n_fail} of {len(results)} runs miss at least one target "
+        f"({time.perf_counter() - t_start:.0f} s); worst frames in {args.out}/"
+    )
     return 0
 
 
