@@ -1,4 +1,16 @@
-"""End to end on real footage (../shared/data; skipped when absent)."""
+"""End to end on real footage (../shared/data; skipped when absent), against hand labels.
+
+The labels (``data/labels/<clip>.json``, made as LABELS.md there says) give the snout and
+the tail tip of the fish in 20+ frames of every clip, chosen to include the hard ones
+(C-bends, splashes, fast turns). Each clip is captured once with the options its label
+file names (defaults, plus ``scale``/``select`` where a user would pass them) and every
+labelled frame is checked against the capture targets, in body lengths (BL): the frame
+is tracked, the point is within 4 % BL (the p95 target) of the label, and the median
+over the frames is within 1.5 % BL; both limits are widened by the label's own stated
+uncertainty. The (clip, point) pairs that fail on today's capture are marked
+``xfail(strict=True)`` with the measured error (issue 12), so a fix turns them into
+errors to remove the mark.
+"""
 
 from __future__ import annotations
 
@@ -8,8 +20,102 @@ import numpy as np
 import pytest
 
 from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.synth.score import ClipLabels, label_errors, load_labels
 
 pytestmark = pytest.mark.slow
+
+LABELS = Path(__file__).parent / "data" / "labels"
+CLIPS = sorted(p.stem for p in LABELS.glob("*.json"))
+P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
+
+# Measured on the code of 2026-12-18 (benchmarks/real_clips.py): median / worst % BL.
+XFAIL = {
+    ("larva-3fish-1024", "head"): "head 9.9 % BL median, 36.8 % at frame 65 (on a corner, C-bend)",
+    ("larva-3fish-1024", "tail"): "tail 48.1 % BL median, 60 % at frame 15: the faint tail is cut",
+    ("larva-cstart", "head"): "head 7.2 % BL median, 66 % at frame 50: head on the curled tail in 46-54",
+    ("larva-cstart", "tail"): "tail 34.6 % BL median, 74.7 % at frame 54: the faint tail is cut",
+    ("larva-cstart-full-1024", "head"): "head 6.9 % BL median, 10.1 % at frame 42",
+    ("larva-cstart-full-1024", "tail"): "tail 38 % BL median, 53 % at frame 36: the faint tail is cut",
+    ("stytra-arena", "head"): "head 6.8 % BL median, 14.3 % at frame 2",
+    ("stytra-arena", "tail"): "tail 31.7 % BL median, 40.3 % at frame 12: the faint tail is cut",
+    ("stytra-free-swim-crop", "head"): "head 6.1 % BL median, 11.4 % at frame 340",
+    ("stytra-free-swim-crop", "tail"): "tail 35.4 % BL median, 37.9 % at frame 200: the faint tail is cut",
+    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked (the first 19 frames are not); head 3.8 % BL median",
+    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked; tail 42.1 % BL median (mid-tail)",
+    ("tracktor-faststart-overlay", "head"): "follows the drain, not the fish: head 357 % BL median",
+    ("tracktor-faststart-overlay", "tail"): "follows the drain, not the fish: tail 357 % BL median",
+}
+XFAIL_JUNCTIONS = "trout jun_bl/jun_br on the caudal peduncle: up to 0.9 BL from the snout (frame 36)"
+
+_cache: dict[str, tuple[ClipLabels, object]] = {}
+
+
+def _captured(shared_data: Path, clip: str):
+    if clip not in _cache:
+        lab = load_labels(LABELS / f"{clip}.json")
+        path = shared_data / lab.source
+        if not path.exists():
+            pytest.skip(f"{path} is absent")
+        opts = dict(lab.extra.get("capture_options", {}))
+        if "select" in opts:
+            opts["select"] = tuple(float(v) for v in opts["select"])
+        _cache[clip] = (lab, capture_video(str(path), CaptureParams(**opts), progress=False))
+    return _cache[clip]
+
+
+def _cases():
+    for clip in CLIPS:
+        for point in ("head", "tail"):
+            reason = XFAIL.get((clip, point))
+            marks = [pytest.mark.xfail(strict=True, reason=f"issue 12: {reason}")] if reason else []
+            yield pytest.param(clip, point, id=f"{clip}-{point}", marks=marks)
+
+
+def test_labels_are_complete() -> None:
+    # Every clip of the shared data has its labels: >= 20 frames with a head.
+    assert len(CLIPS) == 8
+    for clip in CLIPS:
+        lab = load_labels(LABELS / f"{clip}.json")
+        heads = [i for i, p in lab.points.items() if "head" in p]
+        tails = [i for i, p in lab.points.items() if "tail" in p]
+        assert len(heads) >= 20 and len(tails) >= 13, clip
+        assert lab.body_length > 20 and all(0 < u < 0.08 * lab.body_length for u in lab.uncertainty.values())
+
+
+@pytest.mark.parametrize(("clip", "point"), list(_cases()))
+def test_point_within_targets_of_hand_labels(shared_data: Path, clip: str, point: str) -> None:
+    lab, motion = _captured(shared_data, clip)
+    err = label_errors(motion, lab)[point]
+    slack = lab.uncertainty[point] / lab.body_length
+    untracked = sorted(i for i, e in err.items() if not np.isfinite(e))
+    assert not untracked, f"{clip}: frames {untracked} are labelled but not tracked"
+    bad = sorted(((e, i) for i, e in err.items() if e > P95 + slack), reverse=True)
+    assert not bad, (
+        f"{clip} {point}: {len(bad)} of {len(err)} labelled frames off by more than "
+        f"{(P95 + slack) * 100:.1f} % BL; worst: "
+        + ", ".join(f"frame {i} {e * 100:.1f} %" for e, i in bad[:5])
+    )
+    med = float(np.median(list(err.values())))
+    assert med <= MEDIAN + slack, (
+        f"{clip} {point}: median error {med * 100:.2f} % BL > {(MEDIAN + slack) * 100:.2f} %"
+    )
+
+
+@pytest.mark.xfail(strict=True, reason=f"issue 12: {XFAIL_JUNCTIONS}")
+def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
+    # The pectoral fins do not show in the trout's silhouette (LABELS.md), but their bases
+    # are on the fore body: every junction within 0.35 BL of the labelled snout.
+    lab, motion = _captured(shared_data, "trout")
+    got = {f.index: f for f in motion.frames}
+    far = []
+    for i, pts in lab.points.items():
+        pose = got[i].pose
+        assert pose is not None, f"trout frame {i} not tracked"
+        for name in ("jun_tl", "jun_tr", "jun_bl", "jun_br"):
+            d = float(np.linalg.norm(getattr(pose, name) - pts["head"])) / lab.body_length
+            if d > 0.35:
+                far.append(f"frame {i} {name} {d:.2f} BL")
+    assert not far, "junctions off the fore body: " + ", ".join(far[:6])
 
 
 def _jumps(motion) -> float:

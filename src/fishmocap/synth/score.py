@@ -13,7 +13,7 @@ import numpy as np
 
 from ..motion import Motion
 
-__all__ = ["THRESHOLDS", "CaptureScore", "score_capture"]
+__all__ = ["LABEL_POINTS", "THRESHOLDS", "CaptureScore", "ClipLabels", "label_errors", "load_labels", "score_capture"]
 
 #: (attribute of CaptureScore, comparison, limit): the capture accuracy targets.
 THRESHOLDS: tuple[tuple[str, str, float], ...] = (
@@ -181,3 +181,83 @@ def score_capture(
         m_dir_median_deg=_q(ang, 50),
         m_dir_p95_deg=_q(ang, 95),
     )
+
+
+# --- hand labels of real clips ----------------------------------------------------------
+
+#: Pose attributes a hand label may name (``tail_lobe_a``/``_b`` are kept but not scored).
+LABEL_POINTS = ("head", "tail", "l_fin", "r_fin", "jun_tl", "jun_tr", "jun_bl", "jun_br")
+
+
+@dataclass(frozen=True)
+class ClipLabels:
+    """Hand labels of one real clip (``tests/capture/data/labels/<clip>.json``).
+
+    Attributes
+    ----------
+    clip : str
+        Name of the clip (the file's stem).
+    source : str
+        The clip, relative to the shared data folder (e.g. ``video/trout.avi``).
+    body_length : float
+        A still body length of the fish, source pixels (the unit of every error).
+    uncertainty : dict[str, float]
+        The labeller's uncertainty of each point, pixels.
+    points : dict[int, dict[str, (2,) float]]
+        Frame index → point name → ``(x, y)`` source pixels.
+    extra : dict
+        Anything else the file holds (notes, the ``select`` point a user would pass…).
+    """
+
+    clip: str
+    source: str
+    body_length: float
+    uncertainty: dict[str, float]
+    points: dict[int, dict[str, np.ndarray]]
+    extra: dict[str, Any]
+
+
+def load_labels(path: Any) -> ClipLabels:
+    """Read a hand-label file: ``{"clip", "source", "body_length_px", "uncertainty_px",
+    "labels": [{"frame", "point", "x", "y"}, …], …}``."""
+    import json
+    from pathlib import Path
+
+    doc = json.loads(Path(path).read_text())
+    pts: dict[int, dict[str, np.ndarray]] = {}
+    for r in doc["labels"]:
+        pts.setdefault(int(r["frame"]), {})[str(r["point"])] = np.array([r["x"], r["y"]], float)
+    known = {"clip", "source", "body_length_px", "uncertainty_px", "labels"}
+    return ClipLabels(
+        clip=str(doc["clip"]),
+        source=str(doc["source"]),
+        body_length=float(doc["body_length_px"]),
+        uncertainty={k: float(v) for k, v in doc["uncertainty_px"].items()},
+        points=dict(sorted(pts.items())),
+        extra={k: v for k, v in doc.items() if k not in known},
+    )
+
+
+def label_errors(captured: Motion, labels: ClipLabels) -> dict[str, dict[int, float]]:
+    """Per labelled point and frame, the capture's distance to the label in BL.
+
+    A frame the capture did not track gives ``inf`` for every point labelled there.
+
+    Returns
+    -------
+    dict[str, dict[int, float]]
+        Point name → frame index → error (BL).
+    """
+    got = {f.index: f for f in captured.frames}
+    out: dict[str, dict[int, float]] = {}
+    for i, pts in labels.points.items():
+        f = got.get(i)
+        for name, xy in pts.items():
+            if name not in LABEL_POINTS:
+                continue
+            if f is None or f.pose is None:
+                e = float("inf")
+            else:
+                e = float(np.linalg.norm(getattr(f.pose, name) - xy)) / labels.body_length
+            out.setdefault(name, {})[i] = e
+    return out
