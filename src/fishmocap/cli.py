@@ -252,7 +252,13 @@ def cmd_synth(args: argparse.Namespace) -> int:
     from .io.motionfile import save_motion
     from .synth import generate_fish_video
 
+    from .synth.scene import get_scene
+
     out = _out_path(args.output, (".mp4",), "video")
+    try:
+        scene = get_scene(args.scene)
+    except ValueError as exc:
+        raise FishmocapError(f"--scene: {exc}") from None
     w, h = args.size
     vid = generate_fish_video(
         out,
@@ -262,6 +268,9 @@ def cmd_synth(args: argparse.Namespace) -> int:
         seconds=args.seconds,
         seed=args.seed,
         progress=args.progress,
+        scene=scene,
+        body_length=scene.body_length,
+        keyframes=args.keyframes,
     )
     truth = out.with_name(out.name[: -len(".mp4")] + ".truth.motion.json")
     save_motion(vid.truth, truth)
@@ -416,6 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fps", type=_float_range(0.0, 1000.0), default=30.0)
     s.add_argument("--seconds", type=_float_range(0.0, 600.0), default=10.0)
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--scene", default=None, metavar="NAME",
+                   help="a cell of the scene matrix (floor, fish, motion, shadow; docs/capture.md)")
+    s.add_argument("--keyframes", type=int, default=None,
+                   help="keyframe interval in frames (default one a second; ffmpeg writes 250)")
     _progress_flag(s)
     s.set_defaults(func=cmd_synth)
     return p

@@ -501,15 +501,16 @@ def _fade_tail(
     assert look.tail_fade is not None and look.tail_fade_rgb is not None
     u0, u1 = look.tail_fade
     h, w = colour.shape[:2]
-    nodes = body.midline.nodes
-    u_nodes = np.linspace(0.0, 1.0, len(nodes))
-    # Supersampled pixel centres in frame pixels.
-    gy, gx = np.mgrid[0:h, 0:w].astype(np.float64)
-    px = np.stack([(gx + 0.5) / ss - 0.5 + org[0], (gy + 0.5) / ss - 0.5 + org[1]], -1)
-    sub = nodes[::3]
-    d2 = ((px[:, :, None, :] - sub[None, None]) ** 2).sum(-1)
-    u = u_nodes[::3][np.argmin(d2, axis=2)]
-    m = np.clip((u - u0) / max(u1 - u0, 1e-6), 0.0, 1.0).astype(np.float32)[..., None]
+    hc, wc = max(1, h // ss), max(1, w // ss)
+    nodes = body.midline.nodes[::3]
+    u_nodes = np.linspace(0.0, 1.0, len(body.midline.nodes))[::3]
+    # Arc-length fraction of the nearest midline node, at the crop's own resolution.
+    gy, gx = np.mgrid[0:hc, 0:wc].astype(np.float64)
+    px = np.stack([gx + org[0], gy + org[1]], -1)
+    d2 = ((px[:, :, None, :] - nodes[None, None]) ** 2).sum(-1)
+    u = u_nodes[np.argmin(d2, axis=2)].astype(np.float32)
+    u = cv2.resize(u, (w, h), interpolation=cv2.INTER_LINEAR)
+    m = np.clip((u - u0) / max(u1 - u0, 1e-6), 0.0, 1.0)[..., None]
     return colour * (1.0 - m) + look.tail_fade_rgb.astype(np.float32) * m
 
 
