@@ -84,9 +84,7 @@ def _frame_errors(motion, truth, bl: float, skip: float) -> list[tuple[float, in
         if cf is None or cf.pose is None:
             out.append((np.inf, tf.index))
             continue
-        e = max(
-            np.linalg.norm(cf.pose.head - tf.pose.head), np.linalg.norm(cf.pose.tail - tf.pose.tail)
-        )
+        e = max(np.linalg.norm(cf.pose.head - tf.pose.head), np.linalg.norm(cf.pose.tail - tf.pose.tail))
         out.append((float(e / bl), tf.index))
     return out
 
@@ -137,16 +135,25 @@ def _write_worst(video, motion, errors, out: Path, stem: str, k: int) -> list[Pa
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--seeds", type=int, nargs="+", default=None,
-                    help="seeds to run (default: draw --n-seeds fresh ones and print them)")
+    ap.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="seeds to run (default: draw --n-seeds fresh ones and print them)",
+    )
     ap.add_argument("--n-seeds", type=int, default=1, help="fresh seeds to draw (default 1)")
     ap.add_argument("--seconds", type=float, default=4.0, help="clip length (default 4)")
     ap.add_argument("--cells", nargs="+", default=None, help=f"cells (default all: {list(SCENES)})")
     ap.add_argument("--quick", action="store_true", help=f"only {QUICK}, 3 s clips")
     ap.add_argument("--background", default=None, help="background method (default: the default)")
     ap.add_argument("--warmup", type=float, default=1.0, help="seconds not scored")
-    ap.add_argument("--out", type=Path, default=Path("accuracy-worst"),
-                    help="folder for the worst frames' overlays (default ./accuracy-worst)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("accuracy-worst"),
+        help="folder for the worst frames' overlays (default ./accuracy-worst)",
+    )
     ap.add_argument("--worst", type=int, default=3, help="overlays per cell and seed")
     ap.add_argument("--json", type=Path, default=None, help="also write the scores here")
     ap.add_argument("--keep", type=Path, default=None, help="keep the videos in this folder")

@@ -251,7 +251,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_synth(args: argparse.Namespace) -> int:
     from .io.motionfile import save_motion
     from .synth import generate_fish_video
-
     from .synth.scene import get_scene
 
     out = _out_path(args.output, (".mp4",), "video")

@@ -40,7 +40,10 @@ XFAIL = {
     ("stytra-arena", "tail"): "tail 31.7 % BL median, 40.3 % at frame 12: the faint tail is cut",
     ("stytra-free-swim-crop", "head"): "head 6.1 % BL median, 11.4 % at frame 340",
     ("stytra-free-swim-crop", "tail"): "tail 35.4 % BL median, 37.9 % at frame 200: the faint tail is cut",
-    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked (the first 19 frames are not); head 3.8 % BL median",
+    (
+        "stytra-head-restrained-tail",
+        "head",
+    ): "frame 0 not tracked (the first 19 frames are not); head 3.8 % BL median",
     ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked; tail 42.1 % BL median (mid-tail)",
     ("tracktor-faststart-overlay", "head"): "follows the drain, not the fish: head 357 % BL median",
     ("tracktor-faststart-overlay", "tail"): "follows the drain, not the fish: tail 357 % BL median",

@@ -87,6 +87,7 @@ class FishShape:
     def larva(cls, rng: np.random.Generator) -> FishShape:
         """A larval zebrafish's proportions: a wide head with the eyes, a thin tail
         (1–2 px wide at ~56 px BL), tiny pectoral fins, no caudal fork."""
+
         def j(v: float, rel: float = 0.05) -> float:
             return float(v * (1.0 + rel * rng.uniform(-1.0, 1.0)))
 
@@ -154,9 +155,7 @@ class Midline:
     ds: float
 
     @classmethod
-    def from_curvature(
-        cls, kappa: np.ndarray, ds: float, *, origin: np.ndarray, theta0: float
-    ) -> Midline:
+    def from_curvature(cls, kappa: np.ndarray, ds: float, *, origin: np.ndarray, theta0: float) -> Midline:
         """Integrate the curvature of each segment into a midline.
 
         Parameters
@@ -393,9 +392,7 @@ class FishBody:
         )
         trunk = np.vstack([side(u_front, 1.0), side(u_front[::-1], -1.0)[1:-1]])
         ucl = np.linspace(up - eps, 1.0, max(samples // 3, 8))
-        caudal = np.vstack(
-            [side(ucl, 1.0), left_notch[1:], right_notch[1:], side(ucl[::-1], -1.0)[1:]]
-        )
+        caudal = np.vstack([side(ucl, 1.0), left_notch[1:], right_notch[1:], side(ucl[::-1], -1.0)[1:]])
         fork = np.vstack([left_notch[0], right_notch[-1]])
         return cls(
             midline=midline,

@@ -63,9 +63,7 @@ class SyntheticVideo:
     body_length: float
 
 
-def _check_options(
-    width: int, height: int, fps: float, seconds: float, u_num: int, l_num: int
-) -> None:
+def _check_options(width: int, height: int, fps: float, seconds: float, u_num: int, l_num: int) -> None:
     for name, v in (("width", width), ("height", height)):
         if not isinstance(v, (int, np.integer)) or v < 64 or v % 2:
             raise ValueError(f"{name}: expected an even integer >= 64, got {v!r}")
@@ -120,9 +118,7 @@ def _render(
     n_frames = max(1, int(round(seconds * fps)))
     # Independent streams, so e.g. changing the noise never changes the motion.
     ss = np.random.SeedSequence(int(seed))
-    r_shape, r_look, r_floor, r_swim, r_noise, r_scene = (
-        np.random.default_rng(c) for c in ss.spawn(6)
-    )
+    r_shape, r_look, r_floor, r_swim, r_noise, r_scene = (np.random.default_rng(c) for c in ss.spawn(6))
     shape = FishShape.larva(r_shape) if sc.fish == "larva" else FishShape.random(r_shape)
     if sc.fish == "larva":
         floor = make_floor(r_floor, width, height, kind=sc.floor, vignette=sc.vignette)
@@ -131,9 +127,7 @@ def _render(
         look = FishLook.of_kind(sc.fish, r_look)
         lum = np.array([0.299, 0.587, 0.114])
         dark_to = float(np.clip(lum @ look.body_rgb / (lum @ [0.74, 0.69, 0.60]), 0.2, 0.95))
-        floor = make_floor(
-            r_floor, width, height, kind=sc.floor, vignette=sc.vignette, dark_to=dark_to
-        )
+        floor = make_floor(r_floor, width, height, kind=sc.floor, vignette=sc.vignette, dark_to=dark_to)
     light = r_scene.uniform(0.0, 2.0 * np.pi)
     shade = shadow_style(sc.shadow if shadow else "none", bl, light)
     style = FrameStyle(
@@ -141,9 +135,7 @@ def _render(
         flicker=sc.flicker,
         supersample=int(supersample),
     )
-    noise = (
-        SensorNoise(r_noise, (height, width, 3), float(noise_sigma)) if noise_sigma > 0 else None
-    )
+    noise = SensorNoise(r_noise, (height, width, 3), float(noise_sigma)) if noise_sigma > 0 else None
     flick_f = r_scene.uniform(0.2, 0.6)
     flick_p = r_scene.uniform(0.0, 2.0 * np.pi)
     if sc.flicker_hz is not None:
@@ -180,9 +172,7 @@ def _render(
     for i, body in enumerate(bodies):
         gain = 1.0 + style.flicker * np.sin(2.0 * np.pi * flick_f * i / fps + flick_p)
         extra = () if second is None else ((next(second[0]), second[1]),)
-        image, alpha = compose_frame(
-            floor, body, look, style, gain=float(gain), noise=noise, others=extra
-        )
+        image, alpha = compose_frame(floor, body, look, style, gain=float(gain), noise=noise, others=extra)
         yield image, truth_pose(body, u_num=u_num, l_num=l_num), alpha, body
 
 
@@ -202,7 +192,7 @@ def _motion(
     if sc.motion == "turning":
         return replace(p, turn_rate=2.4, max_turn_rate=3.6), None
     if sc.motion == "c-bend":
-        return replace(p, c_bend_every=1.0, speed=0.6, max_curvature=12.0), None
+        return replace(p, c_bend_every=1.0, speed=0.6), None
     straight = replace(p, turn_rate=0.0, speed=0.6, speed_variation=0.0)
     if sc.motion == "straight":
         return replace(straight, start=(0.2 * width, 0.5 * height, 0.0)), None
@@ -387,9 +377,7 @@ def generate_fish_video(
             # A keyframe every second, as phones and cameras write them (every 1-2 s),
             # not x264's default of one per 250 frames: seeking (FrameSource.sample_frames,
             # the capture's keyframe seeding) then costs what it costs on real footage.
-            stream.codec_context.gop_size = (
-                max(1, int(round(float(fps)))) if gop is None else int(gop)
-            )
+            stream.codec_context.gop_size = max(1, int(round(float(fps)))) if gop is None else int(gop)
             # One slice per frame, as phones and cameras write: PyAV's default slice
             # threading made x264 cut every frame into slices, which a decoder with
             # slice threads then decoded ~20 % faster than real footage decodes.
@@ -495,12 +483,8 @@ def render_fish_picture(
     shift = (size - 1) / 2.0 - 0.5 * (lo + hi)
     body = FishBody.build(mid.transformed(0.0, shift), shape, left_fin=fin, right_fin=fin)
     if body.contour.min() < 1.0 or body.contour.max() > size - 2.0:
-        raise ValueError(
-            f"body_length: a {bl:.0f} px fish (bend {bend}) does not fit a {size} px picture"
-        )
-    col, alpha = render_fish_layer(
-        body, look, origin=np.zeros(2), size=(size, size), ss=int(supersample)
-    )
+        raise ValueError(f"body_length: a {bl:.0f} px fish (bend {bend}) does not fit a {size} px picture")
+    col, alpha = render_fish_layer(body, look, origin=np.zeros(2), size=(size, size), ss=int(supersample))
     rgb = np.where(alpha[..., None] > 1e-6, col / np.maximum(alpha[..., None], 1e-6), 0.0)
     out = np.empty((size, size, 4), np.uint8)
     out[..., :3] = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8)

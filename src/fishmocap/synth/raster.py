@@ -61,9 +61,7 @@ class FishLook:
     tail_fade_rgb: np.ndarray | None = None
 
     @classmethod
-    def of_kind(
-        cls, kind: str, rng: np.random.Generator, *, floor_rgb: np.ndarray | None = None
-    ) -> FishLook:
+    def of_kind(cls, kind: str, rng: np.random.Generator, *, floor_rgb: np.ndarray | None = None) -> FishLook:
         """A fish of one of the scene matrix's kinds (:data:`FISH_KINDS`).
 
         ``"dark"`` is :meth:`random` (the default fish). ``"orange"`` is a goldfish,
@@ -80,13 +78,19 @@ class FishLook:
         if kind == "orange":
             base = np.array([0.88, 0.47, 0.12]) * jitter
             fin = np.clip(base * 1.08 + 0.04, 0.0, 1.0)
-            return cls(np.clip(base, 0, 1), fin, float(rng.uniform(0.55, 0.7)),
-                       look.spots[:2] * [1, 1, 1, 0.5], look.scale_shade)
+            return cls(
+                np.clip(base, 0, 1),
+                fin,
+                float(rng.uniform(0.55, 0.7)),
+                look.spots[:2] * [1, 1, 1, 0.5],
+                look.scale_shade,
+            )
         if kind == "pale":
             base = np.array([0.60, 0.57, 0.50]) * jitter
             fin = np.clip(base * 1.06 + 0.03, 0.0, 1.0)
-            return cls(base, fin, float(rng.uniform(0.45, 0.6)),
-                       look.spots[:3] * [1, 1, 1, 0.4], look.scale_shade)
+            return cls(
+                base, fin, float(rng.uniform(0.45, 0.6)), look.spots[:3] * [1, 1, 1, 0.4], look.scale_shade
+            )
         # larva: bright on dark, translucent fins, a faint tail tip.
         if floor_rgb is None:
             raise ValueError("fish 'larva': floor_rgb is needed (the tail fades toward it)")
@@ -228,17 +232,14 @@ class SensorNoise:
         self._rng = rng
         self._shape = (h, w)
         self._fields = [
-            rng.standard_normal((h + self._PAD, w + self._PAD, c), dtype=np.float32)
-            * np.float32(sigma)
+            rng.standard_normal((h + self._PAD, w + self._PAD, c), dtype=np.float32) * np.float32(sigma)
             + np.float32(0.5)  # the rounding offset of the final conversion, folded in
             for _ in range(fields)
         ]
 
     def __call__(self) -> np.ndarray:
         """Noise (+0.5 for rounding) for one frame, ``(H, W, 3)`` float32 (a view)."""
-        k, dy, dx = (
-            int(v) for v in self._rng.integers(0, [len(self._fields), self._PAD, self._PAD])
-        )
+        k, dy, dx = (int(v) for v in self._rng.integers(0, [len(self._fields), self._PAD, self._PAD]))
         h, w = self._shape
         return self._fields[k][dy : dy + h, dx : dx + w]
 
@@ -425,9 +426,7 @@ def render_fish_layer(
     scale_img = np.zeros((h, w), np.float32)
     rad = max(1, int(round(0.011 * bl * _ONE)))
     for (x, y), v in zip(centres, look.scale_shade.ravel(), strict=True):
-        cv2.circle(
-            scale_img, (int(x * _ONE), int(y * _ONE)), rad, float(v), -1, cv2.LINE_AA, _SHIFT
-        )
+        cv2.circle(scale_img, (int(x * _ONE), int(y * _ONE)), rad, float(v), -1, cv2.LINE_AA, _SHIFT)
     shade *= 1.0 + 0.07 * cv2.GaussianBlur(scale_img, (0, 0), 0.6)
     spot_img = np.zeros((h, w), np.float32)
     for u, nf, r, dark in look.spots:
@@ -460,9 +459,7 @@ def render_fish_layer(
         edge = body.fins[key][2:24:3]
         rays += [(base, e) for e in edge]
     cbase = body.midline.point(np.array([sh.peduncle_at * bl]))[0]
-    rays += [
-        (cbase, e) for e in body.caudal[len(body.caudal) // 2 - 40 : len(body.caudal) // 2 + 40 : 6]
-    ]
+    rays += [(cbase, e) for e in body.caudal[len(body.caudal) // 2 - 40 : len(body.caudal) // 2 + 40 : 6]]
     ray_img = colour.copy()
     for a, b in rays:
         pa, pb = _fixed(a[None], org, ss)[0], _fixed(b[None], org, ss)[0]
@@ -482,9 +479,7 @@ def render_fish_layer(
         n = side * 0.62 * sh.body_half_width(np.array([u]))[0]
         e = _fixed(body.to_local(np.array([u]), np.array([n])), org, ss)[0]
         rad_e = max(1, int(0.015 * bl * ss * _ONE))
-        cv2.circle(
-            colour, (int(e[0]), int(e[1])), rad_e, (0.05, 0.05, 0.06), -1, cv2.LINE_AA, _SHIFT
-        )
+        cv2.circle(colour, (int(e[0]), int(e[1])), rad_e, (0.05, 0.05, 0.06), -1, cv2.LINE_AA, _SHIFT)
 
     alpha = np.where(is_body, 1.0, (fins > 0) * np.float32(look.fin_alpha)).astype(np.float32)
     colour *= alpha[..., None]
@@ -493,9 +488,7 @@ def render_fish_layer(
     return colour_1, alpha_1
 
 
-def _fade_tail(
-    colour: np.ndarray, body: FishBody, look: FishLook, org: np.ndarray, ss: int
-) -> np.ndarray:
+def _fade_tail(colour: np.ndarray, body: FishBody, look: FishLook, org: np.ndarray, ss: int) -> np.ndarray:
     """Blend the colour toward ``look.tail_fade_rgb`` along the body's arc length: from
     ``u0`` on it ramps, from ``u1`` on to the tip it is that colour (a faint tail)."""
     assert look.tail_fade is not None and look.tail_fade_rgb is not None
@@ -514,9 +507,7 @@ def _fade_tail(
     return colour * (1.0 - m) + look.tail_fade_rgb.astype(np.float32) * m
 
 
-def _crop(
-    lo: np.ndarray, hi: np.ndarray, pad: float, width: int, height: int
-) -> tuple[int, int, int, int]:
+def _crop(lo: np.ndarray, hi: np.ndarray, pad: float, width: int, height: int) -> tuple[int, int, int, int]:
     x0 = max(0, int(np.floor(lo[0] - pad)))
     y0 = max(0, int(np.floor(lo[1] - pad)))
     x1 = min(width, int(np.ceil(hi[0] + pad)) + 1)

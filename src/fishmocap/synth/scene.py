@@ -82,9 +82,7 @@ class Scene:
             raise ValueError(f"vignette: expected 0 <= v < 1, got {self.vignette!r}")
         if not 0.0 <= self.flicker < 0.5:
             raise ValueError(f"flicker: expected 0 <= f < 0.5, got {self.flicker!r}")
-        if self.keyframes is not None and not (
-            isinstance(self.keyframes, int) and self.keyframes >= 1
-        ):
+        if self.keyframes is not None and not (isinstance(self.keyframes, int) and self.keyframes >= 1):
             raise ValueError(f"keyframes: expected an integer >= 1, got {self.keyframes!r}")
 
 
@@ -103,8 +101,9 @@ SCENES: dict[str, Scene] = {
     "flicker": replace(_BASE, flicker=0.03, flicker_hz=0.7),
     # fish
     "orange": replace(_BASE, fish="orange"),
-    "orange-mottled": replace(_BASE, fish="orange", floor="mottled", vignette=0.2, flicker=0.03,
-                              flicker_hz=0.7),
+    "orange-mottled": replace(
+        _BASE, fish="orange", floor="mottled", vignette=0.2, flicker=0.03, flicker_hz=0.7
+    ),
     "orange-mottled-turning": replace(_BASE, fish="orange", floor="mottled", motion="turning"),
     "pale": replace(_BASE, fish="pale"),
     "larva": _LARVA,

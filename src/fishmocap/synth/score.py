@@ -13,7 +13,15 @@ import numpy as np
 
 from ..motion import Motion
 
-__all__ = ["LABEL_POINTS", "THRESHOLDS", "CaptureScore", "ClipLabels", "label_errors", "load_labels", "score_capture"]
+__all__ = [
+    "LABEL_POINTS",
+    "THRESHOLDS",
+    "CaptureScore",
+    "ClipLabels",
+    "label_errors",
+    "load_labels",
+    "score_capture",
+]
 
 #: (attribute of CaptureScore, comparison, limit): the capture accuracy targets.
 THRESHOLDS: tuple[tuple[str, str, float], ...] = (

@@ -99,9 +99,7 @@ def _wrap(a: float) -> float:
     return float((a + np.pi) % (2.0 * np.pi) - np.pi)
 
 
-def _place(
-    kappa: np.ndarray, ds: float, shape: FishShape, heading: float, pos: np.ndarray
-) -> Midline:
+def _place(kappa: np.ndarray, ds: float, shape: FishShape, heading: float, pos: np.ndarray) -> Midline:
     """The midline of curvature ``kappa`` rotated/shifted so its weighted centre is at
     ``pos`` and its weighted mean head direction is ``heading``."""
     local = Midline.from_curvature(kappa, ds, origin=np.zeros(2), theta0=0.0)
@@ -197,9 +195,7 @@ def swim(
     fin_ph = rng.uniform(0.0, 2.0 * np.pi, 2)
     fin_len_ph = rng.uniform(0.0, 2.0 * np.pi, 2)
     # Start somewhere in the middle part of the frame, with a random heading.
-    pos = np.array(
-        [rng.uniform(0.35, 0.65) * width, rng.uniform(0.4, 0.6) * height], dtype=np.float64
-    )
+    pos = np.array([rng.uniform(0.35, 0.65) * width, rng.uniform(0.4, 0.6) * height], dtype=np.float64)
     heading = float(rng.uniform(-np.pi, np.pi))
     phase = float(rng.uniform(0.0, 2.0 * np.pi))
     if p.start is not None:
@@ -209,6 +205,7 @@ def swim(
         margin = float(p.edge_margin)
     k_c = _c_bend_curvature(p.c_bend_chord) / bl if p.c_bend_every > 0 else 0.0
     c_sign = 1.0
+    kick = 0.0
     omega = 0.0
     dt = 1.0 / fps
     reach = p.wall_reach * bl  # walls start repelling at this distance
@@ -255,17 +252,15 @@ def swim(
             else:
                 # The C replaces the swimming wave (a C-start is a uniform curl).
                 a = abs(bend)
-                kappa = (1.0 - a) * kappa + bend * c_sign * k_c
-                omega = -c_sign * turn * 6.0
+                # (without the turn's bend: the turn of a C-start is the kick below).
+                wave = amp * envelope * np.sin(2.0 * np.pi * u_mid / p.wavelength - phase)
+                kappa = (1.0 - a) * kmax * np.tanh(wave / kmax) + bend * c_sign * k_c
+                kick = -c_sign * turn * 6.0 * dt
         midline = _place(kappa, ds, shape, heading, pos)
         fins = []
         for j in range(2):
-            a = 0.5 * (fa0 + fa1) + 0.5 * (fa1 - fa0) * np.sin(
-                2.0 * np.pi * fin_f[j] * t + fin_ph[j]
-            )
-            length = shape.fin_length * (
-                0.92 + 0.08 * np.cos(2.0 * np.pi * fin_f[j] * t + fin_len_ph[j])
-            )
+            a = 0.5 * (fa0 + fa1) + 0.5 * (fa1 - fa0) * np.sin(2.0 * np.pi * fin_f[j] * t + fin_ph[j])
+            length = shape.fin_length * (0.92 + 0.08 * np.cos(2.0 * np.pi * fin_f[j] * t + fin_len_ph[j]))
             fins.append(FinState(angle=float(a), length=float(length)))
         body = FishBody.build(midline, shape, left_fin=fins[0], right_fin=fins[1])
         # Last resort: shift the fish back inside the frame if it still pokes out.
@@ -279,6 +274,7 @@ def swim(
             midline = midline.transformed(0.0, shift)
             body = FishBody.build(midline, shape, left_fin=fins[0], right_fin=fins[1])
         yield body
-        heading = _wrap(heading + omega * dt)
+        heading = _wrap(heading + omega * dt + kick)
+        kick = 0.0
         pos = pos + v * dt * np.array([np.cos(heading), np.sin(heading)])
         phase += 2.0 * np.pi * f_tb * dt
