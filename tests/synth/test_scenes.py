@@ -14,6 +14,9 @@ from fishmocap.synth.fishvideo import _render
 SMALL = {"width": 384, "height": 224, "fps": 30.0}
 
 
+_REF: dict[str, np.ndarray] = {}
+
+
 def _frames(scene: str, seconds: float = 0.4, seed: int = 3, **kw):
     sc = SCENES[scene]
     size = dict(SMALL) if sc.size is None else {"width": sc.size[0], "height": sc.size[1]}
@@ -28,8 +31,10 @@ def test_default_scene_is_the_original_video() -> None:
 
 @pytest.mark.parametrize("name", [n for n in SCENES if n not in ("default", "keyframes-250")])
 def test_every_cell_changes_the_picture(name: str) -> None:
-    img = _frames(name, seconds=0.4)[-1][0]
-    ref = _frames("default", seconds=0.4)[-1][0]
+    img = _frames(name, seconds=0.3)[-1][0]
+    if "default" not in _REF:
+        _REF["default"] = _frames("default", seconds=0.3)[-1][0]
+    ref = _REF["default"]
     assert img.shape != ref.shape or np.abs(img.astype(int) - ref).mean() > 0.02
 
 
