@@ -19,7 +19,7 @@ Examples
     python benchmarks/accuracy_capture.py --seconds 4                 # every cell, 1 fresh seed
     python benchmarks/accuracy_capture.py --quick                     # 6 cells, 3 s
     python benchmarks/accuracy_capture.py --seeds 4 13 --cells c-bend larva --out worst/
-    python benchmarks/accuracy_capture.py --json scores.json
+    python benchmarks/accuracy_capture.py --cells default --seeds 0 1 2 --seconds 10 --backgrounds median knn
 """
 
 from __future__ import annotations
@@ -146,7 +146,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=4.0, help="clip length (default 4)")
     ap.add_argument("--cells", nargs="+", default=None, help=f"cells (default all: {list(SCENES)})")
     ap.add_argument("--quick", action="store_true", help=f"only {QUICK}, 3 s clips")
-    ap.add_argument("--background", default=None, help="background method (default: the default)")
+    ap.add_argument(
+        "--backgrounds",
+        "--background",
+        nargs="+",
+        default=[None],
+        help="background methods, each scored (default: the default method)",
+    )
     ap.add_argument("--warmup", type=float, default=1.0, help="seconds not scored")
     ap.add_argument(
         "--out",
@@ -199,31 +205,35 @@ def main(argv: list[str] | None = None) -> int:
                     body_length=sc.body_length,
                     scene=sc,
                 )
-                kw = {} if args.background is None else {"background": args.background}
-                if sc.motion == "crossing":
-                    c0 = video.truth.frames[0].pose.center
-                    kw["select"] = (float(c0[0]), float(c0[1]))
-                t0 = time.perf_counter()
-                motion = capture_video(str(video.path), CaptureParams(**kw), progress=False)
-                dt = time.perf_counter() - t0
-                s = score_capture(
-                    motion, video.truth, body_length=video.body_length, skip_seconds=args.warmup
-                )
-                n_fail += bool(s.failures())
-                print(_row(name, seed, s), flush=True)
-                errs = _frame_errors(motion, video.truth, video.body_length, args.warmup)
-                pngs = _write_worst(video, motion, errs, args.out, f"{name}-seed{seed}", args.worst)
-                results.append(
-                    {
-                        "cell": name,
-                        "seed": seed,
-                        "seconds": seconds,
-                        "capture_s": dt,
-                        "failures": s.failures(),
-                        "worst_frames": [str(p) for p in pngs],
-                        **s.to_dict(),
-                    }
-                )
+                for method in args.backgrounds:
+                    kw = {} if method is None else {"background": method}
+                    if sc.motion == "crossing":
+                        c0 = video.truth.frames[0].pose.center
+                        kw["select"] = (float(c0[0]), float(c0[1]))
+                    t0 = time.perf_counter()
+                    motion = capture_video(str(video.path), CaptureParams(**kw), progress=False)
+                    dt = time.perf_counter() - t0
+                    s = score_capture(
+                        motion, video.truth, body_length=video.body_length, skip_seconds=args.warmup
+                    )
+                    n_fail += bool(s.failures())
+                    label = name if method is None else f"{name}/{method}"
+                    print(_row(label, seed, s), flush=True)
+                    errs = _frame_errors(motion, video.truth, video.body_length, args.warmup)
+                    stem = f"{label.replace('/', '-')}-seed{seed}"
+                    pngs = _write_worst(video, motion, errs, args.out, stem, args.worst)
+                    results.append(
+                        {
+                            "cell": name,
+                            "background": method,
+                            "seed": seed,
+                            "seconds": seconds,
+                            "capture_s": dt,
+                            "failures": s.failures(),
+                            "worst_frames": [str(p) for p in pngs],
+                            **s.to_dict(),
+                        }
+                    )
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     print(
