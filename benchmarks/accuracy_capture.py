@@ -109,7 +109,7 @@ def _write_worst(video, motion, errors, out: Path, stem: str, k: int) -> list[Pa
             rgb = bgr[..., ::-1]
             cf, tf = got.get(i), truth[i]
             pose = cf.pose if cf is not None else None
-            img = draw_overlay(rgb, pose, label=False, text=f"{stem} frame {i} err {want[i] * 100:.1f}% BL")
+            img = draw_overlay(rgb, pose, label=False)
             zoom = 2.0 if bl < 120 else 1.0
             for p, col in ((tf.pose.head, (0, 255, 0)), (tf.pose.tail, (0, 128, 255))):
                 cv2.circle(img, (int(round(p[0])), int(round(p[1]))), max(4, int(0.04 * bl)), col, 2)
@@ -124,6 +124,9 @@ def _write_worst(video, motion, errors, out: Path, stem: str, k: int) -> list[Pa
             x1, y1 = int(min(w, allp[:, 0].max() + m)), int(min(h, allp[:, 1].max() + m))
             crop = img[y0:y1, x0:x1]
             crop = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_NEAREST)
+            text = f"{stem} frame {i}: {want[i] * 100:.1f} % BL"
+            cv2.rectangle(crop, (0, 0), (crop.shape[1], 15), (0, 0, 0), -1)
+            cv2.putText(crop, text, (2, 11), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1)
             path = out / f"{stem}-f{i:04d}.png"
             cv2.imwrite(str(path), np.ascontiguousarray(crop[..., ::-1]))
             paths.append(path)
