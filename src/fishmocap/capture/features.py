@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import FeatureError
 from ..motion import FishPose
 from .efd import _smooth_kernel
+from .tailtrace import end_contrast, grey_crop, trace_tail
 
 __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 
@@ -64,6 +65,16 @@ _END_TRIM = 0.1  # Eq. 1 midpoints within this×L of an end must approach it (no
 _AXIS_QUERY_POINTS = 64  # the axis is resampled to this many points for distance queries
 _ANGLE_TOL_PX = 0.75  # Fig. 4: angles within this many pixels (at the distance) are ties
 _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this×L deep
+_JUNCTION_REACH = 0.25  # Fig. 4: P→Q paths end this×L along the axis from the fin tip (its base)
+# §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
+_SNOUT_AXIS = (0.04, 0.14)  # the snout: the axis' line over these fractions of L, to the outline
+_SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
+_END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
+_IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
+_PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
+_PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
+_CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
+_TRACE_MIN_POINTS = 3  # a traced tail shorter than this many px is noise
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -1112,6 +1123,76 @@ def _body_end(
     return best
 
 
+
+@numba.njit(**_JIT)
+def _ray_hit_k(c: np.ndarray, ox: float, oy: float, dx: float, dy: float) -> tuple[int, float, float]:  # pragma: no cover
+    """The first crossing of the ray (ox, oy) + t (dx, dy), t > 0, with the closed outline
+    ``c``: (index of the crossed edge's nearer vertex, x, y); index -1 when none."""
+    k = c.shape[0]
+    best_t = np.inf
+    bi = -1
+    bx = by = 0.0
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        ex, ey = c[j, 0] - c[i, 0], c[j, 1] - c[i, 1]
+        den = dx * ey - dy * ex
+        if den == 0.0:
+            continue
+        wx, wy = c[i, 0] - ox, c[i, 1] - oy
+        t = (wx * ey - wy * ex) / den
+        u = (wx * dy - wy * dx) / den
+        if t > 0.0 and 0.0 <= u <= 1.0 and t < best_t:
+            best_t = t
+            bx, by = ox + t * dx, oy + t * dy
+            bi = i if u <= 0.5 else j
+    return bi, bx, by
+
+
+def _snout(c: np.ndarray, poly: np.ndarray, cum: np.ndarray, h: int) -> tuple[int, np.ndarray]:
+    """§IV B, where the paper is silent: the head on the snout at the midline.
+
+    The farthest point of a blunt head is one of its corners (it sits where the outline's
+    pixel steps put it, a few % of the body length off the midline). The snout is where the
+    medial axis, continued forward as the line through it over ``_SNOUT_AXIS``×L, leaves
+    the outline. Returns (the contour index nearest that point, the point); the far point
+    ``h`` itself when the line finds no crossing near it.
+    """
+    length = float(cum[-1])
+    w = np.linspace(_SNOUT_AXIS[0] * length, _SNOUT_AXIS[1] * length, 6)
+    pts = _at_lengths(poly, cum, w)
+    d = pts[0] - pts[-1]
+    n = float(np.hypot(*d))
+    if not n > 0.0:
+        return h, c[h].copy()
+    d /= n
+    i, x, y = _ray_hit_k(c, float(pts[0, 0]), float(pts[0, 1]), float(d[0]), float(d[1]))
+    hit = np.array([x, y])
+    if i < 0 or float(np.hypot(*(hit - c[h]))) > _SNOUT_MOVE * length:
+        return h, c[h].copy()
+    return int(i), hit
+
+
+def _end_points(poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray, from_head: bool) -> np.ndarray:
+    """Sample points of one end of the body for :func:`~.tailtrace.end_contrast`: the axis
+    over ``_END_ZONE``×L from that end, and beside it at ±1/3 of the body's half-width."""
+    length = float(cum[-1])
+    f = np.linspace(_END_ZONE[0], _END_ZONE[1], 8)
+    w = f * length if from_head else (1.0 - f) * length
+    pts = _at_lengths(poly, cum, w)
+    nxt = _at_lengths(poly, cum, np.clip(w + 1.0, 0.0, length))
+    tang = nxt - pts
+    tang /= np.maximum(np.hypot(tang[:, 0], tang[:, 1]), 1e-9)[:, None]
+    nrm = np.c_[-tang[:, 1], tang[:, 0]]
+    hw = 0.5 * np.interp(f if from_head else 1.0 - f, frac, width) / 3.0
+    return np.vstack([pts, pts + hw[:, None] * nrm, pts - hw[:, None] * nrm])
+
+def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
+    """Position of the first ``a`` beyond ``limit`` (above it for ``sign`` > 0, below for
+    < 0), or ``len(a)``."""
+    over = np.flatnonzero(sign * (a - limit) > 0.0)
+    return int(over[0]) if over.size else len(a)
+
+
 # ----------------------------------------------------------------------------- public
 def extract_features(
     contour: np.ndarray,
@@ -1122,6 +1203,8 @@ def extract_features(
     prev_m_dir: np.ndarray | None = None,
     fin_zone: tuple[float, float] | str = _FIN_ZONE,
     body_end: bool = True,
+    image: np.ndarray | None = None,
+    prev_head: np.ndarray | None = None,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -1149,6 +1232,17 @@ def extract_features(
         the snout on a sharply bent body) gives way to a thicker tip near it
         (:func:`_body_end`). Off for side-view pictures: there a big dorsal fin has the
         thick cap and an open mouth makes the snout look thin (the bundled cartoon fish).
+    image : (H, W) uint8, optional
+        The grey frame the contour was found in (same pixels). It adds two cues the
+        outline cannot give (:mod:`~fishmocap.capture.tailtrace`): which end stands out
+        more from the background (a larva's head, eyes and all, against its faint tail:
+        decides head vs tail when clear, whatever the body's curl), and the faint tail
+        beyond the silhouette, followed as a ridge of the grey image to its tip (the
+        tail point and the medial axis then run on to it; an unforked tail only).
+    prev_head : (2,) float, optional
+        The previous frame's head. An end clearly nearer to it is the head (continuity of
+        position, which holds through a C-bend where ``m_dir`` turns over), unless the
+        grey image says otherwise.
 
     Returns
     -------
@@ -1195,6 +1289,19 @@ def extract_features(
         prev = np.asarray(prev_m_dir, dtype=np.float64).reshape(-1)
         if prev.shape != (2,) or not np.all(np.isfinite(prev)) or not np.hypot(*prev) > 0.0:
             raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
+    ph: np.ndarray | None = None
+    if prev_head is not None:
+        ph = np.asarray(prev_head, dtype=np.float64).reshape(-1)
+        if ph.shape != (2,) or not np.all(np.isfinite(ph)):
+            raise ValueError(f"prev_head: expected a finite (2,) point, got {prev_head!r}")
+    gray: np.ndarray | None = None
+    if image is not None:
+        gray = np.asarray(image)
+        if gray.ndim != 2 or gray.dtype != np.uint8:
+            raise ValueError(
+                f"image: expected an (H, W) uint8 grey image, got {getattr(image, 'shape', '?')} "
+                f"{getattr(image, 'dtype', type(image).__name__)}"
+            )
 
     smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
@@ -1240,8 +1347,34 @@ def extract_features(
     elif axial_b and not axial_a:
         score += _FORK_WEIGHT
     heading = _unit(out_a - out_b)  # toward end a, if a is the head
+    # The grey image: which end stands out more from the background (a larva's head
+    # against its faint tail); the previous head: which end it is nearer to.
+    crop = None
+    img_score = 0.0
+    if gray is not None:
+        inside = _at_lengths(poly, cum, np.linspace(0.2, 0.6, 9) * length)
+        crop = grey_crop(gray, c, max(4.0, 0.1 * length), inside)
+        if crop is not None:
+            ca = end_contrast(crop, _end_points(poly, cum, width, frac, True))
+            cb = end_contrast(crop, _end_points(poly, cum, width, frac, False))
+            top = max(ca, cb)
+            img_score = (ca - cb) / top if top > 0.0 else 0.0
+    near = 0  # +1: end a is clearly nearer the previous head, -1: end b
+    if ph is not None:
+        da, db = float(np.hypot(*(c[ia] - ph))), float(np.hypot(*(c[ib] - ph)))
+        if da < _PREV_HEAD_RATIO * db and da < _PREV_HEAD_NEAR * length:
+            near = 1
+        elif db < _PREV_HEAD_RATIO * da and db < _PREV_HEAD_NEAR * length:
+            near = -1
+    curled = chord < _CURLED * length
     a_is_head: bool
-    if prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
+    if abs(img_score) >= _IMAGE_STRONG:
+        a_is_head = img_score > 0.0
+    elif near != 0:
+        a_is_head = near > 0
+        if not curled and ((score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head)):
+            a_is_head = not a_is_head
+    elif prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
         a_is_head = bool(heading @ prev > 0.0)
         if (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head):
             a_is_head = not a_is_head
@@ -1253,7 +1386,8 @@ def extract_features(
         h, t, fork = ia, ib, fork_b
     else:
         h, t, fork, heading = ib, ia, fork_a, -heading
-    head = c[h].copy()
+    # The head on the snout at the midline, not on a corner of a blunt head.
+    h, head = _snout(c, poly if a_is_head else poly[::-1].copy(), cum if a_is_head else cum[-1] - cum[::-1], h)
     if fork[0]:  # §IV B: tail = midpoint of the two caudal tips
         tail = 0.5 * (c[fork[1]] + c[fork[2]])
         t = fork[3]  # the contour splits at the notch between the tips
@@ -1269,10 +1403,22 @@ def extract_features(
         m_dir = v if vh >= 0.0 else -v
 
     # §IV C: Eq. 1 on the smooth contour split at head and tail.
-    poly, cum, _, _, ok = _axis_kernel(smooth, h, t, head, tail)
+    poly, cum, width, _, ok = _axis_kernel(smooth, h, t, head, tail)
     if not ok:
         raise FeatureError("contour: head and tail coincide")
     length = float(cum[-1])
+    if crop is not None and not fork[0]:
+        # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
+        back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
+        half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
+        tcrop = grey_crop(gray, np.vstack([tail, tail]), 0.8 * length + 8.0, tail[None, :], polarity=crop.polarity)
+        if tcrop is not None:
+            more = trace_tail(tcrop, tail, tail - back_pt, axis_length=length, half_width=half)
+            if len(more) >= _TRACE_MIN_POINTS:
+                tail = more[-1].copy()
+                poly = np.vstack([poly, more])
+                cum = _cumlen_k(poly)
+                length = float(cum[-1])
     s_c = float(_project_kernel(bary[None, :], poly, cum)[2][0])
     if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")
@@ -1309,6 +1455,13 @@ def extract_features(
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = c[qi].copy()
         path_t, path_b = side[:j][::-1].copy(), side[j + 1 :]
+        # Fig. 4 means the junctions at the fin's base: the paths end where the outline is
+        # _JUNCTION_REACH×L along the axis from the tip (else, on a body whose fin hardly
+        # stands out, R and the junction slide down the body onto the caudal peduncle).
+        reach_j = _JUNCTION_REACH * length
+        a_q = along[qi]
+        path_t = path_t[: _first_beyond(along[path_t], a_q - reach_j, -1.0)]
+        path_b = path_b[: _first_beyond(along[path_b], a_q + reach_j, 1.0)]
         jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth)
         jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth)
         out[f"jun_t{name}"] = c[jt].copy()

@@ -211,6 +211,7 @@ class Segmented:
     background_ms: float
     filter_ms: float
     epoch: int
+    gray: np.ndarray | None = None  # the grey frame at processing scale (features' image cues)
 
 
 def _to_gray(image: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
@@ -273,6 +274,7 @@ class CaptureSession:
         self._tracker = self._new_tracker(params.select)
         self._freeze: np.ndarray | None = None
         self._prev_m_dir: np.ndarray | None = None
+        self._prev_head: np.ndarray | None = None  # processing pixels, as the contour
         self._epoch = 0  # reselect() count, stamped on each Segmented
         self._finished_epoch = 0
         self._n = 0
@@ -403,7 +405,7 @@ class CaptureSession:
         self._n += 1
         t2 = _time.perf_counter()
         bg_ms = (t1 - t0) * 1e3 + prep_ms
-        return Segmented(index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch)
+        return Segmented(index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray)
 
     def finish(self, seg: Segmented) -> CaptureResult:
         """The second half of :meth:`process`: feature extraction (§IV A–D) on the contour
@@ -412,6 +414,7 @@ class CaptureSession:
         contour = seg.contour
         if seg.epoch != self._finished_epoch:  # the first frame after a reselect()
             self._prev_m_dir = None
+            self._prev_head = None
             self._finished_epoch = seg.epoch
         pose: FishPose | None = None
         error: str | None = None
@@ -423,6 +426,8 @@ class CaptureSession:
                     l_num=self.params.l_num,
                     harmonics=self.params.harmonics,
                     prev_m_dir=self._prev_m_dir,
+                    image=seg.gray,
+                    prev_head=self._prev_head,
                 )
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.
@@ -440,11 +445,13 @@ class CaptureSession:
         t3 = _time.perf_counter()
         if pose is not None:
             self._prev_m_dir = pose.m_dir.copy()
+            self._prev_head = pose.head.copy()
             if not self._unit_scale:
                 sx, sy = self._back
                 pose = pose.transformed(np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]]))
         elif seg.fish_mask is None:
             self._prev_m_dir = None
+            self._prev_head = None
         src_contour = contour * self._back if contour is not None else None
         feat = (t3 - t2) * 1e3
         timings = {

@@ -1,0 +1,291 @@
+"""Grey-level cues around a fish's silhouette: the faint tail beyond it, and which end
+is the head (§IV B, where the paper is silent).
+
+A larva's last third of tail is a thin line only some 20–40 grey levels off the
+background: the segmentation's threshold drops it, and the silhouette's tail end lies a
+third of a body length short of the tip. Larval tail trackers (Stytra, ZebraZoom) follow
+the tail as a ridge of the grey image instead; :func:`trace_tail` does that from the
+silhouette's tail end onward. :func:`end_contrast` measures how much each end of the
+medial axis stands out from the background: a larva's head (eyes, brain, yolk) is far
+darker (or brighter) than its tail whatever the body's curl, which a C-bend's shape
+cannot say.
+
+Plain arrays in and out, pixels (x right, y down) of the grey image the contour was found
+in; the kernels are compiled (numba), the image work is done on a small crop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numba
+import numpy as np
+
+__all__ = ["GreyCrop", "grey_crop", "trace_tail", "end_contrast"]
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+#: Gaussian blur of the crop (px): a larva's tail is 2–3 px wide, the sensor noise per pixel.
+_BLUR_SIGMA = 1.0
+#: Step of the trace along the tail (px).
+_STEP = 1.0
+#: Directions tried at each step, either side of the current one (radians, count).
+_TURN_MAX = 0.6
+_TURNS = 9
+#: The ridge's two sides are sampled this far either side of it (px, at least) ...
+_SIDE_MIN = 3.5
+#: ... and the trace needs a response of this many noise standard deviations ...
+_NOISE_K = 2.5
+#: ... and at least this many grey levels.
+_ABS_MIN = 4.0
+#: The response at a step is the mean over this many samples 1 px apart ahead (less noise).
+_AHEAD = 8
+#: Consecutive steps below the threshold that end the trace (a gap of one step is bridged).
+_MISSES = 3
+#: Longest trace, as a fraction of the silhouette's medial-axis length.
+_MAX_FRACTION = 0.8
+
+
+class GreyCrop:
+    """A blurred float32 crop of the grey image around a contour, the background's grey
+    level there and the fish's polarity.
+
+    Attributes
+    ----------
+    img : (h, w) float32
+        Blurred grey levels of the crop.
+    x0, y0 : int
+        The crop's origin in the image.
+    background : float
+        Median grey level of the crop's border (the background around the fish).
+    polarity : float
+        +1 for a fish darker than the background, -1 for a brighter one.
+    noise : float
+        Standard deviation of the blurred background's ridge response (grey levels).
+    """
+
+    __slots__ = ("img", "x0", "y0", "background", "polarity", "noise")
+
+    def __init__(self, img: np.ndarray, x0: int, y0: int, background: float, polarity: float, noise: float):
+        self.img, self.x0, self.y0 = img, x0, y0
+        self.background, self.polarity, self.noise = background, polarity, noise
+
+    def signal(self) -> np.ndarray:
+        """(h, w) float32: how far each pixel is toward the fish's side of the background."""
+        return (self.background - self.img) * self.polarity
+
+
+def grey_crop(
+    gray: np.ndarray, pts: np.ndarray, margin: float, inside: np.ndarray, *, polarity: float | None = None
+) -> GreyCrop | None:
+    """The crop of ``gray`` (H, W) uint8 around the points ``pts`` (K, 2) grown by ``margin`` px.
+
+    ``inside`` (N, 2) are points well inside the fish (e.g. its medial axis' middle): their
+    grey level against the border's median sets the polarity (unless ``polarity`` is
+    given). None when the crop is empty or the fish does not differ from its background.
+    """
+    if gray.ndim != 2 or gray.size == 0:
+        return None
+    h, w = gray.shape
+    lo = np.floor(pts.min(axis=0) - margin).astype(int)
+    hi = np.ceil(pts.max(axis=0) + margin).astype(int) + 1
+    x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+    x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    img = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), _BLUR_SIGMA)
+    border = np.concatenate([img[0], img[-1], img[1:-1, 0], img[1:-1, -1]])
+    bg = float(np.median(border))
+    vals = _sample_many(img, np.ascontiguousarray(inside - (x0, y0), dtype=np.float64))
+    vals = vals[np.isfinite(vals)]
+    if vals.size == 0:
+        return None
+    d = bg - float(np.median(vals))
+    if polarity is None:
+        if abs(d) < _ABS_MIN:
+            return None
+        pol = 1.0 if d > 0 else -1.0
+    else:
+        pol = float(polarity)
+    # The ridge response's spread on the background: the crop's border, sampled as the
+    # trace samples (centre against the darker/brighter of its two sides).
+    noise = _border_noise(img, pol, _SIDE_MIN)
+    return GreyCrop(img, x0, y0, bg, pol, noise)
+
+
+@numba.njit(**_JIT)
+def _sample(img: np.ndarray, x: float, y: float) -> float:  # pragma: no cover - compiled
+    """Bilinear sample of ``img`` at (x, y); NaN outside."""
+    h, w = img.shape
+    if not (x >= 0.0 and y >= 0.0 and x <= w - 1 and y <= h - 1):
+        return np.nan
+    ix = min(int(x), w - 2)
+    iy = min(int(y), h - 2)
+    fx, fy = x - ix, y - iy
+    a = img[iy, ix] * (1.0 - fx) + img[iy, ix + 1] * fx
+    b = img[iy + 1, ix] * (1.0 - fx) + img[iy + 1, ix + 1] * fx
+    return a * (1.0 - fy) + b * fy
+
+
+@numba.njit(**_JIT)
+def _sample_many(img: np.ndarray, pts: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    out = np.empty(pts.shape[0])
+    for i in range(pts.shape[0]):
+        out[i] = _sample(img, pts[i, 0], pts[i, 1])
+    return out
+
+
+@numba.njit(**_JIT)
+def _ridge(img: np.ndarray, x: float, y: float, nx: float, ny: float, side: float, pol: float) -> float:  # pragma: no cover
+    """Ridge response at (x, y) across the unit normal (nx, ny): how far the centre is
+    toward the fish's side of the *nearer* of its two sides, ``side`` px away (both sides
+    must differ, so an edge between a shadow and the floor is no ridge)."""
+    c = _sample(img, x, y)
+    a = _sample(img, x + side * nx, y + side * ny)
+    b = _sample(img, x - side * nx, y - side * ny)
+    if c != c or a != a or b != b:
+        return np.nan
+    if pol > 0.0:
+        return min(a, b) - c
+    return c - max(a, b)
+
+
+@numba.njit(**_JIT)
+def _ridge_ahead(img, x, y, ux, uy, side, pol):  # pragma: no cover - compiled
+    """:func:`_ridge` averaged over ``_AHEAD`` samples 1 px apart along (ux, uy) from (x, y)."""
+    acc = 0.0
+    for k in range(_AHEAD):
+        r = _ridge(img, x + k * ux, y + k * uy, -uy, ux, side, pol)
+        if r != r:
+            return np.nan
+        acc += r
+    return acc / _AHEAD
+
+
+@numba.njit(**_JIT)
+def _border_noise(img: np.ndarray, pol: float, side: float) -> float:  # pragma: no cover
+    h, w = img.shape
+    vals = np.empty(2 * (h + w))
+    n = 0
+    m = int(side) + 2
+    for x in range(m, w - m - _AHEAD, 2):
+        for y in (m, h - 1 - m):
+            v = _ridge_ahead(img, float(x), float(y), 1.0, 0.0, side, pol)
+            if v == v:
+                vals[n] = v
+                n += 1
+    for y in range(m, h - m - _AHEAD, 2):
+        for x in (m, w - 1 - m):
+            v = _ridge_ahead(img, float(x), float(y), 0.0, 1.0, side, pol)
+            if v == v:
+                vals[n] = v
+                n += 1
+    if n < 4:
+        return 0.0
+    return float(np.std(vals[:n]))
+
+
+@numba.njit(**_JIT)
+def _trace_kernel(
+    img: np.ndarray, x: float, y: float, dx: float, dy: float, side: float, pol: float, thr: float, max_len: float
+) -> np.ndarray:  # pragma: no cover - compiled
+    n_max = int(max_len / _STEP) + 1
+    out = np.empty((n_max, 2))
+    n = 0
+    miss = 0
+    px, py = x, y
+    for _ in range(n_max + _MISSES):
+        best = -np.inf
+        bx = by = 0.0
+        for k in range(_TURNS):
+            a = -_TURN_MAX + 2.0 * _TURN_MAX * k / (_TURNS - 1)
+            ca, sa = math.cos(a), math.sin(a)
+            ux, uy = dx * ca - dy * sa, dx * sa + dy * ca
+            qx, qy = px + _STEP * ux, py + _STEP * uy
+            r = _ridge_ahead(img, qx, qy, ux, uy, side, pol)
+            if r == r:
+                r -= 0.15 * thr * abs(a) / _TURN_MAX  # prefer going straight on
+                if r > best:
+                    best, bx, by = r, ux, uy
+        if best == -np.inf:
+            break
+        px, py = px + _STEP * bx, py + _STEP * by
+        if best >= thr:
+            miss = 0
+            out[n, 0], out[n, 1] = px, py
+            n += 1
+            if n >= n_max:
+                break
+        else:
+            miss += 1
+            if miss >= _MISSES:
+                break
+        # the direction follows the ridge, smoothly (a tail bends, noise does not)
+        ex, ey = 0.6 * dx + 0.4 * bx, 0.6 * dy + 0.4 * by
+        en = math.hypot(ex, ey)
+        dx, dy = ex / en, ey / en
+    return out[:n]
+
+
+def trace_tail(
+    crop: GreyCrop,
+    tail: np.ndarray,
+    direction: np.ndarray,
+    *,
+    axis_length: float,
+    half_width: float,
+    floor: float = 0.0,
+) -> np.ndarray:
+    """Follow the tail as a ridge of the grey image beyond the silhouette's tail end.
+
+    Parameters
+    ----------
+    crop : GreyCrop
+        :func:`grey_crop` of the frame around the fish.
+    tail : (2,) float
+        The silhouette's tail end (image pixels).
+    direction : (2,) float
+        Unit vector along the body at the tail, pointing out of it.
+    axis_length : float
+        The silhouette's medial-axis length (px): the trace is at most ``_MAX_FRACTION`` of it.
+    half_width : float
+        Half the body's width near the tail end (px): the ridge's sides are sampled at
+        about this distance (at least ``_SIDE_MIN``).
+    floor : float
+        Smallest response (grey levels) counted as tail, besides the noise threshold.
+
+    Returns
+    -------
+    (N, 2) float
+        Points along the tail beyond ``tail``, ``_STEP`` apart, in order; N = 0 when the
+        grey image shows no tail there.
+    """
+    side = max(_SIDE_MIN, 1.5 * float(half_width))
+    thr = max(_ABS_MIN, _NOISE_K * crop.noise, float(floor))
+    d = np.asarray(direction, dtype=np.float64)
+    dn = math.hypot(d[0], d[1])
+    if not dn > 0.0:
+        return np.empty((0, 2))
+    pts = _trace_kernel(
+        crop.img,
+        float(tail[0] - crop.x0),
+        float(tail[1] - crop.y0),
+        float(d[0] / dn),
+        float(d[1] / dn),
+        side,
+        crop.polarity,
+        thr,
+        _MAX_FRACTION * float(axis_length),
+    )
+    return pts + np.array([crop.x0, crop.y0], np.float64)
+
+
+def end_contrast(crop: GreyCrop, pts: np.ndarray) -> float:
+    """Mean of how far the grey image at ``pts`` (N, 2) stands out toward the fish's side of
+    the background (grey levels, negative parts as 0)."""
+    vals = _sample_many(crop.img, np.ascontiguousarray(pts - (crop.x0, crop.y0), dtype=np.float64))
+    vals = (crop.background - vals[np.isfinite(vals)]) * crop.polarity
+    if vals.size == 0:
+        return 0.0
+    return float(np.mean(np.maximum(vals, 0.0)))
