@@ -183,7 +183,10 @@ def _border_noise(img: np.ndarray, pol: float, side: float) -> float:  # pragma:
                 n += 1
     if n < 4:
         return 0.0
-    return float(np.std(vals[:n]))
+    # robust (median absolute deviation): the crop's border may cross the fish or debris
+    v = vals[:n]
+    med = np.median(v)
+    return float(1.4826 * np.median(np.abs(v - med)))
 
 
 @numba.njit(**_JIT)
@@ -195,17 +198,20 @@ def _trace_kernel(
     n = 0
     miss = 0
     px, py = x, y
-    for _ in range(n_max + _MISSES):
+    for it in range(n_max + _MISSES):
         best = -np.inf
         bx = by = 0.0
-        for k in range(_TURNS):
-            a = -_TURN_MAX + 2.0 * _TURN_MAX * k / (_TURNS - 1)
+        # the first step may turn twice as far: the silhouette's end may stop in a bend
+        turn = 2.0 * _TURN_MAX if it == 0 else _TURN_MAX
+        nt = 2 * _TURNS - 1 if it == 0 else _TURNS
+        for k in range(nt):
+            a = -turn + 2.0 * turn * k / (nt - 1)
             ca, sa = math.cos(a), math.sin(a)
             ux, uy = dx * ca - dy * sa, dx * sa + dy * ca
             qx, qy = px + _STEP * ux, py + _STEP * uy
             r = _ridge_ahead(img, qx, qy, ux, uy, side, pol)
             if r == r:
-                r -= 0.15 * thr * abs(a) / _TURN_MAX  # prefer going straight on
+                r -= 0.15 * thr * abs(a) / turn  # prefer going straight on
                 if r > best:
                     best, bx, by = r, ux, uy
         if best == -np.inf:
