@@ -67,8 +67,10 @@ _ANGLE_TOL_PX = 0.75  # Fig. 4: angles within this many pixels (at the distance)
 _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this×L deep
 _JUNCTION_REACH = 0.25  # Fig. 4: P→Q paths end this×L along the axis from the fin tip (its base)
 # §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
-_SNOUT_AXIS = (0.04, 0.14)  # the snout: the axis' line over these fractions of L, to the outline
+_SNOUT_ARC = (0.1, 0.16)  # the snout: the midline of pairs this×T either side of the head ...
+_SNOUT_AXIS = (0.12, 0.3)  # ... or the medial axis over these fractions of L (from the head)
 _SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
+_SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
 _IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
 _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
@@ -757,7 +759,7 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
 
 
 @numba.njit(**_JIT)
-def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cover - compiled
+def _junction_k(c, q, px, py, path, inside, need, hull_depth, m):  # pragma: no cover - compiled
     """Fig. 4: ``path`` holds the contour indices from next to Q (fin tip, index ``q``)
     toward P (head or tail).
 
@@ -777,10 +779,13 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
     where the hull steps from the fin's edge onto the body — the same point the paper
     finds for a straight edge.
 
-    ``(px, py)`` is P. Returns the contour index of the junction.
+    ``(px, py)`` is P. Only the first ``m`` points of ``path`` (those near the fin's base,
+    see ``_JUNCTION_REACH``) can be the junction; R is sought along all of it.
+    Returns the contour index of the junction.
     """
     n = path.shape[0]
-    if n == 0:
+    m = min(m, n)
+    if n == 0 or m == 0:
         return q
     qx, qy = c[q, 0], c[q, 1]
     qpx, qpy = px - qx, py - qy
@@ -803,18 +808,18 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
         den = max(dist[r], 1e-12)
         jb = -1
         ob = 0.0
-        for i in range(r):
+        for i in range(min(r, m)):
             bx, by = c[path[i], 0] - qx, c[path[i], 1] - qy
             off = inside * (rrx * by - rry * bx) / den
             if jb < 0 or off > ob:
                 ob, jb = off, i
         if ob >= need:
             return path[jb]  # the paper's S
-    if hull_depth[path[r]] >= need:
+    if r < m and hull_depth[path[r]] >= need:
         return path[r]  # R in a notch of the outline: the fin base itself
     if hull_depth[q] < need:  # the hull's pockets along the path, from Q on
         prev = -1  # positions in [q, *path]
-        for b in range(n + 1):
+        for b in range(m + 1):
             fb = q if b == 0 else path[b - 1]
             if hull_depth[fb] != 0.0:
                 continue
@@ -835,6 +840,18 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
                     ob, jb = off, fi
             if ob >= need:
                 return jb
+    if r >= m:  # R lies beyond the fin's base: the deepest point under QR before it
+        jb = m - 1
+        ob = -np.inf
+        if r > 0:
+            rrx, rry = c[path[r], 0] - qx, c[path[r], 1] - qy
+            den = max(dist[r], 1e-12)
+            for i in range(m):
+                bx, by = c[path[i], 0] - qx, c[path[i], 1] - qy
+                off = inside * (rrx * by - rry * bx) / den
+                if off > ob:
+                    ob, jb = off, i
+        return path[jb]
     return path[r]
 
 
@@ -1148,27 +1165,46 @@ def _ray_hit_k(c: np.ndarray, ox: float, oy: float, dx: float, dy: float) -> tup
     return bi, bx, by
 
 
-def _snout(c: np.ndarray, poly: np.ndarray, cum: np.ndarray, h: int) -> tuple[int, np.ndarray]:
+def _snout(
+    c: np.ndarray,
+    s: np.ndarray,
+    total: float,
+    length: float,
+    h: int,
+    head: np.ndarray,
+    poly: np.ndarray | None = None,
+    cum: np.ndarray | None = None,
+) -> tuple[int, np.ndarray]:
     """§IV B, where the paper is silent: the head on the snout at the midline.
 
     The farthest point of a blunt head is one of its corners (it sits where the outline's
-    pixel steps put it, a few % of the body length off the midline). The snout is where the
-    medial axis, continued forward as the line through it over ``_SNOUT_AXIS``×L, leaves
-    the outline. Returns (the contour index nearest that point, the point); the far point
-    ``h`` itself when the line finds no crossing near it.
+    pixel steps put it, a few % of the body length off the midline). The midline near the
+    head is found from the outline's two sides: the midpoints of the pairs of points
+    ``_SNOUT_ARC`` of the perimeter either side of the head (Eq. 1 locally, which stays on
+    the midline of a symmetric head wherever on its cap the pairs start). The snout is
+    where the line through them leaves the outline.
+    Returns (the contour index nearest that point, the point); ``h`` and ``head`` when
+    they are on that line already (a pointed or evenly rounded snout) or the line finds
+    no crossing near them.
     """
-    length = float(cum[-1])
-    w = np.linspace(_SNOUT_AXIS[0] * length, _SNOUT_AXIS[1] * length, 6)
-    pts = _at_lengths(poly, cum, w)
-    d = pts[0] - pts[-1]
+    if poly is not None:
+        m1 = np.array(_at_len(poly, cum, _SNOUT_AXIS[0] * length))
+        m2 = np.array(_at_len(poly, cum, _SNOUT_AXIS[1] * length))
+    else:
+        m1 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[0] * total))
+        m2 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[1] * total))
+    d = m1 - m2
     n = float(np.hypot(*d))
     if not n > 0.0:
-        return h, c[h].copy()
+        return h, head
     d /= n
-    i, x, y = _ray_hit_k(c, float(pts[0, 0]), float(pts[0, 1]), float(d[0]), float(d[1]))
+    off = head - m1
+    if abs(float(off[0] * d[1] - off[1] * d[0])) < _SNOUT_OFF * length:
+        return h, head
+    i, x, y = _ray_hit_k(c, float(m1[0]), float(m1[1]), float(d[0]), float(d[1]))
     hit = np.array([x, y])
-    if i < 0 or float(np.hypot(*(hit - c[h]))) > _SNOUT_MOVE * length:
-        return h, c[h].copy()
+    if i < 0 or float(np.hypot(*(hit - head))) > _SNOUT_MOVE * length:
+        return h, head
     return int(i), hit
 
 
@@ -1367,7 +1403,7 @@ def extract_features(
     img_score = 0.0
     if gray is not None:
         inside = _at_lengths(poly, cum, np.linspace(0.2, 0.6, 9) * length)
-        crop = grey_crop(gray, c, max(4.0, 0.1 * length), inside)
+        crop = grey_crop(gray, c, max(4.0, 0.1 * length), inside, trace=False)
         if crop is not None:
             ca = end_contrast(crop, _end_points(poly, cum, width, frac, True))
             cb = end_contrast(crop, _end_points(poly, cum, width, frac, False))
@@ -1401,7 +1437,8 @@ def extract_features(
     else:
         h, t, fork, heading = ib, ia, fork_a, -heading
     # The head on the snout at the midline, not on a corner of a blunt head.
-    h, head = _snout(c, poly if a_is_head else poly[::-1].copy(), cum if a_is_head else cum[-1] - cum[::-1], h)
+    pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
+    h, head = _snout(c, s, total, length, h, c[h].copy(), pa, ca)
     if fork[0]:  # §IV B: tail = midpoint of the two caudal tips
         tail = 0.5 * (c[fork[1]] + c[fork[2]])
         t = fork[3]  # the contour splits at the notch between the tips
@@ -1420,14 +1457,24 @@ def extract_features(
     poly, cum, width, _, ok = _axis_kernel(smooth, h, t, head, tail)
     if not ok:
         raise FeatureError("contour: head and tail coincide")
+    # Split at the snout, the axis near the head is the body's: the snout once more.
+    h2, head2 = _snout(c, s, total, length, h, head, poly, cum)
+    if h2 != h:
+        poly2, cum2, width2, _, ok = _axis_kernel(smooth, h2, t, head2, tail)
+        if ok:
+            h, head, poly, cum, width = h2, head2, poly2, cum2, width2
     length = float(cum[-1])
     if crop is not None and not fork[0]:
         # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
         back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
         half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
-        tcrop = grey_crop(gray, np.vstack([tail, tail]), 0.8 * length + 8.0, tail[None, :], polarity=crop.polarity)
+        # the crop where the trace can go: ahead of the tail end, bending by up to ~45°
+        out_dir = _unit(tail - back_pt)
+        reach_t = 0.8 * length
+        ahead = np.array([tail, tail + reach_t * out_dir])
+        tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=crop.polarity)
         if tcrop is not None:
-            more = trace_tail(tcrop, tail, tail - back_pt, axis_length=length, half_width=half)
+            more = trace_tail(tcrop, tail, out_dir, axis_length=length, half_width=half)
             if len(more) >= _TRACE_MIN_POINTS:
                 tail = more[-1].copy()
                 poly = np.vstack([poly, more])
@@ -1469,15 +1516,15 @@ def extract_features(
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = c[qi].copy()
         path_t, path_b = side[:j][::-1].copy(), side[j + 1 :]
-        # Fig. 4 means the junctions at the fin's base: the paths end where the outline is
-        # _JUNCTION_REACH×L along the axis from the tip (else, on a body whose fin hardly
-        # stands out, R and the junction slide down the body onto the caudal peduncle).
+        # Fig. 4 means the junctions at the fin's base: R is the paper's, but the junction
+        # lies within _JUNCTION_REACH×L along the axis of the tip (else, on a body whose
+        # fin hardly stands out, the deepest point under QR is the caudal peduncle).
         reach_j = _JUNCTION_REACH * length
         a_q = along[qi]
-        path_t = path_t[: _first_beyond(along[path_t], a_q - reach_j, -1.0)]
-        path_b = path_b[: _first_beyond(along[path_b], a_q + reach_j, 1.0)]
-        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth)
-        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth)
+        m_t = _first_beyond(along[path_t], a_q - reach_j, -1.0)
+        m_b = _first_beyond(along[path_b], a_q + reach_j, 1.0)
+        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth, m_t)
+        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth, m_b)
         out[f"jun_t{name}"] = c[jt].copy()
         out[f"jun_b{name}"] = c[jb].copy()
 

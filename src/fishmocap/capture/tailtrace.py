@@ -43,6 +43,8 @@ _ABS_MIN = 4.0
 _AHEAD = 8
 #: Consecutive steps below the threshold that end the trace (a gap of one step is bridged).
 _MISSES = 3
+#: Once the trace has found that many points, it goes on above this fraction of the threshold.
+_HYSTERESIS = 0.6
 #: Longest trace, as a fraction of the silhouette's medial-axis length.
 _MAX_FRACTION = 0.8
 
@@ -77,13 +79,20 @@ class GreyCrop:
 
 
 def grey_crop(
-    gray: np.ndarray, pts: np.ndarray, margin: float, inside: np.ndarray, *, polarity: float | None = None
+    gray: np.ndarray,
+    pts: np.ndarray,
+    margin: float,
+    inside: np.ndarray,
+    *,
+    polarity: float | None = None,
+    trace: bool = True,
 ) -> GreyCrop | None:
     """The crop of ``gray`` (H, W) uint8 around the points ``pts`` (K, 2) grown by ``margin`` px.
 
     ``inside`` (N, 2) are points well inside the fish (e.g. its medial axis' middle): their
     grey level against the border's median sets the polarity (unless ``polarity`` is
     given). None when the crop is empty or the fish does not differ from its background.
+    ``trace=False``: for :func:`end_contrast` only (no blur, no noise estimate: cheaper).
     """
     if gray.ndim != 2 or gray.size == 0:
         return None
@@ -94,7 +103,9 @@ def grey_crop(
     x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
-    img = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), _BLUR_SIGMA)
+    img = gray[y0:y1, x0:x1].astype(np.float32)
+    if trace:
+        img = cv2.GaussianBlur(img, (0, 0), _BLUR_SIGMA)
     border = np.concatenate([img[0], img[-1], img[1:-1, 0], img[1:-1, -1]])
     bg = float(np.median(border))
     vals = _sample_many(img, np.ascontiguousarray(inside - (x0, y0), dtype=np.float64))
@@ -110,7 +121,7 @@ def grey_crop(
         pol = float(polarity)
     # The ridge response's spread on the background: the crop's border, sampled as the
     # trace samples (centre against the darker/brighter of its two sides).
-    noise = _border_noise(img, pol, _SIDE_MIN)
+    noise = _border_noise(img, pol, _SIDE_MIN) if trace else 0.0
     return GreyCrop(img, x0, y0, bg, pol, noise)
 
 
@@ -217,7 +228,8 @@ def _trace_kernel(
         if best == -np.inf:
             break
         px, py = px + _STEP * bx, py + _STEP * by
-        if best >= thr:
+        # hysteresis: once on the tail, a weaker response carries on (its tip fades)
+        if best >= (_HYSTERESIS * thr if n >= _MISSES else thr):
             miss = 0
             out[n, 0], out[n, 1] = px, py
             n += 1
