@@ -587,6 +587,9 @@ def test_same_pose_as_the_former_numpy_implementation(rng, monkeypatch):
     import fishmocap.capture.features as features_mod
 
     monkeypatch.setattr(features_mod, "_body_end", lambda c, s, total, e, bx, by, reach: e)
+    # ... nor junctions bounded to the fin's base (_JUNCTION_REACH, tested on the trout
+    # clip in test_features_real.py). The grey-image cues (image=, prev_head=) are not used.
+    monkeypatch.setattr(features_mod, "_JUNCTION_REACH", 1e9)
     # benchmarks/_features_before.py is the numpy implementation the kernels replaced.
     import importlib
     import sys

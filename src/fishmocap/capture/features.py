@@ -69,6 +69,7 @@ _JUNCTION_REACH = 0.25  # Fig. 4: P→Q paths end this×L along the axis from th
 # §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
 _SNOUT_ARC = (0.1, 0.16)  # the snout: the midline of pairs this×T either side of the head ...
 _SNOUT_AXIS = (0.12, 0.3)  # ... or the medial axis over these fractions of L (from the head)
+_SNOUT_BAND = 0.08  # ... its front: the outline within this×L of that line, farthest along it
 _SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
 _SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
@@ -1201,11 +1202,21 @@ def _snout(
     off = head - m1
     if abs(float(off[0] * d[1] - off[1] * d[0])) < _SNOUT_OFF * length:
         return h, head
-    i, x, y = _ray_hit_k(c, float(m1[0]), float(m1[1]), float(d[0]), float(d[1]))
-    hit = np.array([x, y])
-    if i < 0 or float(np.hypot(*(hit - head))) > _SNOUT_MOVE * length:
+    # The front of the head along that line (of a larva's two eyes, the notch between
+    # them is no snout): the outline near the head projected onto it.
+    arc = np.abs(s - s[h])
+    arc = np.minimum(arc, total - arc)
+    rel = c - m1
+    along = rel @ d
+    side = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0])
+    near = (arc <= _SNOUT_ARC[1] * total) & (side <= _SNOUT_BAND * length)
+    if not np.any(near):
         return h, head
-    return int(i), hit
+    hit = m1 + float(along[near].max()) * d
+    if float(np.hypot(*(hit - head))) > _SNOUT_MOVE * length:
+        return h, head
+    i = int(np.argmin(np.hypot(c[:, 0] - hit[0], c[:, 1] - hit[1])))
+    return i, hit
 
 
 def _end_points(poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray, from_head: bool) -> np.ndarray:
@@ -1436,9 +1447,14 @@ def extract_features(
         h, t, fork = ia, ib, fork_b
     else:
         h, t, fork, heading = ib, ia, fork_a, -heading
-    # The head on the snout at the midline, not on a corner of a blunt head.
-    pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
-    h, head = _snout(c, s, total, length, h, c[h].copy(), pa, ca)
+    # A larva-like head (far darker or brighter than the tail, in the grey image): the
+    # head on the snout at the midline, not on a corner of the blunt head. (On a fish
+    # whose head tapers, the far point is the snout already, and nearer than the line.)
+    snout = abs(img_score) >= _IMAGE_STRONG
+    head = c[h].copy()
+    if snout:
+        pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
+        h, head = _snout(c, s, total, length, h, head, pa, ca)
     if fork[0]:  # §IV B: tail = midpoint of the two caudal tips
         tail = 0.5 * (c[fork[1]] + c[fork[2]])
         t = fork[3]  # the contour splits at the notch between the tips
@@ -1458,7 +1474,7 @@ def extract_features(
     if not ok:
         raise FeatureError("contour: head and tail coincide")
     # Split at the snout, the axis near the head is the body's: the snout once more.
-    h2, head2 = _snout(c, s, total, length, h, head, poly, cum)
+    h2, head2 = _snout(c, s, total, length, h, head, poly, cum) if snout else (h, head)
     if h2 != h:
         poly2, cum2, width2, _, ok = _axis_kernel(smooth, h2, t, head2, tail)
         if ok:
@@ -1516,15 +1532,20 @@ def extract_features(
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = c[qi].copy()
         path_t, path_b = side[:j][::-1].copy(), side[j + 1 :]
-        # Fig. 4 means the junctions at the fin's base: R is the paper's, but the junction
-        # lies within _JUNCTION_REACH×L along the axis of the tip (else, on a body whose
-        # fin hardly stands out, the deepest point under QR is the caudal peduncle).
+        # Fig. 4 means the junctions at the fin's base: R is the paper's, but a junction
+        # found beyond _JUNCTION_REACH×L along the axis from the tip is sought again
+        # within it (on a body whose fin hardly stands out, the deepest point under QR
+        # is the caudal peduncle).
         reach_j = _JUNCTION_REACH * length
         a_q = along[qi]
         m_t = _first_beyond(along[path_t], a_q - reach_j, -1.0)
         m_b = _first_beyond(along[path_b], a_q + reach_j, 1.0)
-        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth, m_t)
-        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth, m_b)
+        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth, len(path_t))
+        if along[jt] < a_q - reach_j:
+            jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth, m_t)
+        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth, len(path_b))
+        if along[jb] > a_q + reach_j:
+            jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth, m_b)
         out[f"jun_t{name}"] = c[jt].copy()
         out[f"jun_b{name}"] = c[jb].copy()
 

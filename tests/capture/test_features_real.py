@@ -1,0 +1,99 @@
+"""Head, tail tip and junctions on real footage (../shared/data; skipped when absent).
+
+Truth comes from the frames themselves, not from the capture: a larva's eyes are the
+darkest blob of the frame (the head is next to them, whatever the body's curl), the
+tail tips were read off enlarged frames by hand (noted at each), and the trout's
+pectoral fins sit in the front half of its body (paper Fig. 4: the junctions are on the
+fin's base), so a rear junction on the caudal peduncle is wrong.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from fishmocap.capture.pipeline import CaptureParams, capture_video
+
+pytestmark = pytest.mark.slow
+
+
+def _capture(path: Path, params: CaptureParams) -> tuple[dict, dict]:
+    poses: dict = {}
+    grays: dict = {}
+
+    def keep(fr, res) -> None:
+        poses[fr.index] = res.pose
+        grays[fr.index] = cv2.cvtColor(fr.image, cv2.COLOR_RGB2GRAY)
+
+    capture_video(path, params, progress=False, on_frame=keep)
+    return poses, grays
+
+
+def _eyes(gray: np.ndarray) -> np.ndarray:
+    """Centre of the darkest blob (a larva's eyes) of a backlit frame."""
+    blur = cv2.GaussianBlur(gray, (0, 0), 1.5)
+    mask = (blur <= np.percentile(blur, 0.15)).astype(np.uint8)
+    n, lab, stats, cent = cv2.connectedComponentsWithStats(mask)
+    return cent[1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))]
+
+
+@pytest.fixture(scope="module")
+def cstart(shared_data: Path):
+    return _capture(shared_data / "video" / "larva-cstart", CaptureParams())
+
+
+def test_larva_cstart_head_stays_on_the_head_through_the_c_bend(cstart) -> None:
+    # Frames 45-54: the larva curled into a C (head-to-tail well under 0.6 BL); the
+    # capture had the head on the curled tail.
+    poses, grays = cstart
+    bl = 105.0  # snout to tail tip in frame 0, read off the frame (px)
+    for i in range(40, 60):
+        p = poses[i]
+        assert p is not None, i
+        eyes = _eyes(grays[i])
+        assert np.hypot(*(p.head - eyes)) < 0.15 * bl, (i, p.head, eyes)
+        assert np.hypot(*(p.tail - eyes)) > 0.3 * bl, (i, p.tail, eyes)
+
+
+def test_larva_cstart_tail_reaches_its_faint_tip(cstart) -> None:
+    # The last third of the tail is only some 20-40 grey levels off the dish; hand read
+    # from 5x crops: the tip in frame 0 at (224, 87), in frame 54 at (127, 96).
+    poses, _ = cstart
+    bl = 105.0
+    for i, tip in ((0, (224.0, 87.0)), (54, (127.0, 96.0))):
+        p = poses[i]
+        assert np.hypot(*(p.tail - np.array(tip))) < 0.08 * bl, (i, p.tail)
+
+
+def test_stytra_head_restrained_tail_tip(shared_data: Path) -> None:
+    # The head is fixed at the right, the tail beats to the left; its tip is faint. Hand
+    # read from a 5x crop of frame 40: the tip at (23, 50). The capture's tail sat mid-tail.
+    poses, _ = _capture(shared_data / "video" / "stytra-head-restrained-tail.mp4", CaptureParams())
+    p = poses[40]
+    assert p is not None
+    assert np.hypot(*(p.tail - np.array([23.0, 50.0]))) < 8.0, p.tail
+    tracked = [q for q in poses.values() if q is not None]
+    assert np.median([q.tail[0] for q in tracked]) < 35  # the tip, near the frame's left edge
+
+
+def test_trout_rear_junctions_on_the_pectoral_fin_base(shared_data: Path) -> None:
+    # The capture put one rear junction on the caudal peduncle in 50 of 57 frames (e.g.
+    # frame 30, jun_br at (500, 292)): a rear junction lies at the rear of the pectoral
+    # fin's base, within a quarter of the body length behind the fin tip.
+    poses, _ = _capture(shared_data / "video" / "trout.avi", CaptureParams())
+    bad = []
+    for i, p in poses.items():
+        if p is None:
+            continue
+        bl = float(np.hypot(*(p.head - p.tail)))
+        along = lambda q: float((q - p.head) @ (p.tail - p.head)) / bl**2  # noqa: E731
+        for fin, jun in (("l_fin", "jun_bl"), ("r_fin", "jun_br")):
+            a_fin, a_jun = along(getattr(p, fin)), along(getattr(p, jun))
+            if a_jun > 0.5 or a_jun - a_fin > 0.3:
+                bad.append((i, jun, round(a_fin, 2), round(a_jun, 2)))
+    assert not bad, bad
+    p = poses[30]
+    assert min(np.hypot(*(p.jun_br - (500.0, 292.0))), np.hypot(*(p.jun_bl - (500.0, 292.0)))) > 100

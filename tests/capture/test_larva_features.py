@@ -1,0 +1,159 @@
+"""extract_features with the grey image (``image=``, ``prev_head=``) on analytic larvae.
+
+A larval zebrafish seen from above: a blunt, dark head (eyes, brain), a paler trunk, and a
+last third of tail only ``faint`` grey levels off the background, which a threshold does
+not segment. The larva is drawn (4x supersampled, then noise) along a circular-arc midline
+of known total turn, so its snout and tail tip are known exactly; the silhouette is the
+thresholded image's largest component, as the capture's segmentation gives it.
+Errors are in % of the body length (BL).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from fishmocap.capture.features import extract_features
+
+
+def _arc_chord(turn: float) -> float:
+    """Head-to-tail distance of a circular arc of unit length and total turn ``turn``."""
+    return 1.0 if turn == 0 else 2.0 * np.sin(turn / 2.0) / turn
+
+
+def draw_larva(
+    *,
+    bl: float = 120.0,
+    turn: float = 0.0,
+    angle: float = 0.3,
+    dark: bool = True,
+    faint: float = 30.0,
+    noise: float = 4.0,
+    size: int = 320,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(grey image, silhouette contour (K, 2), snout, tail tip) of a larva.
+
+    ``turn``: the midline's total turn (radians; a C-bend); ``faint``: grey levels
+    between the last third of the tail and the background; ``dark``: a dark larva on a
+    light background (backlit dish) or a bright one on a dark background.
+    """
+    z = 4
+    u = np.linspace(0.0, 1.0, 400)
+    phi = angle + turn * u
+    step = np.diff(u, prepend=0.0) * bl
+    mid = np.cumsum(np.c_[np.cos(phi) * step, np.sin(phi) * step], axis=0)
+    mid += np.array([size / 2, size / 2]) - 0.5 * (mid.min(0) + mid.max(0))
+    nrm = np.c_[-np.sin(phi), np.cos(phi)]
+    w_head = 0.075 * bl  # half-width of the head (eyes included)
+    half = np.where(
+        u < 0.08,
+        w_head * np.sqrt(np.clip(1 - ((0.08 - u) / 0.08) ** 2, 0.05, 1)),  # blunt rounded snout
+        np.interp(u, [0.08, 0.22, 0.3, 0.66, 1.0], [w_head, w_head, 0.05 * bl, 0.02 * bl, 0.012 * bl]),
+    )
+    bg, body, head = (215.0, 120.0, 45.0) if dark else (25.0, 150.0, 230.0)
+    tail_level = bg - faint if dark else bg + faint
+    level = np.where(u < 0.22, head, np.where(u < 0.66, body, tail_level))
+    img = np.full((size * z, size * z), bg, np.float32)
+    for i in range(len(u) - 1):
+        quad = np.array(
+            [
+                mid[i] + half[i] * nrm[i],
+                mid[i + 1] + half[i + 1] * nrm[i + 1],
+                mid[i + 1] - half[i + 1] * nrm[i + 1],
+                mid[i] - half[i] * nrm[i],
+            ]
+        )
+        cv2.fillConvexPoly(img, np.round(quad * z * 16).astype(np.int32), float(level[i]), cv2.LINE_8, 4)
+    img = cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+    img += np.random.default_rng(seed).normal(0.0, noise, img.shape).astype(np.float32)
+    gray = np.clip(np.round(img), 0, 255).astype(np.uint8)
+    # The segmentation's silhouette: half way between background and trunk (the faint
+    # tail stays out), opened like the capture's mask.
+    thr = 0.5 * (bg + body)
+    mask = ((gray < thr) if dark else (gray > thr)).astype(np.uint8)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask)
+    keep = (lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))).astype(np.uint8)
+    cs, _ = cv2.findContours(keep, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contour = max(cs, key=cv2.contourArea)[:, 0, :].astype(np.float64)
+    return gray, contour, mid[0].copy(), mid[-1].copy()
+
+
+def _err(p: np.ndarray, q: np.ndarray, bl: float) -> float:
+    return float(np.hypot(*(p - q))) / bl
+
+
+@pytest.mark.parametrize(
+    ("bl", "dark"),
+    [(120.0, True), (56.0, False)],  # the real C-start clip's larva; the issue's bright 56 px one
+)
+@pytest.mark.parametrize("faint", [20.0, 40.0])
+def test_faint_tail_is_followed_to_its_tip(bl, dark, faint):
+    head_err, tail_err = [], []
+    for k, turn in enumerate((0.0, 0.0, 1.5, 1.5)):
+        gray, contour, snout, tip = draw_larva(bl=bl, turn=turn, dark=dark, faint=faint, seed=k, angle=0.3 + k)
+        p = extract_features(contour, image=gray)
+        # without the grey image the tail stops where the silhouette does, a third short
+        short = extract_features(contour)
+        assert _err(short.tail, tip, bl) > 0.2
+        head_err.append(_err(p.head, snout, bl))
+        tail_err.append(_err(p.tail, tip, bl))
+        # the medial axis runs on to the tip: its length is the body's
+        axis_len = float(np.sum(np.hypot(*np.diff(p.medial_axis, axis=0).T)))
+        assert abs(axis_len / bl - 1.0) < 0.08, (k, axis_len)
+    assert np.median(tail_err) < 0.035 and max(tail_err) < 0.06, np.round(tail_err, 3)
+    assert np.median(head_err) < 0.03 and max(head_err) < 0.05, np.round(head_err, 3)
+
+
+def test_head_on_the_snout_at_the_midline():
+    # The blunt head's far point is a corner of the outline; the head point is the snout
+    # on the midline (straight larva, many orientations).
+    errs = []
+    for k, angle in enumerate(np.linspace(0.0, 2 * np.pi, 12, endpoint=False)):
+        gray, contour, snout, tip = draw_larva(angle=angle, seed=k, faint=60.0)
+        p = extract_features(contour, image=gray)
+        errs.append(_err(p.head, snout, 120.0))
+    assert np.median(errs) < 0.015 and max(errs) < 0.04, np.round(errs, 3)
+
+
+def test_c_bend_down_to_head_tail_0_4_bl_keeps_the_head():
+    """A C-start: the larva curls from straight to head-to-tail 0.4 BL and back, frame by
+    frame as the capture passes prev_m_dir and prev_head; the head stays on the snout."""
+    bl = 120.0
+    turns = np.r_[np.linspace(0.0, 4.25, 12), np.linspace(4.25, 0.0, 8)[1:]]
+    assert _arc_chord(4.25) < 0.41
+    prev_m = prev_h = None
+    errs = []
+    for i, turn in enumerate(turns):
+        gray, contour, snout, tip = draw_larva(bl=bl, turn=float(turn), angle=0.3 - 0.5 * turn, seed=i)
+        p = extract_features(contour, image=gray, prev_m_dir=prev_m, prev_head=prev_h)
+        errs.append(_err(p.head, snout, bl))
+        assert errs[-1] < 0.07, (i, turn, p.head, snout)  # on the head, never the curled tail
+        assert _err(p.tail, snout, bl) > 0.3, (i, turn)
+        prev_m, prev_h = p.m_dir, p.head
+    assert np.median(errs) < 0.03, np.round(errs, 3)
+
+
+def test_c_bend_without_the_image_keeps_the_head_by_continuity():
+    # The same C-start, contours only (pictures, or a caller without frames): the head
+    # still does not jump onto the curled tail, by continuity of its position.
+    bl = 120.0
+    turns = np.linspace(0.0, 4.25, 14)
+    prev_m = prev_h = None
+    for i, turn in enumerate(turns):
+        _, contour, snout, tip = draw_larva(bl=bl, turn=float(turn), angle=0.3 - 0.5 * turn, seed=i, faint=80.0)
+        p = extract_features(contour, prev_m_dir=prev_m, prev_head=prev_h)
+        assert _err(p.head, snout, bl) < 0.06, (i, turn, p.head, snout)
+        prev_m, prev_h = p.m_dir, p.head
+
+
+def test_bad_image_and_prev_head_raise_value_error():
+    gray, contour, _, _ = draw_larva()
+    with pytest.raises(ValueError, match="image"):
+        extract_features(contour, image=gray.astype(np.float32))
+    with pytest.raises(ValueError, match="image"):
+        extract_features(contour, image=np.dstack([gray] * 3))
+    with pytest.raises(ValueError, match="prev_head"):
+        extract_features(contour, prev_head=np.array([np.nan, 1.0]))
