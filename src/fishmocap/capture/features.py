@@ -1447,10 +1447,12 @@ def extract_features(
         h, t, fork = ia, ib, fork_b
     else:
         h, t, fork, heading = ib, ia, fork_a, -heading
-    # A larva-like head (far darker or brighter than the tail, in the grey image): the
-    # head on the snout at the midline, not on a corner of the blunt head. (On a fish
-    # whose head tapers, the far point is the snout already, and nearer than the line.)
-    snout = abs(img_score) >= _IMAGE_STRONG
+    # A larva-like head (far darker or brighter than the tail, in the grey image, and no
+    # caudal fork): the head on the snout at the midline, not on a corner of the blunt
+    # head.
+    # (A forked caudal fin marks a fish whose head tapers: the synthetic fish's far point
+    # is nearer its snout than the trunk's line, bent by the pectoral fins, gives.)
+    snout = abs(img_score) >= _IMAGE_STRONG and not fork[0]
     head = c[h].copy()
     if snout:
         pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
