@@ -1219,19 +1219,21 @@ def _snout(
     return i, hit
 
 
-def _end_points(poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray, from_head: bool) -> np.ndarray:
-    """Sample points of one end of the body for :func:`~.tailtrace.end_contrast`: the axis
-    over ``_END_ZONE``×L from that end, and beside it at ±1/3 of the body's half-width."""
+def _end_points(poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points of the two ends of the body for :func:`~.tailtrace.end_contrast`:
+    the axis over ``_END_ZONE``×L from each end, and beside it at ±1/3 of the body's
+    half-width. Returns (points at the start of ``poly``, points at its end)."""
     length = float(cum[-1])
     f = np.linspace(_END_ZONE[0], _END_ZONE[1], 8)
-    w = f * length if from_head else (1.0 - f) * length
+    ff = np.concatenate([f, 1.0 - f])
+    w = ff * length
     pts = _at_lengths(poly, cum, w)
-    nxt = _at_lengths(poly, cum, np.clip(w + 1.0, 0.0, length))
-    tang = nxt - pts
+    tang = _at_lengths(poly, cum, np.minimum(w + 1.0, length)) - pts
     tang /= np.maximum(np.hypot(tang[:, 0], tang[:, 1]), 1e-9)[:, None]
-    nrm = np.c_[-tang[:, 1], tang[:, 0]]
-    hw = 0.5 * np.interp(f if from_head else 1.0 - f, frac, width) / 3.0
-    return np.vstack([pts, pts + hw[:, None] * nrm, pts - hw[:, None] * nrm])
+    off = (np.interp(ff, frac, width) / 6.0)[:, None] * np.c_[-tang[:, 1], tang[:, 0]]
+    both = (pts, pts + off, pts - off)
+    return np.vstack([b[:8] for b in both]), np.vstack([b[8:] for b in both])
+
 
 def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
     """Position of the first ``a`` beyond ``limit`` (above it for ``sign`` > 0, below for
@@ -1416,8 +1418,8 @@ def extract_features(
         inside = _at_lengths(poly, cum, np.linspace(0.2, 0.6, 9) * length)
         crop = grey_crop(gray, c, max(4.0, 0.1 * length), inside, trace=False)
         if crop is not None:
-            ca = end_contrast(crop, _end_points(poly, cum, width, frac, True))
-            cb = end_contrast(crop, _end_points(poly, cum, width, frac, False))
+            pts_a, pts_b = _end_points(poly, cum, width, frac)
+            ca, cb = end_contrast(crop, pts_a), end_contrast(crop, pts_b)
             top = max(ca, cb)
             img_score = (ca - cb) / top if top > 0.0 else 0.0
     near = 0  # +1: end a is clearly nearer the previous head, -1: end b

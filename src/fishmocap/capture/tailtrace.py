@@ -103,16 +103,15 @@ def grey_crop(
     x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
-    img = gray[y0:y1, x0:x1].astype(np.float32)
     if trace:
-        img = cv2.GaussianBlur(img, (0, 0), _BLUR_SIGMA)
-    border = np.concatenate([img[0], img[-1], img[1:-1, 0], img[1:-1, -1]])
-    bg = float(np.median(border))
-    vals = _sample_many(img, np.ascontiguousarray(inside - (x0, y0), dtype=np.float64))
-    vals = vals[np.isfinite(vals)]
-    if vals.size == 0:
+        img = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), _BLUR_SIGMA)
+    else:
+        img = np.ascontiguousarray(gray[y0:y1, x0:x1])  # sampled as it is (uint8)
+    bg = _border_median(img)
+    inner = _finite_median(_sample_many(img, np.ascontiguousarray(inside - (x0, y0), dtype=np.float64)))
+    if inner != inner:
         return None
-    d = bg - float(np.median(vals))
+    d = bg - inner
     if polarity is None:
         if abs(d) < _ABS_MIN:
             return None
@@ -137,6 +136,36 @@ def _sample(img: np.ndarray, x: float, y: float) -> float:  # pragma: no cover -
     a = img[iy, ix] * (1.0 - fx) + img[iy, ix + 1] * fx
     b = img[iy + 1, ix] * (1.0 - fx) + img[iy + 1, ix + 1] * fx
     return a * (1.0 - fy) + b * fy
+
+
+@numba.njit(**_JIT)
+def _border_median(img: np.ndarray) -> float:  # pragma: no cover - compiled
+    """Median grey level of the image's outermost rows and columns."""
+    h, w = img.shape
+    v = np.empty(2 * (h + w) - 4)
+    n = 0
+    for x in range(w):
+        v[n] = img[0, x]
+        v[n + 1] = img[h - 1, x]
+        n += 2
+    for y in range(1, h - 1):
+        v[n] = img[y, 0]
+        v[n + 1] = img[y, w - 1]
+        n += 2
+    return float(np.median(v[:n]))
+
+
+@numba.njit(**_JIT)
+def _finite_median(a: np.ndarray) -> float:  # pragma: no cover - compiled
+    v = np.empty(a.shape[0])
+    n = 0
+    for i in range(a.shape[0]):
+        if a[i] == a[i]:
+            v[n] = a[i]
+            n += 1
+    if n == 0:
+        return np.nan
+    return float(np.median(v[:n]))
 
 
 @numba.njit(**_JIT)
@@ -180,13 +209,13 @@ def _border_noise(img: np.ndarray, pol: float, side: float) -> float:  # pragma:
     vals = np.empty(2 * (h + w))
     n = 0
     m = int(side) + 2
-    for x in range(m, w - m - _AHEAD, 2):
+    for x in range(m, w - m - _AHEAD, 3):
         for y in (m, h - 1 - m):
             v = _ridge_ahead(img, float(x), float(y), 1.0, 0.0, side, pol)
             if v == v:
                 vals[n] = v
                 n += 1
-    for y in range(m, h - m - _AHEAD, 2):
+    for y in range(m, h - m - _AHEAD, 3):
         for x in (m, w - 1 - m):
             v = _ridge_ahead(img, float(x), float(y), 0.0, 1.0, side, pol)
             if v == v:
