@@ -91,10 +91,10 @@ def test_trout_rear_junctions_on_the_pectoral_fin_base(shared_data: Path) -> Non
     for i, p in poses.items():
         if p is None:
             continue
-        bl = float(np.hypot(*(p.head - p.tail)))
-        along = lambda q: float((q - p.head) @ (p.tail - p.head)) / bl**2  # noqa: E731
+        ht = p.tail - p.head
         for fin, jun in (("l_fin", "jun_bl"), ("r_fin", "jun_br")):
-            a_fin, a_jun = along(getattr(p, fin)), along(getattr(p, jun))
+            # fraction of the way from head to tail
+            a_fin, a_jun = (float((getattr(p, n) - p.head) @ ht) / float(ht @ ht) for n in (fin, jun))
             if a_jun > 0.5 or a_jun - a_fin > 0.3:
                 bad.append((i, jun, round(a_fin, 2), round(a_jun, 2)))
     assert not bad, bad

@@ -93,7 +93,9 @@ def _err(p: np.ndarray, q: np.ndarray, bl: float) -> float:
 def test_faint_tail_is_followed_to_its_tip(bl, dark, faint):
     head_err, tail_err = [], []
     for k, turn in enumerate((0.0, 0.0, 1.5, 1.5)):
-        gray, contour, snout, tip = draw_larva(bl=bl, turn=turn, dark=dark, faint=faint, seed=k, angle=0.3 + k)
+        gray, contour, snout, tip = draw_larva(
+            bl=bl, turn=turn, dark=dark, faint=faint, seed=k, angle=0.3 + k
+        )
         p = extract_features(contour, image=gray)
         # without the grey image the tail stops where the silhouette does, a third short
         short = extract_features(contour)
@@ -143,7 +145,9 @@ def test_c_bend_without_the_image_keeps_the_head_by_continuity():
     turns = np.linspace(0.0, 4.25, 14)
     prev_m = prev_h = None
     for i, turn in enumerate(turns):
-        _, contour, snout, tip = draw_larva(bl=bl, turn=float(turn), angle=0.3 - 0.5 * turn, seed=i, faint=80.0)
+        _, contour, snout, tip = draw_larva(
+            bl=bl, turn=float(turn), angle=0.3 - 0.5 * turn, seed=i, faint=80.0
+        )
         p = extract_features(contour, prev_m_dir=prev_m, prev_head=prev_h)
         assert _err(p.head, snout, bl) < 0.1, (i, turn, p.head, snout)  # a swap: > 0.4
         prev_m, prev_h = p.m_dir, p.head

@@ -1141,9 +1141,10 @@ def _body_end(
     return best
 
 
-
 @numba.njit(**_JIT)
-def _ray_hit_k(c: np.ndarray, ox: float, oy: float, dx: float, dy: float) -> tuple[int, float, float]:  # pragma: no cover
+def _ray_hit_k(
+    c: np.ndarray, ox: float, oy: float, dx: float, dy: float
+) -> tuple[int, float, float]:  # pragma: no cover
     """The first crossing of the ray (ox, oy) + t (dx, dy), t > 0, with the closed outline
     ``c``: (index of the crossed edge's nearer vertex, x, y); index -1 when none."""
     k = c.shape[0]
@@ -1219,7 +1220,9 @@ def _snout(
     return i, hit
 
 
-def _end_points(poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _end_points(
+    poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Sample points of the two ends of the body for :func:`~.tailtrace.end_contrast`:
     the axis over ``_END_ZONE``×L from each end, and beside it at ±1/3 of the body's
     half-width. Returns (points at the start of ``poly``, points at its end)."""
@@ -1435,7 +1438,9 @@ def extract_features(
         a_is_head = img_score > 0.0
     elif near != 0:
         a_is_head = near > 0
-        if not curled and ((score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head)):
+        if not curled and (
+            (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head)
+        ):
             a_is_head = not a_is_head
     elif prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
         a_is_head = bool(heading @ prev > 0.0)

@@ -177,7 +177,9 @@ def _sample_many(img: np.ndarray, pts: np.ndarray) -> np.ndarray:  # pragma: no 
 
 
 @numba.njit(**_JIT)
-def _ridge(img: np.ndarray, x: float, y: float, nx: float, ny: float, side: float, pol: float) -> float:  # pragma: no cover
+def _ridge(
+    img: np.ndarray, x: float, y: float, nx: float, ny: float, side: float, pol: float
+) -> float:  # pragma: no cover
     """Ridge response at (x, y) across the unit normal (nx, ny): how far the centre is
     toward the fish's side of the *nearer* of its two sides, ``side`` px away (both sides
     must differ, so an edge between a shadow and the floor is no ridge)."""
@@ -231,7 +233,15 @@ def _border_noise(img: np.ndarray, pol: float, side: float) -> float:  # pragma:
 
 @numba.njit(**_JIT)
 def _trace_kernel(
-    img: np.ndarray, x: float, y: float, dx: float, dy: float, side: float, pol: float, thr: float, max_len: float
+    img: np.ndarray,
+    x: float,
+    y: float,
+    dx: float,
+    dy: float,
+    side: float,
+    pol: float,
+    thr: float,
+    max_len: float,
 ) -> np.ndarray:  # pragma: no cover - compiled
     n_max = int(max_len / _STEP) + 1
     out = np.empty((n_max, 2))
