@@ -1,6 +1,7 @@
 """Per-call time of extract_features (§IV A–D) for a few contour sizes, new vs before.
 
-Run: ``python benchmarks/bench_features.py [--batches 9] [--repeat 100]``. The contour is
+Run: ``python benchmarks/bench_features.py [--batches 9] [--repeat 100]``. The last
+table times the grey-frame cues (``image=``) on an analytic larva, contour only vs with it. The contour is
 an analytic bent fish with a forked tail and two pectoral fins (the test fish of
 tests/capture/test_features.py), sampled at different spacings. The paper reports 8.1 ms
 per frame for this step (C++).
@@ -28,6 +29,7 @@ sys.path.insert(0, str(HERE))
 import _efd_before  # noqa: E402
 import _features_before  # noqa: E402
 from test_features import make_fish  # noqa: E402
+from test_larva_features import draw_larva  # noqa: E402
 
 from fishmocap.capture.efd import efd_smooth  # noqa: E402
 from fishmocap.capture.features import extract_features  # noqa: E402
@@ -86,6 +88,21 @@ def main() -> None:
         print(
             f"{len(c):>7} {bm(t_old):>15} {bm(t_new):>13} {np.median(t_old) / np.median(t_new):>8.1f}x"
             f" {bm(e_old):>12} {bm(e_new):>11} {_same(c):>14.1e}"
+        )
+
+    # The grey-frame cues (image=: end contrast, faint-tail trace, snout) on the analytic
+    # larva of tests/capture/test_larva_features.py, contour only vs with its frame.
+    print("\nwith the grey frame (image=), analytic larva, ms: contour only / with image / added")
+    for bl in (56.0, 120.0):
+        gray, c, _, _ = draw_larva(bl=bl, turn=1.5, dark=bl > 100)
+        t_c, t_i = _batches(
+            [lambda c=c: extract_features(c), lambda c=c, g=gray: extract_features(c, image=g)],
+            args.repeat,
+            args.batches,
+        )
+        print(
+            f"  BL {bl:>5.0f} px, {len(c):>4} points: {np.median(t_c):.3f} / {np.median(t_i):.3f}"
+            f" / +{np.median(t_i) - np.median(t_c):.3f}"
         )
 
 
