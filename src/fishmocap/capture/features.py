@@ -1380,16 +1380,18 @@ def extract_features(
     if ph is not None:
         # Curled into a C, the far points can both lie on the tail's loop: when neither is
         # near the previous head, the tip nearest to it is the head's end (it kept the
-        # place of the previous head; a tail does not jump there in one frame), and of
-        # the two far points the one farther along the outline from it the tail's.
+        # place of the previous head; a tail does not jump there in one frame), and the
+        # tail's the tip half the perimeter round from it.
         near_lim = _PREV_HEAD_NEAR * 0.5 * total  # half the perimeter: about L
         if min(np.hypot(*(c[ia] - ph)), np.hypot(*(c[ib] - ph))) > near_lim:
             j = int(np.argmin(np.hypot(c[:, 0] - ph[0], c[:, 1] - ph[1])))
             j = _walk_end(c, s, total, j, reach)
             if np.hypot(*(c[j] - ph)) < near_lim:
-                arc = lambda e: min(abs(s[e] - s[j]), total - abs(s[e] - s[j]))  # noqa: E731
-                other = ia if arc(ia) >= arc(ib) else ib
-                if arc(other) > 0.25 * total:
+                # the tail tip of a thin body: half the perimeter round from the head
+                half = (s[j] + 0.5 * total) % total
+                other = _walk_end(c, s, total, int(np.argmin(np.abs(s - half))), reach)
+                arc = min(abs(s[other] - s[j]), total - abs(s[other] - s[j]))
+                if arc > 0.25 * total:
                     ia, ib = j, other
     poly, cum, width, frac, ok = _axis_kernel(smooth, ia, ib, c[ia], c[ib])
     if not ok:
