@@ -1547,7 +1547,8 @@ def extract_features(
         # found beyond _JUNCTION_REACH×L along the axis from the tip is sought again
         # within it (on a body whose fin hardly stands out, the deepest point under QR
         # is the caudal peduncle).
-        reach_j = _JUNCTION_REACH * length
+        # (pictures, fin_zone="body": a dorsal fin's base may be longer; left as it was)
+        reach_j = _JUNCTION_REACH * length if zone_frac is not None else np.inf
         a_q = along[qi]
         m_t = _first_beyond(along[path_t], a_q - reach_j, -1.0)
         m_b = _first_beyond(along[path_b], a_q + reach_j, 1.0)
