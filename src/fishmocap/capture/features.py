@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import FeatureError
 from ..motion import FishPose
 from .efd import _smooth_kernel
+from .tailtrace import end_contrast, grey_crop, trace_tail
 
 __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 
@@ -64,6 +65,19 @@ _END_TRIM = 0.1  # Eq. 1 midpoints within this×L of an end must approach it (no
 _AXIS_QUERY_POINTS = 64  # the axis is resampled to this many points for distance queries
 _ANGLE_TOL_PX = 0.75  # Fig. 4: angles within this many pixels (at the distance) are ties
 _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this×L deep
+_JUNCTION_REACH = 0.25  # Fig. 4: P→Q paths end this×L along the axis from the fin tip (its base)
+# §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
+_SNOUT_ARC = (0.1, 0.16)  # the snout: the midline of pairs this×T either side of the head ...
+_SNOUT_AXIS = (0.12, 0.3)  # ... or the medial axis over these fractions of L (from the head)
+_SNOUT_BAND = 0.08  # ... its front: the outline within this×L of that line, farthest along it
+_SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
+_SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
+_END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
+_IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
+_PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
+_PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
+_CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
+_TRACE_MIN_POINTS = 3  # a traced tail shorter than this many px is noise
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -746,7 +760,7 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
 
 
 @numba.njit(**_JIT)
-def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cover - compiled
+def _junction_k(c, q, px, py, path, inside, need, hull_depth, m):  # pragma: no cover - compiled
     """Fig. 4: ``path`` holds the contour indices from next to Q (fin tip, index ``q``)
     toward P (head or tail).
 
@@ -766,10 +780,13 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
     where the hull steps from the fin's edge onto the body — the same point the paper
     finds for a straight edge.
 
-    ``(px, py)`` is P. Returns the contour index of the junction.
+    ``(px, py)`` is P. Only the first ``m`` points of ``path`` (those near the fin's base,
+    see ``_JUNCTION_REACH``) can be the junction; R is sought along all of it.
+    Returns the contour index of the junction.
     """
     n = path.shape[0]
-    if n == 0:
+    m = min(m, n)
+    if n == 0 or m == 0:
         return q
     qx, qy = c[q, 0], c[q, 1]
     qpx, qpy = px - qx, py - qy
@@ -792,18 +809,18 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
         den = max(dist[r], 1e-12)
         jb = -1
         ob = 0.0
-        for i in range(r):
+        for i in range(min(r, m)):
             bx, by = c[path[i], 0] - qx, c[path[i], 1] - qy
             off = inside * (rrx * by - rry * bx) / den
             if jb < 0 or off > ob:
                 ob, jb = off, i
         if ob >= need:
             return path[jb]  # the paper's S
-    if hull_depth[path[r]] >= need:
+    if r < m and hull_depth[path[r]] >= need:
         return path[r]  # R in a notch of the outline: the fin base itself
     if hull_depth[q] < need:  # the hull's pockets along the path, from Q on
         prev = -1  # positions in [q, *path]
-        for b in range(n + 1):
+        for b in range(m + 1):
             fb = q if b == 0 else path[b - 1]
             if hull_depth[fb] != 0.0:
                 continue
@@ -824,6 +841,18 @@ def _junction_k(c, q, px, py, path, inside, need, hull_depth):  # pragma: no cov
                     ob, jb = off, fi
             if ob >= need:
                 return jb
+    if r >= m:  # R lies beyond the fin's base: the deepest point under QR before it
+        jb = m - 1
+        ob = -np.inf
+        if r > 0:
+            rrx, rry = c[path[r], 0] - qx, c[path[r], 1] - qy
+            den = max(dist[r], 1e-12)
+            for i in range(m):
+                bx, by = c[path[i], 0] - qx, c[path[i], 1] - qy
+                off = inside * (rrx * by - rry * bx) / den
+                if off > ob:
+                    ob, jb = off, i
+        return path[jb]
     return path[r]
 
 
@@ -1112,6 +1141,110 @@ def _body_end(
     return best
 
 
+@numba.njit(**_JIT)
+def _ray_hit_k(
+    c: np.ndarray, ox: float, oy: float, dx: float, dy: float
+) -> tuple[int, float, float]:  # pragma: no cover
+    """The first crossing of the ray (ox, oy) + t (dx, dy), t > 0, with the closed outline
+    ``c``: (index of the crossed edge's nearer vertex, x, y); index -1 when none."""
+    k = c.shape[0]
+    best_t = np.inf
+    bi = -1
+    bx = by = 0.0
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        ex, ey = c[j, 0] - c[i, 0], c[j, 1] - c[i, 1]
+        den = dx * ey - dy * ex
+        if den == 0.0:
+            continue
+        wx, wy = c[i, 0] - ox, c[i, 1] - oy
+        t = (wx * ey - wy * ex) / den
+        u = (wx * dy - wy * dx) / den
+        if t > 0.0 and 0.0 <= u <= 1.0 and t < best_t:
+            best_t = t
+            bx, by = ox + t * dx, oy + t * dy
+            bi = i if u <= 0.5 else j
+    return bi, bx, by
+
+
+def _snout(
+    c: np.ndarray,
+    s: np.ndarray,
+    total: float,
+    length: float,
+    h: int,
+    head: np.ndarray,
+    poly: np.ndarray | None = None,
+    cum: np.ndarray | None = None,
+) -> tuple[int, np.ndarray]:
+    """§IV B, where the paper is silent: the head on the snout at the midline.
+
+    The farthest point of a blunt head is one of its corners (it sits where the outline's
+    pixel steps put it, a few % of the body length off the midline). The midline near the
+    head is found from the outline's two sides: the midpoints of the pairs of points
+    ``_SNOUT_ARC`` of the perimeter either side of the head (Eq. 1 locally, which stays on
+    the midline of a symmetric head wherever on its cap the pairs start). The snout is
+    where the line through them leaves the outline.
+    Returns (the contour index nearest that point, the point); ``h`` and ``head`` when
+    they are on that line already (a pointed or evenly rounded snout) or the line finds
+    no crossing near them.
+    """
+    if poly is not None:
+        m1 = np.array(_at_len(poly, cum, _SNOUT_AXIS[0] * length))
+        m2 = np.array(_at_len(poly, cum, _SNOUT_AXIS[1] * length))
+    else:
+        m1 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[0] * total))
+        m2 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[1] * total))
+    d = m1 - m2
+    n = float(np.hypot(*d))
+    if not n > 0.0:
+        return h, head
+    d /= n
+    off = head - m1
+    if abs(float(off[0] * d[1] - off[1] * d[0])) < _SNOUT_OFF * length:
+        return h, head
+    # The front of the head along that line (of a larva's two eyes, the notch between
+    # them is no snout): the outline near the head projected onto it.
+    arc = np.abs(s - s[h])
+    arc = np.minimum(arc, total - arc)
+    rel = c - m1
+    along = rel @ d
+    side = np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0])
+    near = (arc <= _SNOUT_ARC[1] * total) & (side <= _SNOUT_BAND * length)
+    if not np.any(near):
+        return h, head
+    hit = m1 + float(along[near].max()) * d
+    if float(np.hypot(*(hit - head))) > _SNOUT_MOVE * length:
+        return h, head
+    i = int(np.argmin(np.hypot(c[:, 0] - hit[0], c[:, 1] - hit[1])))
+    return i, hit
+
+
+def _end_points(
+    poly: np.ndarray, cum: np.ndarray, width: np.ndarray, frac: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points of the two ends of the body for :func:`~.tailtrace.end_contrast`:
+    the axis over ``_END_ZONE``×L from each end, and beside it at ±1/3 of the body's
+    half-width. Returns (points at the start of ``poly``, points at its end)."""
+    length = float(cum[-1])
+    f = np.linspace(_END_ZONE[0], _END_ZONE[1], 8)
+    ff = np.concatenate([f, 1.0 - f])
+    w = ff * length
+    pts = _at_lengths(poly, cum, w)
+    tang = _at_lengths(poly, cum, np.minimum(w + 1.0, length)) - pts
+    tang /= np.maximum(np.hypot(tang[:, 0], tang[:, 1]), 1e-9)[:, None]
+    off = (np.interp(ff, frac, width) / 6.0)[:, None] * np.c_[-tang[:, 1], tang[:, 0]]
+    both = (pts, pts + off, pts - off)
+    return np.vstack([b[:8] for b in both]), np.vstack([b[8:] for b in both])
+
+
+def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
+    """Position of the first ``a`` beyond ``limit`` (above it for ``sign`` > 0, below for
+    < 0), or ``len(a)``."""
+    over = np.flatnonzero(sign * (a - limit) > 0.0)
+    return int(over[0]) if over.size else len(a)
+
+
 # ----------------------------------------------------------------------------- public
 def extract_features(
     contour: np.ndarray,
@@ -1122,6 +1255,8 @@ def extract_features(
     prev_m_dir: np.ndarray | None = None,
     fin_zone: tuple[float, float] | str = _FIN_ZONE,
     body_end: bool = True,
+    image: np.ndarray | None = None,
+    prev_head: np.ndarray | None = None,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -1149,6 +1284,17 @@ def extract_features(
         the snout on a sharply bent body) gives way to a thicker tip near it
         (:func:`_body_end`). Off for side-view pictures: there a big dorsal fin has the
         thick cap and an open mouth makes the snout look thin (the bundled cartoon fish).
+    image : (H, W) uint8, optional
+        The grey frame the contour was found in (same pixels). It adds two cues the
+        outline cannot give (:mod:`~fishmocap.capture.tailtrace`): which end stands out
+        more from the background (a larva's head, eyes and all, against its faint tail:
+        decides head vs tail when clear, whatever the body's curl), and the faint tail
+        beyond the silhouette, followed as a ridge of the grey image to its tip (the
+        tail point and the medial axis then run on to it; an unforked tail only).
+    prev_head : (2,) float, optional
+        The previous frame's head. An end clearly nearer to it is the head (continuity of
+        position, which holds through a C-bend where ``m_dir`` turns over), unless the
+        grey image says otherwise.
 
     Returns
     -------
@@ -1195,6 +1341,19 @@ def extract_features(
         prev = np.asarray(prev_m_dir, dtype=np.float64).reshape(-1)
         if prev.shape != (2,) or not np.all(np.isfinite(prev)) or not np.hypot(*prev) > 0.0:
             raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
+    ph: np.ndarray | None = None
+    if prev_head is not None:
+        ph = np.asarray(prev_head, dtype=np.float64).reshape(-1)
+        if ph.shape != (2,) or not np.all(np.isfinite(ph)):
+            raise ValueError(f"prev_head: expected a finite (2,) point, got {prev_head!r}")
+    gray: np.ndarray | None = None
+    if image is not None:
+        gray = np.asarray(image)
+        if gray.ndim != 2 or gray.dtype != np.uint8:
+            raise ValueError(
+                f"image: expected an (H, W) uint8 grey image, got {getattr(image, 'shape', '?')} "
+                f"{getattr(image, 'dtype', type(image).__name__)}"
+            )
 
     smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
@@ -1218,6 +1377,22 @@ def extract_features(
         )
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
+    if ph is not None:
+        # Curled into a C, the far points can both lie on the tail's loop: when neither is
+        # near the previous head, the tip nearest to it is the head's end (it kept the
+        # place of the previous head; a tail does not jump there in one frame), and the
+        # tail's the tip half the perimeter round from it.
+        near_lim = _PREV_HEAD_NEAR * 0.5 * total  # half the perimeter: about L
+        if min(np.hypot(*(c[ia] - ph)), np.hypot(*(c[ib] - ph))) > near_lim:
+            j = int(np.argmin(np.hypot(c[:, 0] - ph[0], c[:, 1] - ph[1])))
+            j = _walk_end(c, s, total, j, reach)
+            if np.hypot(*(c[j] - ph)) < near_lim:
+                # the tail tip of a thin body: half the perimeter round from the head
+                half = (s[j] + 0.5 * total) % total
+                other = _walk_end(c, s, total, int(np.argmin(np.abs(s - half))), reach)
+                arc = min(abs(s[other] - s[j]), total - abs(s[other] - s[j]))
+                if arc > 0.25 * total:
+                    ia, ib = j, other
     poly, cum, width, frac, ok = _axis_kernel(smooth, ia, ib, c[ia], c[ib])
     if not ok:
         raise FeatureError("contour: head and tail coincide")
@@ -1240,8 +1415,36 @@ def extract_features(
     elif axial_b and not axial_a:
         score += _FORK_WEIGHT
     heading = _unit(out_a - out_b)  # toward end a, if a is the head
+    # The grey image: which end stands out more from the background (a larva's head
+    # against its faint tail); the previous head: which end it is nearer to.
+    crop = None
+    img_score = 0.0
+    if gray is not None:
+        inside = _at_lengths(poly, cum, np.linspace(0.2, 0.6, 9) * length)
+        crop = grey_crop(gray, c, max(4.0, 0.1 * length), inside, trace=False)
+        if crop is not None:
+            pts_a, pts_b = _end_points(poly, cum, width, frac)
+            ca, cb = end_contrast(crop, pts_a), end_contrast(crop, pts_b)
+            top = max(ca, cb)
+            img_score = (ca - cb) / top if top > 0.0 else 0.0
+    near = 0  # +1: end a is clearly nearer the previous head, -1: end b
+    if ph is not None:
+        da, db = float(np.hypot(*(c[ia] - ph))), float(np.hypot(*(c[ib] - ph)))
+        if da < _PREV_HEAD_RATIO * db and da < _PREV_HEAD_NEAR * length:
+            near = 1
+        elif db < _PREV_HEAD_RATIO * da and db < _PREV_HEAD_NEAR * length:
+            near = -1
+    curled = chord < _CURLED * length
     a_is_head: bool
-    if prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
+    if abs(img_score) >= _IMAGE_STRONG:
+        a_is_head = img_score > 0.0
+    elif near != 0:
+        a_is_head = near > 0
+        if not curled and (
+            (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head)
+        ):
+            a_is_head = not a_is_head
+    elif prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
         a_is_head = bool(heading @ prev > 0.0)
         if (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head):
             a_is_head = not a_is_head
@@ -1253,7 +1456,16 @@ def extract_features(
         h, t, fork = ia, ib, fork_b
     else:
         h, t, fork, heading = ib, ia, fork_a, -heading
+    # A larva-like head (far darker or brighter than the tail, in the grey image, and no
+    # caudal fork): the head on the snout at the midline, not on a corner of the blunt
+    # head.
+    # (A forked caudal fin marks a fish whose head tapers: the synthetic fish's far point
+    # is nearer its snout than the trunk's line, bent by the pectoral fins, gives.)
+    snout = abs(img_score) >= _IMAGE_STRONG and not fork[0]
     head = c[h].copy()
+    if snout:
+        pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
+        h, head = _snout(c, s, total, length, h, head, pa, ca)
     if fork[0]:  # §IV B: tail = midpoint of the two caudal tips
         tail = 0.5 * (c[fork[1]] + c[fork[2]])
         t = fork[3]  # the contour splits at the notch between the tips
@@ -1269,10 +1481,32 @@ def extract_features(
         m_dir = v if vh >= 0.0 else -v
 
     # §IV C: Eq. 1 on the smooth contour split at head and tail.
-    poly, cum, _, _, ok = _axis_kernel(smooth, h, t, head, tail)
+    poly, cum, width, _, ok = _axis_kernel(smooth, h, t, head, tail)
     if not ok:
         raise FeatureError("contour: head and tail coincide")
+    # Split at the snout, the axis near the head is the body's: the snout once more.
+    h2, head2 = _snout(c, s, total, length, h, head, poly, cum) if snout else (h, head)
+    if h2 != h:
+        poly2, cum2, width2, _, ok = _axis_kernel(smooth, h2, t, head2, tail)
+        if ok:
+            h, head, poly, cum, width = h2, head2, poly2, cum2, width2
     length = float(cum[-1])
+    if crop is not None and not fork[0]:
+        # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
+        back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
+        half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
+        # the crop where the trace can go: ahead of the tail end, bending by up to ~45°
+        out_dir = _unit(tail - back_pt)
+        reach_t = 0.8 * length
+        ahead = np.array([tail, tail + reach_t * out_dir])
+        tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=crop.polarity)
+        if tcrop is not None:
+            more = trace_tail(tcrop, tail, out_dir, axis_length=length, half_width=half)
+            if len(more) >= _TRACE_MIN_POINTS:
+                tail = more[-1].copy()
+                poly = np.vstack([poly, more])
+                cum = _cumlen_k(poly)
+                length = float(cum[-1])
     s_c = float(_project_kernel(bary[None, :], poly, cum)[2][0])
     if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")
@@ -1309,8 +1543,21 @@ def extract_features(
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
         out[f"{name}_fin"] = c[qi].copy()
         path_t, path_b = side[:j][::-1].copy(), side[j + 1 :]
-        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth)
-        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth)
+        # Fig. 4 means the junctions at the fin's base: R is the paper's, but a junction
+        # found beyond _JUNCTION_REACH×L along the axis from the tip is sought again
+        # within it (on a body whose fin hardly stands out, the deepest point under QR
+        # is the caudal peduncle).
+        # (pictures, fin_zone="body": a dorsal fin's base may be longer; left as it was)
+        reach_j = _JUNCTION_REACH * length if zone_frac is not None else np.inf
+        a_q = along[qi]
+        m_t = _first_beyond(along[path_t], a_q - reach_j, -1.0)
+        m_b = _first_beyond(along[path_b], a_q + reach_j, 1.0)
+        jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth, len(path_t))
+        if along[jt] < a_q - reach_j:
+            jt = _junction_k(c, qi, head[0], head[1], path_t, -toward_tail, notch, hull_depth, m_t)
+        jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth, len(path_b))
+        if along[jb] > a_q + reach_j:
+            jb = _junction_k(c, qi, tail[0], tail[1], path_b, toward_tail, notch, hull_depth, m_b)
         out[f"jun_t{name}"] = c[jt].copy()
         out[f"jun_b{name}"] = c[jb].copy()
 
