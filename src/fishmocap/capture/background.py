@@ -170,6 +170,7 @@ class BackgroundModel(ABC):
         """Initialise the model from one or more grey ``(H, W) uint8`` frames (their median)."""
         med = median_image(frames)
         self._shape = (int(med.shape[0]), int(med.shape[1]))
+        self._reference = med
         self._seed(med, [np.ascontiguousarray(f) for f in frames])
 
     def apply(self, gray: np.ndarray, *, freeze: np.ndarray | None = None) -> np.ndarray:
@@ -196,6 +197,13 @@ class BackgroundModel(ABC):
     @abstractmethod
     def background_image(self) -> np.ndarray:
         """The current background estimate, (H, W) uint8."""
+
+    def reference(self) -> np.ndarray:
+        """The grey levels a fish is told apart from, (H, W) uint8, no copy (read only):
+        the seed's median; the median method's live estimate. Cheap, for every frame."""
+        if self._shape is None:
+            raise BackgroundError(f"{self.name}: the model is not seeded yet")
+        return self._reference
 
 
 # --------------------------------------------------------------------------- ViBe [23]
@@ -425,6 +433,11 @@ class MedianBackground(BackgroundModel):
         if self._bg is None:
             raise BackgroundError("median: the model is not seeded yet")
         return self._bg.copy()
+
+    def reference(self) -> np.ndarray:
+        if self._bg is None:
+            raise BackgroundError("median: the model is not seeded yet")
+        return self._bg
 
 
 # -------------------------------------------------------------------- OpenCV methods

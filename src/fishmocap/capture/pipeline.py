@@ -213,6 +213,32 @@ class Segmented:
     epoch: int
 
 
+#: A background pixel is *unsure* where more than this fraction of the seed frames differ
+#: from their median by more than :data:`UNSURE_LEVELS` grey levels (a fish resting there
+#: in a third or more of them).
+UNSURE_FRACTION = 0.25
+UNSURE_LEVELS = 25
+
+
+def unsure_background(frames: list[np.ndarray], median: np.ndarray) -> np.ndarray | None:
+    """Where the seed frames disagree with their median, ``(H, W) uint8`` {0, 255} (None
+    for fewer than 3 frames: nothing known, see below).
+
+    A floor, dark patches included, is the same in every seed frame; where a fish rested
+    while they were taken the median may hold the fish (a ghost) and the frames disagree.
+    There "differs from the background" means nothing, and the tracker lets Otsu's class
+    decide alone (:func:`~fishmocap.capture.segment.segment_tracked`'s ``unsure``).
+    """
+    if len(frames) < 3:
+        return np.full(median.shape, 255, np.uint8)
+    count = np.zeros(median.shape, np.uint8)
+    for f in frames:
+        count += cv2.absdiff(f, median) > UNSURE_LEVELS
+    out = (count > UNSURE_FRACTION * len(frames)).view(np.uint8) * np.uint8(255)
+    # A little margin: the frames' disagreement ends where a ghost's penumbra fades.
+    return cv2.dilate(out, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+
+
 def _to_gray(image: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
     if image.ndim == 2:
         g = image
@@ -266,8 +292,12 @@ class CaptureSession:
         self._live = not seed_frames
         self._buffer: list[np.ndarray] = []
         self._bg_rgb: np.ndarray | None = None  # the background's colour (colour input)
+        self._unsure: np.ndarray | None = None
         if seed_frames:
-            self._bg.seed([self._gray(f) for f in seed_frames])
+            grey_seed = [self._gray(f) for f in seed_frames]
+            self._bg.seed(grey_seed)
+            self._unsure = unsure_background(grey_seed, self._bg.reference())
+            del grey_seed
             if params.colour:
                 self._bg_rgb = self._colour_background(seed_frames)
         self._tracker = self._new_tracker(params.select)
@@ -392,10 +422,19 @@ class CaptureSession:
         else:
             x0, y0, x1, y1 = roi
             fg[y0:y1, x0:x1] = open_mask(fg[y0:y1, x0:x1], radius=self.params.opening)
+        ref = self._bg.reference()
         if self._bg_rgb is not None and prepared.rgb is not None:
-            tr = self._tracker.update(gray, fg, index, rgb=prepared.rgb, rgb_background=self._bg_rgb)
+            tr = self._tracker.update(
+                gray,
+                fg,
+                index,
+                rgb=prepared.rgb,
+                rgb_background=self._bg_rgb,
+                reference=ref,
+                unsure=self._unsure,
+            )
         else:
-            tr = self._tracker.update(gray, fg, index)
+            tr = self._tracker.update(gray, fg, index, reference=ref, unsure=self._unsure)
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
         contour = None
         if tr.mask is not None:
@@ -477,10 +516,12 @@ class CaptureSession:
         n = self._n
         if n == 0:
             self._bg.seed([gray])
+            self._unsure = np.full(gray.shape, 255, np.uint8)  # one frame: nothing known
         if n < LIVE_RESEED_AT[-1]:
             self._buffer.append(gray)
         if n in LIVE_RESEED_AT:
             self._bg.seed(self._buffer)
+            self._unsure = unsure_background(self._buffer, self._bg.reference())
         if n >= LIVE_RESEED_AT[-1]:
             self._buffer.clear()
             self._live = False

@@ -28,6 +28,7 @@ __all__ = [
     "COLOUR_SHADOW",
     "Component",
     "colour_classes",
+    "differs_from_background",
     "SegmentError",
     "estimate_polarity",
     "fill_holes",
@@ -241,6 +242,8 @@ def _colour_classes(
     shadow_ratio: float,
     chroma: float,
     min_change: float,
+    unsure: np.ndarray,
+    use_unsure: bool,
     out: np.ndarray,
 ) -> None:
     h, w = out.shape
@@ -253,7 +256,8 @@ def _colour_classes(
             a = (r * br + g * bgg + b * bb) / nb  # brightness distortion
             dr, dg, db = r - a * br, g - a * bgg, b - a * bb
             cd = (dr * dr + dg * dg + db * db) / nb  # squared chromaticity distortion
-            if a < shadow_ratio or (cd > c2 and a < 1.0 - min_change):
+            sure = not (use_unsure and unsure[y, x] != 0)
+            if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
                 out[y, x] = 2
             elif a < 1.0 - min_change:
                 out[y, x] = 1
@@ -268,6 +272,7 @@ def colour_classes(
     shadow_ratio: float = 0.62,
     chroma: float = 0.04,
     min_change: float = 0.05,
+    unsure: np.ndarray | None = None,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Object / shadow / background per pixel from colour (Horprasert et al. 1999).
@@ -279,11 +284,12 @@ def colour_classes(
 
     * **shadow** where it is darker by more than ``min_change`` but not below
       ``shadow_ratio`` of the background and keeps its colour (distortion ≤ ``chroma``);
-    * **object** where it is darker than any shadow (``a < shadow_ratio``) or darker with
-      another colour (translucent fins over the floor);
-    * **background** otherwise (brighter pixels too: this serves dark fish, the ones whose
-      shadow touches them in the darker Otsu class; a ghost, where the background still
-      holds the fish and the frame shows the floor, is brighter).
+    * **object** where it is darker than any shadow (``a < shadow_ratio``) or of another
+      colour, whatever its brightness (translucent fins over the floor; an orange fish
+      over a grey floor's dark patches, brighter than them);
+    * **background** otherwise (brighter pixels of the floor's colour too, and brighter
+      ones of another colour where ``unsure`` is non-zero: there the background may hold
+      a resting fish, and the floor seen again is brighter and of another colour).
 
     Parameters
     ----------
@@ -302,8 +308,55 @@ def colour_classes(
         )
     if out is None:
         out = np.empty(rgb.shape[:2], np.uint8)
-    _colour_classes(rgb, background, float(shadow_ratio), float(chroma), float(min_change), out)
+    uns = unsure if unsure is not None else np.zeros((1, 1), np.uint8)
+    _colour_classes(
+        rgb, background, float(shadow_ratio), float(chroma), float(min_change), uns, unsure is not None, out
+    )
     return out
+
+
+#: Defaults of :func:`differs_from_background`: grey levels (grey input), chromaticity
+#: distortion and brightness ratio (colour input). Above sensor noise, a ±3 % flicker and
+#: H.264's chroma noise; far below any fish's difference from the floor under it.
+DIFFER_GREY = 12.0
+DIFFER_CHROMA = 0.04
+DIFFER_BRIGHTNESS = 0.08
+
+
+def differs_from_background(
+    gray: np.ndarray,
+    reference: np.ndarray | None,
+    rgb: np.ndarray | None = None,
+    rgb_background: np.ndarray | None = None,
+    *,
+    grey: float = DIFFER_GREY,
+    chroma: float = DIFFER_CHROMA,
+    brightness: float = DIFFER_BRIGHTNESS,
+) -> np.ndarray:
+    """Pixels that differ from the background model: the only ones that may join a fish.
+
+    With colour (``rgb`` and ``rgb_background``), a pixel differs when its chromaticity
+    distortion ``|I - aB| / |B|`` exceeds ``chroma`` or its brightness distortion
+    ``a = I·B / B·B`` leaves ``1 ± brightness`` (Horprasert et al. 1999, as
+    :func:`colour_classes`): an orange fish over grey gravel differs everywhere, a dark
+    patch of the floor, which the background holds too, nowhere, whatever their grey
+    levels. Grey input: ``|gray - reference| > grey``. Neither given: every pixel.
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    if rgb is not None and rgb_background is not None:
+        i = rgb[..., :3].astype(np.float32)
+        b = rgb_background[..., :3].astype(np.float32)
+        nb = (b * b).sum(axis=2) + np.float32(1.0)
+        a = (i * b).sum(axis=2) / nb
+        d = i - a[..., None] * b
+        cd = (d * d).sum(axis=2) / nb
+        return (cd > chroma * chroma) | (a < 1.0 - brightness) | (a > 1.0 + brightness)
+    if reference is not None:
+        return cv2.absdiff(gray, reference) > grey
+    return np.ones(gray.shape, bool)
 
 
 def _object_side(gray: np.ndarray, t: int, polarity: Polarity) -> np.ndarray:
@@ -330,6 +383,7 @@ def segment_object(
     shadow_eta: float = 0.85,
     classes: np.ndarray | None = None,
     background: np.ndarray | None = None,
+    differs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Otsu segmentation [26] of the object around ``seed`` (shadow removed, holes filled).
 
@@ -347,7 +401,10 @@ def segment_object(
        (separability ≥ ``shadow_eta``, the lighter part ≥ 20 % of the object and lying at
        least a third of the way from the fish's grey level to the background's) the lighter
        part is dropped. ``shadow=True`` always drops it, ``False`` never.
-    3. The largest component, holes filled.
+    3. The largest component, holes filled; with ``differs``, cut to the pixels that
+       differ from the background model (:func:`differs_from_background`) and its
+       largest component again: whatever Otsu's grey split grows into (a floor's dark
+       patch as dark as the fish), only what the background does not hold is the fish.
 
     Parameters
     ----------
@@ -447,6 +504,12 @@ def segment_object(
     if big is None:
         return out, contrast
     m = fill_holes(big.view(np.uint8))
+    if differs is not None:
+        m[~differs[y0:y1, x0:x1]] = 0
+        big = largest_component(m)
+        if big is None:
+            return out, contrast
+        m = big.view(np.uint8) * np.uint8(255)
     out[y0:y1, x0:x1] = m
     return out, contrast
 
@@ -524,7 +587,7 @@ def _blob_kernel(fg, gate, min_area, blob, qy, qx):
 
 
 @njit(cache=True, nogil=True)
-def _cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change):
+def _cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change, sure=True):
     # As _colour_classes (Horprasert et al. 1999), one pixel. Scalars only: array
     # arguments would cost reference counting on every call.
     r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
@@ -533,11 +596,28 @@ def _cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change):
     a = (r * br + g * bgg + b * bb) / nb
     dr, dg, db = r - a * br, g - a * bgg, b - a * bb
     cd = (dr * dr + dg * dg + db * db) / nb
-    if a < shadow_ratio or (cd > c2 and a < 1.0 - min_change):
+    if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
         return np.uint8(2)
     if a < 1.0 - min_change:
         return np.uint8(1)
     return np.uint8(0)
+
+
+@njit(cache=True, nogil=True)
+def _dif_val(gv, rv, use_ref, use_rgb, r8, g8, b8, br8, bg8, bb8, d_lo, dc2, m_lo):
+    # differs_from_background at one pixel (scalars only, as _cls_val).
+    if use_rgb:
+        r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
+        br, bgn, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
+        nb = br * br + bgn * bgn + bb * bb + np.float32(1.0)
+        a = (r * br + g * bgn + b * bb) / nb
+        dr, dg, db = r - a * br, g - a * bgn, b - a * bb
+        cd = (dr * dr + dg * dg + db * db) / nb
+        return cd > dc2 or a < 1.0 - m_lo or a > 1.0 + m_lo
+    if use_ref:
+        v = np.int32(gv) - np.int32(rv)
+        return (v if v >= 0 else -v) > d_lo
+    return True
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -629,6 +709,12 @@ def _tracked_kernel(
     rgb,
     bgc,
     bgg,
+    ref,
+    use_ref,
+    unsure,
+    d_lo,
+    dc2,
+    m_lo,
     colour_allowed,
     shadow_ratio,
     c2,
@@ -652,6 +738,7 @@ def _tracked_kernel(
     dys = np.array((-1, -1, -1, 0, 0, 1, 1, 1), np.int64)
     dxs = np.array((-1, 0, 1, -1, 1, -1, 0, 1), np.int64)
     cls = np.full((h, w), 255, np.uint8)
+    dif = np.full((h, w), 255, np.uint8)  # differs from the background (255: not yet known)
     # Blob pixels of the floor's (shadow) colour: the merge test leaves them out.
     if use_cls and dark:
         ns = 0
@@ -670,6 +757,7 @@ def _tracked_kernel(
                             shadow_ratio,
                             c2,
                             min_change,
+                            unsure[y, x] == 0,
                         )
                         cls[y, x] = c
                     if c == 1:
@@ -773,6 +861,7 @@ def _tracked_kernel(
                     shadow_ratio,
                     c2,
                     min_change,
+                    unsure[y, x] == 0,
                 )
                 cls[y, x] = c
             if c == 1 and bgg[y, x] > t:
@@ -802,6 +891,7 @@ def _tracked_kernel(
                         shadow_ratio,
                         c2,
                         min_change,
+                        unsure[y, x] == 0,
                     )
                     cls[y, x] = c
                 if c == 1 and bgg[y, x] > t:
@@ -849,6 +939,7 @@ def _tracked_kernel(
                                 shadow_ratio,
                                 c2,
                                 min_change,
+                                unsure[yy, xx] == 0,
                             )
                             cls[yy, xx] = c
                         ok = c == 2
@@ -948,9 +1039,36 @@ def _tracked_kernel(
                         shadow_ratio,
                         c2,
                         min_change,
+                        unsure[y, x] == 0,
                     )
                     cls[y, x] = c
                 ok = c == 2
+            if ok:
+                # Only what the background model does not hold (a floor patch as dark as
+                # the fish does not differ from it, whatever Otsu's split said).
+                d = dif[y, x]
+                if d == 255:
+                    d = np.uint8(
+                        _dif_val(
+                            g[y, x],
+                            ref[y, x] if use_ref else 0,
+                            use_ref,
+                            use_cls,
+                            rgb[y, x, 0] if use_cls else 0,
+                            rgb[y, x, 1] if use_cls else 0,
+                            rgb[y, x, 2] if use_cls else 0,
+                            bgc[y, x, 0] if use_cls else 0,
+                            bgc[y, x, 1] if use_cls else 0,
+                            bgc[y, x, 2] if use_cls else 0,
+                            d_lo,
+                            dc2,
+                            m_lo,
+                        )
+                    )
+                    dif[y, x] = d
+                # Where the seed frames disagreed (a fish resting there while they were
+                # taken: the background holds it) the Otsu class decides, as before.
+                ok = d != 0 or unsure[y, x] != 0
             out[y, x] = 255 if ok else 0
             lab[y, x] = 4 if ok else 0
     best_start, best_len = 0, 0
@@ -1012,9 +1130,26 @@ def _tracked_kernel(
                         shadow_ratio,
                         c2,
                         min_change,
+                        unsure[yy, xx] == 0,
                     )
                     cls[yy, xx] = c
                 if c == 0:
+                    continue
+                if unsure[yy, xx] == 0 and not _dif_val(
+                    g[yy, xx],
+                    ref[yy, xx] if use_ref else 0,
+                    use_ref,
+                    use_cls,
+                    rgb[yy, xx, 0] if use_cls else 0,
+                    rgb[yy, xx, 1] if use_cls else 0,
+                    rgb[yy, xx, 2] if use_cls else 0,
+                    bgc[yy, xx, 0] if use_cls else 0,
+                    bgc[yy, xx, 1] if use_cls else 0,
+                    bgc[yy, xx, 2] if use_cls else 0,
+                    d_lo,
+                    dc2,
+                    m_lo,
+                ):
                     continue
                 s = 0
                 if r <= yy < h - r and r <= xx < w - r:
@@ -1071,6 +1206,9 @@ def segment_tracked(
     rgb: np.ndarray | None = None,
     rgb_background: np.ndarray | None = None,
     background: np.ndarray | None = None,
+    reference: np.ndarray | None = None,
+    unsure: np.ndarray | None = None,
+    differ: tuple[float, float, float] = (DIFFER_GREY, DIFFER_CHROMA, DIFFER_BRIGHTNESS),
     colour_allowed: bool = True,
     hysteresis: tuple[float, int] = (6.0, 7),
     shadow_ratio: float = 0.62,
@@ -1085,7 +1223,12 @@ def segment_tracked(
     one pixel, ``still``, and with ``colour_allowed`` object-coloured pixels), its largest
     component, then (colour, ``colour_allowed``) the hysteresis: pixels darker than the
     background's colour and by ``hysteresis[0]`` grey levels than the mean of their
-    ``hysteresis[1]`` square, connected to the fish, join it.
+    ``hysteresis[1]`` square, connected to the fish, join it. Every pixel of the result
+    differs from the background model (:func:`differs_from_background` with the
+    thresholds ``differ`` = (grey, chroma, brightness): the colour test where ``rgb``,
+    ``rgb_background`` and ``background`` are given, whatever the polarity, else the grey
+    one against ``reference``), except where ``unsure`` is non-zero (the background is
+    not known there: Otsu's class decides).
 
     Returns
     -------
@@ -1131,6 +1274,12 @@ def segment_tracked(
         rgb if use_cls else dummy3,
         rgb_background if use_cls else dummy3,
         background if use_cls else dummy2,
+        reference if reference is not None else dummy2,
+        reference is not None,
+        unsure if unsure is not None else np.zeros((h, w), np.uint8),
+        float(differ[0]),
+        float(differ[1]) ** 2,
+        float(differ[2]),
         bool(colour_allowed),
         float(shadow_ratio),
         float(chroma) ** 2,

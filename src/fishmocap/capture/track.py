@@ -37,6 +37,7 @@ from .segment import (
     Polarity,
     SegmentError,
     colour_classes,
+    differs_from_background,
     estimate_polarity,
     find_components,
     labels_touching,
@@ -157,6 +158,10 @@ class FishTracker:
         self._bg_gray_crop: np.ndarray | None = None  # the background's grey, same region
         self._bg_src: np.ndarray | None = None
         self._bg_gray: np.ndarray | None = None
+        self._reference: np.ndarray | None = None  # the background model's grey levels
+        self._unsure: np.ndarray | None = None  # where that model is not known
+        self._differs: np.ndarray | None = None  # differs_from_background, same region
+        self._acq_rgb: tuple[np.ndarray, np.ndarray] | None = None  # colour, acquisition
         #: Tracked frames through the fused numba kernels (segment.segment_tracked); False:
         #: the reference numpy/OpenCV path (same steps; kept for the grey shadow split).
         self.fused = True
@@ -183,6 +188,7 @@ class FishTracker:
             shadow=self.shadow,
             classes=self._classes,
             background=self._bg_gray_crop,
+            differs=self._differs,
         )
 
     def _accept(self, mask: np.ndarray, contrast: float) -> bool:
@@ -265,7 +271,7 @@ class FishTracker:
         self, gray: np.ndarray, labels: np.ndarray, comp: Component
     ) -> tuple[np.ndarray, float, Polarity] | None:
         seed = (labels == comp.label).astype(np.uint8) * np.uint8(255)
-        pol = self._polarity or self._scene_polarity(gray, seed)
+        pol = self._polarity or self._colour_polarity(seed) or self._scene_polarity(gray, seed)
         m, contrast = self._segment(gray, seed, pol, seed)
         if not self._accept(m, contrast):
             return None
@@ -274,6 +280,29 @@ class FishTracker:
         if self._accept(m2, c2) and np.count_nonzero(m2) <= 3 * np.count_nonzero(m):
             m, contrast = m2, c2
         return m, contrast, pol
+
+    def _colour_polarity(self, seed: np.ndarray) -> Polarity | None:
+        """With colour: "dark" where the seed's pixels that differ from the background
+        are mostly darker than it (brightness distortion < 1), "bright" where mostly
+        brighter. An orange fish over a grey floor is darker than the floor's light
+        patches and brighter than its dark ones; in colour it is one object, followed
+        on the colour path (dark), whatever the grey level under it."""
+        if self._acq_rgb is None:
+            return None
+        rgb, bg = self._acq_rgb
+        m = seed > 0
+        if self._differs is not None:
+            m &= self._differs
+        if not m.any():
+            return None
+        i = rgb[m][:, :3].astype(np.float32)
+        b = bg[m][:, :3].astype(np.float32)
+        a = (i * b).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)
+        d = i - a[:, None] * b
+        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0))
+        if float(np.median(chroma)) > 0.08:
+            return "dark"  # a coloured fish: the colour path decides, not its grey level
+        return "dark" if float(np.median(a)) <= 1.0 else "bright"
 
     @staticmethod
     def _scene_polarity(gray: np.ndarray, seed: np.ndarray) -> Polarity:
@@ -300,6 +329,8 @@ class FishTracker:
         *,
         rgb: np.ndarray | None = None,
         rgb_background: np.ndarray | None = None,
+        reference: np.ndarray | None = None,
+        unsure: np.ndarray | None = None,
     ) -> TrackResult:
         """Track the fish in one frame.
 
@@ -315,6 +346,14 @@ class FishTracker:
             The frame in colour and the background's colour: the shadow is then told from
             translucent fins by colour (:func:`~fishmocap.capture.segment.colour_classes`),
             computed only in the region searched.
+        reference : (H, W) uint8, optional
+            The background model's grey levels. A pixel joins the fish only where it
+            differs from the background (in colour where ``rgb`` is given, else from
+            ``reference``; :func:`~fishmocap.capture.segment.differs_from_background`),
+            so the region never grows into a floor as dark as the fish.
+        unsure : (H, W) uint8, optional
+            Where the background is not known (the seed frames disagreed there: a fish
+            resting while they were taken): there Otsu's class decides alone.
 
         Raises
         ------
@@ -328,25 +367,57 @@ class FishTracker:
             self._bg_src = rgb_background
             self._bg_gray = cv2.cvtColor(np.ascontiguousarray(rgb_background[..., :3]), cv2.COLOR_RGB2GRAY)
         self._bg_gray_crop = None
+        self._reference = reference
+        self._unsure = unsure
+        self._differs = None
         if self._mask is not None and not (first and self.select is not None):
             self._classes = None
             roi = self._roi(gray.shape)
             if self.fused and (self.shadow is False or (colour and self._polarity == "dark")):
                 return self._follow_fused(gray, foreground, roi, rgb if colour else None, rgb_background)
+            x0, y0, x1, y1 = roi
             if colour:
-                x0, y0, x1, y1 = roi
                 assert rgb is not None and rgb_background is not None
-                self._classes = colour_classes(rgb[y0:y1, x0:x1], rgb_background[y0:y1, x0:x1])
+                self._classes = colour_classes(
+                    rgb[y0:y1, x0:x1],
+                    rgb_background[y0:y1, x0:x1],
+                    unsure=None if unsure is None else unsure[y0:y1, x0:x1],
+                )
                 assert self._bg_gray is not None
                 self._bg_gray_crop = self._bg_gray[y0:y1, x0:x1]
+            self._differs = self._differs_in(gray, rgb if colour else None, rgb_background, roi)
             return self._follow(gray, foreground, roi)
         # (Re)acquisition, rare: the colour classes of the whole frame.
-        self._classes = colour_classes(rgb, rgb_background) if colour else None  # type: ignore[arg-type]
+        self._classes = colour_classes(rgb, rgb_background, unsure=unsure) if colour else None  # type: ignore[arg-type]
         self._bg_gray_crop = self._bg_gray if colour else None
+        self._differs = self._differs_in(gray, rgb if colour else None, rgb_background, None)
+        self._acq_rgb = (rgb, rgb_background) if colour else None
         labels, comps = find_components(foreground, min_area=self.min_area)
         if first and self.select is not None:
             return self._acquire_selected(gray, labels, comps, index)
         return self._reacquire(gray, labels, comps)
+
+    def _differs_in(
+        self,
+        gray: np.ndarray,
+        rgb: np.ndarray | None,
+        rgb_background: np.ndarray | None,
+        roi: tuple[int, int, int, int] | None,
+    ) -> np.ndarray | None:
+        """differs_from_background over ``roi`` (None: the frame); None without a model."""
+        if rgb is None and self._reference is None:
+            return None
+        x0, y0, x1, y1 = roi if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
+        ref = None if self._reference is None else self._reference[y0:y1, x0:x1]
+        d = differs_from_background(
+            gray[y0:y1, x0:x1],
+            ref,
+            None if rgb is None else rgb[y0:y1, x0:x1],
+            None if rgb_background is None else rgb_background[y0:y1, x0:x1],
+        )
+        if self._unsure is not None:
+            d |= self._unsure[y0:y1, x0:x1] > 0
+        return d
 
     def _acquire_selected(
         self, gray: np.ndarray, labels: np.ndarray, comps: list[Component], index: int
@@ -489,14 +560,18 @@ class FishTracker:
         assert self._clean_mask is not None
         x0, y0, x1, y1 = roi
         gray = gray_full[y0:y1, x0:x1]
-        colour = {}
-        if rgb is not None and rgb_background is not None and self._polarity == "dark":
+        colour: dict = {}
+        if rgb is not None and rgb_background is not None:
             assert self._bg_gray is not None
             colour = dict(
                 rgb=rgb[y0:y1, x0:x1],
                 rgb_background=rgb_background[y0:y1, x0:x1],
                 background=self._bg_gray[y0:y1, x0:x1],
             )
+        if self._reference is not None:
+            colour["reference"] = self._reference[y0:y1, x0:x1]
+        if self._unsure is not None:
+            colour["unsure"] = self._unsure[y0:y1, x0:x1]
         dx, dy = (int(round(v)) for v in self._velocity)
         pred = _shift(self._mask[y0:y1, x0:x1], dx, dy)
         margin = self._margin()
@@ -578,11 +653,15 @@ class FishTracker:
         assert self._polarity is not None
         support = blob.astype(np.uint8) * np.uint8(255)
         seed = cv2.bitwise_or(support, pred)
+        differs, self._differs = self._differs, None  # cut here, after the allowed growth
         mask, contrast = self._segment(gray, seed, self._polarity, support)
+        self._differs = differs
         allowed = cv2.bitwise_or(cv2.dilate(support, _disc(1)), allowed_still)
         if colour and self._classes is not None and self._polarity == "dark":
             # A colour difference from the background is as good as a grey one (faint fins).
             allowed[self._classes == COLOUR_OBJECT] = 255
+        if differs is not None:
+            allowed[~differs] = 0
         mask = cv2.bitwise_and(mask, allowed)
         big = largest_component(mask)
         if big is not None:
@@ -593,6 +672,8 @@ class FishTracker:
                 g = gray.astype(np.float32)
                 loc = g - cv2.blur(g, (HYSTERESIS_WINDOW, HYSTERESIS_WINDOW))
                 weak = (self._classes != 0) & (loc < -HYSTERESIS_DROP)
+                if differs is not None:
+                    weak &= differs
                 cand = (mask > 0) | weak
                 n, lab = cv2.connectedComponents(cand.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
                 mask = labels_touching(lab, mask > 0, n).view(np.uint8) * np.uint8(255)
