@@ -174,6 +174,9 @@ class CaptureResult:
         The tracker's state (``acquired``, ``tracked``, ``held``, ``lost``, ``searching``).
     error : str or None
         Why features failed on a tracked contour (the frame is then untracked).
+    confidence : float
+        In [0, 1]: the tracker's evidence that the contour is the fish and all of it
+        (docs/capture.md, "Confidence"); 0 when untracked.
     """
 
     pose: FishPose | None
@@ -183,6 +186,7 @@ class CaptureResult:
     fish_mask: np.ndarray | None = None
     state: str = ""
     error: str | None = None
+    confidence: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -211,6 +215,7 @@ class Segmented:
     background_ms: float
     filter_ms: float
     epoch: int
+    confidence: float = 0.0
 
 
 #: A background pixel is *unsure* where more than this fraction of the seed frames differ
@@ -417,7 +422,9 @@ class CaptureSession:
         # §IV: opening against salt and pepper, only where the tracker looks (the crop
         # around a tracked fish; the whole frame while searching).
         roi = self._tracker.search_region(fg.shape)
+        fg_fraction = None
         if roi is None:
+            fg_fraction = cv2.countNonZero(fg) / fg.size  # before the opening: noise shows
             fg = open_mask(fg, radius=self.params.opening)
         else:
             x0, y0, x1, y1 = roi
@@ -432,9 +439,12 @@ class CaptureSession:
                 rgb_background=self._bg_rgb,
                 reference=ref,
                 unsure=self._unsure,
+                foreground_fraction=fg_fraction,
             )
         else:
-            tr = self._tracker.update(gray, fg, index, reference=ref, unsure=self._unsure)
+            tr = self._tracker.update(
+                gray, fg, index, reference=ref, unsure=self._unsure, foreground_fraction=fg_fraction
+            )
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
         contour = None
         if tr.mask is not None:
@@ -442,7 +452,9 @@ class CaptureSession:
         self._n += 1
         t2 = _time.perf_counter()
         bg_ms = (t1 - t0) * 1e3 + prep_ms
-        return Segmented(index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch)
+        return Segmented(
+            index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, tr.confidence
+        )
 
     def finish(self, seg: Segmented) -> CaptureResult:
         """The second half of :meth:`process`: feature extraction (§IV A–D) on the contour
@@ -500,6 +512,7 @@ class CaptureSession:
             fish_mask=seg.fish_mask,
             state=seg.state,
             error=error,
+            confidence=seg.confidence if pose is not None else 0.0,
         )
 
     @staticmethod
@@ -705,7 +718,11 @@ def capture_video(
                 if fr.index < params.start:
                     continue
                 res = session.process(fr.image, fr.index, fr.time, prepared)
-                frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose))
+                frames.append(
+                    MotionFrame(
+                        index=int(fr.index), time=float(fr.time), pose=res.pose, confidence=res.confidence
+                    )
+                )
                 if on_frame is not None:
                     on_frame(fr, res)
                 bar.update(1)

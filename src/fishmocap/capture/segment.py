@@ -33,6 +33,8 @@ __all__ = [
     "estimate_polarity",
     "fill_holes",
     "find_components",
+    "fish_likeness",
+    "ShapeEvidence",
     "mask_contour",
     "open_mask",
     "otsu_threshold",
@@ -512,6 +514,67 @@ def segment_object(
         m = big.view(np.uint8) * np.uint8(255)
     out[y0:y1, x0:x1] = m
     return out, contrast
+
+
+@dataclass(frozen=True)
+class ShapeEvidence:
+    """How fish-like a region is (see :func:`fish_likeness`).
+
+    Attributes
+    ----------
+    score : float
+        In [0, 1]: ``elongation`` and ``solidity`` evidence multiplied (halved where the
+        region touches the frame's border: a drain, a wall, a fish half out of view); it
+        ranks candidates (a fish 0.6–1, a lens of ripples or a bubble 0.5 or less).
+    support : float
+        As ``score`` with a looser elongation scale (counting fully from 2.5): whether the
+        region can be a fish at all (a stout 2:1 fish 0.4, a disc or noise 0).
+    elongation : float
+        ``area / (2 r)²`` with ``r`` the largest inscribed radius: length over width, about
+        0.8 × the axis ratio for an ellipse (a disc 0.8, a fish 3–6), bend-invariant;
+        counts fully from 4 (``(elongation - 1.5) / 2.5``, clipped).
+    solidity : float
+        Area over its convex hull's (a fish 0.55–0.85 even curled, a ring or a spray of
+        droplets much less).
+    area : int
+        Pixels.
+    """
+
+    score: float
+    support: float
+    elongation: float
+    solidity: float
+    area: int
+
+
+def fish_likeness(mask: np.ndarray, *, at_border: bool | None = None) -> ShapeEvidence:
+    """Shape evidence that ``mask`` (``(H, W)`` {0, 255}, one region) is a fish: elongated
+    (a head and a tail, whatever the bend) and compact (no ring, spray or ragged floor
+    patch). Used to pick the fish among moving objects and to refuse noise. ``at_border``:
+    whether the region touches the frame's border (None: ``mask``'s own border; pass it
+    for a crop)."""
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return ShapeEvidence(0.0, 0.0, 0.0, 0.0, 0)
+    x, y, w, h = cv2.boundingRect(pts)
+    m = np.zeros((h + 2, w + 2), np.uint8)
+    m[1:-1, 1:-1] = mask[y : y + h, x : x + w] > 0
+    area = int(m.sum())
+    r = float(cv2.distanceTransform(m, cv2.DIST_L2, 3).max())
+    elong = area / max(4.0 * r * r, 1.0)
+    hull = cv2.convexHull(pts)
+    solidity = area / max(float(cv2.contourArea(hull)), 1.0)
+    e = float(np.clip((elong - 1.5) / 2.5, 0.0, 1.0))
+    s = float(np.clip((solidity - 0.35) / 0.3, 0.0, 1.0))
+    score = e * s
+    support = float(np.clip((elong - 1.0) / 1.5, 0.0, 1.0)) * s
+    H, W = mask.shape
+    if at_border is None:
+        at_border = x == 0 or y == 0 or x + w == W or y + h == H
+    if at_border:
+        score *= 0.5
+        support *= 0.5
+    return ShapeEvidence(score, support, float(elong), float(min(solidity, 1.0)), area)
 
 
 def mask_contour(mask: np.ndarray) -> np.ndarray | None:

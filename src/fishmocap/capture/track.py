@@ -38,7 +38,9 @@ from .segment import (
     SegmentError,
     colour_classes,
     differs_from_background,
+    ShapeEvidence,
     estimate_polarity,
+    fish_likeness,
     find_components,
     labels_touching,
     largest_component,
@@ -55,6 +57,28 @@ __all__ = ["FishTracker", "TrackResult"]
 #: next to the fish is lighter than its neighbourhood (the fish darkens the mean), a thin
 #: dark lobe tip is darker; the smooth soft shadow is about as light as its mean.
 HYSTERESIS_DROP = 6.0
+#: Searching, a frame whose foreground covers more than this fraction of it holds no
+#: fish that can be told apart (sensor noise, a strong flicker, a camera that moved).
+MAX_FOREGROUND = 0.2
+#: Foreground components (largest first) weighed as the fish when searching for it.
+ACQUIRE_CANDIDATES = 8
+#: Least ``support`` (:func:`~fishmocap.capture.segment.fish_likeness`) of an object taken as the fish
+#: without ``select`` (a fish scores 0.6–1; discs, rings, sprays and noise below 0.25).
+MIN_FISH_SCORE = 0.25
+#: A tracked region whose fish-likeness falls below this fraction of the fish's own (at
+#: acquisition) while it grows is the fish merged with something (a splash, a drain, a
+#: floor patch): it is cut back to the fish's last clean shape.
+SHAPE_DROP = 0.5
+#: Frames a fish may stay merged (cut back to its predicted shape) before it is let go and
+#: searched for again (re-acquired from the most fish-like object near its last place).
+MAX_MERGED = 20
+#: Re-acquisition: grey levels of mean-colour difference at which a candidate's likeness
+#: to the lost fish falls to 1/e, and the least combined score taken.
+LOOK_SCALE = 30.0
+MIN_REACQUIRE_SCORE = 0.05
+#: A tracked region whose mean colour is farther than this (grey levels, RMS over the
+#: channels) from the fish's is not the fish (:meth:`FishTracker._looks_like_the_fish`).
+LOOK_JUMP = 40.0
 HYSTERESIS_WINDOW = 7
 
 
@@ -75,6 +99,9 @@ class TrackResult:
         ``held``: no motion, kept by Otsu segmentation in the last region.
     box : (x, y, w, h) or None
         The mask's bounding box (so later steps can work on a crop).
+    confidence : float
+        In [0, 1], how sure the tracker is that ``mask`` is the fish and all of it
+        (:meth:`FishTracker._confidence`; 0 when untracked).
     """
 
     mask: np.ndarray | None
@@ -82,6 +109,7 @@ class TrackResult:
     components: int
     state: str
     box: tuple[int, int, int, int] | None = None
+    confidence: float = 0.0
 
 
 def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
@@ -92,6 +120,17 @@ def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
     if xs0 < xs1 and ys0 < ys1:
         out[ys0 + dy : ys1 + dy, xs0 + dx : xs1 + dx] = mask[ys0:ys1, xs0:xs1]
     return out
+
+
+def _look_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two mean colours (or grey levels), grey levels: the brightness
+    difference and twice the RMS difference of the colour offsets (each channel minus the
+    pixel's grey), so that a red fish and a grey splash of its brightness are far apart."""
+    if a.size == 1:
+        return float(abs(a[0] - b[0]))
+    ga, gb = float(a.mean()), float(b.mean())
+    chroma = float(np.linalg.norm((a - ga) - (b - gb))) / math.sqrt(a.size)
+    return math.hypot(ga - gb, 2.0 * chroma)
 
 
 def _disc(radius: int) -> np.ndarray:
@@ -147,6 +186,7 @@ class FishTracker:
         self._centroid: np.ndarray | None = None
         self._area = 0
         self._ref_area = 0.0
+        self._full_area = 0.0  # the reference size while fully in view (0: never)
         self._at_border = False
         self._clean_mask: np.ndarray | None = None
         self._box: tuple[int, int, int, int] | None = None
@@ -162,6 +202,9 @@ class FishTracker:
         self._unsure: np.ndarray | None = None  # where that model is not known
         self._differs: np.ndarray | None = None  # differs_from_background, same region
         self._acq_rgb: tuple[np.ndarray, np.ndarray] | None = None  # colour, acquisition
+        self._shape_ref: ShapeEvidence | None = None  # the fish's shape when acquired
+        self._img: np.ndarray | None = None  # this frame, colour (or grey): appearance
+        self._look: np.ndarray | None = None  # the fish's mean colour, slowly adapting
         #: Tracked frames through the fused numba kernels (segment.segment_tracked); False:
         #: the reference numpy/OpenCV path (same steps; kept for the grey shadow split).
         self.fused = True
@@ -209,6 +252,7 @@ class FishTracker:
         box: tuple[int, int, int, int] | None = None,
         centroid: np.ndarray | None = None,
         area: int | None = None,
+        confidence: float = 1.0,
     ) -> TrackResult:
         # ``within``: a region (x0, y0, x1, y1) known to hold the whole mask (no full scan);
         # ``box``, ``centroid``, ``area``: the mask's, when known already.
@@ -242,9 +286,16 @@ class FishTracker:
                 self._ref_area = float(self._area)
             else:
                 self._ref_area = 0.8 * self._ref_area + 0.2 * self._area
+            if not border:
+                self._full_area = self._ref_area
             self._at_border = border
             self._clean_mask = mask
             self._merged_for = 0
+            if self._img is not None:
+                ys, xs = np.nonzero(mask[by : by + bh, bx : bx + bw])
+                look = self._look_of_box(ys + by, xs + bx)
+                if look is not None:
+                    self._look = look if self._look is None else 0.8 * self._look + 0.2 * look
         self._mask = mask
         self._box = (int(bx), int(by), int(bw), int(bh))
         self._missing = 0
@@ -260,7 +311,62 @@ class FishTracker:
         freeze = np.zeros(mask.shape, np.uint8)
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(margin))
         self._freeze = (freeze, margin)
-        return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box)
+        return TrackResult(
+            mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box, confidence=confidence
+        )
+
+    def _limit(self) -> float:
+        """The largest plausible area: ``merge_ratio`` times the reference size. Entering
+        through the border a fish grows legitimately, but never beyond its size when it
+        was last fully in view (a drain or a wall at the border is not the fish)."""
+        if self._at_border:
+            return self.merge_ratio * self._full_area if self._full_area > 0 else np.inf
+        return self.merge_ratio * self._ref_area
+
+    def _evidence(
+        self, mask_crop: np.ndarray, roi: tuple[int, int, int, int], shape: tuple[int, int]
+    ) -> ShapeEvidence:
+        x0, y0, x1, y1 = roi
+        pts = cv2.findNonZero(mask_crop)
+        bx, by, bw, bh = cv2.boundingRect(pts)
+        h, w = shape
+        border = bx + x0 == 0 or by + y0 == 0 or bx + x0 + bw == w or by + y0 + bh == h
+        return fish_likeness(mask_crop, at_border=border)
+
+    def _grew_unlike_a_fish(self, area: int, ev: ShapeEvidence) -> bool:
+        """A region that grew (by 15 % or more) and lost its fish shape has merged with a
+        splash, a drain or a floor patch, even below the area limit."""
+        ref = self._shape_ref
+        if ref is None or ref.support <= 0 or area <= 1.15 * self._ref_area:
+            return False
+        return ev.support < SHAPE_DROP * ref.support
+
+    def _confidence(
+        self, contrast: float, area: int, ev: ShapeEvidence | None, state: str, merged: bool
+    ) -> float:
+        """How sure this frame is, in [0, 1], from the evidence the tracker has: contrast
+        (fish vs background, in units of ``3 × min_contrast``), the area's agreement with
+        the fish's reference size, the shape's fish-likeness relative to the fish's own at
+        acquisition, and the state (a merged frame, cut back to the predicted shape, 0.3
+        at most; a held one, no motion, 0.7)."""
+        c = min(1.0, contrast / (3.0 * self.min_contrast))
+        if self._ref_area > 0 and area > 0:
+            c *= math.exp(-1.5 * abs(math.log(area / self._ref_area)))
+        if ev is not None:
+            ref = self._shape_ref.support if self._shape_ref is not None else 0.0
+            c *= min(1.0, ev.support / ref) if ref > 0 else ev.support
+        if merged:
+            c *= 0.3
+        elif state == "held":
+            c *= 0.7
+        return float(min(max(c, 0.0), 1.0))
+
+    def _let_go(self, n_comp: int) -> TrackResult:
+        """Merged for too long: the track is not trusted any more; search again (next
+        frame) for the most fish-like object of its size nearest its last place."""
+        self._velocity = np.zeros(2)
+        self._merged_for = 0
+        return self._lose(n_comp)
 
     def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
         self._missing += 1
@@ -331,6 +437,7 @@ class FishTracker:
         rgb_background: np.ndarray | None = None,
         reference: np.ndarray | None = None,
         unsure: np.ndarray | None = None,
+        foreground_fraction: float | None = None,
     ) -> TrackResult:
         """Track the fish in one frame.
 
@@ -354,6 +461,10 @@ class FishTracker:
         unsure : (H, W) uint8, optional
             Where the background is not known (the seed frames disagreed there: a fish
             resting while they were taken): there Otsu's class decides alone.
+        foreground_fraction : float, optional
+            The fraction of the frame in the background method's mask before the opening
+            (default: ``foreground``'s). Searching, above :data:`MAX_FOREGROUND` the frame
+            is noise, not a scene with a fish: nothing is acquired.
 
         Raises
         ------
@@ -362,6 +473,7 @@ class FishTracker:
         """
         first, self._first = self._first, False
         colour = rgb is not None and rgb_background is not None
+        self._img = rgb if rgb is not None else gray
         if colour and rgb_background is not self._bg_src:
             assert rgb_background is not None
             self._bg_src = rgb_background
@@ -392,6 +504,13 @@ class FishTracker:
         self._bg_gray_crop = self._bg_gray if colour else None
         self._differs = self._differs_in(gray, rgb if colour else None, rgb_background, None)
         self._acq_rgb = (rgb, rgb_background) if colour else None
+        if not (first and self.select is not None):
+            if foreground_fraction is None:
+                foreground_fraction = cv2.countNonZero(foreground) / foreground.size
+            if foreground_fraction > MAX_FOREGROUND:
+                # Most of the frame "moves": noise, a flicker, a camera that moved. No
+                # object in it can be told from the background: not a fish.
+                return self._lose(0, "searching" if not self._ever else "lost")
         labels, comps = find_components(foreground, min_area=self.min_area)
         if first and self.select is not None:
             return self._acquire_selected(gray, labels, comps, index)
@@ -451,29 +570,91 @@ class FishTracker:
                 f"select point ({x:g}, {y:g}) in frame {index} is not on a fish: "
                 "no moving or contrasted object there"
             )
-        mask, _, pol = result
+        mask, contrast, pol = result
         self._polarity = pol
-        return self._commit(mask, "acquired", len(comps))
+        ev = fish_likeness(mask)
+        self._shape_ref = ev
+        conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
+        return self._commit(mask, "acquired", len(comps), confidence=conf)
 
     def _reacquire(self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]) -> TrackResult:
+        """Search the frame: the most fish-like moving object (first acquisition), or the
+        object most like the lost fish (shape, size, appearance) near its last place."""
         if not comps:
             return self._lose(0, "searching" if not self._ever else "lost")
         if self._ever and self._centroid is not None:
-            # Most like the lost fish in size, then nearest its last position.
             lo, hi = 0.25 * self._area, 4.0 * self._area
             cands = [c for c in comps if lo <= c.area <= hi] or comps[:1]
             cands.sort(key=lambda c: float(np.hypot(*(c.centroid - self._centroid))))
+            cands = cands[:ACQUIRE_CANDIDATES]
         else:
-            cands = comps  # largest first
-        for comp in cands[:5]:
+            cands = comps[:ACQUIRE_CANDIDATES]  # largest first
+        best: tuple[float, np.ndarray, Polarity, ShapeEvidence, float] | None = None
+        for comp in cands:
             got = self._acquire_from(gray, labels, comp)
-            if got is not None:
-                mask, _, pol = got
-                if self._ever and not (0.2 * self._area <= np.count_nonzero(mask) <= 5 * self._area):
-                    continue
-                self._polarity = pol
-                return self._commit(mask, "acquired", len(comps))
-        return self._lose(len(comps), "searching" if not self._ever else "lost")
+            if got is None:
+                continue
+            mask, contrast, pol = got
+            area = int(np.count_nonzero(mask))
+            if self._ever and not (0.2 * self._area <= area <= 5 * self._area):
+                continue
+            ev = fish_likeness(mask)
+            if ev.support < MIN_FISH_SCORE:
+                continue  # a disc, a ring of ripples, a spray, noise: not a fish
+            # First acquisition: rank by fish-likeness, near ties (0.1) to the larger object.
+            score = round(ev.score, 1) + 1e-9 * area
+            if self._ever and self._centroid is not None:
+                score = ev.support
+                # Like the lost fish: size, appearance (mean colour), near its last place.
+                size = math.sqrt(max(self._ref_area, 1.0))
+                ys, xs = np.nonzero(mask)
+                cen = np.array([xs.mean(), ys.mean()])
+                dist = float(np.hypot(*(cen - self._centroid)))
+                score *= math.exp(-abs(math.log(area / max(self._ref_area, 1.0))))
+                score *= 1.0 / (1.0 + dist / (6.0 * size))
+                look = self._look_of(mask, ys, xs)
+                if look is not None and self._look is not None:
+                    d = _look_distance(look, self._look)
+                    if d > LOOK_JUMP:
+                        continue  # another colour: a splash, a bubble, the drain
+                    score *= math.exp(-((d / LOOK_SCALE) ** 2))
+            if best is None or score > best[0]:
+                best = (score, mask, pol, ev, contrast)
+        if best is None or (self._ever and best[0] < MIN_REACQUIRE_SCORE):
+            return self._lose(len(comps), "searching" if not self._ever else "lost")
+        _, mask, pol, ev, contrast = best
+        self._polarity = pol
+        if self._shape_ref is None:
+            self._shape_ref = ev
+        conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
+        return self._commit(mask, "acquired", len(comps), confidence=conf)
+
+    def _looks_like_the_fish(self, mask_crop: np.ndarray, roi: tuple[int, int, int, int]) -> bool:
+        """Appearance continuity: the region's mean colour within :data:`LOOK_JUMP` grey
+        levels of the fish's (a splash, a bubble or the drain the fish passes is another
+        colour: the fish has left the gate, search again rather than follow them)."""
+        if self._look is None or self._img is None:
+            return True
+        x0, y0 = roi[0], roi[1]
+        ys, xs = np.nonzero(mask_crop)
+        look = self._look_of_box(ys + y0, xs + x0)
+        if look is None:
+            return True
+        return _look_distance(look, self._look) <= LOOK_JUMP
+
+    def _look_of_box(self, ys: np.ndarray, xs: np.ndarray) -> np.ndarray | None:
+        img = self._img
+        if img is None or ys.size == 0:
+            return None
+        step = max(1, ys.size // 400)  # a few hundred pixels are plenty for a mean
+        return img[ys[::step], xs[::step]].reshape(-1, img.shape[2] if img.ndim == 3 else 1).mean(axis=0)
+
+    def _look_of(self, mask: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray | None:
+        """The fish's mean colour (or grey level) over ``mask``'s pixels ``ys, xs``."""
+        img = self._img
+        if img is None or ys.size == 0:
+            return None
+        return img[ys, xs].reshape(ys.size, -1).mean(axis=0)
 
     def search_region(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
         """(x0, y0, x1, y1) of the crop the next :meth:`update` looks at, or None when it
@@ -514,15 +695,19 @@ class FishTracker:
         blob = labels_touching(labels, gate > 0, n_lab)
         if not salient.all():
             blob &= salient[labels]
-        # Entering through the border the fish grows legitimately: no merge test then.
-        limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
+        limit = self._limit()
         mask, contrast, moved = self._segment_near(gray, blob, pred, cv2.dilate(pred, slack))
         blob_size = int(np.count_nonzero(blob))
         if self._classes is not None and self._polarity == "dark":
             # The moving blob holds the shadow, the fish's mask does not: compare like with like.
             blob_size -= int(np.count_nonzero(blob & (self._classes == COLOUR_SHADOW)))
         merged = bool(blob_size > limit or np.count_nonzero(mask) > limit)
+        ev = None
+        if not merged and np.count_nonzero(mask):
+            ev = self._evidence(mask, roi, gray_full.shape)
+            merged = self._grew_unlike_a_fish(int(np.count_nonzero(mask)), ev)
         if merged:
+            ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity (brief contacts), until the two separate again.
             age = self._merged_for + 1
@@ -536,15 +721,19 @@ class FishTracker:
             and self._accept(mask, contrast)
             and area >= 0.35 * self._ref_area
             and np.count_nonzero(cv2.bitwise_and(mask, gate)) >= 0.5 * area
+            and self._looks_like_the_fish(mask, roi)
         )
         if not ok:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
+        if merged and self._merged_for >= MAX_MERGED:
+            return self._let_go(n_comp)
         full = np.zeros(gray_full.shape, np.uint8)  # calloc: no memset of the frame
         full[y0:y1, x0:x1] = mask
         state = "tracked" if moved else "held"
-        return self._commit(full, state, n_comp, merged=merged, within=roi)
+        conf = self._confidence(contrast, area, ev, state, merged)
+        return self._commit(full, state, n_comp, merged=merged, within=roi, confidence=conf)
 
     def _follow_fused(
         self,
@@ -594,9 +783,14 @@ class FishTracker:
             hysteresis=(HYSTERESIS_DROP, HYSTERESIS_WINDOW),
             **colour,
         )
-        limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
+        limit = self._limit()
         merged = bool(blob_px - st["blob_shadow"] > limit or st["area"] > limit)
+        ev = None
+        if not merged and st["area"]:
+            ev = self._evidence(mask, roi, gray_full.shape)
+            merged = self._grew_unlike_a_fish(st["area"], ev)
         if merged:
+            ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity, until the two separate again (as _follow).
             age = self._merged_for + 1
@@ -620,14 +814,18 @@ class FishTracker:
             and area >= self.min_area
             and area >= 0.35 * self._ref_area
             and st["in_gate"] >= 0.5 * area
+            and self._looks_like_the_fish(mask, roi)
         )
         if not ok:
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
+        if merged and self._merged_for >= MAX_MERGED:
+            return self._let_go(n_comp)
         full = np.zeros(gray_full.shape, np.uint8)
         full[y0:y1, x0:x1] = mask
         bx, by, bw, bh = st["box"]
         state = "tracked" if blob_px > 0 else "held"
+        conf = self._confidence(st["contrast"], area, ev, state, merged)
         return self._commit(
             full,
             state,
@@ -636,6 +834,7 @@ class FishTracker:
             box=(bx + x0, by + y0, bw, bh),
             centroid=st["centroid"] + np.array([x0, y0]),
             area=area,
+            confidence=conf,
         )
 
     def _segment_near(
