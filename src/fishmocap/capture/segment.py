@@ -527,11 +527,14 @@ class ShapeEvidence:
         region touches the frame's border: a drain, a wall, a fish half out of view); it
         ranks candidates (a fish 0.6–1, a lens of ripples or a bubble 0.5 or less).
     support : float
-        As ``score`` with a looser elongation scale (counting fully from 2.5): whether the
-        region can be a fish at all (a stout 2:1 fish 0.4, a disc or noise 0).
+        As ``score`` with a looser elongation scale (counting fully from 2.5) and no border
+        penalty: whether the region can be a fish at all (a stout 2:1 fish 0.4, a disc or
+        noise 0).
     elongation : float
-        ``area / (2 r)²`` with ``r`` the largest inscribed radius: length over width, about
-        0.8 × the axis ratio for an ellipse (a disc 0.8, a fish 3–6), bend-invariant;
+        Length over width: the larger of ``area / (2 r)²`` (``r`` the largest inscribed
+        radius; bend-invariant) and ``0.63 F² / area`` (``F`` the longest chord; a larva's
+        thin tail behind a big head), about 0.8 × the axis ratio for an ellipse (a disc
+        0.8, a fish 3–6);
         counts fully from 4 (``(elongation - 1.5) / 2.5``, clipped).
     solidity : float
         Area over its convex hull's (a fish 0.55–0.85 even curled, a ring or a spray of
@@ -561,19 +564,27 @@ def fish_likeness(mask: np.ndarray, *, at_border: bool | None = None) -> ShapeEv
     m[1:-1, 1:-1] = mask[y : y + h, x : x + w] > 0
     area = int(m.sum())
     r = float(cv2.distanceTransform(m, cv2.DIST_L2, 3).max())
-    elong = area / max(4.0 * r * r, 1.0)
     hull = cv2.convexHull(pts)
+    hp = hull[:, 0, :].astype(np.float64)
+    feret = float(np.sqrt(((hp[:, None, :] - hp[None, :, :]) ** 2).sum(axis=2).max())) + 1.0
+    # Length over width two ways, on one scale for an ellipse: from the widest point (a
+    # curled body keeps it) and from the longest chord (a big-headed larva keeps that).
+    el_chord = 0.63 * feret * feret / max(area, 1)
+    elong = max(area / max(4.0 * r * r, 1.0), el_chord)
     solidity = area / max(float(cv2.contourArea(hull)), 1.0)
     e = float(np.clip((elong - 1.5) / 2.5, 0.0, 1.0))
-    s = float(np.clip((solidity - 0.35) / 0.3, 0.0, 1.0))
+    # A long, thin, waving body fills little of its hull (a trout's S: 0.37), a ring or a
+    # spray too, but they are not long along their longest chord: relax the solidity
+    # needed with the chord's elongation only.
+    s0 = 0.35 - 0.25 * float(np.clip((el_chord - 4.0) / 6.0, 0.0, 1.0))
+    s = float(np.clip((solidity - s0) / 0.3, 0.0, 1.0))
     score = e * s
     support = float(np.clip((elong - 1.0) / 1.5, 0.0, 1.0)) * s
     H, W = mask.shape
     if at_border is None:
         at_border = x == 0 or y == 0 or x + w == W or y + h == H
     if at_border:
-        score *= 0.5
-        support *= 0.5
+        score *= 0.5  # ranking only: a fish entering the view is still a fish
     return ShapeEvidence(score, support, float(elong), float(min(solidity, 1.0)), area)
 
 

@@ -205,6 +205,7 @@ class FishTracker:
         self._shape_ref: ShapeEvidence | None = None  # the fish's shape when acquired
         self._img: np.ndarray | None = None  # this frame, colour (or grey): appearance
         self._look: np.ndarray | None = None  # the fish's mean colour, slowly adapting
+        self._contrast = 0.0  # the fish's contrast with the background, last clean frame
         #: Tracked frames through the fused numba kernels (segment.segment_tracked); False:
         #: the reference numpy/OpenCV path (same steps; kept for the grey shadow split).
         self.fused = True
@@ -287,13 +288,15 @@ class FishTracker:
             else:
                 self._ref_area = 0.8 * self._ref_area + 0.2 * self._area
             if not border:
+                if self._full_area <= 0 and self._at_border and self._img is not None:
+                    # First fully in view: its shape so far was a part of it.
+                    self._shape_ref = fish_likeness(mask[by : by + bh, bx : bx + bw], at_border=False)
                 self._full_area = self._ref_area
             self._at_border = border
             self._clean_mask = mask
             self._merged_for = 0
             if self._img is not None:
-                ys, xs = np.nonzero(mask[by : by + bh, bx : bx + bw])
-                look = self._look_of_box(ys + by, xs + bx)
+                look = self._look_in(mask[by : by + bh, bx : bx + bw], bx, by)
                 if look is not None:
                     self._look = look if self._look is None else 0.8 * self._look + 0.2 * look
         self._mask = mask
@@ -339,6 +342,8 @@ class FishTracker:
         ref = self._shape_ref
         if ref is None or ref.support <= 0 or area <= 1.15 * self._ref_area:
             return False
+        if self._full_area <= 0:
+            return False  # never fully in view yet: entering through the border, it grows
         return ev.support < SHAPE_DROP * ref.support
 
     def _confidence(
@@ -349,6 +354,8 @@ class FishTracker:
         the fish's reference size, the shape's fish-likeness relative to the fish's own at
         acquisition, and the state (a merged frame, cut back to the predicted shape, 0.3
         at most; a held one, no motion, 0.7)."""
+        if not merged:
+            self._contrast = float(contrast)
         c = min(1.0, contrast / (3.0 * self.min_contrast))
         if self._ref_area > 0 and area > 0:
             c *= math.exp(-1.5 * abs(math.log(area / self._ref_area)))
@@ -575,6 +582,7 @@ class FishTracker:
         ev = fish_likeness(mask)
         self._shape_ref = ev
         conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
+        self._contrast = float(contrast)
         return self._commit(mask, "acquired", len(comps), confidence=conf)
 
     def _reacquire(self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]) -> TrackResult:
@@ -601,8 +609,12 @@ class FishTracker:
             ev = fish_likeness(mask)
             if ev.support < MIN_FISH_SCORE:
                 continue  # a disc, a ring of ripples, a spray, noise: not a fish
-            # First acquisition: rank by fish-likeness, near ties (0.1) to the larger object.
-            score = round(ev.score, 1) + 1e-9 * area
+            # First acquisition: the most fish-like, salient (larger, contrasted) object.
+            score = (
+                ev.score
+                * (1.0 + 0.25 * math.log(max(area, 1) / self.min_area))
+                * min(1.0, contrast / (3.0 * self.min_contrast))
+            )
             if self._ever and self._centroid is not None:
                 score = ev.support
                 # Like the lost fish: size, appearance (mean colour), near its last place.
@@ -615,7 +627,7 @@ class FishTracker:
                 look = self._look_of(mask, ys, xs)
                 if look is not None and self._look is not None:
                     d = _look_distance(look, self._look)
-                    if d > LOOK_JUMP:
+                    if d > self._look_limit(look):
                         continue  # another colour: a splash, a bubble, the drain
                     score *= math.exp(-((d / LOOK_SCALE) ** 2))
             if best is None or score > best[0]:
@@ -627,6 +639,7 @@ class FishTracker:
         if self._shape_ref is None:
             self._shape_ref = ev
         conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
+        self._contrast = float(contrast)
         return self._commit(mask, "acquired", len(comps), confidence=conf)
 
     def _looks_like_the_fish(self, mask_crop: np.ndarray, roi: tuple[int, int, int, int]) -> bool:
@@ -635,19 +648,27 @@ class FishTracker:
         colour: the fish has left the gate, search again rather than follow them)."""
         if self._look is None or self._img is None:
             return True
-        x0, y0 = roi[0], roi[1]
-        ys, xs = np.nonzero(mask_crop)
-        look = self._look_of_box(ys + y0, xs + x0)
+        look = self._look_in(mask_crop, roi[0], roi[1])
         if look is None:
             return True
-        return _look_distance(look, self._look) <= LOOK_JUMP
+        return _look_distance(look, self._look) <= self._look_limit(look)
 
-    def _look_of_box(self, ys: np.ndarray, xs: np.ndarray) -> np.ndarray | None:
+    def _look_limit(self, look: np.ndarray) -> float:
+        if look.size == 1:
+            # Grey: a mean grey level moves with how much of a faint tail is segmented;
+            # allow for a fraction of the fish's contrast.
+            return max(LOOK_JUMP, 0.6 * self._contrast)
+        return LOOK_JUMP
+
+    def _look_in(self, mask_crop: np.ndarray, x0: int, y0: int) -> np.ndarray | None:
+        """The mean colour (or grey level) of this frame under ``mask_crop``, a crop whose
+        top-left pixel is (x0, y0); None for an empty mask."""
         img = self._img
-        if img is None or ys.size == 0:
+        if img is None or cv2.countNonZero(mask_crop) == 0:
             return None
-        step = max(1, ys.size // 400)  # a few hundred pixels are plenty for a mean
-        return img[ys[::step], xs[::step]].reshape(-1, img.shape[2] if img.ndim == 3 else 1).mean(axis=0)
+        h, w = mask_crop.shape
+        n = img.shape[2] if img.ndim == 3 else 1
+        return np.array(cv2.mean(img[y0 : y0 + h, x0 : x0 + w], mask=mask_crop)[:n])
 
     def _look_of(self, mask: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray | None:
         """The fish's mean colour (or grey level) over ``mask``'s pixels ``ys, xs``."""
