@@ -13,6 +13,7 @@ All masks are ``(H, W) uint8`` with 0 / 255; coordinates are (x, y) pixels, x ri
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -385,7 +386,7 @@ def segment_object(
     shadow_eta: float = 0.85,
     classes: np.ndarray | None = None,
     background: np.ndarray | None = None,
-    differs: np.ndarray | None = None,
+    differs: np.ndarray | Callable[[int, int, int, int], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, float]:
     """Otsu segmentation [26] of the object around ``seed`` (shadow removed, holes filled).
 
@@ -406,7 +407,9 @@ def segment_object(
     3. The largest component, holes filled; with ``differs``, cut to the pixels that
        differ from the background model (:func:`differs_from_background`) and its
        largest component again: whatever Otsu's grey split grows into (a floor's dark
-       patch as dark as the fish), only what the background does not hold is the fish.
+       patch as dark as the fish), only what the background does not hold is the fish
+       (``differs``: a full-frame bool array, or a callable ``(x0, y0, x1, y1)`` giving
+       that crop of it, so a search computes it only where it looks).
 
     Parameters
     ----------
@@ -507,7 +510,8 @@ def segment_object(
         return out, contrast
     m = fill_holes(big.view(np.uint8))
     if differs is not None:
-        m[~differs[y0:y1, x0:x1]] = 0
+        keep = differs(x0, y0, x1, y1) if callable(differs) else differs[y0:y1, x0:x1]
+        m[~keep] = 0
         big = largest_component(m)
         if big is None:
             return out, contrast

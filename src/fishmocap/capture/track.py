@@ -72,6 +72,8 @@ SHAPE_DROP = 0.5
 #: Frames a fish may stay merged (cut back to its predicted shape) before it is let go and
 #: searched for again (re-acquired from the most fish-like object near its last place).
 MAX_MERGED = 20
+#: Growth over the reference size above which the shape is checked (and scored).
+GROWTH = 1.15
 #: Re-acquisition: grey levels of mean-colour difference at which a candidate's likeness
 #: to the lost fish falls to 1/e, and the least combined score taken.
 LOOK_SCALE = 30.0
@@ -340,7 +342,7 @@ class FishTracker:
         """A region that grew (by 15 % or more) and lost its fish shape has merged with a
         splash, a drain or a floor patch, even below the area limit."""
         ref = self._shape_ref
-        if ref is None or ref.support <= 0 or area <= 1.15 * self._ref_area:
+        if ref is None or ref.support <= 0 or area <= GROWTH * self._ref_area:
             return False
         if self._full_area <= 0:
             return False  # never fully in view yet: entering through the border, it grows
@@ -403,13 +405,18 @@ class FishTracker:
         if self._acq_rgb is None:
             return None
         rgb, bg = self._acq_rgb
-        m = seed > 0
+        pts = cv2.findNonZero(seed)
+        if pts is None:
+            return None
+        x, y, w, h = cv2.boundingRect(pts)
+        m = seed[y : y + h, x : x + w] > 0
         if self._differs is not None:
-            m &= self._differs
+            d = self._differs
+            m &= d(x, y, x + w, y + h) if callable(d) else d[y : y + h, x : x + w]
         if not m.any():
             return None
-        i = rgb[m][:, :3].astype(np.float32)
-        b = bg[m][:, :3].astype(np.float32)
+        i = rgb[y : y + h, x : x + w][m][:, :3].astype(np.float32)
+        b = bg[y : y + h, x : x + w][m][:, :3].astype(np.float32)
         a = (i * b).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)
         d = i - a[:, None] * b
         chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0))
@@ -509,7 +516,9 @@ class FishTracker:
         # (Re)acquisition, rare: the colour classes of the whole frame.
         self._classes = colour_classes(rgb, rgb_background, unsure=unsure) if colour else None  # type: ignore[arg-type]
         self._bg_gray_crop = self._bg_gray if colour else None
-        self._differs = self._differs_in(gray, rgb if colour else None, rgb_background, None)
+        if colour or reference is not None:
+            rgb_c = rgb if colour else None
+            self._differs = lambda x0, y0, x1, y1: self._differs_in(gray, rgb_c, rgb_background, (x0, y0, x1, y1))
         self._acq_rgb = (rgb, rgb_background) if colour else None
         if not (first and self.select is not None):
             if foreground_fraction is None:
@@ -724,9 +733,10 @@ class FishTracker:
             blob_size -= int(np.count_nonzero(blob & (self._classes == COLOUR_SHADOW)))
         merged = bool(blob_size > limit or np.count_nonzero(mask) > limit)
         ev = None
-        if not merged and np.count_nonzero(mask):
+        n_mask = int(np.count_nonzero(mask))
+        if not merged and n_mask > GROWTH * self._ref_area:
             ev = self._evidence(mask, roi, gray_full.shape)
-            merged = self._grew_unlike_a_fish(int(np.count_nonzero(mask)), ev)
+            merged = self._grew_unlike_a_fish(n_mask, ev)
         if merged:
             ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
@@ -807,7 +817,8 @@ class FishTracker:
         limit = self._limit()
         merged = bool(blob_px - st["blob_shadow"] > limit or st["area"] > limit)
         ev = None
-        if not merged and st["area"]:
+        if not merged and st["area"] > GROWTH * self._ref_area:
+            # Shape evidence only where a leak would show (it costs a distance transform).
             ev = self._evidence(mask, roi, gray_full.shape)
             merged = self._grew_unlike_a_fish(st["area"], ev)
         if merged:
