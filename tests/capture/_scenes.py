@@ -12,7 +12,6 @@ so every frame keeps its exact truth:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import cv2

@@ -85,7 +85,10 @@ def test_tracktor_fish_is_taken_by_default_and_never_left_for_the_splash(shared_
         pytest.skip("tracktor clip absent")
     truth: list[np.ndarray | None] = []
     motion = capture_video(
-        str(path), CaptureParams(), progress=False, on_frame=lambda fr, res: truth.append(_red_centroid(fr.image))
+        str(path),
+        CaptureParams(),
+        progress=False,
+        on_frame=lambda fr, res: truth.append(_red_centroid(fr.image)),
     )
     on_fish = off_fish = 0
     for f, t in zip(motion.frames, truth, strict=True):

@@ -36,12 +36,12 @@ from .segment import (
     Component,
     Polarity,
     SegmentError,
+    ShapeEvidence,
     colour_classes,
     differs_from_background,
-    ShapeEvidence,
     estimate_polarity,
-    fish_likeness,
     find_components,
+    fish_likeness,
     labels_touching,
     largest_component,
     segment_object,
@@ -518,7 +518,9 @@ class FishTracker:
         self._bg_gray_crop = self._bg_gray if colour else None
         if colour or reference is not None:
             rgb_c = rgb if colour else None
-            self._differs = lambda x0, y0, x1, y1: self._differs_in(gray, rgb_c, rgb_background, (x0, y0, x1, y1))
+            self._differs = lambda x0, y0, x1, y1: self._differs_in(
+                gray, rgb_c, rgb_background, (x0, y0, x1, y1)
+            )
         self._acq_rgb = (rgb, rgb_background) if colour else None
         if not (first and self.select is not None):
             if foreground_fraction is None:
