@@ -36,9 +36,12 @@ from .segment import (
     Component,
     Polarity,
     SegmentError,
+    ShapeEvidence,
     colour_classes,
+    differs_from_background,
     estimate_polarity,
     find_components,
+    fish_likeness,
     labels_touching,
     largest_component,
     segment_object,
@@ -54,6 +57,30 @@ __all__ = ["FishTracker", "TrackResult"]
 #: next to the fish is lighter than its neighbourhood (the fish darkens the mean), a thin
 #: dark lobe tip is darker; the smooth soft shadow is about as light as its mean.
 HYSTERESIS_DROP = 6.0
+#: Searching, a frame whose foreground covers more than this fraction of it holds no
+#: fish that can be told apart (sensor noise, a strong flicker, a camera that moved).
+MAX_FOREGROUND = 0.2
+#: Foreground components (largest first) weighed as the fish when searching for it.
+ACQUIRE_CANDIDATES = 8
+#: Least ``support`` (:func:`~fishmocap.capture.segment.fish_likeness`) of an object taken as the fish
+#: without ``select`` (a fish scores 0.6–1; discs, rings, sprays and noise below 0.25).
+MIN_FISH_SCORE = 0.25
+#: A tracked region whose fish-likeness falls below this fraction of the fish's own (at
+#: acquisition) while it grows is the fish merged with something (a splash, a drain, a
+#: floor patch): it is cut back to the fish's last clean shape.
+SHAPE_DROP = 0.5
+#: Frames a fish may stay merged (cut back to its predicted shape) before it is let go and
+#: searched for again (re-acquired from the most fish-like object near its last place).
+MAX_MERGED = 20
+#: Growth over the reference size above which the shape is checked (and scored).
+GROWTH = 1.15
+#: Re-acquisition: grey levels of mean-colour difference at which a candidate's likeness
+#: to the lost fish falls to 1/e, and the least combined score taken.
+LOOK_SCALE = 30.0
+MIN_REACQUIRE_SCORE = 0.05
+#: A tracked region whose mean colour is farther than this (grey levels, RMS over the
+#: channels) from the fish's is not the fish (:meth:`FishTracker._looks_like_the_fish`).
+LOOK_JUMP = 40.0
 HYSTERESIS_WINDOW = 7
 
 
@@ -74,6 +101,9 @@ class TrackResult:
         ``held``: no motion, kept by Otsu segmentation in the last region.
     box : (x, y, w, h) or None
         The mask's bounding box (so later steps can work on a crop).
+    confidence : float
+        In [0, 1], how sure the tracker is that ``mask`` is the fish and all of it
+        (:meth:`FishTracker._confidence`; 0 when untracked).
     """
 
     mask: np.ndarray | None
@@ -81,6 +111,7 @@ class TrackResult:
     components: int
     state: str
     box: tuple[int, int, int, int] | None = None
+    confidence: float = 0.0
 
 
 def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
@@ -91,6 +122,17 @@ def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
     if xs0 < xs1 and ys0 < ys1:
         out[ys0 + dy : ys1 + dy, xs0 + dx : xs1 + dx] = mask[ys0:ys1, xs0:xs1]
     return out
+
+
+def _look_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two mean colours (or grey levels), grey levels: the brightness
+    difference and twice the RMS difference of the colour offsets (each channel minus the
+    pixel's grey), so that a red fish and a grey splash of its brightness are far apart."""
+    if a.size == 1:
+        return float(abs(a[0] - b[0]))
+    ga, gb = float(a.mean()), float(b.mean())
+    chroma = float(np.linalg.norm((a - ga) - (b - gb))) / math.sqrt(a.size)
+    return math.hypot(ga - gb, 2.0 * chroma)
 
 
 def _disc(radius: int) -> np.ndarray:
@@ -146,6 +188,7 @@ class FishTracker:
         self._centroid: np.ndarray | None = None
         self._area = 0
         self._ref_area = 0.0
+        self._full_area = 0.0  # the reference size while fully in view (0: never)
         self._at_border = False
         self._clean_mask: np.ndarray | None = None
         self._box: tuple[int, int, int, int] | None = None
@@ -157,6 +200,14 @@ class FishTracker:
         self._bg_gray_crop: np.ndarray | None = None  # the background's grey, same region
         self._bg_src: np.ndarray | None = None
         self._bg_gray: np.ndarray | None = None
+        self._reference: np.ndarray | None = None  # the background model's grey levels
+        self._unsure: np.ndarray | None = None  # where that model is not known
+        self._differs: np.ndarray | None = None  # differs_from_background, same region
+        self._acq_rgb: tuple[np.ndarray, np.ndarray] | None = None  # colour, acquisition
+        self._shape_ref: ShapeEvidence | None = None  # the fish's shape when acquired
+        self._img: np.ndarray | None = None  # this frame, colour (or grey): appearance
+        self._look: np.ndarray | None = None  # the fish's mean colour, slowly adapting
+        self._contrast = 0.0  # the fish's contrast with the background, last clean frame
         #: Tracked frames through the fused numba kernels (segment.segment_tracked); False:
         #: the reference numpy/OpenCV path (same steps; kept for the grey shadow split).
         self.fused = True
@@ -183,6 +234,7 @@ class FishTracker:
             shadow=self.shadow,
             classes=self._classes,
             background=self._bg_gray_crop,
+            differs=self._differs,
         )
 
     def _accept(self, mask: np.ndarray, contrast: float) -> bool:
@@ -203,6 +255,7 @@ class FishTracker:
         box: tuple[int, int, int, int] | None = None,
         centroid: np.ndarray | None = None,
         area: int | None = None,
+        confidence: float = 1.0,
     ) -> TrackResult:
         # ``within``: a region (x0, y0, x1, y1) known to hold the whole mask (no full scan);
         # ``box``, ``centroid``, ``area``: the mask's, when known already.
@@ -236,9 +289,18 @@ class FishTracker:
                 self._ref_area = float(self._area)
             else:
                 self._ref_area = 0.8 * self._ref_area + 0.2 * self._area
+            if not border:
+                if self._full_area <= 0 and self._at_border and self._img is not None:
+                    # First fully in view: its shape so far was a part of it.
+                    self._shape_ref = fish_likeness(mask[by : by + bh, bx : bx + bw], at_border=False)
+                self._full_area = self._ref_area
             self._at_border = border
             self._clean_mask = mask
             self._merged_for = 0
+            if self._img is not None:
+                look = self._look_in(mask[by : by + bh, bx : bx + bw], bx, by)
+                if look is not None:
+                    self._look = look if self._look is None else 0.8 * self._look + 0.2 * look
         self._mask = mask
         self._box = (int(bx), int(by), int(bw), int(bh))
         self._missing = 0
@@ -254,7 +316,66 @@ class FishTracker:
         freeze = np.zeros(mask.shape, np.uint8)
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(margin))
         self._freeze = (freeze, margin)
-        return TrackResult(mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box)
+        return TrackResult(
+            mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box, confidence=confidence
+        )
+
+    def _limit(self) -> float:
+        """The largest plausible area: ``merge_ratio`` times the reference size. Entering
+        through the border a fish grows legitimately, but never beyond its size when it
+        was last fully in view (a drain or a wall at the border is not the fish)."""
+        if self._at_border:
+            return self.merge_ratio * self._full_area if self._full_area > 0 else np.inf
+        return self.merge_ratio * self._ref_area
+
+    def _evidence(
+        self, mask_crop: np.ndarray, roi: tuple[int, int, int, int], shape: tuple[int, int]
+    ) -> ShapeEvidence:
+        x0, y0, x1, y1 = roi
+        pts = cv2.findNonZero(mask_crop)
+        bx, by, bw, bh = cv2.boundingRect(pts)
+        h, w = shape
+        border = bx + x0 == 0 or by + y0 == 0 or bx + x0 + bw == w or by + y0 + bh == h
+        return fish_likeness(mask_crop, at_border=border)
+
+    def _grew_unlike_a_fish(self, area: int, ev: ShapeEvidence) -> bool:
+        """A region that grew (by 15 % or more) and lost its fish shape has merged with a
+        splash, a drain or a floor patch, even below the area limit."""
+        ref = self._shape_ref
+        if ref is None or ref.support <= 0 or area <= GROWTH * self._ref_area:
+            return False
+        if self._full_area <= 0:
+            return False  # never fully in view yet: entering through the border, it grows
+        return ev.support < SHAPE_DROP * ref.support
+
+    def _confidence(
+        self, contrast: float, area: int, ev: ShapeEvidence | None, state: str, merged: bool
+    ) -> float:
+        """How sure this frame is, in [0, 1], from the evidence the tracker has: contrast
+        (fish vs background, in units of ``3 × min_contrast``), the area's agreement with
+        the fish's reference size, the shape's fish-likeness relative to the fish's own at
+        acquisition, and the state (a merged frame, cut back to the predicted shape, 0.3
+        at most; a held one, no motion, 0.7)."""
+        if not merged:
+            self._contrast = float(contrast)
+        c = min(1.0, contrast / (3.0 * self.min_contrast))
+        if self._ref_area > 0 and area > 0:
+            c *= math.exp(-1.5 * abs(math.log(area / self._ref_area)))
+        if ev is not None:
+            ref = self._shape_ref.support if self._shape_ref is not None else 0.0
+            c *= min(1.0, ev.support / ref) if ref > 0 else ev.support
+        if merged:
+            c *= 0.3
+        elif state == "held":
+            c *= 0.7
+        return float(min(max(c, 0.0), 1.0))
+
+    def _let_go(self, n_comp: int) -> TrackResult:
+        """Merged for too long: the track is not trusted any more; search again (next
+        frame) for the most fish-like object of its size nearest its last place."""
+        self._velocity = np.zeros(2)
+        self._merged_for = 0
+        return self._lose(n_comp)
 
     def _lose(self, n_comp: int, state: str = "lost") -> TrackResult:
         self._missing += 1
@@ -265,7 +386,7 @@ class FishTracker:
         self, gray: np.ndarray, labels: np.ndarray, comp: Component
     ) -> tuple[np.ndarray, float, Polarity] | None:
         seed = (labels == comp.label).astype(np.uint8) * np.uint8(255)
-        pol = self._polarity or self._scene_polarity(gray, seed)
+        pol = self._polarity or self._colour_polarity(seed) or self._scene_polarity(gray, seed)
         m, contrast = self._segment(gray, seed, pol, seed)
         if not self._accept(m, contrast):
             return None
@@ -274,6 +395,34 @@ class FishTracker:
         if self._accept(m2, c2) and np.count_nonzero(m2) <= 3 * np.count_nonzero(m):
             m, contrast = m2, c2
         return m, contrast, pol
+
+    def _colour_polarity(self, seed: np.ndarray) -> Polarity | None:
+        """With colour: "dark" where the seed's pixels that differ from the background
+        are mostly darker than it (brightness distortion < 1), "bright" where mostly
+        brighter. An orange fish over a grey floor is darker than the floor's light
+        patches and brighter than its dark ones; in colour it is one object, followed
+        on the colour path (dark), whatever the grey level under it."""
+        if self._acq_rgb is None:
+            return None
+        rgb, bg = self._acq_rgb
+        pts = cv2.findNonZero(seed)
+        if pts is None:
+            return None
+        x, y, w, h = cv2.boundingRect(pts)
+        m = seed[y : y + h, x : x + w] > 0
+        if self._differs is not None:
+            d = self._differs
+            m &= d(x, y, x + w, y + h) if callable(d) else d[y : y + h, x : x + w]
+        if not m.any():
+            return None
+        i = rgb[y : y + h, x : x + w][m][:, :3].astype(np.float32)
+        b = bg[y : y + h, x : x + w][m][:, :3].astype(np.float32)
+        a = (i * b).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)
+        d = i - a[:, None] * b
+        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0))
+        if float(np.median(chroma)) > 0.08:
+            return "dark"  # a coloured fish: the colour path decides, not its grey level
+        return "dark" if float(np.median(a)) <= 1.0 else "bright"
 
     @staticmethod
     def _scene_polarity(gray: np.ndarray, seed: np.ndarray) -> Polarity:
@@ -300,6 +449,9 @@ class FishTracker:
         *,
         rgb: np.ndarray | None = None,
         rgb_background: np.ndarray | None = None,
+        reference: np.ndarray | None = None,
+        unsure: np.ndarray | None = None,
+        foreground_fraction: float | None = None,
     ) -> TrackResult:
         """Track the fish in one frame.
 
@@ -315,6 +467,18 @@ class FishTracker:
             The frame in colour and the background's colour: the shadow is then told from
             translucent fins by colour (:func:`~fishmocap.capture.segment.colour_classes`),
             computed only in the region searched.
+        reference : (H, W) uint8, optional
+            The background model's grey levels. A pixel joins the fish only where it
+            differs from the background (in colour where ``rgb`` is given, else from
+            ``reference``; :func:`~fishmocap.capture.segment.differs_from_background`),
+            so the region never grows into a floor as dark as the fish.
+        unsure : (H, W) uint8, optional
+            Where the background is not known (the seed frames disagreed there: a fish
+            resting while they were taken): there Otsu's class decides alone.
+        foreground_fraction : float, optional
+            The fraction of the frame in the background method's mask before the opening
+            (default: ``foreground``'s). Searching, above :data:`MAX_FOREGROUND` the frame
+            is noise, not a scene with a fish: nothing is acquired.
 
         Raises
         ------
@@ -323,30 +487,74 @@ class FishTracker:
         """
         first, self._first = self._first, False
         colour = rgb is not None and rgb_background is not None
+        self._img = rgb if rgb is not None else gray
         if colour and rgb_background is not self._bg_src:
             assert rgb_background is not None
             self._bg_src = rgb_background
             self._bg_gray = cv2.cvtColor(np.ascontiguousarray(rgb_background[..., :3]), cv2.COLOR_RGB2GRAY)
         self._bg_gray_crop = None
+        self._reference = reference
+        self._unsure = unsure
+        self._differs = None
         if self._mask is not None and not (first and self.select is not None):
             self._classes = None
             roi = self._roi(gray.shape)
             if self.fused and (self.shadow is False or (colour and self._polarity == "dark")):
                 return self._follow_fused(gray, foreground, roi, rgb if colour else None, rgb_background)
+            x0, y0, x1, y1 = roi
             if colour:
-                x0, y0, x1, y1 = roi
                 assert rgb is not None and rgb_background is not None
-                self._classes = colour_classes(rgb[y0:y1, x0:x1], rgb_background[y0:y1, x0:x1])
+                self._classes = colour_classes(
+                    rgb[y0:y1, x0:x1],
+                    rgb_background[y0:y1, x0:x1],
+                    unsure=None if unsure is None else unsure[y0:y1, x0:x1],
+                )
                 assert self._bg_gray is not None
                 self._bg_gray_crop = self._bg_gray[y0:y1, x0:x1]
+            self._differs = self._differs_in(gray, rgb if colour else None, rgb_background, roi)
             return self._follow(gray, foreground, roi)
         # (Re)acquisition, rare: the colour classes of the whole frame.
-        self._classes = colour_classes(rgb, rgb_background) if colour else None  # type: ignore[arg-type]
+        self._classes = colour_classes(rgb, rgb_background, unsure=unsure) if colour else None  # type: ignore[arg-type]
         self._bg_gray_crop = self._bg_gray if colour else None
+        if colour or reference is not None:
+            rgb_c = rgb if colour else None
+            self._differs = lambda x0, y0, x1, y1: self._differs_in(
+                gray, rgb_c, rgb_background, (x0, y0, x1, y1)
+            )
+        self._acq_rgb = (rgb, rgb_background) if colour else None
+        if not (first and self.select is not None):
+            if foreground_fraction is None:
+                foreground_fraction = cv2.countNonZero(foreground) / foreground.size
+            if foreground_fraction > MAX_FOREGROUND:
+                # Most of the frame "moves": noise, a flicker, a camera that moved. No
+                # object in it can be told from the background: not a fish.
+                return self._lose(0, "searching" if not self._ever else "lost")
         labels, comps = find_components(foreground, min_area=self.min_area)
         if first and self.select is not None:
             return self._acquire_selected(gray, labels, comps, index)
         return self._reacquire(gray, labels, comps)
+
+    def _differs_in(
+        self,
+        gray: np.ndarray,
+        rgb: np.ndarray | None,
+        rgb_background: np.ndarray | None,
+        roi: tuple[int, int, int, int] | None,
+    ) -> np.ndarray | None:
+        """differs_from_background over ``roi`` (None: the frame); None without a model."""
+        if rgb is None and self._reference is None:
+            return None
+        x0, y0, x1, y1 = roi if roi is not None else (0, 0, gray.shape[1], gray.shape[0])
+        ref = None if self._reference is None else self._reference[y0:y1, x0:x1]
+        d = differs_from_background(
+            gray[y0:y1, x0:x1],
+            ref,
+            None if rgb is None else rgb[y0:y1, x0:x1],
+            None if rgb_background is None else rgb_background[y0:y1, x0:x1],
+        )
+        if self._unsure is not None:
+            d |= self._unsure[y0:y1, x0:x1] > 0
+        return d
 
     def _acquire_selected(
         self, gray: np.ndarray, labels: np.ndarray, comps: list[Component], index: int
@@ -380,29 +588,105 @@ class FishTracker:
                 f"select point ({x:g}, {y:g}) in frame {index} is not on a fish: "
                 "no moving or contrasted object there"
             )
-        mask, _, pol = result
+        mask, contrast, pol = result
         self._polarity = pol
-        return self._commit(mask, "acquired", len(comps))
+        ev = fish_likeness(mask)
+        self._shape_ref = ev
+        conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
+        self._contrast = float(contrast)
+        return self._commit(mask, "acquired", len(comps), confidence=conf)
 
     def _reacquire(self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]) -> TrackResult:
+        """Search the frame: the most fish-like moving object (first acquisition), or the
+        object most like the lost fish (shape, size, appearance) near its last place."""
         if not comps:
             return self._lose(0, "searching" if not self._ever else "lost")
         if self._ever and self._centroid is not None:
-            # Most like the lost fish in size, then nearest its last position.
             lo, hi = 0.25 * self._area, 4.0 * self._area
             cands = [c for c in comps if lo <= c.area <= hi] or comps[:1]
             cands.sort(key=lambda c: float(np.hypot(*(c.centroid - self._centroid))))
+            cands = cands[:ACQUIRE_CANDIDATES]
         else:
-            cands = comps  # largest first
-        for comp in cands[:5]:
+            cands = comps[:ACQUIRE_CANDIDATES]  # largest first
+        best: tuple[float, np.ndarray, Polarity, ShapeEvidence, float] | None = None
+        for comp in cands:
             got = self._acquire_from(gray, labels, comp)
-            if got is not None:
-                mask, _, pol = got
-                if self._ever and not (0.2 * self._area <= np.count_nonzero(mask) <= 5 * self._area):
-                    continue
-                self._polarity = pol
-                return self._commit(mask, "acquired", len(comps))
-        return self._lose(len(comps), "searching" if not self._ever else "lost")
+            if got is None:
+                continue
+            mask, contrast, pol = got
+            area = int(np.count_nonzero(mask))
+            if self._ever and not (0.2 * self._area <= area <= 5 * self._area):
+                continue
+            ev = fish_likeness(mask)
+            if ev.support < MIN_FISH_SCORE:
+                continue  # a disc, a ring of ripples, a spray, noise: not a fish
+            # First acquisition: the most fish-like, salient (larger, contrasted) object.
+            score = (
+                ev.score
+                * (1.0 + 0.25 * math.log(max(area, 1) / self.min_area))
+                * min(1.0, contrast / (3.0 * self.min_contrast))
+            )
+            if self._ever and self._centroid is not None:
+                score = ev.support
+                # Like the lost fish: size, appearance (mean colour), near its last place.
+                size = math.sqrt(max(self._ref_area, 1.0))
+                ys, xs = np.nonzero(mask)
+                cen = np.array([xs.mean(), ys.mean()])
+                dist = float(np.hypot(*(cen - self._centroid)))
+                score *= math.exp(-abs(math.log(area / max(self._ref_area, 1.0))))
+                score *= 1.0 / (1.0 + dist / (6.0 * size))
+                look = self._look_of(mask, ys, xs)
+                if look is not None and self._look is not None:
+                    d = _look_distance(look, self._look)
+                    if d > self._look_limit(look):
+                        continue  # another colour: a splash, a bubble, the drain
+                    score *= math.exp(-((d / LOOK_SCALE) ** 2))
+            if best is None or score > best[0]:
+                best = (score, mask, pol, ev, contrast)
+        if best is None or (self._ever and best[0] < MIN_REACQUIRE_SCORE):
+            return self._lose(len(comps), "searching" if not self._ever else "lost")
+        _, mask, pol, ev, contrast = best
+        self._polarity = pol
+        if self._shape_ref is None:
+            self._shape_ref = ev
+        conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
+        self._contrast = float(contrast)
+        return self._commit(mask, "acquired", len(comps), confidence=conf)
+
+    def _looks_like_the_fish(self, mask_crop: np.ndarray, roi: tuple[int, int, int, int]) -> bool:
+        """Appearance continuity: the region's mean colour within :data:`LOOK_JUMP` grey
+        levels of the fish's (a splash, a bubble or the drain the fish passes is another
+        colour: the fish has left the gate, search again rather than follow them)."""
+        if self._look is None or self._img is None:
+            return True
+        look = self._look_in(mask_crop, roi[0], roi[1])
+        if look is None:
+            return True
+        return _look_distance(look, self._look) <= self._look_limit(look)
+
+    def _look_limit(self, look: np.ndarray) -> float:
+        if look.size == 1:
+            # Grey: a mean grey level moves with how much of a faint tail is segmented;
+            # allow for a fraction of the fish's contrast.
+            return max(LOOK_JUMP, 0.6 * self._contrast)
+        return LOOK_JUMP
+
+    def _look_in(self, mask_crop: np.ndarray, x0: int, y0: int) -> np.ndarray | None:
+        """The mean colour (or grey level) of this frame under ``mask_crop``, a crop whose
+        top-left pixel is (x0, y0); None for an empty mask."""
+        img = self._img
+        if img is None or cv2.countNonZero(mask_crop) == 0:
+            return None
+        h, w = mask_crop.shape
+        n = img.shape[2] if img.ndim == 3 else 1
+        return np.array(cv2.mean(img[y0 : y0 + h, x0 : x0 + w], mask=mask_crop)[:n])
+
+    def _look_of(self, mask: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray | None:
+        """The fish's mean colour (or grey level) over ``mask``'s pixels ``ys, xs``."""
+        img = self._img
+        if img is None or ys.size == 0:
+            return None
+        return img[ys, xs].reshape(ys.size, -1).mean(axis=0)
 
     def search_region(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
         """(x0, y0, x1, y1) of the crop the next :meth:`update` looks at, or None when it
@@ -443,15 +727,20 @@ class FishTracker:
         blob = labels_touching(labels, gate > 0, n_lab)
         if not salient.all():
             blob &= salient[labels]
-        # Entering through the border the fish grows legitimately: no merge test then.
-        limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
+        limit = self._limit()
         mask, contrast, moved = self._segment_near(gray, blob, pred, cv2.dilate(pred, slack))
         blob_size = int(np.count_nonzero(blob))
         if self._classes is not None and self._polarity == "dark":
             # The moving blob holds the shadow, the fish's mask does not: compare like with like.
             blob_size -= int(np.count_nonzero(blob & (self._classes == COLOUR_SHADOW)))
         merged = bool(blob_size > limit or np.count_nonzero(mask) > limit)
+        ev = None
+        n_mask = int(np.count_nonzero(mask))
+        if not merged and n_mask > GROWTH * self._ref_area:
+            ev = self._evidence(mask, roi, gray_full.shape)
+            merged = self._grew_unlike_a_fish(n_mask, ev)
         if merged:
+            ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity (brief contacts), until the two separate again.
             age = self._merged_for + 1
@@ -465,15 +754,19 @@ class FishTracker:
             and self._accept(mask, contrast)
             and area >= 0.35 * self._ref_area
             and np.count_nonzero(cv2.bitwise_and(mask, gate)) >= 0.5 * area
+            and self._looks_like_the_fish(mask, roi)
         )
         if not ok:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
+        if merged and self._merged_for >= MAX_MERGED:
+            return self._let_go(n_comp)
         full = np.zeros(gray_full.shape, np.uint8)  # calloc: no memset of the frame
         full[y0:y1, x0:x1] = mask
         state = "tracked" if moved else "held"
-        return self._commit(full, state, n_comp, merged=merged, within=roi)
+        conf = self._confidence(contrast, area, ev, state, merged)
+        return self._commit(full, state, n_comp, merged=merged, within=roi, confidence=conf)
 
     def _follow_fused(
         self,
@@ -489,14 +782,18 @@ class FishTracker:
         assert self._clean_mask is not None
         x0, y0, x1, y1 = roi
         gray = gray_full[y0:y1, x0:x1]
-        colour = {}
-        if rgb is not None and rgb_background is not None and self._polarity == "dark":
+        colour: dict = {}
+        if rgb is not None and rgb_background is not None:
             assert self._bg_gray is not None
             colour = dict(
                 rgb=rgb[y0:y1, x0:x1],
                 rgb_background=rgb_background[y0:y1, x0:x1],
                 background=self._bg_gray[y0:y1, x0:x1],
             )
+        if self._reference is not None:
+            colour["reference"] = self._reference[y0:y1, x0:x1]
+        if self._unsure is not None:
+            colour["unsure"] = self._unsure[y0:y1, x0:x1]
         dx, dy = (int(round(v)) for v in self._velocity)
         pred = _shift(self._mask[y0:y1, x0:x1], dx, dy)
         margin = self._margin()
@@ -519,9 +816,15 @@ class FishTracker:
             hysteresis=(HYSTERESIS_DROP, HYSTERESIS_WINDOW),
             **colour,
         )
-        limit = np.inf if self._at_border else self.merge_ratio * self._ref_area
+        limit = self._limit()
         merged = bool(blob_px - st["blob_shadow"] > limit or st["area"] > limit)
+        ev = None
+        if not merged and st["area"] > GROWTH * self._ref_area:
+            # Shape evidence only where a leak would show (it costs a distance transform).
+            ev = self._evidence(mask, roi, gray_full.shape)
+            merged = self._grew_unlike_a_fish(st["area"], ev)
         if merged:
+            ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity, until the two separate again (as _follow).
             age = self._merged_for + 1
@@ -545,14 +848,18 @@ class FishTracker:
             and area >= self.min_area
             and area >= 0.35 * self._ref_area
             and st["in_gate"] >= 0.5 * area
+            and self._looks_like_the_fish(mask, roi)
         )
         if not ok:
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
+        if merged and self._merged_for >= MAX_MERGED:
+            return self._let_go(n_comp)
         full = np.zeros(gray_full.shape, np.uint8)
         full[y0:y1, x0:x1] = mask
         bx, by, bw, bh = st["box"]
         state = "tracked" if blob_px > 0 else "held"
+        conf = self._confidence(st["contrast"], area, ev, state, merged)
         return self._commit(
             full,
             state,
@@ -561,6 +868,7 @@ class FishTracker:
             box=(bx + x0, by + y0, bw, bh),
             centroid=st["centroid"] + np.array([x0, y0]),
             area=area,
+            confidence=conf,
         )
 
     def _segment_near(
@@ -578,11 +886,15 @@ class FishTracker:
         assert self._polarity is not None
         support = blob.astype(np.uint8) * np.uint8(255)
         seed = cv2.bitwise_or(support, pred)
+        differs, self._differs = self._differs, None  # cut here, after the allowed growth
         mask, contrast = self._segment(gray, seed, self._polarity, support)
+        self._differs = differs
         allowed = cv2.bitwise_or(cv2.dilate(support, _disc(1)), allowed_still)
         if colour and self._classes is not None and self._polarity == "dark":
             # A colour difference from the background is as good as a grey one (faint fins).
             allowed[self._classes == COLOUR_OBJECT] = 255
+        if differs is not None:
+            allowed[~differs] = 0
         mask = cv2.bitwise_and(mask, allowed)
         big = largest_component(mask)
         if big is not None:
@@ -593,6 +905,8 @@ class FishTracker:
                 g = gray.astype(np.float32)
                 loc = g - cv2.blur(g, (HYSTERESIS_WINDOW, HYSTERESIS_WINDOW))
                 weak = (self._classes != 0) & (loc < -HYSTERESIS_DROP)
+                if differs is not None:
+                    weak &= differs
                 cand = (mask > 0) | weak
                 n, lab = cv2.connectedComponents(cand.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
                 mask = labels_touching(lab, mask > 0, n).view(np.uint8) * np.uint8(255)
