@@ -358,6 +358,23 @@ def test_realtime_drops_frames_for_a_slow_consumer(tmp_path: Path) -> None:
     assert max(np.diff(got)) >= 2  # gaps: it handed out the latest, not the next
 
 
+def test_realtime_keeps_frames_for_a_briefly_late_consumer(tmp_path: Path) -> None:
+    """A consumer late by 2.5 frame periods now and then (a thread scheduled late) loses
+    no frame from the two-frame buffer; the one-frame buffer of before lost one each time."""
+    path = make_video(tmp_path / "rt.mp4", n=30, fps=20)
+    for capacity, lossless in ((2, True), (1, False)):
+        with RealtimeSource(open_source(path), capacity=capacity) as src:
+            got = []
+            for f in src:
+                got.append(f.index)
+                if f.index % 6 == 3:
+                    time.sleep(2.5 / 20)
+        assert src.delivered + src.dropped == 30 and got[-1] == 29
+        assert (src.dropped == 0) is lossless, (capacity, src.dropped)
+    with pytest.raises(SourceError, match="capacity"):
+        RealtimeSource(open_source(path), capacity=0)
+
+
 def test_realtime_passes_a_decode_error_on(tmp_path: Path) -> None:
     path = make_video(tmp_path / "t.avi", n=20, fps=200)
     data = path.read_bytes()

@@ -4,10 +4,11 @@ disconnects (clear message, playable recording), a file played in real time (no 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fishmocap.capture.pipeline import CaptureParams
 from fishmocap.io.sources import CameraSource, open_source
-from fishmocap.live.loop import LivePipeline, run_live
+from fishmocap.live.loop import LIVE_QUEUE, LivePipeline, run_live
 
 from .support import FakeCapture, decode_count
 
@@ -34,6 +35,24 @@ def test_fast_camera_frames_dropped_and_counted_no_growing_lag(clip_frames, pict
     assert np.median(lag_s[-third:]) < 0.5
     assert np.median(lag_s[-third:]) < np.median(lag_s[:third]) + 0.25
     assert np.percentile(stats.latency_ms, 50) < 500
+    # Dropped by cause: the loop's bounded queue (the capture behind), never deeper than
+    # LIVE_QUEUE frames, so a frame waits at most that many periods; all in --stats.
+    d = stats.to_dict()
+    by = d["frames_dropped_by_cause"]
+    assert by["queue"] > 0 and sum(by.values()) == stats.frames_dropped
+    assert d["queue_capacity"] == LIVE_QUEUE and 1 <= d["queue_depth"]["max"] <= LIVE_QUEUE
+    assert d["queue_depth"]["n"] == stats.frames_processed
+    assert 0 < d["dropped_percent"] < 100
+
+
+def test_file_in_real_time_is_primed_before_its_clock(long_clip, picture_model):
+    """The retargeter and renderer for the first tracked frame are made from the file's
+    first frame before the clock starts, not while frames arrive (issue 15)."""
+    pipe = LivePipeline(open_source(long_clip, realtime=True), picture_model, CaptureParams())
+    k = pipe._renderer_k
+    assert pipe._renderer is not None and k is not None
+    stats = pipe.run(max_frames=20)
+    assert stats.frames_tracked > 0 and pipe._rt.scale_k == pytest.approx(k)
 
 
 def test_camera_disconnect_ends_run_with_message_and_playable_recording(

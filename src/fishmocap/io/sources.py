@@ -26,6 +26,8 @@ catches the error can still tell a disconnect from other failures.
 
 from __future__ import annotations
 
+import collections
+
 import glob
 import os
 import re
@@ -567,11 +569,21 @@ class RealtimeSource(FrameSource):
     """A file or folder played like a camera: frames arrive at the file's own pace.
 
     A background thread decodes ``inner`` and publishes each frame at its own time on the
-    wall clock (``first iteration + frame.time``). Only the latest frame is kept: a frame
-    the consumer did not take before the next one was due is dropped and counted in
-    :attr:`dropped`. Frames keep the file's ``index`` and ``time``, so gaps in ``index``
-    show the drops. The clock starts at the first ``iter()``; iterating again continues
-    the same stream. ``is_live`` is True and :meth:`sample_frames` returns ``[]``.
+    wall clock (``first iteration + frame.time``), like a camera driver's buffer: at most
+    ``capacity`` published frames wait for the consumer; when one more is due, the
+    *oldest* waiting frame is dropped and counted in :attr:`dropped`. So a consumer that
+    is briefly late (a thread scheduled a few milliseconds late) loses nothing, and one
+    that cannot keep up sees frames at most ``capacity`` periods old. Frames keep the
+    file's ``index`` and ``time``, so gaps in ``index`` show the drops. The clock starts
+    at the first ``iter()``; iterating again continues the same stream. ``is_live`` is
+    True and :meth:`sample_frames` returns ``[]``.
+
+    Parameters
+    ----------
+    inner : FrameSource
+        The file or folder to play.
+    capacity : int
+        Published frames kept for the consumer at most (2).
 
     Attributes
     ----------
@@ -583,14 +595,17 @@ class RealtimeSource(FrameSource):
 
     is_live = True
 
-    def __init__(self, inner: FrameSource) -> None:
+    def __init__(self, inner: FrameSource, *, capacity: int = 2) -> None:
+        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+            raise SourceError(f"realtime source: capacity: expected an integer >= 1, got {capacity!r}")
         self.inner = inner
         self.path, self.width, self.height = inner.path, inner.width, inner.height
         self.fps, self.frame_count = inner.fps, inner.frame_count
+        self.capacity = capacity
         self.dropped = 0
         self.delivered = 0
         self._cond = threading.Condition()
-        self._slot: Frame | None = None
+        self._waiting: collections.deque[Frame] = collections.deque()
         self._done = False
         self._error: BaseException | None = None
         self._stop = threading.Event()
@@ -609,9 +624,10 @@ class RealtimeSource(FrameSource):
                 if self._stop.is_set():
                     break
                 with self._cond:
-                    if self._slot is not None:
+                    if len(self._waiting) >= self.capacity:
+                        self._waiting.popleft()  # the oldest: the consumer sees fresh frames
                         self.dropped += 1
-                    self._slot = frame
+                    self._waiting.append(frame)
                     self._cond.notify_all()
         except BaseException as exc:  # handed to the consumer's thread
             self._error = exc
@@ -634,10 +650,10 @@ class RealtimeSource(FrameSource):
             self._thread.start()
         while True:
             with self._cond:
-                while self._slot is None and not self._done:
+                while not self._waiting and not self._done:
                     self._cond.wait(0.1)
-                if self._slot is not None:
-                    frame, self._slot = self._slot, None
+                if self._waiting:
+                    frame = self._waiting.popleft()
                     self.delivered += 1
                 elif self._error is not None:
                     err, self._error = self._error, None
@@ -645,6 +661,11 @@ class RealtimeSource(FrameSource):
                 else:
                     return
             yield frame
+
+    @property
+    def waiting(self) -> int:
+        """Published frames not yet taken by the consumer (0 to ``capacity``)."""
+        return len(self._waiting)
 
     def close(self) -> None:
         self._stop.set()

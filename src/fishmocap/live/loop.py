@@ -71,6 +71,12 @@ MAX_GAP = 15
 #: these a rare frame keeps the fin limits instead (``fin_clamp="on_fold"``).
 LIVE_PROJECT_SWEEPS = 30
 LIVE_PROJECT_BUDGET = 1_000
+#: Frames a live source's input waits in at most, ahead of the capture (the loop's queue;
+#: a :class:`~fishmocap.io.sources.RealtimeSource` keeps as many itself): a thread that is
+#: a few milliseconds late loses no frame, and a frame is at most this many periods old
+#: when the capture takes it. With one (latest wins), 7.8 % of a 60 fps file was dropped
+#: on two cores though the mean per-frame cost was half the period (issue 15).
+LIVE_QUEUE = 2
 #: Output frames the render stage cycles through: the model image handed to ``on_output``
 #: (and composed) stays valid until this many more frames have been rendered.
 OUTPUT_RING = 3
@@ -103,6 +109,7 @@ class FrameSlot:
         self.capacity = int(capacity)
         self.drop = bool(drop)
         self.dropped = 0
+        self.depth: list[int] = []  # items waiting at each get, the one taken included
         self._items: collections.deque[Any] = collections.deque()
         self._cv = threading.Condition()
         self._closed = False
@@ -133,6 +140,7 @@ class FrameSlot:
                 if rest is not None and rest <= 0:
                     raise queue.Empty
                 self._cv.wait(0.1 if rest is None else min(rest, 0.1))
+            self.depth.append(len(self._items))
             item = self._items.popleft()
             self._cv.notify_all()
             return item
@@ -318,6 +326,13 @@ class LivePipeline:
     compose : bool
         Also build the side-by-side view (source + capture overlay | model) for every
         frame; needed by a window or a recording, off for pure speed measurements.
+    prime : bool
+        Before the source's clock starts, build what the first tracked frame needs (the
+        retargeter's MLS weights and fold check, the renderer with its level of detail,
+        the GL programs, the compiled kernels) from the source's first frame where it can
+        be read ahead (a file, or a file played in real time). Done at the first tracked
+        frame instead, this took 0.2-0.4 s warm (1-2 s in a fresh process) with the
+        source running: a dozen or more dropped frames at 60 fps.
     """
 
     def __init__(
@@ -331,6 +346,7 @@ class LivePipeline:
         render_size: tuple[int, int] | None = None,
         background: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
         compose: bool = False,
+        prime: bool = True,
     ) -> None:
         from ..capture.pipeline import CaptureSession
         from ..io.sources import share_cores
@@ -352,9 +368,10 @@ class LivePipeline:
         self.size = tuple(int(v) for v in (render_size or (source.width, source.height)))
         self.background = background
         self.compose = compose
-        self.stats = LiveStats(source=str(source.path), fps_source=self.fps, live=self.live)
-        self.session = CaptureSession(source.width, source.height, params,
-                                      seed_frames=self._seed_frames() or None)
+        self.stats = LiveStats(source=str(source.path), fps_source=self.fps, live=self.live,
+                               queue_capacity=LIVE_QUEUE if self.live else 3)
+        seed = self._seed_frames()
+        self.session = CaptureSession(source.width, source.height, params, seed_frames=seed or None)
         share_cores(source, 2)  # the capture and render threads keep two cores busy
         self._stop = threading.Event()
         self._paused = threading.Event()
@@ -384,6 +401,61 @@ class LivePipeline:
         #: called in the calling thread for each output: (view | None, captured, rgb); ``rgb``
         #: is a view of a ring buffer, valid for OUTPUT_RING - 1 more outputs (copy to keep)
         self.on_output: Callable[[np.ndarray | None, Any, np.ndarray], None] | None = None
+        self._retargeter_built: Any = None  # made once; Eq. 11's init_len set per fish
+        self._renderer_thread: int | None = None
+        if prime:
+            self._prime(seed)
+
+    def _prime(self, seed: list[np.ndarray]) -> None:
+        """Build the retargeter and the renderer ahead of the source's clock (see ``prime``).
+
+        The first frame is captured by a throwaway session seeded like the real one, so
+        the real session's state is untouched; its pose gives Eq. 11's ``init_len`` and so
+        the renderer's world size. Without a readable first frame (a camera) or a fish in
+        it, the renderer is made at the model's own scale: the GL programs and kernels
+        are ready, and only the renderer is made again at the first tracked frame.
+        """
+        from ..capture.pipeline import CaptureSession
+        from ..retarget.twolevel import pose_parameters
+
+        rt = self._retargeter()
+        src = self.source
+        inner = getattr(src, "inner", src)
+        first: list[np.ndarray] = []
+        if not getattr(inner, "is_live", False):
+            try:
+                first = inner.sample_frames(1)
+            except SourceError:
+                first = []
+        pose = None
+        if first and seed:
+            try:
+                probe = CaptureSession(src.width, src.height, self.params, seed_frames=seed)
+                pose = probe.process(first[0], 0, 0.0).pose
+            except (FishmocapError, ValueError):
+                pose = None
+        if pose is not None:
+            rt.set_init_len(compute_skeleton(pose).body_len)
+            vertices, _ = rt.solve(pose_parameters(pose))
+        else:  # the model at its own size, centred: warms the programs only
+            rt.set_init_len(float(self.model.skeleton.body_len))
+            vertices = self.model.vertices.astype(np.float64).copy()
+        self._make_renderer(rt.scale_k)  # kept: the first tracked frame's, most likely
+        self._renderer.render(vertices, out=np.empty_like(self._frames[0]))
+
+    def _retargeter(self) -> Any:
+        """The model's retargeter, built once (Eq. 11 is set per fish, ``set_init_len``)."""
+        from ..retarget.twolevel import Retargeter
+
+        if self._retargeter_built is None:
+            rt = Retargeter(self.model, deform=self.deform, init_len=1.0)  # type: ignore[arg-type]
+            if rt.guard is not None:  # a frame's untangling stays within real time
+                rt.guard.project_sweeps = LIVE_PROJECT_SWEEPS
+                rt.guard.project_budget = LIVE_PROJECT_BUDGET
+            for n in rt.notes:
+                self.stats.note(n)
+            self._retargeter_built = rt
+        return self._retargeter_built
 
     def _seed_frames(self) -> list[np.ndarray]:
         """Frames to seed the background: spread through a file; for a file played in real
@@ -532,16 +604,11 @@ class LivePipeline:
 
     def _retarget(self, pose: FishPose, index: int) -> np.ndarray:
         from ..retarget.smoothing import ConstantVelocityKalman
-        from ..retarget.twolevel import Retargeter, kalman_noise, pose_parameters
+        from ..retarget.twolevel import kalman_noise, pose_parameters
 
         if self._rt is None:
-            init_len = compute_skeleton(pose).body_len  # Eq. 11: the first tracking frame
-            self._rt = Retargeter(self.model, deform=self.deform, init_len=init_len)  # type: ignore[arg-type]
-            if self._rt.guard is not None:  # a frame's untangling stays within real time
-                self._rt.guard.project_sweeps = LIVE_PROJECT_SWEEPS
-                self._rt.guard.project_budget = LIVE_PROJECT_BUDGET
-            for n in self._rt.notes:
-                self.stats.note(n)
+            self._rt = self._retargeter()
+            self._rt.set_init_len(compute_skeleton(pose).body_len)  # Eq. 11: the first tracking frame
         z = pose_parameters(pose)
         gap = None if self._last_tracked_index is None else index - self._last_tracked_index
         if gap is not None and (gap <= 0 or gap > MAX_GAP):
@@ -568,7 +635,8 @@ class LivePipeline:
         """The model as (H, W, 3) RGB (or the blank background before the first track)."""
         if c.vertices is None:
             return self._blank
-        if self._renderer is None or self._renderer_k != c.scale_k:
+        if (self._renderer is None or self._renderer_k != c.scale_k
+                or self._renderer_thread != threading.get_ident()):  # GL: this thread's context
             self._make_renderer(c.scale_k)
         out = self._frames[self._frame_i]
         self._frame_i = (self._frame_i + 1) % len(self._frames)
@@ -597,6 +665,7 @@ class LivePipeline:
                 warnings.simplefilter("ignore", RuntimeWarning)
                 self._renderer = Renderer(self.model, backend="cpu", **kw)
         self._renderer_k = k
+        self._renderer_thread = threading.get_ident()
         self.stats.renderer = self._renderer.backend
         self.stats.triangles_drawn = self._renderer.n_triangles
         w, h = self.size
@@ -632,9 +701,11 @@ class LivePipeline:
             failed (camera disconnected, file truncated).
         """
         compose = self.compose or recorder is not None or show is not None
-        slot = FrameSlot(capacity=1 if self.live else 3, drop=self.live)
+        # Live: a bounded queue of LIVE_QUEUE frames, the oldest dropped when it is full
+        # (the capture is behind by more than that); a file read as a file: the reader waits.
+        slot = FrameSlot(capacity=LIVE_QUEUE if self.live else 3, drop=self.live)
         self._slot = slot
-        work = FrameSlot(capacity=1 if self.live else 2, drop=False)
+        work = FrameSlot(capacity=2, drop=False)
         threads = [
             threading.Thread(target=self._read, args=(slot, max_frames), name="fishmocap-read",
                              daemon=True),
@@ -696,6 +767,7 @@ class LivePipeline:
             self.stats.thread_cpu_s["render+output"] = time.thread_time() - cpu0
             self.stats.thread_cpu_s["process"] = time.process_time() - proc0
             self.stats.frames_dropped = self._dropped()
+            self.stats.queue_depth = list(slot.depth)
             if self._renderer is not None:
                 self._renderer.close()
                 self._renderer = None
@@ -705,11 +777,16 @@ class LivePipeline:
 
     def _account_arrival(self, c: _Captured, t_rendered: float) -> None:
         st = self.stats
-        st.latency_ms.append((t_rendered - c.arrived.t_arrival) * 1e3)
         if self.live and self._t0_stream is not None:
+            # From the moment the frame was due on the source's clock (a camera's grab, a
+            # real-time file's release), so time spent waiting in the source's own queue
+            # counts too.
             due = self._t0_stream + float(c.arrived.frame.time)
+            st.latency_ms.append((t_rendered - min(due, c.arrived.t_arrival)) * 1e3)
             st.lag_frames.append((t_rendered - due) * self.fps)
             st.lag_at_s.append(float(c.arrived.frame.time))
+        else:
+            st.latency_ms.append((t_rendered - c.arrived.t_arrival) * 1e3)
 
     def _account(self, c: _Captured, t_done: float) -> None:
         st = self.stats
@@ -725,9 +802,12 @@ class LivePipeline:
         st.frames_dropped = self._dropped()
 
     def _dropped(self) -> int:
+        """Frames dropped so far; ``stats.dropped_by_cause`` is updated on the way."""
         slot = getattr(self, "_slot", None)
-        own = slot.dropped if slot is not None else 0
-        return own + int(getattr(self.source, "dropped", 0) or 0)
+        by = self.stats.dropped_by_cause
+        by["queue"] = slot.dropped if slot is not None else 0  # the capture was behind
+        by["source"] = int(getattr(self.source, "dropped", 0) or 0)  # the reader was behind
+        return by["queue"] + by["source"]
 
 
 # ------------------------------------------------------------------------ entry point

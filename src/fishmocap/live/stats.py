@@ -56,8 +56,17 @@ class LiveStats:
     frames_processed : int
         Frames that went through capture → retarget → render.
     frames_dropped : int
-        Frames skipped because the loop was behind a live source (the source's own count
-        plus the loop's latest-wins slot).
+        Frames skipped because the loop was behind a live source: the sum of
+        :attr:`dropped_by_cause`.
+    dropped_by_cause : dict of str to int
+        ``queue``: dropped from the loop's input queue, full because the capture was behind
+        by more than ``queue_capacity`` frames; ``source``: overwritten in the source's own
+        buffer before the reader took them (a real-time file's, the reader thread late).
+    queue_capacity : int
+        Frames the loop's input queue holds at most (``live.loop.LIVE_QUEUE`` when live).
+    queue_depth : list of int
+        Frames waiting in the input queue each time the capture took one (that one
+        included): 1 when the loop keeps up.
     frames_paused : int
         Live frames skipped while paused.
     frames_tracked : int
@@ -77,7 +86,8 @@ class LiveStats:
     stages : dict of str to list of float
         Per-frame milliseconds of each stage, see the module doc.
     latency_ms : list of float
-        Arrival of a frame → its model rendered.
+        A frame's arrival → its model rendered; live, from the time the frame was due on
+        the source's clock (so the time it waited in the source's buffer counts).
     lag_frames : list of float
         Live only: how late the rendered output is behind the source's clock, in frame
         periods (frame due at ``first arrival + frame.time``).
@@ -97,6 +107,9 @@ class LiveStats:
     frames_in: int = 0
     frames_processed: int = 0
     frames_dropped: int = 0
+    dropped_by_cause: dict[str, int] = field(default_factory=lambda: {"queue": 0, "source": 0})
+    queue_capacity: int = 0
+    queue_depth: list[int] = field(default_factory=list)
     frames_paused: int = 0
     frames_tracked: int = 0
     reselections: int = 0
@@ -154,6 +167,12 @@ class LiveStats:
             "frames_in": self.frames_in,
             "frames_processed": self.frames_processed,
             "frames_dropped": self.frames_dropped,
+            "frames_dropped_by_cause": dict(self.dropped_by_cause),
+            "dropped_percent": 100.0 * self.frames_dropped
+            / max(self.frames_processed + self.frames_dropped + self.frames_paused, 1),
+            "queue_capacity": self.queue_capacity,
+            "queue_depth": {**_summary([float(v) for v in self.queue_depth]),
+                            "max": max(self.queue_depth, default=None)},
             "frames_paused": self.frames_paused,
             "frames_tracked": self.frames_tracked,
             "reselections": self.reselections,
@@ -188,6 +207,12 @@ class LiveStats:
             f"{self.frames_dropped} dropped) in {self.wall_s:.1f} s = {self.fps:.1f} FPS "
             f"[{self.renderer or 'no'} renderer]; ended by {self.ended_by}"
         ]
+        if self.live:
+            by = ", ".join(f"{k} {v}" for k, v in self.dropped_by_cause.items())
+            qd = d["queue_depth"]
+            depth = (f"; queue depth median {qd['median']:.0f}, max {qd['max']} of "
+                     f"{self.queue_capacity}") if qd["n"] else ""
+            lines.append(f"dropped by cause: {by} ({d['dropped_percent']:.1f} %){depth}")
         st = d["stages_ms"]
         if st:
             lines.append(

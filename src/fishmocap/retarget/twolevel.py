@@ -929,6 +929,15 @@ class Retargeter:
                 f"{d[i, j]:.2g} units apart at rest; the mesh may fold between them"
             )
 
+    def set_init_len(self, init_len: float) -> None:
+        """Eq. 11 for another first tracking frame: only ``scale_k`` depends on ``init_len``
+        (the MLS weights and the fold check depend on the rest pose alone), so the live
+        loop builds the retargeter before the first frame and sets this when it comes."""
+        if not (isinstance(init_len, int | float) and np.isfinite(init_len) and init_len > 0):
+            raise RetargetError(f"init_len: expected a positive length in pixels, got {init_len!r}")
+        self.init_len = float(init_len)
+        self.scale_k = float(self._skeleton.body_len) / self.init_len  # Eq. 11
+
     # -- parameters → local control points ------------------------------------------------
 
     def check_pose(self, pose: FishPose, *, where: str = "pose") -> None:
