@@ -27,7 +27,6 @@ catches the error can still tell a disconnect from other failures.
 from __future__ import annotations
 
 import collections
-
 import glob
 import os
 import re
