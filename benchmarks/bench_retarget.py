@@ -12,6 +12,8 @@ fold, and folded triangles (signed area < 0) left per frame (also for the baseli
 
 ``--baseline REV`` times the same frames with the retargeter of git revision REV (its
 ``src/fishmocap`` imported under another name), pass by pass beside the current one.
+``curled``: a character curled at rest (the Twemoji fish bent into a C, issue 15's
+"shark"), straightened once at setup (``Retargeter.straightened``).
 Paper, Table II: retargeting 1.13–1.48 ms for 2.4–3.5 k vertices, 8.16 ms for the 6 k
 whale (C++, i5-6400).
 
@@ -45,6 +47,7 @@ MODELS: list[tuple[str, str | None, dict[str, Any]]] = [
     ("mermaid", "pictures/twemoji-1f9dc-200d-2640-fe0f_mermaid.png", {}),
     ("hibiscus", "pictures/twemoji-1f33a_hibiscus.png", {"l_num": 25, "harmonics": 8}),
     ("blub", "models3d/blub/fish.obj", {}),
+    ("curled", "curled", {}),  # the Twemoji fish bent into a C (benchmarks/_curled.py)
 ]
 
 
@@ -78,6 +81,13 @@ def build_models(only: set[str] | None) -> list[tuple[str, Any]]:
                 out.append((name, build_model(Path(p), **kw)))
             continue
         path = SHARED / rel
+        if rel == "curled":
+            from _curled import SOURCE, curled_picture
+
+            if not (SHARED / SOURCE).is_file():
+                print(f"  {name}: skipped ({SHARED / SOURCE} is absent)")
+                continue
+            path = curled_picture(SHARED / SOURCE, Path(tempfile.gettempdir()) / "fishmocap-curled-fish.png")
         if not path.is_file():
             print(f"  {name}: skipped ({path} is absent)")
             continue

@@ -54,6 +54,11 @@ class MotionModelMismatchError(RetargetError):
 _REF_UP, _REF_LOW, _REF_L, _REF_R = 0.0, np.pi, -np.pi / 2, np.pi / 2
 
 
+#: MLS steps in which a curled 2D model's rest is unrolled onto the straight fish
+#: (:attr:`Retargeter.straightened`): each small enough for FoldGuard to leave no fold.
+STRAIGHTEN_STEPS = 6
+
+
 def control_names(u_num: int, l_num: int) -> tuple[str, ...]:
     """Names of E.C (Eq. 8) in the order the retargeter stores them (motion-file names)."""
     return (
@@ -759,6 +764,12 @@ class Retargeter:
     reference : FishPose, optional
         ``angles="relative"`` only (required there): the first tracking frame's pose, the
         one whose medial-axis length is ``init_len`` (Eq. 11). See :meth:`set_reference`.
+    straighten : bool
+        2D models with ``angles="absolute"`` whose rest pose is curled (the straight
+        fish's pose, deformed straight from the rest, folds triangles): deform every frame
+        from a *straightened rest* made once here instead (see :attr:`straightened`), so
+        that a frame costs what it costs for a straight model. Models whose straight pose
+        does not fold are deformed from their rest as in Alg. 3, unchanged.
 
     Attributes
     ----------
@@ -773,6 +784,15 @@ class Retargeter:
         :func:`pose_parameters` (local frame, heading 0).
     notes : list of str
         Warnings about the model, e.g. control points that (nearly) coincide at rest.
+    straightened : bool
+        The final MLS (Alg. 3, line 7) deforms from the straightened rest: the mesh
+        unrolled onto the straight fish (every body angle 0, the fins at their rest angle
+        to their base chord) in :data:`STRAIGHTEN_STEPS` small MLS steps, each untangled
+        by :class:`FoldGuard` with its offline budgets. MLS of a curled rest onto a swimming
+        fish turned hundreds of triangles over in most frames (a curled shark: FoldGuard
+        10-20 ms in one frame of five, 12x the cartoon fish's retarget in the live loop);
+        from the straightened rest the deformation per frame is as small as for a straight
+        model. Control points, bone lengths and angles are the same either way.
 
     Raises
     ------
@@ -793,6 +813,7 @@ class Retargeter:
         angles: AngleMode = "absolute",
         reference: FishPose | None = None,
         fin_clamp: FinClampMode = "on_fold",
+        straighten: bool = True,
     ) -> None:
         if angles not in ANGLE_MODES:
             raise RetargetError(f"angles: expected 'absolute' or 'relative', got {angles!r}")
@@ -894,6 +915,7 @@ class Retargeter:
             None if model.is_3d else FoldGuard(self.rest_vertices_local, model.triangles, fixed=on_control)
         )
         self.guard = self._checker if untangle else None
+        self.straightened = False
         self.folds_found = 0  # folded triangles met (and untangled) so far
         self.frames_untangled = 0
         self.frames_folded = 0  # frames left with a folded triangle (2D)
@@ -918,6 +940,8 @@ class Retargeter:
                 lo = max(min(m, beta), beta - lim)
                 hi = min(max(np.pi - m, beta), beta + lim)
                 self._fin_lim.append((sign, lo, hi))
+        if straighten and untangle and self._checker is not None and angles == "absolute":
+            self._straighten(model.triangles, on_control)
         # Control points (nearly) on top of each other at rest get different targets from
         # different bones; MLS then folds the mesh between them. Say so, once.
         self.notes: list[str] = []
@@ -928,6 +952,51 @@ class Retargeter:
                 f"model: control points {self.names[i]} and {self.names[j]} are only "
                 f"{d[i, j]:.2g} units apart at rest; the mesh may fold between them"
             )
+
+    def _straight_angles(self, t: float) -> np.ndarray:
+        """Segment angles a fraction ``t`` of the way from the rest pose to the straight
+        fish (body angles 0; each fin at its rest angle to its base chord)."""
+        u, lo = self.u_num, self.l_num
+        rest = self.rest_angles
+        a = rest.copy()
+        a[: u + lo + 2] = rest[: u + lo + 2] + t * _wrap(-rest[: u + lo + 2])
+        body = self._body_local(np.zeros(3), a)
+        jun = self._junction_mls.deform(body)
+        n = self._n_body
+        rj = self.rest_controls_local[n : n + 4]
+        for k, (ref, (it, ib)) in enumerate(((_REF_L, (0, 2)), (_REF_R, (1, 3)))):
+            chord0 = float(np.arctan2(*(rj[ib] - rj[it])[::-1]))
+            chord = float(np.arctan2(*(jun[ib] - jun[it])[::-1]))
+            a[u + lo + 2 + k] = rest[u + lo + 2 + k] + (chord - chord0)  # turned with its base
+        return a
+
+    def _straighten(self, triangles: np.ndarray, fixed: np.ndarray) -> None:
+        """The straightened rest (see :attr:`straightened`), where the straight pose folds."""
+        def controls(t: float) -> np.ndarray:
+            a = self._straight_angles(t)
+            return self._assemble(*self._local_parts_from(a))
+
+        target = controls(1.0)
+        if self._checker.count(self._explicit_mls.deform(target)) == 0:
+            return  # a straight (or gently bent) model: Alg. 3 from its rest, as it is
+        guard = FoldGuard(self.rest_vertices_local, triangles, fixed=fixed)  # offline budgets
+        verts, ctrl = self.rest_vertices_local, controls(0.0)
+        for step in range(1, STRAIGHTEN_STEPS + 1):
+            c = controls(step / STRAIGHTEN_STEPS)
+            mls = MLSDeformer(verts, ctrl, kind=self.deform_kind, alpha=self._alpha)
+            verts, _ = guard.fix(mls.deform(c), inplace=True)
+            ctrl = c
+        self._explicit_mls = MLSDeformer(verts, ctrl, kind=self.deform_kind, alpha=self._alpha)
+        self._checker = FoldGuard(verts, triangles, fixed=np.flatnonzero(self._explicit_mls.snapped))
+        self.guard = self._checker
+        self.straightened = True
+
+    def _local_parts_from(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """:meth:`_local_parts` for segment angles ``a`` as :meth:`segment_angles` gives them."""
+        body = self._body_local(np.zeros(3), a)
+        jun = self._junction_mls.deform(body)
+        u, lo = self.u_num, self.l_num
+        return body, jun, float(a[u + lo + 2] + _REF_L), float(a[u + lo + 3] + _REF_R)
 
     def set_init_len(self, init_len: float) -> None:
         """Eq. 11 for another first tracking frame: only ``scale_k`` depends on ``init_len``
