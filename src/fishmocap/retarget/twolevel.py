@@ -964,7 +964,7 @@ class Retargeter:
         jun = self._junction_mls.deform(body)
         n = self._n_body
         rj = self.rest_controls_local[n : n + 4]
-        for k, (ref, (it, ib)) in enumerate(((_REF_L, (0, 2)), (_REF_R, (1, 3)))):
+        for k, (it, ib) in enumerate(((0, 2), (1, 3))):  # left fin, right fin
             chord0 = float(np.arctan2(*(rj[ib] - rj[it])[::-1]))
             chord = float(np.arctan2(*(jun[ib] - jun[it])[::-1]))
             a[u + lo + 2 + k] = rest[u + lo + 2 + k] + (chord - chord0)  # turned with its base
