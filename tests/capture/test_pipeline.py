@@ -275,6 +275,50 @@ def test_short_clip_falls_back_to_the_sequential_pass(fish_file, tmp_path) -> No
         assert len(pl._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN
 
 
+@pytest.fixture(scope="module")
+def few_keyframes(tmp_path_factory: pytest.TempPathFactory):
+    """3 s at 10 fps with a keyframe a second: 3 keyframes, fewer than KEYFRAME_SEED_MIN."""
+    from fishmocap.synth import generate_fish_video
+
+    path = tmp_path_factory.mktemp("few-keyframes") / "s.mp4"
+    return generate_fish_video(path, width=W, height=H, fps=10, seconds=3.0, seed=5, shadow=False)
+
+
+@pytest.mark.parametrize("kept", [None, 12])
+def test_few_keyframes_are_seeded_without_a_second_pass(few_keyframes, kept, monkeypatch) -> None:
+    """Issue 12 (5): a file with few keyframes is decoded once: the frames decoded for the
+    seed are kept and processed (the whole file, or its first ``kept`` frames and then the
+    rest as decoding goes on), every frame once and in order, seeded as before when it fits."""
+    from fishmocap.io.sources import VideoFileSource
+
+    if kept is not None:
+        monkeypatch.setattr(pl, "SEED_BUFFER_BYTES", kept * W * H * 3)
+    passes: list[int] = []
+    iterate = VideoFileSource.__iter__
+
+    def spy_iter(self):
+        passes.append(1)
+        return iterate(self)
+
+    seen: list[int] = []
+    monkeypatch.setattr(VideoFileSource, "__iter__", spy_iter)
+    motion = capture_video(str(few_keyframes.path), CaptureParams(), progress=False,
+                           on_frame=lambda fr, res: seen.append(fr.index))
+    assert len(passes) == 1  # one decoding pass: the seed's frames are the capture's
+    assert seen == list(range(30)) and [f.index for f in motion.frames] == seen
+    # kept=12: seeded from 1.2 s and 3 keyframes only, so one frame may be lost to a ghost
+    assert motion.tracked_fraction >= (1.0 if kept is None else 0.9)
+    monkeypatch.setattr(VideoFileSource, "__iter__", iterate)
+    if kept is None:  # the same seed as the sequential pass gave: the same capture
+        with VideoFileSource(few_keyframes.path) as src:
+            seeds = pl._seed_frames(src, 15)
+            frames = list(src)
+        s = CaptureSession(W, H, CaptureParams(), seed_frames=seeds)
+        for f, fr in zip(motion.frames, frames, strict=True):
+            np.testing.assert_array_equal(s.process(fr.image, fr.index, fr.time).pose.center,
+                                          f.pose.center)
+
+
 @pytest.mark.parametrize("scale", [1.0, 0.5])
 def test_capture_video_equals_the_session_frame_by_frame(synth: tuple, scale: float) -> None:
     """capture_video (a reader thread decoding ahead and preparing the grey and colour

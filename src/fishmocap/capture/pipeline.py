@@ -10,8 +10,9 @@ processing-scale resize, subtraction), ``filter`` (opening, components, tracking
 contour) and ``features``, plus ``total``, in milliseconds.
 
 Seeding (so a fish in view from the first frame leaves no ghost): from a file, the temporal
-median of ``seed_count`` frames spread through it (a video's keyframes where it has enough,
-:func:`_seed_frames`) initialises the background; live, the
+median of ``seed_count`` frames spread through it (a video's keyframes where it has enough;
+else frames decoded from its start and kept to be processed, :func:`_seed_and_stream`)
+initialises the background; live, the
 model starts from the first frame and is re-seeded with the running median of the frames
 seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs ghosts).
 """
@@ -488,14 +489,16 @@ class CaptureSession:
 
 #: Video files are seeded from keyframes (``sample_frames(n, exact=False)``: one intra
 #: frame decoded per seed frame) when at least this many distinct keyframes come back
-#: (or ``seed_count``, if smaller); else from :data:`SEQUENTIAL_SEED_MAX`'s pass or seeks.
+#: (or ``seed_count``, if smaller); else from the frames at the file's start (below).
 KEYFRAME_SEED_MIN = 8
 
-#: Files with at most this many frames, too short for :data:`KEYFRAME_SEED_MIN`
-#: keyframes, are seeded from one sequential pass (decoding every frame once) rather than
-#: ``seed_count`` exact seeks, each of which decodes from the previous keyframe (x264's
-#: default puts one every 250 frames: 15 seeks in a short clip decode it several times over).
-SEQUENTIAL_SEED_MAX = 1500
+#: Files with fewer keyframes (x264's default puts one every 250 frames, what ffmpeg
+#: writes unless told otherwise) are seeded from the frames decoded at their start, kept
+#: in memory (at most this many bytes) and then processed: the capture's own decoding
+#: pass, not a second one. A whole file that fits is seeded exactly as ``seed_count``
+#: frames spread through it; a longer one from its keyframes (spread through it) and
+#: frames spread through the part kept (about 5 s at 960x544).
+SEED_BUFFER_BYTES = 256 << 20
 
 #: Frames decoded ahead of the capture by the reader thread, at least ...
 READ_AHEAD = 8
@@ -506,39 +509,75 @@ READ_AHEAD_MAX = 32
 
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
-    """``n`` frames spread through a file to seed the background.
+    """``n`` frames spread through a file to seed the background (see
+    :func:`_seed_and_stream`; the frames decoded for it are not kept)."""
+    seed, stream = _seed_and_stream(src, n)
+    close = getattr(stream, "close", None)
+    if close is not None:
+        close()
+    return seed
+
+
+def _seed_and_stream(src: Any, n: int) -> tuple[list[np.ndarray], Iterator[Any] | None]:
+    """Frames to seed the background, and the file's frames to process after it.
 
     Video files: the keyframes at or before ``n`` evenly spread times when there are
     enough distinct ones (:data:`KEYFRAME_SEED_MIN`; real footage has one every 1-2 s, so
-    any clip of ten seconds or more), which costs a handful of intra-frame decodes instead
-    of a decode of the whole file. Otherwise (short clips, few keyframes): one sequential
-    pass up to :data:`SEQUENTIAL_SEED_MAX` frames, or the source's exact seeks beyond.
-    Other sources: their ``sample_frames``.
+    any clip of ten seconds or more), which costs a handful of intra-frame decodes; the
+    stream is then None (iterate ``src`` from the start). Otherwise the file is decoded
+    from its start, keeping up to :data:`SEED_BUFFER_BYTES` of frames: the seed comes
+    from those (and the keyframes), and the stream yields the kept frames, then decodes
+    on where it stopped, so every frame is decoded once. Other sources: their
+    ``sample_frames`` and None.
     """
-    from ..io.sources import VideoFileSource
+    import collections
+
+    from ..io.sources import VideoFileSource, share_cores
 
     if not isinstance(src, VideoFileSource):
-        return src.sample_frames(n)
-    count = src.frame_count
+        return src.sample_frames(n), None
     keyframes = src.sample_frames(n, exact=False)
     if keyframes and len(keyframes) >= min(n, KEYFRAME_SEED_MIN):
-        return keyframes
+        return keyframes, None
     if src._expected is None:  # no frame count at all: that was an exact full decode
-        return keyframes
-    del keyframes
-    if count is None or count > SEQUENTIAL_SEED_MAX:
-        return src.sample_frames(n)
-    if count <= 0:
-        return []
-    targets = set(np.linspace(0, count - 1, min(n, count)).round().astype(int).tolist())
-    last = max(targets)
-    out: list[np.ndarray] = []
-    for fr in src:
-        if fr.index in targets:
-            out.append(fr.image)
-        if fr.index >= last:
+        return keyframes, None
+    if src.frame_count is not None and src.frame_count <= 0:
+        return [], None
+    cap = max(n, SEED_BUFFER_BYTES // max(1, int(src.width) * int(src.height) * 3))
+    share_cores(src, 1)  # this pass is the capture's own: it decodes beside the capture
+    it = iter(src)
+    head: collections.deque[Any] = collections.deque()
+    ended = True
+    for fr in it:
+        head.append(fr)
+        if len(head) >= cap:
+            ended = False
             break
-    return out
+    if ended:  # the whole file: seed_count frames spread through it, as exact as seeks
+        seed = [head[i].image for i in _spread(len(head), n)]
+    else:  # its keyframes (through the whole file) and frames through the part kept
+        seed = list(keyframes) + [head[i].image for i in _spread(len(head), n - len(keyframes))]
+    del keyframes
+
+    def stream() -> Iterator[Any]:
+        try:
+            while head:
+                yield head.popleft()  # each kept frame released once it is handed on
+            if not ended:
+                yield from it
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+
+    return seed, stream()
+
+
+def _spread(count: int, n: int) -> list[int]:
+    """``min(n, count)`` indices spread evenly from 0 to ``count - 1``."""
+    if count <= 0 or n <= 0:
+        return []
+    return sorted(set(np.linspace(0, count - 1, min(n, count)).round().astype(int).tolist()))
 
 
 class _ReadAhead:
@@ -643,9 +682,11 @@ def capture_video(
         # slowed it down. Then the reader (our file sources may be read by two threads
         # at once: each iteration opens its own decoder) starts while the session is set
         # up, decoding alone beside the capture (which keeps one core busy).
-        seed = [] if src.is_live else _seed_frames(src, params.seed_count)
+        seed, stream = ([], None) if src.is_live else _seed_and_stream(src, params.seed_count)
         share_cores(src, 1)
-        if isinstance(src, VideoFileSource | ImageSequenceSource):
+        if stream is not None:  # the frames decoded for the seed, then the rest of the file
+            reader = _ReadAhead(stream, _read_ahead_frames(src))
+        elif isinstance(src, VideoFileSource | ImageSequenceSource):
             reader = _ReadAhead(src, _read_ahead_frames(src))
         session = CaptureSession(src.width, src.height, params, seed_frames=seed or None)
         del seed
