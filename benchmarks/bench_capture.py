@@ -10,6 +10,13 @@ decode-alone pass; the table gives the median run and the median of the per-pair
     python benchmarks/bench_capture.py                      # synthetic, 5 s, every method
     python benchmarks/bench_capture.py --seconds 3 --methods median,vibe
     python benchmarks/bench_capture.py --video ../shared/data/video/trout.avi --scale 0.5
+    python benchmarks/bench_capture.py --seconds 30 --methods median --gop 250
+
+``--gop N`` also runs every method on the same frames re-encoded with a keyframe every N
+frames (250: x264's default, what ffmpeg writes unless told otherwise; the generator
+writes one a second), side by side in the same table: such a file cannot be seeded from
+keyframes, and is seeded from the frames decoded at its start (capture.pipeline,
+``SEED_BUFFER_BYTES``) instead of an extra decoding pass.
 """
 
 from __future__ import annotations
@@ -35,6 +42,33 @@ def decode_alone(path: str) -> tuple[float, int]:
         for _ in src:
             n += 1
     return time.perf_counter() - t0, n
+
+
+def reencode(src: str, dst: str, gop: int) -> str:
+    """The same frames, H.264 crf 18 as the generator writes them, a keyframe every ``gop``."""
+    import av
+
+    with av.open(src) as inp, av.open(dst, mode="w", format="mp4") as out:
+        s_in = inp.streams.video[0]
+        st = out.add_stream("libx264", rate=s_in.average_rate)
+        st.width, st.height, st.pix_fmt = s_in.width, s_in.height, "yuv420p"
+        st.options = {"crf": "18", "preset": "fast"}
+        st.codec_context.gop_size = int(gop)
+        st.thread_type = "FRAME"
+        for frame in inp.decode(s_in):
+            frame.pts = None
+            for packet in st.encode(frame.reformat(format="yuv420p")):
+                out.mux(packet)
+        for packet in st.encode(None):
+            out.mux(packet)
+    return dst
+
+
+def keyframes(path: str) -> int:
+    import av
+
+    with av.open(path) as c:
+        return sum(p.is_keyframe for p in c.demux(c.streams.video[0]) if p.size)
 
 
 def run(path: str, method: str, scale: float, truth=None, shadow: bool = False) -> dict:
@@ -77,6 +111,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="decode + capture pairs per method (median)")
     ap.add_argument("--shadow", action="store_true", help="also turn on the shadow split")
     ap.add_argument("--no-fish-shadow", action="store_true", help="synthetic video without a shadow")
+    ap.add_argument("--gop", type=int, default=0,
+                    help="also the same frames with a keyframe every GOP frames (250: x264's default)")
     args = ap.parse_args()
 
     tmp = tempfile.TemporaryDirectory()
@@ -91,19 +127,23 @@ def main() -> None:
             path, width=960, height=544, seconds=args.seconds, seed=2, shadow=not args.no_fish_shadow
         )
         truth = video.truth
+    files = [("", path)]
+    if args.gop > 0:
+        files.append((f"gop{args.gop}", reencode(path, str(Path(tmp.name) / f"gop{args.gop}.mp4"), args.gop)))
     for m in args.methods.split(","):  # warm-up: each method's numba kernels compiled
         run(path, m, args.scale)  # (or loaded from the cache), the file in the OS cache
-    dec, n = decode_alone(path)
-    print(f"{path}: {n} frames; decode alone {1e3 * dec / n:.2f} ms/frame")
+    for _tag, f in files:
+        dec, n = decode_alone(f)
+        print(f"{f}: {n} frames, {keyframes(f)} keyframes; decode alone {1e3 * dec / n:.2f} ms/frame")
     print("stage columns: ms per frame (mean); wall and x decode: the median of --repeat pairs")
     head = (
-        f"{'method':8s} {'bg ms':>6s} {'filter':>6s} {'feat':>6s} {'total':>6s} "
+        f"{'method':14s} {'bg ms':>6s} {'filter':>6s} {'feat':>6s} {'total':>6s} "
         f"{'wall ms':>7s} {'x decode':>8s} {'tracked':>7s}"
     )
     if truth is not None:
         head += "  err % BL: centre head tail"
     print(head)
-    for m in args.methods.split(","):
+    for m, (tag, path) in ((m, f) for m in args.methods.split(",") for f in files):
         pairs = []
         for _ in range(max(1, args.repeat)):
             dec, _ = decode_alone(path)  # decode measured again right before each run
@@ -112,7 +152,7 @@ def main() -> None:
         dec, r = pairs[len(pairs) // 2]  # the median pair by ratio
         ratios = " ".join(f"{p[1]['wall'] / p[0]:.2f}" for p in pairs)
         line = (
-            f"{m:8s} {r['background']:6.2f} {r['filter']:6.2f} {r['features']:6.2f} "
+            f"{(m + ' ' + tag).strip():14s} {r['background']:6.2f} {r['filter']:6.2f} {r['features']:6.2f} "
             f"{r['total']:6.2f} {1e3 * r['wall'] / n:7.2f} {r['wall'] / dec:8.2f} {r['tracked']:7.2f}"
         )
         if truth is not None:
