@@ -4,6 +4,7 @@
     python benchmarks/bench_live.py --drift 30       # also: a real-time source for 30 s
     python benchmarks/bench_live.py --json out.json  # also save every figure
     python benchmarks/bench_live.py --models "Cartoon fish,3D Blub" --repeat 5
+    python benchmarks/bench_live.py --realtime 60        # also: every model on a 60 fps source
 
 For each model: decode → capture (background subtraction, filter, feature extraction) →
 retarget → render (offscreen, read back; no display, no encode) through the live loop's
@@ -15,6 +16,15 @@ e2e ≤ 4 × decode for picture models and ≤ 5 × for 3D models (≥ 60 FPS at
 at 30 FPS with the cartoon fish: frames dropped, latency from a frame's arrival to its
 rendered model (target ≤ 2 frame periods = 66.7 ms) and the output's lag behind the
 source's clock at the end (target < 2 frames).
+
+``--realtime FPS`` plays a generated 960x544 video of ``--rt-frames`` (900) frames at FPS
+like a camera (frames released on the source's clock, ``open_source(..., realtime=True)``)
+for every picture model and at ``--rt-3d`` (30) fps for the 3D models: % dropped (by
+cause: the loop's queue, the source's buffer), latency from a frame's due time to its
+rendered model (p95, in frame periods), FPS processed, the input queue's depth, beside
+the as-fast-as-possible FPS; targets ≤ 1 % dropped, p95 ≤ 2 periods, ≥ 0.99 × FPS. The
+host probe printed first (cores, load average, the share of a core a busy thread gets)
+says how far a shared machine's drop figures are pessimistic.
 
 The models other than the bundled cartoon fish come from ../shared/data (skipped when
 absent). One-time costs (numba compilation, the GL context) are paid by a warm-up run.
@@ -44,6 +54,7 @@ MODELS: list[tuple[str, str | None, dict[str, Any]]] = [
     ("Larva", "pictures/larva-template-preview.png", {}),
     ("3D Blub", "models3d/blub/fish.obj", {}),
     ("3D Blub low", "models3d/blub/fish_low_resolution.obj", {}),
+    ("Curled fish", "curled", {}),  # the Twemoji fish bent into a C (benchmarks/_curled.py)
 ]
 
 #: The paper's Table II (C++, i5-6400, 960x544): retarget, render, total in ms.
@@ -78,6 +89,12 @@ def build_models() -> list[tuple[str, Any, dict[str, Any]]]:
                 out.append((name, build_model(path, **kw), kw))
             continue
         path = SHARED / rel
+        if rel == "curled":
+            from _curled import SOURCE, curled_picture
+
+            if (SHARED / SOURCE).is_file():
+                path = curled_picture(SHARED / SOURCE,
+                                      Path(tempfile.gettempdir()) / "fishmocap-curled-fish.png")
         if not path.is_file():
             print(f"  {name}: skipped ({path} is absent)")
             continue
@@ -103,6 +120,60 @@ def run_model(video: Path, model: Any, kw: dict[str, Any], *, realtime: bool = F
     return stats, time.perf_counter() - t0
 
 
+def host_probe(seconds: float = 0.5) -> dict[str, Any]:
+    """Cores, load average and the share of one core a busy Python thread gets right now
+    (1.0 on a quiet machine; 0.3: two thirds of the time went to other processes)."""
+    import os
+
+    t0, c0 = time.perf_counter(), time.thread_time()
+    x = 0
+    while time.perf_counter() - t0 < seconds:
+        x += sum(range(2000))
+    share = (time.thread_time() - c0) / (time.perf_counter() - t0)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {"cores": os.cpu_count(), "load_avg": [round(v, 2) for v in load], "core_share": round(share, 2)}
+
+
+def realtime_rows(models: list[tuple[str, Any, dict[str, Any]]], fps: float, fps_3d: float,
+                  n_frames: int, tmp: Path) -> list[dict[str, Any]]:
+    """Every model on a real-time source: drops, latency, FPS processed (see the doc)."""
+    from fishmocap.synth import generate_fish_video
+
+    videos: dict[float, Path] = {}
+    rows = []
+    for name, model, kw in models:
+        rate = fps_3d if model.is_3d else fps
+        if rate not in videos:
+            videos[rate] = tmp / f"realtime_{rate:g}fps.mp4"
+            print(f"generating {n_frames} frames of 960x544 at {rate:g} fps ...", flush=True)
+            generate_fish_video(videos[rate], width=960, height=544, fps=rate,
+                                seconds=n_frames / rate, seed=3)
+        probe = host_probe(0.3)
+        stats, _ = run_model(videos[rate], model, kw, realtime=True, max_frames=n_frames)
+        d = stats.to_dict()
+        period = 1e3 / rate
+        lat = d["latency_ms"]
+        row = {
+            "model": name, "fps_source": rate, "frames": n_frames,
+            "processed": stats.frames_processed, "fps": stats.fps,
+            "dropped": stats.frames_dropped, "dropped_percent": d["dropped_percent"],
+            "dropped_by_cause": d["frames_dropped_by_cause"],
+            "latency_p95_ms": lat["p95"], "latency_median_ms": lat["median"],
+            "latency_p95_periods": (lat["p95"] or 0.0) / period,
+            "queue_depth_max": d["queue_depth"]["max"], "queue_depth_mean": d["queue_depth"]["mean"],
+            "stages_ms": d["stages_ms"], "host": probe,
+        }
+        row["ok"] = (row["dropped_percent"] <= 1.0 and row["latency_p95_periods"] <= 2.0
+                     and row["fps"] >= 0.99 * rate)
+        rows.append(row)
+        by = ", ".join(f"{k} {v}" for k, v in row["dropped_by_cause"].items())
+        print(f"  {name} @ {rate:g} fps: {row['fps']:.1f} FPS processed, {row['dropped_percent']:.1f} % "
+              f"dropped ({by}), latency p95 {row['latency_p95_ms']:.1f} ms "
+              f"({row['latency_p95_periods']:.2f} periods), queue depth max {row['queue_depth_max']}; "
+              f"host: load {probe['load_avg'][0]}, core share {probe['core_share']}", flush=True)
+    return rows
+
+
 def _ms(st: dict[str, Any], k: str) -> str:
     return f"{st[k]['median']:.2f}/{st[k]['p95']:.2f}" if k in st else "-"
 
@@ -114,12 +185,19 @@ def main() -> int:
     ap.add_argument("--video", help="use this video instead of a generated 960x544 one")
     ap.add_argument("--models", help="comma-separated model names (default: all available)")
     ap.add_argument("--json", help="save the figures here")
+    ap.add_argument("--realtime", type=float, default=0.0,
+                    help="also play every model from a real-time source at this frame rate")
+    ap.add_argument("--rt-3d", type=float, default=30.0, help="... the 3D models at this rate (30)")
+    ap.add_argument("--rt-frames", type=int, default=900, help="... for this many frames (900)")
     ap.add_argument("--repeat", type=int, default=3,
                     help="decode-alone + loop pairs per model; the median pair by ratio is shown (3)")
     args = ap.parse_args()
 
     from fishmocap.synth import generate_fish_video
 
+    probe = host_probe()
+    print(f"host: {probe['cores']} cores, load average {probe['load_avg']}, a busy thread gets "
+          f"{probe['core_share']:.2f} of a core (1.0 on a quiet machine)", flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="fishmocap-bench-"))
     if args.video:
         video = Path(args.video)
@@ -195,7 +273,28 @@ def main() -> int:
     for k, (v, t, rt, rd, tot) in PAPER["rows"].items():
         print(f"  {k:<13} {v:>5} verts {t:>5} tris  retarget {rt:5.2f}  render {rd:5.2f}  total {tot:5.2f}")
 
-    result: dict[str, Any] = {"video": str(video), "rows": rows}
+    result: dict[str, Any] = {"video": str(video), "rows": rows, "host": probe}
+    if args.realtime > 0:
+        print()
+        print(f"real-time sources: pictures at {args.realtime:g} fps, 3D at {args.rt_3d:g} fps, "
+              f"{args.rt_frames} frames each (targets: ≤ 1 % dropped, latency p95 ≤ 2 periods, "
+              "≥ 0.99 × fps processed)")
+        rt_rows = realtime_rows(models, args.realtime, args.rt_3d, args.rt_frames, tmp)
+        afap = {r["model"]: r for r in rows}
+        print(f"{'model':<14}{'fps':>5} | {'AFAP FPS':>8} | {'FPS':>6}{'dropped':>9}{'queue/src':>10}"
+              f"{'lat p95':>8}{'periods':>8}{'q max':>6}  ok")
+        for r in rt_rows:
+            by = r["dropped_by_cause"]
+            a = afap.get(r["model"])
+            afap_fps = a["fps"] if a else float("nan")
+            causes = f"{by.get('queue', 0)}/{by.get('source', 0)}"
+            print(f"{r['model']:<14}{r['fps_source']:>5g} | {afap_fps:>8.1f} | "
+                  f"{r['fps']:>6.1f}{r['dropped_percent']:>8.1f}%{causes:>10}"
+                  f"{r['latency_p95_ms']:>8.1f}{r['latency_p95_periods']:>8.2f}{r['queue_depth_max']!s:>6}  "
+                  f"{'ok' if r['ok'] else 'MISS'}")
+        load = host_probe(0.2)["load_avg"]
+        print(f"host now: load average {load} (figures on a shared host are pessimistic)")
+        result["realtime"] = rt_rows
     if args.drift > 0:
         name, model, kw = models[0]
         with open_source(video) as src:

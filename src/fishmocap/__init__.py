@@ -5,9 +5,13 @@ Pipeline (one subpackage per stage): ``capture`` → ``target`` → ``retarget``
 that cross stage boundaries.
 """
 
-from .errors import FishmocapError
-from .model import Skeleton, TargetModel, compute_skeleton
-from .motion import FishPose, Motion, MotionFrame, SourceInfo
+from ._jit import configure_cache
+
+configure_cache()  # before any kernel module: a read-only install caches elsewhere
+
+from .errors import FishmocapError  # noqa: E402
+from .model import Skeleton, TargetModel, compute_skeleton  # noqa: E402
+from .motion import FishPose, Motion, MotionFrame, SourceInfo  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -673,6 +673,10 @@ def capture_video(
 
     if not isinstance(params, CaptureParams):
         raise TypeError(f"params: expected CaptureParams, got {type(params).__name__}")
+    if progress:  # before the bar: a first run says it compiles, instead of sitting on frame 1
+        from .._jit import warm_up
+
+        warm_up(params)
     own = not isinstance(source, FrameSource)
     src: FrameSource = open_source(source) if own else source
     reader: _ReadAhead | None = None

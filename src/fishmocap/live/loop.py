@@ -415,9 +415,11 @@ class LivePipeline:
         it, the renderer is made at the model's own scale: the GL programs and kernels
         are ready, and only the renderer is made again at the first tracked frame.
         """
+        from .._jit import warm_up
         from ..capture.pipeline import CaptureSession
         from ..retarget.twolevel import pose_parameters
 
+        warm_up(self.params, deform=self.deform)  # says so the first time: it takes a minute
         rt = self._retargeter()
         src = self.source
         inner = getattr(src, "inner", src)

@@ -1353,6 +1353,10 @@ def retarget_motion(
         raise RetargetError(f"angles: expected 'absolute' or 'relative', got {angles!r}")
     pose0 = _first_tracked(motion, first_frame)
     init_len = compute_skeleton(pose0).body_len  # Eq. 11
+    if progress:  # before the bar: a first run says it compiles (MLS, the fold check)
+        from .._jit import warm_up
+
+        warm_up(deform=deform)
     rt = Retargeter(
         model,
         deform=deform,
