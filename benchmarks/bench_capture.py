@@ -56,8 +56,8 @@ def reencode(src: str, dst: str, gop: int) -> str:
         st.codec_context.gop_size = int(gop)
         st.thread_type = "FRAME"
         for frame in inp.decode(s_in):
-            frame.pts = None
-            for packet in st.encode(frame.reformat(format="yuv420p")):
+            image = av.VideoFrame.from_ndarray(frame.to_ndarray(format="rgb24"), format="rgb24")
+            for packet in st.encode(image):
                 out.mux(packet)
         for packet in st.encode(None):
             out.mux(packet)
