@@ -109,7 +109,6 @@ class FrameSlot:
         self.capacity = int(capacity)
         self.drop = bool(drop)
         self.dropped = 0
-        self.depth: list[int] = []  # items waiting at each get, the one taken included
         self._items: collections.deque[Any] = collections.deque()
         self._cv = threading.Condition()
         self._closed = False
@@ -140,10 +139,13 @@ class FrameSlot:
                 if rest is not None and rest <= 0:
                     raise queue.Empty
                 self._cv.wait(0.1 if rest is None else min(rest, 0.1))
-            self.depth.append(len(self._items))
             item = self._items.popleft()
             self._cv.notify_all()
             return item
+
+    def __len__(self) -> int:
+        with self._cv:
+            return len(self._items)
 
     def close(self) -> None:
         """No more puts; gets drain what is left, then return ``_END``."""
@@ -398,6 +400,7 @@ class LivePipeline:
         self._blank = np.empty((self.size[1], self.size[0], 3), np.uint8)
         self._blank[:] = (np.asarray(background[:3]) * 255 + 0.5).astype(np.uint8)
         self._t0_stream: float | None = None
+        self._late = 0  # live frames skipped as too old (_fresh)
         #: called in the calling thread for each output: (view | None, captured, rgb); ``rgb``
         #: is a view of a ring buffer, valid for OUTPUT_RING - 1 more outputs (copy to keep)
         self.on_output: Callable[[np.ndarray | None, Any, np.ndarray], None] | None = None
@@ -546,6 +549,9 @@ class LivePipeline:
                 item = slot.get()
                 if item is _END or self._stop.is_set():
                     break
+                if self.live:
+                    item = self._fresh(item, slot)
+                self.stats.queue_depth.append(len(slot) + 1)  # waiting, this one included
                 if self._paused.is_set():
                     self.stats.frames_paused += 1
                     if not self.live:  # a file waits for the resume
@@ -562,6 +568,24 @@ class LivePipeline:
         finally:
             out.close()
             self.stats.thread_cpu_s["capture"] = time.thread_time() - cpu0
+
+    def _fresh(self, item: _Arrived, slot: FrameSlot) -> _Arrived:
+        """Live: skip a frame already more than LIVE_QUEUE periods past its due time while a
+        newer one waits (counted as ``late``), so that no frame waits longer than that in
+        the source's buffer and the queue together; the oldest go first, so drops spread."""
+        limit = LIVE_QUEUE / self.fps
+        while self._t0_stream is not None and len(slot):
+            if time.perf_counter() - (self._t0_stream + float(item.frame.time)) <= limit:
+                break
+            try:
+                newer = slot.get(timeout=0)
+            except queue.Empty:
+                break
+            if newer is _END:
+                break
+            self._late += 1
+            item = newer
+        return item
 
     def _capture_one(self, item: _Arrived) -> _Captured:
         frame = item.frame
@@ -769,7 +793,6 @@ class LivePipeline:
             self.stats.thread_cpu_s["render+output"] = time.thread_time() - cpu0
             self.stats.thread_cpu_s["process"] = time.process_time() - proc0
             self.stats.frames_dropped = self._dropped()
-            self.stats.queue_depth = list(slot.depth)
             if self._renderer is not None:
                 self._renderer.close()
                 self._renderer = None
@@ -808,8 +831,9 @@ class LivePipeline:
         slot = getattr(self, "_slot", None)
         by = self.stats.dropped_by_cause
         by["queue"] = slot.dropped if slot is not None else 0  # the capture was behind
+        by["late"] = self._late  # waited LIVE_QUEUE periods, a newer frame behind it
         by["source"] = int(getattr(self.source, "dropped", 0) or 0)  # the reader was behind
-        return by["queue"] + by["source"]
+        return by["queue"] + by["late"] + by["source"]
 
 
 # ------------------------------------------------------------------------ entry point

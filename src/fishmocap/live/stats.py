@@ -60,8 +60,10 @@ class LiveStats:
         :attr:`dropped_by_cause`.
     dropped_by_cause : dict of str to int
         ``queue``: dropped from the loop's input queue, full because the capture was behind
-        by more than ``queue_capacity`` frames; ``source``: overwritten in the source's own
-        buffer before the reader took them (a real-time file's, the reader thread late).
+        by more than ``queue_capacity`` frames; ``late``: skipped by the capture because
+        they were already ``queue_capacity`` periods past due with a newer frame waiting;
+        ``source``: overwritten in the source's own buffer before the reader took them (a
+        real-time file's, the reader thread late).
     queue_capacity : int
         Frames the loop's input queue holds at most (``live.loop.LIVE_QUEUE`` when live).
     queue_depth : list of int
@@ -107,7 +109,7 @@ class LiveStats:
     frames_in: int = 0
     frames_processed: int = 0
     frames_dropped: int = 0
-    dropped_by_cause: dict[str, int] = field(default_factory=lambda: {"queue": 0, "source": 0})
+    dropped_by_cause: dict[str, int] = field(default_factory=lambda: {"queue": 0, "late": 0, "source": 0})
     queue_capacity: int = 0
     queue_depth: list[int] = field(default_factory=list)
     frames_paused: int = 0
