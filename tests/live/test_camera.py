@@ -40,7 +40,7 @@ def test_fast_camera_frames_dropped_and_counted_no_growing_lag(clip_frames, pict
     d = stats.to_dict()
     by = d["frames_dropped_by_cause"]
     assert by["queue"] > 0 and sum(by.values()) == stats.frames_dropped
-    assert d["queue_capacity"] == LIVE_QUEUE and 1 <= d["queue_depth"]["max"] <= LIVE_QUEUE
+    assert d["queue_capacity"] == LIVE_QUEUE and 1 <= d["queue_depth"]["max"] <= LIVE_QUEUE + 1  # + the one taken
     assert d["queue_depth"]["n"] == stats.frames_processed
     assert 0 < d["dropped_percent"] < 100
 
