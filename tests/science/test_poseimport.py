@@ -47,9 +47,12 @@ def test_deeplabcut_import_retargets_like_the_original(motion, tmp_path, name):
     _same_points(motion, back)  # every body point equals the motion file's
     np.testing.assert_array_equal(back.confidence, motion.confidence)
     assert back.source.fps == motion.source.fps and back.params["imported_from"] == "DeepLabCut"
-    # m_dir is not a keypoint: re-derived as the midline's major axis, close to the capture's.
+    # m_dir is not a keypoint: re-derived as the midline's major axis, signed toward the
+    # head. (The truth's m_dir is the spine's heading since issue 12, which the swimming
+    # wave yaws away from the body's axis.) Measured: within 4.5 deg of the tail->head chord.
     for fa, fb in zip(motion.tracked_frames, back.tracked_frames, strict=True):
-        assert float(fa.pose.m_dir @ fb.pose.m_dir) > np.cos(np.radians(12))
+        chord = (fa.pose.head - fa.pose.tail) / np.linalg.norm(fa.pose.head - fa.pose.tail)
+        assert float(chord @ fb.pose.m_dir) > np.cos(np.radians(8))
     model = fish_model(n_vertices=300)
     a = retarget_motion(motion, model, interp=0, smooth="none", progress=False)
     b = retarget_motion(back, model, interp=0, smooth="none", progress=False)
