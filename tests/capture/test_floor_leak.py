@@ -18,7 +18,23 @@ from fishmocap.capture.segment import differs_from_background
 from ._scenes import blotchy_floor, capture_scene, errors, render_scene, turning
 
 
-@pytest.mark.parametrize(("seed", "turn"), [(3, False), (0, True)])
+@pytest.mark.parametrize(
+    ("seed", "turn"),
+    [
+        pytest.param(
+            3,
+            False,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="issue 12, open: the grey-image end contrast (features, for larvae) "
+                "flips head and tail when the orange fish's tail crosses a dark patch: 8 swaps "
+                "in the last 9 frames (passes with image=None; continuity first breaks the "
+                "stytra tail instead)",
+            ),
+        ),
+        (0, True),
+    ],
+)
 def test_orange_fish_over_a_blotchy_floor_is_followed(seed: int, turn: bool) -> None:
     scene = render_scene(seed=seed, seconds=4.0, swim_params=turning() if turn else None)
     e = errors(capture_scene(scene), scene, skip=5)
