@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
@@ -162,3 +163,21 @@ def test_task_writes_kinematics_and_retargeted_model(tmp_path) -> None:  # type:
     assert json.loads((folder / "done.json").read_text())["status"] == "done"
     # A second call finds it done and does nothing.
     assert process_video(str(video.path), str(tmp_path), "fish1", opts).status == "skipped"
+
+
+def test_worker_keeps_thinned_outlines_in_memory_and_whole_ones_on_disk() -> None:
+    """The worker's copy of a motion (for exports, kinematics, retargeting) keeps every
+    keypoint and at most LIGHT_CONTOUR_POINTS outline points; memory stays flat in length."""
+    from fishmocap.batch import LIGHT_CONTOUR_POINTS, _light
+    from fishmocap.motion import POINT_NAMES, MotionFrame
+
+    from tests.io.test_motionfile import make_pose
+
+    frame = MotionFrame(7, 0.25, make_pose(100.0, 60.0, 0.4), confidence=0.8)
+    thin = _light(frame)
+    assert thin.pose is not None and frame.pose is not None
+    assert 3 <= len(thin.pose.contour) <= LIGHT_CONTOUR_POINTS < len(frame.pose.contour)
+    for n in (*POINT_NAMES, "m_dir", "up_axis", "low_axis"):
+        np.testing.assert_array_equal(getattr(thin.pose, n), getattr(frame.pose, n))
+    assert (thin.index, thin.time, thin.confidence) == (7, 0.25, 0.8)
+    assert _light(MotionFrame(8, 0.3, None)).pose is None

@@ -44,6 +44,7 @@ from typing import Any
 
 from ._atomic import write_text_atomic
 from .errors import FishmocapError, FormatError, MissingDependencyError
+from .motion import POINT_NAMES, FishPose, Motion, MotionFrame
 
 __all__ = ["BatchOptions", "VideoResult", "BatchReport", "run_batch", "process_video", "load_select_csv"]
 
@@ -311,9 +312,33 @@ def process_video(
         return res
 
 
+#: Outline points kept per frame in the worker's in-memory copy of a motion (the motion
+#: file keeps every point): exports, kinematics and retargeting read keypoints only, and
+#: the outline is what makes a frame large (~23 KB of a frame's ~25 KB).
+LIGHT_CONTOUR_POINTS = 8
+
+
+def _light(frame: MotionFrame) -> MotionFrame:
+    """``frame`` with its outline thinned to :data:`LIGHT_CONTOUR_POINTS` evenly spaced points."""
+    p = frame.pose
+    if p is None:
+        return frame
+    step = max(1, len(p.contour) // LIGHT_CONTOUR_POINTS)
+    thin = FishPose(
+        **{n: getattr(p, n) for n in POINT_NAMES},
+        m_dir=p.m_dir,
+        up_axis=p.up_axis,
+        low_axis=p.low_axis,
+        contour=p.contour[::step][:LIGHT_CONTOUR_POINTS],
+    )
+    return MotionFrame(frame.index, frame.time, thin, frame.confidence)
+
+
 def _capture(video: str, stage: Path, options: BatchOptions, select: Any, progress_name: str | None) -> Any:
+    """Capture ``video`` into ``stage``'s motion file, streamed (memory flat in the video's
+    length); return the motion with thinned outlines (:func:`_light`) for the later steps."""
     from .capture.pipeline import CaptureParams, capture_video
-    from .io.motionfile import save_motion
+    from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
     from .io.sources import open_source
 
     kw = dict(options.capture)
@@ -334,9 +359,17 @@ def _capture(video: str, stage: Path, options: BatchOptions, select: Any, progre
                     last[0] = now
                     _publish((progress_name, count[0], total))
 
-        motion = capture_video(src, params, progress=False, on_frame=on_frame)
-    save_motion(motion, stage / MOTION_NAME)
-    return motion
+        compact = total is None or total > COMPACT_ABOVE_FRAMES
+        light: list[MotionFrame] = []
+        with MotionWriter(stage / MOTION_NAME, compact=compact) as poses:
+
+            def sink(frame: MotionFrame) -> None:
+                poses.write(frame)
+                light.append(_light(frame))
+
+            motion = capture_video(src, params, progress=False, on_frame=on_frame, sink=sink)
+            poses.finish(motion.source, motion.params)
+    return Motion(source=motion.source, params=dict(motion.params), frames=light)
 
 
 def _row_dict(r: VideoResult) -> dict[str, Any]:
