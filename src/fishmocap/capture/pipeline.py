@@ -792,8 +792,8 @@ def capture_video(
                 if on_frame is not None:
                     on_frame(fr, res)
                 bar.update(1)
-                if res.pose is not None:
-                    bar.set_postfix(tracked=sum(recent), refresh=False)
+                if n_frames % 10 == 0 or res.pose is None:  # share of the last 50 frames
+                    bar.set_postfix(tracked=f"{100 * sum(recent) / len(recent):.0f}%", refresh=False)
         finally:
             bar.close()
     finally:
