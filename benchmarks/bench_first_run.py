@@ -1,0 +1,56 @@
+"""Time to the first captured frame with an empty kernel cache (a fresh install's first run).
+
+Generates a 960x544 synthetic video, then captures it in a fresh interpreter whose
+``NUMBA_CACHE_DIR`` is an empty temporary folder, and prints the seconds from the start
+of that interpreter to the first captured frame and to the end of the capture; then the
+same with the cache it just filled (every later run).
+
+    python benchmarks/bench_first_run.py [--seconds 10]
+
+To compare with an older revision, run the same file from a worktree of that revision
+(``git worktree add /tmp/old REV``; ``PYTHONPATH=/tmp/old/src python benchmarks/bench_first_run.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+CHILD = r"""
+import sys, time
+t0 = time.perf_counter()
+from fishmocap.capture.pipeline import CaptureParams, capture_video
+first = []
+def on_frame(fr, res):
+    if not first:
+        first.append(time.perf_counter() - t0)
+capture_video(sys.argv[1], CaptureParams(), progress=False, on_frame=on_frame)
+print(f"{first[0]:.1f} {time.perf_counter() - t0:.1f}")
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    args = ap.parse_args()
+    from fishmocap.synth import generate_fish_video
+
+    with tempfile.TemporaryDirectory() as tmp:
+        video = Path(tmp) / "fish.mp4"
+        generate_fish_video(video, width=960, height=544, seconds=args.seconds, seed=0, progress=False)
+        cache = Path(tmp) / "numba-cache"
+        cache.mkdir()
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+        for label in ("empty cache (first run)", "filled cache (later runs)"):
+            out = subprocess.run(
+                [sys.executable, "-c", CHILD, str(video)], env=env, capture_output=True, text=True, check=True
+            ).stdout.split()
+            print(f"{label:28s} first captured frame after {out[0]} s, capture done after {out[1]} s")
+
+
+if __name__ == "__main__":
+    main()
