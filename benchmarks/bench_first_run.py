@@ -28,7 +28,7 @@ first = []
 def on_frame(fr, res):
     if not first:
         first.append(time.perf_counter() - t0)
-capture_video(sys.argv[1], CaptureParams(), progress=False, on_frame=on_frame)
+capture_video(sys.argv[1], CaptureParams(), progress=True, on_frame=on_frame)  # as the CLI: kernels compiled first
 print(f"{first[0]:.1f} {time.perf_counter() - t0:.1f}")
 """
 
