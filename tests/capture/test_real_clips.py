@@ -28,27 +28,28 @@ LABELS = Path(__file__).parent / "data" / "labels"
 CLIPS = sorted(p.stem for p in LABELS.glob("*.json"))
 P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
 
-# Measured on the code of 2026-12-18 (benchmarks/real_clips.py): median / worst % BL.
+# Measured after session 5's capture work (benchmarks/real_clips.py): median / p95 / worst % BL.
 XFAIL = {
-    ("larva-3fish-1024", "head"): "head 9.9 % BL median, 36.8 % at frame 65 (on a corner, C-bend)",
-    ("larva-3fish-1024", "tail"): "tail 48.1 % BL median, 60 % at frame 15: the faint tail is cut",
-    ("larva-cstart", "head"): "head 7.2 % BL median, 66 % at frame 50: head on the curled tail in 46-54",
-    ("larva-cstart", "tail"): "tail 34.6 % BL median, 74.7 % at frame 54: the faint tail is cut",
-    ("larva-cstart-full-1024", "head"): "head 6.9 % BL median, 10.1 % at frame 42",
-    ("larva-cstart-full-1024", "tail"): "tail 38 % BL median, 53 % at frame 36: the faint tail is cut",
-    ("stytra-arena", "head"): "head 6.8 % BL median, 14.3 % at frame 2",
-    ("stytra-arena", "tail"): "tail 31.7 % BL median, 40.3 % at frame 12: the faint tail is cut",
-    ("stytra-free-swim-crop", "head"): "head 6.1 % BL median, 11.4 % at frame 340",
-    ("stytra-free-swim-crop", "tail"): "tail 35.4 % BL median, 37.9 % at frame 200: the faint tail is cut",
-    (
-        "stytra-head-restrained-tail",
-        "head",
-    ): "frame 0 not tracked (the first 19 frames are not); head 3.8 % BL median",
-    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked; tail 42.1 % BL median (mid-tail)",
-    ("tracktor-faststart-overlay", "head"): "follows the drain, not the fish: head 357 % BL median",
-    ("tracktor-faststart-overlay", "tail"): "follows the drain, not the fish: tail 357 % BL median",
+    ("larva-3fish-1024", "head"): "head 8.9 / 20.6 % BL, 24.3 % at frame 65 (on a corner, C-bend)",
+    ("larva-3fish-1024", "tail"): "tail 19.1 / 28.7 % BL, 37.2 % at frame 55: the faint tail is cut",
+    ("larva-cstart", "head"): "head 2.7 / 4.6 % BL, 12.2 % at frame 44 (the C-bend)",
+    ("larva-cstart", "tail"): "tail 4.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
+    ("larva-cstart-full-1024", "head"): "head 3.1 / 7.0 % BL, 10.7 % at frame 44",
+    ("larva-cstart-full-1024", "tail"): "tail 13.7 / 44.5 % BL, 47 % at frame 10: the faint tail is cut",
+    ("stytra-arena", "head"): "head 3.9 / 9.2 % BL, 10.2 % at frame 30",
+    ("stytra-arena", "tail"): "tail 6.5 / 11.7 % BL, 14.2 % at frame 30",
+    ("stytra-free-swim-crop", "head"): "head 4.5 / 8.8 % BL, 9.2 % at frame 340",
+    ("stytra-free-swim-crop", "tail"): "tail 7.0 / 8.7 % BL, 9.3 % at frame 160",
+    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked; head 40 % BL median: the restrained head never moves, so the "
+    "background holds it and the background-difference test cuts it off",
+    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked (segmentation); tail 2.0 / 9.6 % BL",
+    ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL; frame 182 untracked (in the splash)",
+    ("tracktor-faststart-overlay", "tail"): "tail 6.0 / 11.5 % BL; frame 182 untracked (in the splash)",
 }
-XFAIL_JUNCTIONS = "trout jun_bl/jun_br on the caudal peduncle: up to 0.9 BL from the snout (frame 36)"
+XFAIL_JUNCTIONS = (
+    "trout rear junctions on the body behind the fin base at the test's scale 0.5: up to 0.44 BL from "
+    "the snout (frame 3 jun_bl; 0.9 BL before the session's junction reach)"
+)
 
 _cache: dict[str, tuple[ClipLabels, object]] = {}
 
