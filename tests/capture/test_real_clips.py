@@ -40,9 +40,8 @@ XFAIL = {
     ("stytra-arena", "tail"): "tail 6.5 / 11.7 % BL, 14.2 % at frame 30",
     ("stytra-free-swim-crop", "head"): "head 4.5 / 8.8 % BL, 9.2 % at frame 340",
     ("stytra-free-swim-crop", "tail"): "tail 7.0 / 8.7 % BL, 9.3 % at frame 160",
-    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked; head 40 % BL median: the restrained head never moves, so the "
-    "background holds it and the background-difference test cuts it off",
-    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked (segmentation); tail 2.0 / 9.6 % BL",
+    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked (segmentation); head 3.8 / 6.1 % BL",
+    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked (segmentation); tail 3.6 / 7.0 % BL",
     ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL; frame 182 untracked (in the splash)",
     ("tracktor-faststart-overlay", "tail"): "tail 6.0 / 11.5 % BL; frame 182 untracked (in the splash)",
 }

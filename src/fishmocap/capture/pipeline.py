@@ -446,8 +446,12 @@ class CaptureSession:
                 foreground_fraction=fg_fraction,
             )
         else:
+            # Grey footage: no background-difference gate. A fish part that never moves (a
+            # head-restrained larva's head) or rested through the seed frames is in the
+            # background model, and a grey difference cuts it off; in grey the fish is told
+            # from a floor patch by Otsu's class and the tracker's gates alone.
             tr = self._tracker.update(
-                gray, fg, index, reference=ref, unsure=self._unsure, foreground_fraction=fg_fraction
+                gray, fg, index, reference=None, unsure=self._unsure, foreground_fraction=fg_fraction
             )
         self._freeze = tr.freeze  # do not learn the tracked fish into the background
         contour = None
