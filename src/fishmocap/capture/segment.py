@@ -699,6 +699,26 @@ def _dif_val(gv, rv, use_ref, use_rgb, r8, g8, b8, br8, bg8, bb8, d_lo, dc2, m_l
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _dif_at(g, ref, rgb, bgc, y, x, use_ref, use_cls, d_lo, dc2, m_lo):
+    # _dif_val at pixel (y, x) of the frame's arrays (ref / rgb / bgc read only when used).
+    return _dif_val(
+        g[y, x],
+        ref[y, x] if use_ref else 0,
+        use_ref,
+        use_cls,
+        rgb[y, x, 0] if use_cls else 0,
+        rgb[y, x, 1] if use_cls else 0,
+        rgb[y, x, 2] if use_cls else 0,
+        bgc[y, x, 0] if use_cls else 0,
+        bgc[y, x, 1] if use_cls else 0,
+        bgc[y, x, 2] if use_cls else 0,
+        d_lo,
+        dc2,
+        m_lo,
+    )
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _reflect(i, n):
     # BORDER_REFLECT_101, as cv2.blur.
     if n == 1:
@@ -1127,21 +1147,7 @@ def _tracked_kernel(
                 d = dif[y, x]
                 if d == 255:
                     d = np.uint8(
-                        _dif_val(
-                            g[y, x],
-                            ref[y, x] if use_ref else 0,
-                            use_ref,
-                            use_cls,
-                            rgb[y, x, 0] if use_cls else 0,
-                            rgb[y, x, 1] if use_cls else 0,
-                            rgb[y, x, 2] if use_cls else 0,
-                            bgc[y, x, 0] if use_cls else 0,
-                            bgc[y, x, 1] if use_cls else 0,
-                            bgc[y, x, 2] if use_cls else 0,
-                            d_lo,
-                            dc2,
-                            m_lo,
-                        )
+                        _dif_at(g, ref, rgb, bgc, y, x, use_ref, use_cls, d_lo, dc2, m_lo)
                     )
                     dif[y, x] = d
                 # Where the seed frames disagreed (a fish resting there while they were
@@ -1213,20 +1219,8 @@ def _tracked_kernel(
                     cls[yy, xx] = c
                 if c == 0:
                     continue
-                if unsure[yy, xx] == 0 and not _dif_val(
-                    g[yy, xx],
-                    ref[yy, xx] if use_ref else 0,
-                    use_ref,
-                    use_cls,
-                    rgb[yy, xx, 0] if use_cls else 0,
-                    rgb[yy, xx, 1] if use_cls else 0,
-                    rgb[yy, xx, 2] if use_cls else 0,
-                    bgc[yy, xx, 0] if use_cls else 0,
-                    bgc[yy, xx, 1] if use_cls else 0,
-                    bgc[yy, xx, 2] if use_cls else 0,
-                    d_lo,
-                    dc2,
-                    m_lo,
+                if unsure[yy, xx] == 0 and not _dif_at(
+                    g, ref, rgb, bgc, yy, xx, use_ref, use_cls, d_lo, dc2, m_lo
                 ):
                     continue
                 s = 0
