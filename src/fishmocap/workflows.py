@@ -225,35 +225,27 @@ def retarget_to_file(
     if model is None:
         model = load_model(model_path)
     edit_list = _load_edits(edits)
-    anim = retarget_motion(
-        motion,
-        model,
-        interp=interp,
-        smooth=smooth,
-        deform=deform,
-        first_frame=first_frame,
-        edits=edit_list,
-        progress=progress,
-        angles=angles,  # type: ignore[arg-type]
-    )
+    def retarget(target: Any) -> Any:  # the same options for the model and its mirror
+        return retarget_motion(
+            motion,
+            target,
+            interp=interp,
+            smooth=smooth,
+            deform=deform,
+            first_frame=first_frame,
+            edits=edit_list,
+            progress=progress,
+            angles=angles,  # type: ignore[arg-type]
+        )
+
+    anim = retarget(model)
     shown = anim
     name = Path(output).name.lower()
     if not name.endswith((".glb", ".json")):
         from .retarget.upright import mirror_model, resolve_upright, upright_blend
 
         if resolve_upright(model, upright) == "mirror":
-            mirrored = retarget_motion(
-                motion,
-                mirror_model(model),
-                interp=interp,
-                smooth=smooth,
-                deform=deform,
-                first_frame=first_frame,
-                edits=edit_list,
-                progress=progress,
-                angles=angles,  # type: ignore[arg-type]
-            )
-            shown = upright_blend(model, anim, mirrored)
+            shown = upright_blend(model, anim, retarget(mirror_model(model)))
     written = write_animation(
         model,
         shown,
