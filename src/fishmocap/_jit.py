@@ -39,7 +39,7 @@ _PACKAGE = Path(__file__).resolve().parent
 STAGE_MODULES = {
     "capture": ("capture/background.py", "capture/segment.py", "capture/track.py",
                 "capture/features.py", "capture/efd.py", "capture/pipeline.py"),
-    "retarget": ("retarget/mls.py", "retarget/twolevel.py"),
+    "retarget": ("retarget/mls.py", "retarget/foldguard.py", "retarget/twolevel.py"),
 }
 
 #: Frames of the generated clip the capture is warmed up on (320x192).
@@ -256,7 +256,7 @@ def _warm_retarget(deform: str) -> None:
     import numpy as np
 
     from .retarget.mls import MLSDeformer
-    from .retarget.twolevel import FoldGuard
+    from .retarget.foldguard import FoldGuard
 
     n = 6
     yy, xx = np.mgrid[0:n, 0:n].astype(np.float64)

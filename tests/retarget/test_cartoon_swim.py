@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import fishmocap
-from fishmocap.retarget import twolevel
+from fishmocap.geometry import wrap_angle
+from fishmocap.retarget import motionparams, twolevel
 
 from ._fish import signed_areas
 from .test_twolevel import _ang, _angdiff_deg, _bone, _segments
@@ -115,8 +116,8 @@ def test_fin_pressed_onto_the_body_is_untangled_with_exact_angles(cartoon):
     assert rt.fin_clamped_frames == 0 and rt.frames_folded == 0 and rt.guard.last_left == 0
     np.testing.assert_allclose(c, rt.world_controls(params), atol=1e-9)  # controls untouched
     u, lo = rt.u_num, rt.l_num
-    got = twolevel._local_angles((c - rt.world_transform(params)[1]) @ rt.world_transform(params)[0], u, lo)
-    np.testing.assert_allclose(twolevel._wrap(got - params[3:]), 0.0, atol=1e-9)  # fins too
+    got = motionparams.local_angles((c - rt.world_transform(params)[1]) @ rt.world_transform(params)[0], u, lo)
+    np.testing.assert_allclose(wrap_angle(got - params[3:]), 0.0, atol=1e-9)  # fins too
     snapped = rt._explicit_mls.snapped
     np.testing.assert_array_equal(v[snapped], v_mls[snapped])  # junction vertices held
 
@@ -172,7 +173,7 @@ def test_captured_fin_folds_are_untangled_with_exact_angles(case, cartoon):
     assert rt.guard.last_left == 0
     np.testing.assert_allclose(c, rt.world_controls(params), atol=1e-9)  # controls untouched
     rot, t = rt.world_transform(params)
-    got = twolevel._local_angles((c - t) @ rot, rt.u_num, rt.l_num)
-    np.testing.assert_allclose(twolevel._wrap(got - params[3:]), 0.0, atol=1e-9)  # fins too
+    got = motionparams.local_angles((c - t) @ rot, rt.u_num, rt.l_num)
+    np.testing.assert_allclose(wrap_angle(got - params[3:]), 0.0, atol=1e-9)  # fins too
     snapped = rt._explicit_mls.snapped
     np.testing.assert_array_equal(v[snapped], v_mls[snapped])  # junction vertices held

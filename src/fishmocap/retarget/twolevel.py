@@ -15,20 +15,35 @@ orientation (x right, y down), so the fish's left is -y. 3D models (PCA-aligned,
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Any
 
-import numba
 import numpy as np
+from tqdm import tqdm
 
+from .._jit import warm_up
 from ..animation import Animation
 from ..errors import FishmocapError, NoFishError
+from ..geometry import rotation, wrap_angle
 from ..model import TargetModel, compute_skeleton
-from ..motion import FishPose, Motion
+from ..motion import FIN_NAMES, JUNCTION_NAMES, FishPose, Motion
 from . import edits as edits_mod
 from . import smoothing
+from .foldguard import FoldGuard
 from .mls import DEFORM_KINDS, DeformKind, MLSDeformer
+from .motionparams import (
+    REF_L,
+    REF_LOW,
+    REF_R,
+    REF_UP,
+    control_names,
+    local_angles,
+    param_size,
+    pose_parameters,
+)
+from .params import ANGLE_MODES, FIN_CLAMP_MODES, AngleMode, FinClampMode, RetargetError, RetargetParams
 
 __all__ = [
+    "FoldGuard",
     "MotionModelMismatchError",
     "RetargetError",
     "Retargeter",
@@ -36,690 +51,18 @@ __all__ = [
     "kalman_noise",
     "param_size",
     "pose_parameters",
+    "RetargetParams",
     "retarget_motion",
 ]
-
-
-class RetargetError(FishmocapError, ValueError):
-    """Retargeting inputs that do not fit together (bad option, bad override, bad frame)."""
 
 
 class MotionModelMismatchError(RetargetError):
     """The motion's medial-axis sampling (u_num, l_num) differs from the model's rest pose."""
 
 
-# Reference directions (relative to the heading) the segment angles are measured from, so
-# that a straight fish has all-zero parameters and no angle sits on the ±π seam:
-# toward the head 0, toward the tail π, the left fin -π/2 (left = (m.y, -m.x)), right +π/2.
-_REF_UP, _REF_LOW, _REF_L, _REF_R = 0.0, np.pi, -np.pi / 2, np.pi / 2
-
-
 #: MLS steps in which a curled 2D model's rest is unrolled onto the straight fish
 #: (:attr:`Retargeter.straightened`): each small enough for FoldGuard to leave no fold.
 STRAIGHTEN_STEPS = 6
-
-
-def control_names(u_num: int, l_num: int) -> tuple[str, ...]:
-    """Names of E.C (Eq. 8) in the order the retargeter stores them (motion-file names)."""
-    return (
-        "center",
-        *(f"up_axis[{i}]" for i in range(u_num)),
-        *(f"low_axis[{i}]" for i in range(l_num)),
-        "head",
-        "tail",
-        "jun_tl",
-        "jun_tr",
-        "jun_bl",
-        "jun_br",
-        "l_fin",
-        "r_fin",
-    )
-
-
-AngleMode = Literal["absolute", "relative"]
-ANGLE_MODES = ("absolute", "relative")
-FinClampMode = Literal["on_fold", "always"]
-FIN_CLAMP_MODES = ("on_fold", "always")
-
-
-def param_size(u_num: int, l_num: int) -> int:
-    """Length of a motion-parameter vector: centre (2), heading, u + l + 4 segment angles."""
-    return 3 + u_num + l_num + 4
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-def _angle(d: np.ndarray) -> np.ndarray:
-    return np.arctan2(d[..., 1], d[..., 0])
-
-
-def _rot(theta: float) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s], [s, c]])
-
-
-def pose_parameters(pose: FishPose) -> np.ndarray:
-    """The motion parameters of a captured pose M (Alg. 2 lines 1–6, Alg. 3 lines 3–4).
-
-    Parameters
-    ----------
-    pose : FishPose
-        Captured pose, source pixels.
-
-    Returns
-    -------
-    (3 + u_num + l_num + 4,) float64
-        ``[center_x, center_y, heading, up_angle[0..u-1], low_angle[0..l-1], head_angle,
-        tail_angle, l_fin_angle, r_fin_angle]``: the centre in source px, the heading
-        ``angle(M.m_dir)`` and each segment's angle in radians *relative to the heading*
-        and to its reference direction (toward head 0, toward tail π, left fin -π/2,
-        right fin +π/2), wrapped to [-π, π).
-    """
-    th = float(np.arctan2(pose.m_dir[1], pose.m_dir[0]))
-    up_prev = np.vstack([pose.center, pose.up_axis[:-1]])  # Alg. 2, line 3
-    low_prev = np.vstack([pose.center, pose.low_axis[:-1]])  # line 4
-    up = _angle(pose.up_axis - up_prev) - _REF_UP  # line 5
-    low = _angle(pose.low_axis - low_prev) - _REF_LOW  # line 6
-    head = _angle(pose.head - pose.up_axis[-1]) - _REF_UP  # line 1
-    tail = _angle(pose.tail - pose.low_axis[-1]) - _REF_LOW  # line 2
-    lf = _angle(pose.l_fin - pose.jun_tl) - _REF_L  # Alg. 3, line 3
-    rf = _angle(pose.r_fin - pose.jun_tr) - _REF_R  # line 4
-    rel = np.concatenate([up, low, [head, tail, lf, rf]]) - th  # local motion (§I)
-    return np.concatenate([pose.center, [th], _wrap(rel)])
-
-
-def _local_angles(c: np.ndarray, u_num: int, l_num: int) -> np.ndarray:
-    """Segment angles of control points ``c`` (E.C order, local frame: heading 0), as
-    :func:`pose_parameters` measures them (without the centre and heading)."""
-    n = 1 + u_num + l_num
-    centre, up, low = c[0], c[1 : 1 + u_num], c[1 + u_num : n]
-    head, tail, jtl, jtr, lf, rf = c[n], c[n + 1], c[n + 2], c[n + 3], c[n + 6], c[n + 7]
-    a_up = _angle(up - np.vstack([centre, up[:-1]])) - _REF_UP
-    a_low = _angle(low - np.vstack([centre, low[:-1]])) - _REF_LOW
-    rest = [
-        _angle(head - up[-1]) - _REF_UP,
-        _angle(tail - low[-1]) - _REF_LOW,
-        _angle(lf - jtl) - _REF_L,
-        _angle(rf - jtr) - _REF_R,
-    ]
-    return _wrap(np.concatenate([a_up, a_low, rest]))
-
-
-class FoldGuard:
-    """Cheap post-check of a deformed 2D mesh: find inverted triangles and untangle them.
-
-    MLS (ref. [25]) cannot stop a triangle from inverting where the requested shape
-    overlaps itself (a fat model bent as hard as a thin fish, a fin pressed onto the
-    body). After each deformation the signed areas are compared with the rest pose's
-    (one numba pass over the triangles, ~10 µs at 6 k triangles: all it costs when
-    nothing is folded); where a triangle has turned over (or shrunk below ``min_ratio``
-    of its rest area), the interior vertices within ``rings`` rings of it are relaxed
-    toward the mean of their neighbours (Gauss-Seidel sweeps, ``omega`` > 1 over-relaxes;
-    precomputed CSR adjacency; outline vertices stay) until no triangle there is
-    folded. The region grows by two rings when that is not enough (``grows`` stages).
-    Control points are not vertices, so bone lengths and angles are untouched.
-
-    Bounded cost: every ``check_every`` sweeps the folded triangles around the region
-    are counted; relaxing stops when the count has not improved for ``patience`` checks
-    (a fold whose outline itself crosses cannot be untangled with the outline held) or
-    when ``budget`` neighbour reads have been spent, and the region is left at the
-    state with the fewest folded triangles seen, never worse than MLS gave. 100 k reads
-    are about 0.2 ms; on the models of docs/retargeting.md the frames left with a fold
-    are the same as when relaxing without limits (the earlier Jacobi version, 4–9 ms
-    per folded frame), the folded triangles left 0–20 % more (``omega`` 1.5: fewer
-    on the tropical fish, but more hibiscus frames keep a fold).
-
-    Stage 2 (``project``): what is still turned over, outline included (a fin pressed
-    onto the body folds the outline over the layer inside it), is untangled one vertex
-    at a time: each vertex of such a triangle (not the ``fixed`` ones) goes to the
-    nearest point where all its triangles keep ``min_ratio``, or, where no point does,
-    to where the smallest of their ratios is largest (a 2-variable max-min problem
-    solved exactly; at most about one rest edge per move); sweeps until every triangle
-    touched keeps ``project_settle``, at most ``project_sweeps`` sweeps and
-    ``project_budget`` moves, kept only if fewer triangles are turned over and none
-    worse. Only mesh vertices move: the control points, and with them every bone length
-    and angle, are untouched. The default budget (300 sweeps, 30 000 moves) is what a
-    captured fin turned deep into the belly needs (up to ~30 000 moves, 10–18 ms; 1 000
-    left such frames folded); it is spent only in frames that fold.
-
-    Note ``min_ratio`` compares areas in the units of ``rest`` and of the points checked:
-    :class:`Retargeter` checks world points against the local rest pose, so its effective
-    threshold is ``min_ratio / scale_k**2``.
-
-    Parameters
-    ----------
-    rest : (V, 2) float array
-        Rest positions (any orientation; each triangle's rest sign is its reference).
-    triangles : (T, 3) int array
-    """
-
-    def __init__(
-        self,
-        rest: np.ndarray,
-        triangles: np.ndarray,
-        *,
-        min_ratio: float = 0.02,
-        rings: int = 2,
-        max_iter: int = 60,
-        grows: int = 3,
-        check_every: int = 5,
-        patience: int = 1,
-        budget: int = 100_000,
-        omega: float = 1.0,
-        project: bool = True,
-        project_sweeps: int = 300,
-        project_budget: int = 30_000,
-        project_settle: float = 0.005,
-        fixed: np.ndarray | None = None,
-    ) -> None:
-        self.tris = np.ascontiguousarray(triangles, dtype=np.int64)
-        rest = np.asarray(rest, dtype=np.float64)[:, :2]
-        n = len(rest)
-        area = _signed_areas(rest, self.tris)
-        # Degenerate rest triangles have no orientation to keep: never count them.
-        tiny = np.abs(area) <= 1e-12 * max(float(np.abs(area).max(initial=0.0)), 1e-300)
-        self.rest_area = np.where(tiny, np.inf, area)
-        self._inv_rest = np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, area))  # 0: never folded
-        self.min_ratio, self.rings, self.max_iter = float(min_ratio), int(rings), int(max_iter)
-        self.grows, self.check_every, self.patience = int(grows), int(check_every), int(patience)
-        self.budget = int(budget)
-        self.omega = float(omega)
-        self.last_left = 0  # inverted triangles fix() left in its last call
-        self.project, self.project_sweeps = bool(project), int(project_sweeps)
-        self.project_budget = int(project_budget)
-        self.project_settle = float(project_settle)
-        self._fixed = np.zeros(n, dtype=np.bool_)
-        if fixed is not None:
-            self._fixed[np.asarray(fixed, dtype=np.int64)] = True
-        # Precomputed adjacency (CSR): vertex → neighbours, vertex → incident triangles.
-        e = np.vstack([self.tris[:, [0, 1]], self.tris[:, [1, 2]], self.tris[:, [2, 0]]])
-        key = np.sort(e, axis=1)
-        uniq, count = np.unique(key, axis=0, return_counts=True)
-        on_outline = np.zeros(n, dtype=bool)
-        on_outline[uniq[count == 1].ravel()] = True
-        self._on_outline = on_outline
-        self._interior = ~on_outline
-        both = np.vstack([uniq, uniq[:, ::-1]])
-        self._adj_ptr, self._adj_idx = _csr(both[:, 0], both[:, 1], n)
-        self._inv_deg = 1.0 / np.maximum(np.diff(self._adj_ptr), 1).astype(np.float64)
-        self._vt_ptr, self._vt_idx = _csr(
-            self.tris.ravel(), np.repeat(np.arange(len(self.tris), dtype=np.int64), 3), n
-        )
-
-    def ratios(self, xy: np.ndarray) -> np.ndarray:
-        """Signed area / rest signed area per triangle, ``(T,)`` (< 0: inverted)."""
-        return _signed_areas(xy, self.tris) / self.rest_area
-
-    @property
-    def usable(self) -> np.ndarray:
-        return np.abs(self.rest_area) < np.inf
-
-    def count(self, xy: np.ndarray) -> int:
-        """Triangles (with a rest orientation) turned over or below ``min_ratio``."""
-        return int(_count_folded(_as_f64_xy(xy), self.tris, self._inv_rest, self.min_ratio))
-
-    def fix(self, xy: np.ndarray, *, inplace: bool = False) -> tuple[np.ndarray, int]:
-        """Untangle ``xy`` (V, 2); returns (fixed copy, or ``xy`` itself when nothing is
-        folded or ``inplace``; folded triangles found)."""
-        v = _as_f64_xy(xy)
-        n_bad = int(_count_folded(v, self.tris, self._inv_rest, self.min_ratio))
-        self.last_left = 0
-        if not n_bad:
-            return xy, 0
-        out = v if inplace and v is xy else np.array(v, dtype=np.float64, copy=True)
-        self.last_left = int(_untangle(
-            out,
-            self.tris,
-            self._inv_rest,
-            self.min_ratio,
-            self._adj_ptr,
-            self._adj_idx,
-            self._vt_ptr,
-            self._vt_idx,
-            self._interior,
-            self._inv_deg,
-            self.rings,
-            self.max_iter,
-            self.grows,
-            self.check_every,
-            self.patience,
-            self.budget,
-            self.omega,
-        ))
-        if self.project:
-            # Stage 2: what the relaxation left turned over (ratio <= 0), outline included.
-            self.last_left = int(
-                _project_untangle(
-                    out,
-                    self.tris,
-                    self._inv_rest,
-                    self.min_ratio,
-                    self._vt_ptr,
-                    self._vt_idx,
-                    self._fixed,
-                    self.project_sweeps,
-                    self.project_budget,
-                    self.project_settle,
-                )
-            )
-        else:
-            self.last_left = int(_count_folded(out, self.tris, self._inv_rest, 0.0))
-        if inplace and out is not xy:
-            xy[:, :2] = out
-            return xy, n_bad
-        return out, n_bad
-
-
-def _signed_areas(v: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    a, b, c = v[tris[:, 0], :2], v[tris[:, 1], :2], v[tris[:, 2], :2]
-    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-
-
-def _as_f64_xy(xy: np.ndarray) -> np.ndarray:
-    """``xy`` itself when it is already a float64 (V, 2) array, else a float64 copy."""
-    v = np.asarray(xy)
-    if v.dtype != np.float64 or v.ndim != 2 or v.shape[1] != 2:
-        v = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[:, :2])
-    return v
-
-
-def _csr(rows: np.ndarray, cols: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Compressed rows: ``cols[ptr[i]:ptr[i + 1]]`` are the entries of row i."""
-    order = np.argsort(rows, kind="stable")
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=ptr[1:])
-    return ptr, np.ascontiguousarray(cols[order], dtype=np.int64)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _is_folded(xy, tris, inv_rest, min_ratio, t):  # pragma: no cover - numba
-    inv = inv_rest[t]
-    if inv == 0.0:
-        return False
-    a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
-    ax, ay = xy[a, 0], xy[a, 1]
-    area = 0.5 * ((xy[b, 0] - ax) * (xy[c, 1] - ay) - (xy[b, 1] - ay) * (xy[c, 0] - ax))
-    return area * inv < min_ratio
-
-
-@numba.njit(cache=True, nogil=True)
-def _count_folded(xy, tris, inv_rest, min_ratio):  # pragma: no cover - numba
-    n = 0
-    for t in range(tris.shape[0]):
-        if _is_folded(xy, tris, inv_rest, min_ratio, t):
-            n += 1
-    return n
-
-
-@numba.njit(cache=True, nogil=True)
-def _count_folded_in(xy, tris, inv_rest, min_ratio, tlist, nt):  # pragma: no cover - numba
-    n = 0
-    for k in range(nt):
-        if _is_folded(xy, tris, inv_rest, min_ratio, tlist[k]):
-            n += 1
-    return n
-
-
-@numba.njit(cache=True, nogil=True)
-def _untangle(
-    out,
-    tris,
-    inv_rest,
-    min_ratio,
-    adj_ptr,
-    adj_idx,
-    vt_ptr,
-    vt_idx,
-    interior,
-    inv_deg,
-    rings,
-    max_iter,
-    grows,
-    check_every,
-    patience,
-    budget,
-    omega,
-):  # pragma: no cover - numba
-    """FoldGuard's relaxation in place on ``out``; returns the folded triangles left."""
-    nv, nt_all = out.shape[0], tris.shape[0]
-    bad = np.empty(nt_all, np.int64)
-    nb = 0
-    for t in range(nt_all):
-        if _is_folded(out, tris, inv_rest, min_ratio, t):
-            bad[nb] = t
-            nb += 1
-    region = np.zeros(nv, np.bool_)
-    tmark = np.zeros(nt_all, np.bool_)
-    level = np.empty(nv, np.int64)
-    nxt = np.empty(nv, np.int64)
-    idx = np.empty(nv, np.int64)
-    near = np.empty(nt_all, np.int64)
-    best = np.empty((nv, 2))
-    work = 0
-    for stage in range(grows):
-        if nb == 0 or work >= budget:
-            break
-        region[:] = False
-        nl = 0
-        for k in range(nb):
-            for c in range(3):
-                v = tris[bad[k], c]
-                if not region[v]:
-                    region[v] = True
-                    level[nl] = v
-                    nl += 1
-        for _ in range(rings + 2 * stage):  # a stubborn fold: relax a wider region
-            nn = 0
-            for k in range(nl):
-                v = level[k]
-                for e in range(adj_ptr[v], adj_ptr[v + 1]):
-                    u = adj_idx[e]
-                    if not region[u]:
-                        region[u] = True
-                        nxt[nn] = u
-                        nn += 1
-            level, nxt = nxt, level
-            nl = nn
-        ni = 0
-        sweep = 0
-        for v in range(nv):
-            if region[v] and interior[v]:
-                idx[ni] = v
-                ni += 1
-                sweep += adj_ptr[v + 1] - adj_ptr[v]
-        if ni == 0:
-            break
-        tmark[:] = False
-        nt = 0
-        for k in range(ni):
-            v = idx[k]
-            for e in range(vt_ptr[v], vt_ptr[v + 1]):
-                t = vt_idx[e]
-                if not tmark[t]:
-                    tmark[t] = True
-                    near[nt] = t
-                    nt += 1
-        best_n = _count_folded_in(out, tris, inv_rest, min_ratio, near, nt)
-        for k in range(ni):
-            best[k, 0] = out[idx[k], 0]
-            best[k, 1] = out[idx[k], 1]
-        stale = 0
-        for it in range(max_iter):
-            for k in range(ni):  # Gauss-Seidel sweep, over-relaxed toward the neighbours' mean
-                v = idx[k]
-                sx = 0.0
-                sy = 0.0
-                for e in range(adj_ptr[v], adj_ptr[v + 1]):
-                    u = adj_idx[e]
-                    sx += out[u, 0]
-                    sy += out[u, 1]
-                out[v, 0] += omega * (sx * inv_deg[v] - out[v, 0])
-                out[v, 1] += omega * (sy * inv_deg[v] - out[v, 1])
-            work += sweep
-            if (it + 1) % check_every == 0 or it == max_iter - 1 or work >= budget:
-                n_here = _count_folded_in(out, tris, inv_rest, min_ratio, near, nt)
-                if n_here < best_n:
-                    best_n = n_here
-                    stale = 0
-                    for k in range(ni):
-                        best[k, 0] = out[idx[k], 0]
-                        best[k, 1] = out[idx[k], 1]
-                else:
-                    stale += 1
-                if n_here == 0 or stale >= patience or work >= budget:
-                    break
-        for k in range(ni):  # the best state seen (never worse than the input)
-            out[idx[k], 0] = best[k, 0]
-            out[idx[k], 1] = best[k, 1]
-        nb = 0
-        for t in range(nt_all):
-            if _is_folded(out, tris, inv_rest, min_ratio, t):
-                bad[nb] = t
-                nb += 1
-    return nb
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _others(tris, t, v):  # pragma: no cover - numba
-    """The two other vertices of triangle ``t`` after ``v``, in its winding order."""
-    if tris[t, 0] == v:
-        return tris[t, 1], tris[t, 2]
-    if tris[t, 1] == v:
-        return tris[t, 2], tris[t, 0]
-    return tris[t, 0], tris[t, 1]
-
-
-@numba.njit(cache=True, nogil=True)
-def _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, passes):  # pragma: no cover - numba
-    """Move vertex ``v`` into the half-planes where each incident triangle keeps at least
-    ``beta`` of its rest area (cyclic projections, each step at most 0.3 × the rest
-    triangle's size)."""
-    x0 = out[v, 0]
-    x1 = out[v, 1]
-    for _ in range(passes):
-        moved = False
-        for e in range(vt_ptr[v], vt_ptr[v + 1]):
-            t = vt_idx[e]
-            inv = inv_rest[t]
-            if inv == 0.0:
-                continue
-            b, c = _others(tris, t, v)
-            sg = 1.0 if inv > 0.0 else -1.0
-            bx, by, cx, cy = out[b, 0], out[b, 1], out[c, 0], out[c, 1]
-            # signed area of (x, b, c) = ½ (b × c) + ½ x × (b − c): linear in x
-            nx = 0.5 * sg * (by - cy)
-            ny = -0.5 * sg * (bx - cx)
-            ra = 1.0 / abs(inv)  # |rest area|
-            h = beta * ra - sg * 0.5 * (bx * cy - by * cx)
-            val = nx * x0 + ny * x1
-            nn = nx * nx + ny * ny
-            if val < h and nn > 0.0:
-                f = (h - val) / nn * 1.0001
-                step = f * np.sqrt(nn)
-                cap = 0.3 * np.sqrt(ra)
-                if step > cap:
-                    f *= cap / step
-                x0 += f * nx
-                x1 += f * ny
-                moved = True
-        if not moved:
-            break
-    out[v, 0] = x0
-    out[v, 1] = x1
-
-
-@numba.njit(cache=True, nogil=True)
-def _untangle_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, g, e):  # pragma: no cover
-    """Move vertex ``v`` to the nearest point where each incident triangle keeps at least
-    ``beta`` of its rest area (exact projection onto that polygon); where there is no
-    such point, to where the smallest of their area ratios is largest (a small linear
-    program, solved by enumerating its vertices). ``g``, ``e``: scratch, (k, 2), (k,).
-    Each triangle's ratio is linear in the vertex: ``g[t] · x + e[t]``."""
-    k = 0
-    for q in range(vt_ptr[v], vt_ptr[v + 1]):
-        t = vt_idx[q]
-        inv = inv_rest[t]
-        if inv == 0.0:
-            continue
-        b, c = _others(tris, t, v)
-        bx, by, cx, cy = out[b, 0], out[b, 1], out[c, 0], out[c, 1]
-        # ratio = inv · ½ (b − x) × (c − x) = inv · ½ (b × c + x × (b − c)): linear in x
-        g[k, 0] = 0.5 * inv * (by - cy)
-        g[k, 1] = -0.5 * inv * (bx - cx)
-        e[k] = 0.5 * inv * (bx * cy - by * cx)
-        k += 1
-    if k == 0:
-        return
-    x0, y0 = out[v, 0], out[v, 1]
-    cap = 0.0  # each move at most about one rest edge
-    for q in range(vt_ptr[v], vt_ptr[v + 1]):
-        if inv_rest[vt_idx[q]] != 0.0:
-            cap = max(cap, 2.0 / abs(inv_rest[vt_idx[q]]))
-    cap = np.sqrt(cap)
-    lo = np.inf
-    for i in range(k):
-        lo = min(lo, g[i, 0] * x0 + g[i, 1] * y0 + e[i])
-    if lo >= beta:
-        return
-    tol = 1e-12
-    target = beta * 1.01
-    best_d = np.inf
-    bx_, by_ = x0, y0
-    for i in range(k):  # nearest point on one constraint line
-        nn = g[i, 0] * g[i, 0] + g[i, 1] * g[i, 1]
-        if nn <= 0.0:
-            continue
-        f = (target - (g[i, 0] * x0 + g[i, 1] * y0 + e[i])) / nn
-        if f <= 0.0:
-            continue
-        px, py = x0 + f * g[i, 0], y0 + f * g[i, 1]
-        ok = True
-        for j in range(k):
-            if g[j, 0] * px + g[j, 1] * py + e[j] < beta - tol:
-                ok = False
-                break
-        if ok:
-            d = (px - x0) ** 2 + (py - y0) ** 2
-            if d < best_d:
-                best_d, bx_, by_ = d, px, py
-    if best_d == np.inf:
-        for i in range(k):  # corners of the polygon: two constraint lines meet
-            for j in range(i + 1, k):
-                det = g[i, 0] * g[j, 1] - g[i, 1] * g[j, 0]
-                if abs(det) <= 1e-300:
-                    continue
-                ri, rj = target - e[i], target - e[j]
-                px = (ri * g[j, 1] - rj * g[i, 1]) / det
-                py = (g[i, 0] * rj - g[j, 0] * ri) / det
-                ok = True
-                for m in range(k):
-                    if g[m, 0] * px + g[m, 1] * py + e[m] < beta - tol:
-                        ok = False
-                        break
-                if ok:
-                    d = (px - x0) ** 2 + (py - y0) ** 2
-                    if d < best_d:
-                        best_d, bx_, by_ = d, px, py
-    if best_d == np.inf:
-        # empty: maximise the smallest ratio (three constraints active at the optimum)
-        best_s = lo
-        for i in range(k):
-            for j in range(i + 1, k):
-                for m in range(j + 1, k):
-                    # g·x − s = −e for i, j, m
-                    a11, a12, a21, a22, a31, a32 = g[i, 0], g[i, 1], g[j, 0], g[j, 1], g[m, 0], g[m, 1]
-                    # subtract row i from j and m to eliminate s
-                    c11, c12, d1 = a21 - a11, a22 - a12, e[i] - e[j]
-                    c21, c22, d2 = a31 - a11, a32 - a12, e[i] - e[m]
-                    det = c11 * c22 - c12 * c21
-                    if abs(det) <= 1e-300:
-                        continue
-                    px = (d1 * c22 - d2 * c12) / det
-                    py = (c11 * d2 - c21 * d1) / det
-                    sv = np.inf
-                    for q in range(k):
-                        sv = min(sv, g[q, 0] * px + g[q, 1] * py + e[q])
-                    if sv > best_s + tol:
-                        best_s, bx_, by_ = sv, px, py
-    d = np.sqrt((bx_ - x0) ** 2 + (by_ - y0) ** 2)
-    f = 1.0 if d <= cap else cap / d
-    out[v, 0] = x0 + f * (bx_ - x0)
-    out[v, 1] = y0 + f * (by_ - y0)
-
-
-@numba.njit(cache=True, nogil=True)
-def _project_untangle(
-    out, tris, inv_rest, beta, vt_ptr, vt_idx, fixed, max_sweeps, budget, settle
-):  # numba
-    """FoldGuard stage 2, in place: each vertex of a turned-over triangle (outline ones
-    too, ``fixed`` ones not) is moved to the nearest point where its triangles keep
-    ``beta`` of their rest area, or where none is empty, to where the smallest of their
-    ratios is largest (:func:`_untangle_vertex`; local max-min untangling); Gauss-Seidel
-    sweeps over the triangles touched until none is below ``settle`` (a margin that
-    float32 vertices keep), or ``max_sweeps`` / ``budget`` vertex moves. Kept only if
-    fewer triangles are turned over and none is worse than before; returns how many
-    are turned over."""
-    nt_all = tris.shape[0]
-    cand = np.empty(nt_all, np.int64)
-    tmark = np.zeros(nt_all, np.bool_)
-    nc = 0
-    for t in range(nt_all):
-        if inv_rest[t] != 0.0 and _area_ratio(out, tris, inv_rest, t) <= 0.0:
-            cand[nc] = t
-            tmark[t] = True
-            nc += 1
-    n0 = nc
-    if n0 == 0:
-        return 0
-    worst0 = 0.0
-    for k in range(nc):
-        worst0 = min(worst0, _area_ratio(out, tris, inv_rest, cand[k]))
-    vmark = np.zeros(out.shape[0], np.bool_)
-    vlist = np.empty(out.shape[0], np.int64)
-    saved = np.empty((out.shape[0], 2))
-    nv = 0
-    bad = np.empty(nt_all, np.int64)
-    gs = np.empty((64, 2))
-    es = np.empty(64)
-    work = 0
-    for _ in range(max_sweeps):
-        if work >= budget:
-            break
-        nb = 0
-        for k in range(nc):
-            t = cand[k]
-            if inv_rest[t] != 0.0 and _area_ratio(out, tris, inv_rest, t) < settle:
-                bad[nb] = t
-                nb += 1
-        if nb == 0:
-            break
-        for k in range(nb):
-            for cc in range(3):
-                v = tris[bad[k], cc]
-                if fixed[v]:
-                    continue
-                if not vmark[v]:
-                    vmark[v] = True
-                    vlist[nv] = v
-                    saved[nv, 0] = out[v, 0]
-                    saved[nv, 1] = out[v, 1]
-                    nv += 1
-                if vt_ptr[v + 1] - vt_ptr[v] > 64:
-                    _project_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, 20)
-                else:
-                    _untangle_vertex(out, v, tris, inv_rest, beta, vt_ptr, vt_idx, gs, es)
-                work += 1
-                for e in range(vt_ptr[v], vt_ptr[v + 1]):
-                    u = vt_idx[e]
-                    if not tmark[u]:
-                        tmark[u] = True
-                        cand[nc] = u
-                        nc += 1
-    n1 = 0
-    worst1 = 0.0
-    for k in range(nc):
-        t = cand[k]
-        if inv_rest[t] != 0.0:
-            r = _area_ratio(out, tris, inv_rest, t)
-            worst1 = min(worst1, r)
-            if r <= 0.0:
-                n1 += 1
-    if n1 >= n0 or worst1 < worst0:  # no better (fewer turned over, none worse): restore
-        for k in range(nv):
-            out[vlist[k], 0] = saved[k, 0]
-            out[vlist[k], 1] = saved[k, 1]
-        return n0
-    return n1
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _area_ratio(xy, tris, inv_rest, t):  # pragma: no cover - numba
-    a, b, c = tris[t, 0], tris[t, 1], tris[t, 2]
-    ax, ay = xy[a, 0], xy[a, 1]
-    area = 0.5 * ((xy[b, 0] - ax) * (xy[c, 1] - ay) - (xy[b, 1] - ay) * (xy[c, 0] - ax))
-    return area * inv_rest[t]
 
 
 class Retargeter:
@@ -848,39 +191,26 @@ class Retargeter:
         self._flip = flip
         m_dir = rest.m_dir * flip
         centre = rest.center * flip
-        r0 = _rot(-float(np.arctan2(m_dir[1], m_dir[0])))
+        r0 = rotation(-float(np.arctan2(m_dir[1], m_dir[0])))
 
         def local(p: np.ndarray) -> np.ndarray:
             return (np.atleast_2d(p) * flip - centre) @ r0.T
 
-        pts = {
-            n: local(rest.point(n))[0]
-            for n in (
-                "center",
-                "head",
-                "tail",
-                "jun_tl",
-                "jun_tr",
-                "jun_bl",
-                "jun_br",
-                "l_fin",
-                "r_fin",
-            )
-        }
-        rest_c = np.vstack(
+        pts = {n: local(rest.point(n))[0] for n in ("center", "head", "tail", *JUNCTION_NAMES, *FIN_NAMES)}
+        rest_c = np.vstack(  # E.C in control_names() order
             [
                 pts["center"],
                 local(rest.up_axis),
                 local(rest.low_axis),
                 pts["head"],
                 pts["tail"],
-                *(pts[n] for n in ("jun_tl", "jun_tr", "jun_bl", "jun_br", "l_fin", "r_fin")),
+                *(pts[n] for n in (*JUNCTION_NAMES, *FIN_NAMES)),
             ]
         )
         self.rest_controls_local = rest_c  # (C, 2) E.C at rest, local frame
         # The model's own segment angles at rest (local frame: heading 0), in the order of
         # pose_parameters(): the base 'relative' mode adds the captured change to.
-        self.rest_angles = _local_angles(rest_c, self.u_num, self.l_num)
+        self.rest_angles = local_angles(rest_c, self.u_num, self.l_num)
         self.angles: AngleMode = angles
         self._angle_offset: np.ndarray | None = None  # added to the captured angles
         if angles == "relative":
@@ -903,7 +233,6 @@ class Retargeter:
                 self.implicit_kind = "similarity"
         self._alpha = alpha
         self._junction_mls = MLSDeformer(junctions, body, kind=self.implicit_kind, alpha=alpha)
-        self._implicit_mls: MLSDeformer | None = None  # built on demand (previews, Fig. 5c)
         self._explicit_mls = MLSDeformer(  # Alg. 3, line 7
             self.rest_vertices_local, rest_c, kind=deform, alpha=alpha
         )
@@ -933,7 +262,7 @@ class Retargeter:
             for t, b, f in ((0, 2, 4), (1, 3, 5)):
                 jt, jb, tip = junctions[t], junctions[b], rest_c[n_body + f]
                 c = float(np.arctan2(*(jb - jt)[::-1]))
-                beta = float(_wrap(np.array(float(np.arctan2(*(tip - jt)[::-1])) - c)))
+                beta = float(wrap_angle(np.array(float(np.arctan2(*(tip - jt)[::-1])) - c)))
                 sign = 1.0 if beta >= 0 else -1.0
                 beta *= sign
                 lim = np.inf if fin_limit is None else float(np.deg2rad(fin_limit))
@@ -953,13 +282,32 @@ class Retargeter:
                 f"{d[i, j]:.2g} units apart at rest; the mesh may fold between them"
             )
 
+    @classmethod
+    def from_params(
+        cls, model: TargetModel, params: RetargetParams, *, init_len: float, reference: FishPose | None = None
+    ) -> Retargeter:
+        """A retargeter with the options of ``params`` (``reference``: ``angles='relative'``)."""
+        return cls(
+            model,
+            deform=params.deform,
+            init_len=init_len,
+            alpha=params.alpha,
+            fin_margin=params.fin_margin,
+            fin_limit=params.fin_limit,
+            untangle=params.untangle,
+            angles=params.angles,
+            reference=reference,
+            fin_clamp=params.fin_clamp,
+            straighten=params.straighten,
+        )
+
     def _straight_angles(self, t: float) -> np.ndarray:
         """Segment angles a fraction ``t`` of the way from the rest pose to the straight
         fish (body angles 0; each fin at its rest angle to its base chord)."""
         u, lo = self.u_num, self.l_num
         rest = self.rest_angles
         a = rest.copy()
-        a[: u + lo + 2] = rest[: u + lo + 2] + t * _wrap(-rest[: u + lo + 2])
+        a[: u + lo + 2] = rest[: u + lo + 2] + t * wrap_angle(-rest[: u + lo + 2])
         body = self._body_local(np.zeros(3), a)
         jun = self._junction_mls.deform(body)
         n = self._n_body
@@ -996,7 +344,7 @@ class Retargeter:
         body = self._body_local(np.zeros(3), a)
         jun = self._junction_mls.deform(body)
         u, lo = self.u_num, self.l_num
-        return body, jun, float(a[u + lo + 2] + _REF_L), float(a[u + lo + 3] + _REF_R)
+        return body, jun, float(a[u + lo + 2] + REF_L), float(a[u + lo + 3] + REF_R)
 
     def set_init_len(self, init_len: float) -> None:
         """Eq. 11 for another first tracking frame: only ``scale_k`` depends on ``init_len``
@@ -1027,7 +375,7 @@ class Retargeter:
         """
         self.check_pose(pose, where="reference")
         ref = pose_parameters(pose)[3:]
-        self._angle_offset = _wrap(self.rest_angles - ref)
+        self._angle_offset = wrap_angle(self.rest_angles - ref)
 
     def segment_angles(self, params: np.ndarray) -> np.ndarray:
         """The angles the model's segments are set to (local frame, before the fin limits).
@@ -1043,13 +391,13 @@ class Retargeter:
         u, lo = self.u_num, self.l_num
         if a is None:
             a = self.segment_angles(params)
-        up_dir = a[:u] + _REF_UP
-        low_dir = a[u : u + lo] + _REF_LOW
+        up_dir = a[:u] + REF_UP
+        low_dir = a[u : u + lo] + REF_LOW
         up = np.cumsum(self._up_len[:, None] * np.stack([np.cos(up_dir), np.sin(up_dir)], 1), 0)
         low = np.cumsum(
             self._low_len[:, None] * np.stack([np.cos(low_dir), np.sin(low_dir)], 1), 0
         )  # lines 8–9: sequential construction from I.C.center = 0 (line 7)
-        hd, td = a[u + lo] + _REF_UP, a[u + lo + 1] + _REF_LOW
+        hd, td = a[u + lo] + REF_UP, a[u + lo + 1] + REF_LOW
         head = up[-1] + self._skeleton.head_len * np.array([np.cos(hd), np.sin(hd)])  # line 10
         tail = low[-1] + self._skeleton.tail_len * np.array([np.cos(td), np.sin(td)])  # line 11
         return np.vstack([np.zeros((1, 2)), up, low, head, tail])
@@ -1074,7 +422,7 @@ class Retargeter:
         body = self._body_local(params, a)
         jun = self._junction_mls.deform(body)  # Alg. 2, line 12: deformed junctions of I.V
         u, lo = self.u_num, self.l_num
-        lf, rf = a[u + lo + 2] + _REF_L, a[u + lo + 3] + _REF_R  # Alg. 3, lines 3–4
+        lf, rf = a[u + lo + 2] + REF_L, a[u + lo + 3] + REF_R  # Alg. 3, lines 3–4
         return body, jun, float(lf), float(rf)
 
     def _assemble(self, body: np.ndarray, jun: np.ndarray, lf: float, rf: float) -> np.ndarray:
@@ -1097,7 +445,7 @@ class Retargeter:
             return angle, False
         sign, lo, hi = self._fin_lim[side]
         c = float(np.arctan2(jun_b[1] - jun_t[1], jun_b[0] - jun_t[0]))
-        b = sign * float(_wrap(np.array(angle - c)))  # > 0: outside the body
+        b = sign * float(wrap_angle(np.array(angle - c)))  # > 0: outside the body
         if lo <= b <= hi:
             return angle, False
         below = (lo - b) % (2 * np.pi)
@@ -1109,7 +457,7 @@ class Retargeter:
 
         Returns ``(R (2, 2), t (2,))`` with ``world = local @ R.T + t``.
         """
-        return _rot(float(params[2])), self.scale_k * params[:2]  # Eq. 11
+        return rotation(float(params[2])), self.scale_k * params[:2]  # Eq. 11
 
     def world_controls(self, params: np.ndarray) -> np.ndarray:
         """E.C in world units, ``(C, 2)``: source px × ``scale_k``, x right, y down."""
@@ -1164,7 +512,7 @@ class Retargeter:
                 if left2 < left:
                     xy, targets, held, left = xy2, t2, int(hl) + int(hr), left2
                     self.fin_clamped_frames += 1
-                    dev = max(abs(float(_wrap(np.array(lf - lf0)))), abs(float(_wrap(np.array(rf - rf0)))))
+                    dev = max(abs(float(wrap_angle(np.array(lf - lf0)))), abs(float(wrap_angle(np.array(rf - rf0)))))
                     self.fin_clamp_max_deg = max(self.fin_clamp_max_deg, float(np.rad2deg(dev)))
         self.fin_limited += held
         if left:
@@ -1219,24 +567,6 @@ class Retargeter:
         verts, ctrl = self.solve(pose_parameters(pose), overrides=overrides)
         return verts, self.controls_dict(ctrl)
 
-    def implicit_vertices(self, pose: FishPose) -> np.ndarray:
-        """The deformed implicit model I.V in world units (Fig. 5c), ``(V + 4, 2)``.
-
-        The mesh vertices deformed with the body control points only, followed by the four
-        junctions; the fins keep their rest shape relative to the body. For previews only:
-        :meth:`retarget_pose` deforms just the junctions at this level.
-        """
-        self.check_pose(pose)
-        params = pose_parameters(pose)
-        if self._implicit_mls is None:
-            n = self._n_body
-            pts = np.vstack([self.rest_vertices_local, self.rest_controls_local[n : n + 4]])
-            self._implicit_mls = MLSDeformer(
-                pts, self.rest_controls_local[:n], kind=self.implicit_kind, alpha=self._alpha
-            )
-        r, t = self.world_transform(params)
-        return self._implicit_mls.deform(self._body_local(params) @ r.T + t)
-
 
 def kalman_noise(
     pose0: FishPose, init_len: float, params: smoothing.KalmanParams | None = None
@@ -1268,21 +598,11 @@ def _first_tracked(motion: Motion, first_frame: int | None) -> FishPose:
 def retarget_motion(
     motion: Motion,
     model: TargetModel,
+    params: RetargetParams | None = None,
     *,
-    interp: int = 5,
-    smooth: str = "kalman",
-    deform: DeformKind = "rigid",
-    first_frame: int | None = None,
     edits: Sequence[Any] | None = None,
     progress: bool = True,
-    max_gap: int = 15,
-    kalman: smoothing.KalmanParams | None = None,
-    alpha: float = 1.25,
-    fin_margin: float | None = 20.0,
-    fin_limit: float | None = 30.0,
-    untangle: bool = True,
-    angles: AngleMode = "absolute",
-    fin_clamp: FinClampMode = "on_fold",
+    **options: object,
 ) -> Animation:
     """Retarget a whole captured motion onto a model (paper §V, Alg. 2–3, Eq. 11).
 
@@ -1292,33 +612,17 @@ def retarget_motion(
         Captured motion (source px); untracked frames are allowed.
     model : TargetModel
         The target; its rest pose must have the motion's u_num and l_num.
-    interp : int
-        Linearly interpolated frames between consecutive source frames (paper: 5); 0 = off.
-    smooth : {"kalman", "rts", "none"}
-        ``"kalman"``: causal constant-velocity Kalman filter per motion parameter (§V C);
-        ``"rts"``: the same filter followed by a Rauch–Tung–Striebel backward pass (no lag,
-        offline only); ``"none"``.
-    deform : {"rigid", "similarity", "affine"}
-        MLS variant (ref. [25]).
-    first_frame : int, optional
-        ``MotionFrame.index`` of the user-selected first tracking frame whose medial-axis
-        length is Eq. 11's ``init_len``; default the first tracked frame. It must be tracked.
-        All frames are retargeted either way.
+    params : RetargetParams, optional
+        Every option (interpolated frames, smoothing, MLS variant, Eq. 11's first frame,
+        angles, fin limits, fold guard, …; :class:`~fishmocap.retarget.params.RetargetParams`);
+        default ``RetargetParams()``. ``upright`` is for rendered outputs
+        (:func:`fishmocap.workflows.retarget_to_file`) and is not used here.
     edits : sequence of :class:`~fishmocap.retarget.edits.PoseEdit` (or their dicts), optional
         User edits, applied as described in :mod:`fishmocap.retarget.edits`.
     progress : bool
         Show a tqdm progress bar.
-    max_gap : int
-        Untracked runs of at most this many source frames are bridged by interpolation;
-        longer runs hold the last tracked pose.
-    kalman : KalmanParams, optional
-        Filter noise settings; default :class:`~fishmocap.retarget.smoothing.KalmanParams`.
-    alpha, fin_margin, fin_limit, untangle, fin_clamp
-        See :class:`Retargeter`.
-    angles : {"absolute", "relative"}
-        ``"absolute"``: the paper's Alg. 2–3 (captured angles). ``"relative"``: the model's
-        rest angles plus each captured angle's change since the first tracking frame
-        (``first_frame``, the frame of ``init_len``): a bent model keeps its shape.
+    **options
+        Shorthand for ``params.replace(**options)``: ``retarget_motion(m, model, interp=0)``.
 
     Returns
     -------
@@ -1334,14 +638,9 @@ def retarget_motion(
     RetargetError
         A bad option, ``first_frame`` or edit.
     """
-    from tqdm import tqdm
-
-    if not isinstance(interp, int | np.integer) or isinstance(interp, bool) or interp < 0:
-        raise RetargetError(f"interp: expected a whole number >= 0, got {interp!r}")
-    if smooth not in ("kalman", "rts", "none"):
-        raise RetargetError(f"smooth: expected 'kalman', 'rts' or 'none', got {smooth!r}")
-    if not isinstance(max_gap, int | np.integer) or max_gap < 0:
-        raise RetargetError(f"max_gap: expected a whole number >= 0, got {max_gap!r}")
+    p = params or RetargetParams()
+    if options:
+        p = p.replace(**options)
     if not motion.frames or not motion.tracked_frames:
         raise NoFishError(
             f"motion: no tracked frame ({len(motion.tracked_frames)} of {len(motion.frames)} "
@@ -1349,110 +648,97 @@ def retarget_motion(
         )
     edit_list = edits_mod.coerce_edits(edits or [])
     motion = edits_mod.apply_capture_edits(motion, edit_list)
-    if angles not in ANGLE_MODES:
-        raise RetargetError(f"angles: expected 'absolute' or 'relative', got {angles!r}")
-    pose0 = _first_tracked(motion, first_frame)
+    pose0 = _first_tracked(motion, p.first_frame)
     init_len = compute_skeleton(pose0).body_len  # Eq. 11
     if progress:  # before the bar: a first run says it compiles (MLS, the fold check)
-        from .._jit import warm_up
-
-        warm_up(deform=deform)
-    rt = Retargeter(
-        model,
-        deform=deform,
-        init_len=init_len,
-        alpha=alpha,
-        fin_margin=fin_margin,
-        untangle=untangle,
-        fin_limit=fin_limit,
-        angles=angles,
-        reference=pose0,
-        fin_clamp=fin_clamp,
-    )
+        warm_up(deform=p.deform)
+    rt = Retargeter.from_params(model, p, init_len=init_len, reference=pose0)
     for f in motion.tracked_frames:
         rt.check_pose(f.pose, where=f"motion frame {f.index}")  # type: ignore[arg-type]
 
-    # Motion parameters per source frame; angles unwrapped through time so that
-    # interpolation and filtering never cross the ±π seam.
-    n_src = len(motion.frames)
     tracked = np.array([f.pose is not None for f in motion.frames])
-    params = np.zeros((n_src, param_size(rt.u_num, rt.l_num)))
+    params_src = _source_parameters(motion, rt, p, pose0, init_len)
+    # §V C: interpolated frames between consecutive video frames. Interpolating the motion
+    # parameters (not the retargeted points) keeps every bone length exact.
+    out_params, pos = smoothing.interpolate_frames(params_src, p.interp)
+    src_index = np.array([f.index for f in motion.frames], dtype=np.float64)
+    rows = np.arange(len(motion.frames), dtype=np.float64)
+    out_index = np.interp(pos, rows, src_index)
+    lo = np.floor(pos + 1e-9).astype(np.int64)
+    hi = np.minimum(np.ceil(pos - 1e-9).astype(np.int64), len(motion.frames) - 1)
+
+    keys = _model_edit_keys(rt, [e for e in edit_list if e.space == "model"], params_src, src_index)
+    n_out = len(out_params)
+    verts = np.empty((n_out, model.n_vertices, 3 if model.is_3d else 2), dtype=np.float32)
+    ctrls = np.empty((n_out, len(rt.names), 2))
+    for j in tqdm(range(n_out), desc="retarget", unit="frame", disable=not progress):
+        overrides = _model_overrides(rt, keys, out_params[j], out_index[j]) if keys else None
+        verts[j], ctrls[j] = rt.solve(out_params[j], overrides=overrides)
+    fps = float(motion.source.fps)
+    return Animation(
+        fps=fps * (p.interp + 1),
+        times=np.interp(pos, rows, np.array([f.time for f in motion.frames], dtype=np.float64)),
+        source_index=out_index,
+        vertices=verts,
+        controls={n: ctrls[:, i].copy() for i, n in enumerate(rt.names)},
+        tracked=tracked[lo] & tracked[hi],
+        world_size=(motion.source.width * rt.scale_k, motion.source.height * rt.scale_k),
+        scale_k=rt.scale_k,
+        meta=_animation_meta(rt, p, init_len=init_len, n_edits=len(edit_list)),
+    )
+
+
+def _source_parameters(
+    motion: Motion, rt: Retargeter, p: RetargetParams, pose0: FishPose, init_len: float
+) -> np.ndarray:
+    """Motion parameters per source frame ``(N, P)``: untracked frames bridged (or held),
+    smoothed (§V C); angles unwrapped through time, so that interpolation and filtering
+    never cross the ±π seam."""
+    tracked = np.array([f.pose is not None for f in motion.frames])
+    params = np.zeros((len(motion.frames), param_size(rt.u_num, rt.l_num)))
     for i, f in enumerate(motion.frames):
         if f.pose is not None:
             params[i] = pose_parameters(f.pose)
     params[tracked, 2:] = np.unwrap(params[tracked, 2:], axis=0)
-    params = smoothing.bridge_untracked(params, tracked, max_gap=max_gap)
-    fps = float(motion.source.fps)
-    if smooth != "none":
-        proc, meas = kalman_noise(pose0, init_len, kalman)
-        params = smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
-            params,
-            dt=1.0 / fps,
-            process_noise=proc,
-            measurement_noise=meas,
-            backward=(smooth == "rts"),
-        )
-
-    # §V C: interpolated frames between consecutive video frames. Interpolating the motion
-    # parameters (not the retargeted points) keeps every bone length exact.
-    out_params, pos = smoothing.interpolate_frames(params, interp)
-    src_index = np.array([f.index for f in motion.frames], dtype=np.float64)
-    src_time = np.array([f.time for f in motion.frames], dtype=np.float64)
-    rows = np.arange(n_src, dtype=np.float64)
-    out_index = np.interp(pos, rows, src_index)
-    out_time = np.interp(pos, rows, src_time)
-    lo = np.floor(pos + 1e-9).astype(np.int64)
-    hi = np.minimum(np.ceil(pos - 1e-9).astype(np.int64), n_src - 1)
-    out_tracked = tracked[lo] & tracked[hi]
-
-    model_edits = [e for e in edit_list if e.space == "model"]
-    keys = _model_edit_keys(rt, model_edits, params, src_index)
-
-    n_out = len(out_params)
-    n_cols = 3 if model.is_3d else 2
-    verts = np.empty((n_out, model.n_vertices, n_cols), dtype=np.float32)
-    ctrls = np.empty((n_out, len(rt.names), 2))
-    for j in tqdm(range(n_out), desc="retarget", unit="frame", disable=not progress):
-        overrides = None
-        if keys:
-            overrides = _model_overrides(rt, keys, out_params[j], out_index[j])
-        v, c = rt.solve(out_params[j], overrides=overrides)
-        verts[j] = v
-        ctrls[j] = c
-    return Animation(
-        fps=fps * (interp + 1),
-        times=out_time,
-        source_index=out_index,
-        vertices=verts,
-        controls={n: ctrls[:, i].copy() for i, n in enumerate(rt.names)},
-        tracked=out_tracked,
-        world_size=(motion.source.width * rt.scale_k, motion.source.height * rt.scale_k),
-        scale_k=rt.scale_k,
-        meta={
-            "deform": deform,
-            "implicit_deform": rt.implicit_kind,
-            "interp": int(interp),
-            "smooth": smooth,
-            "init_len": init_len,
-            "first_frame": first_frame,
-            "max_gap": int(max_gap),
-            "n_edits": len(edit_list),
-            "notes": list(rt.notes),
-            "alpha": float(alpha),
-            "fin_margin": fin_margin,
-            "fin_limit": fin_limit,
-            "angles": angles,
-            "fin_clamp": fin_clamp,
-            # fin angles held at a limit (2 per output frame), frames where "on_fold" used
-            # the limits (and the largest fin-angle change there, degrees), frames untangled
-            "fin_limited": int(rt.fin_limited),
-            "fin_clamped_frames": int(rt.fin_clamped_frames),
-            "fin_clamp_max_deg": float(rt.fin_clamp_max_deg),
-            "frames_folded": int(rt.frames_folded),
-            "frames_untangled": int(rt.frames_untangled),
-            "folds_untangled": int(rt.folds_found),
-        },
+    params = smoothing.bridge_untracked(params, tracked, max_gap=p.max_gap)
+    if p.smooth == "none":
+        return params
+    proc, meas = kalman_noise(pose0, init_len, p.kalman)
+    return smoothing.kalman_smooth(  # §V C: Kalman filters on each frame's parameters
+        params,
+        dt=1.0 / float(motion.source.fps),
+        process_noise=proc,
+        measurement_noise=meas,
+        backward=(p.smooth == "rts"),
     )
+
+
+def _animation_meta(rt: Retargeter, p: RetargetParams, *, init_len: float, n_edits: int) -> dict[str, Any]:
+    """``Animation.meta``: the options and what the retargeter counted."""
+    return {
+        "deform": p.deform,
+        "implicit_deform": rt.implicit_kind,
+        "interp": p.interp,
+        "smooth": p.smooth,
+        "init_len": init_len,
+        "first_frame": p.first_frame,
+        "max_gap": p.max_gap,
+        "n_edits": n_edits,
+        "notes": list(rt.notes),
+        "alpha": p.alpha,
+        "fin_margin": p.fin_margin,
+        "fin_limit": p.fin_limit,
+        "angles": p.angles,
+        "fin_clamp": p.fin_clamp,
+        # fin angles held at a limit (2 per output frame), frames where "on_fold" used
+        # the limits (and the largest fin-angle change there, degrees), frames untangled
+        "fin_limited": int(rt.fin_limited),
+        "fin_clamped_frames": int(rt.fin_clamped_frames),
+        "fin_clamp_max_deg": float(rt.fin_clamp_max_deg),
+        "frames_folded": int(rt.frames_folded),
+        "frames_untangled": int(rt.frames_untangled),
+        "folds_untangled": int(rt.folds_found),
+    }
 
 
 def _model_edit_keys(

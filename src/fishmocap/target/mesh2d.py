@@ -21,6 +21,13 @@ import numpy as np
 import triangle as tr
 
 from ..errors import FishmocapError
+from ..geometry import (
+    dedupe_polygon,
+    orient_counterclockwise,
+    polygon_interior_angles,
+    polygon_signed_area,
+    triangle_angles,
+)
 
 __all__ = [
     "DEFAULT_VERTICES",
@@ -70,25 +77,6 @@ class Mesh2D:
     inserted: dict[str, int] = field(default_factory=dict)
     spacing: float = 0.0
     max_area: float = 0.0
-
-
-def _signed_area(poly: np.ndarray) -> float:
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def _interior_angles(poly: np.ndarray) -> np.ndarray:
-    """Interior angle (degrees) at each vertex of a polygon of positive signed area."""
-    a = np.roll(poly, 1, axis=0) - poly
-    b = np.roll(poly, -1, axis=0) - poly
-    # the interior lies on the positive side of the turn from "to next" (b) to "to previous" (a)
-    ang = np.degrees(np.arctan2(b[:, 0] * a[:, 1] - b[:, 1] * a[:, 0], np.sum(a * b, axis=1)))
-    return np.where(ang < 0, ang + 360.0, ang)
-
-
-def _dedupe(poly: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    d = np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1)
-    return poly[d > tol]
 
 
 def _offset_outward(c: np.ndarray, offset: float) -> np.ndarray:
@@ -153,16 +141,16 @@ def boundary_polygon(
         Positive signed area in the given coordinates (counter-clockwise if y were up,
         clockwise on screen), not closed.
     """
-    c = _dedupe(np.asarray(contour, dtype=np.float64))
-    if len(c) < 3 or abs(_signed_area(c)) < 1.0:
+    c = dedupe_polygon(np.asarray(contour, dtype=np.float64))
+    if len(c) < 3 or abs(polygon_signed_area(c)) < 1.0:
         raise MeshingError(
-            f"contour is degenerate ({len(c)} points, area {abs(_signed_area(c)):.2f} px²)"
+            f"contour is degenerate ({len(c)} points, area {abs(polygon_signed_area(c)):.2f} px²)"
         )
-    if _signed_area(c) < 0:
+    if polygon_signed_area(c) < 0:
         c = c[::-1]
     if simplify > 0:
         s = cv2.approxPolyDP(c.astype(np.float32).reshape(-1, 1, 2), simplify, True)
-        c = _dedupe(s[:, 0, :].astype(np.float64))
+        c = dedupe_polygon(s[:, 0, :].astype(np.float64))
     if offset:
         c = _offset_outward(c, offset)
     # split long edges into equal parts no longer than spacing
@@ -174,14 +162,14 @@ def boundary_polygon(
     for _ in range(len(c)):
         if len(c) <= 3:
             break
-        ang = _interior_angles(c)
+        ang = polygon_interior_angles(c)
         sharp = np.flatnonzero(ang < min_angle + 0.5)
         if len(sharp) == 0:
             break
         keep = np.ones(len(c), bool)
         keep[sharp[::2] if len(sharp) > 1 else sharp] = False
-        c = _dedupe(c[keep])
-    if len(c) < 3 or abs(_signed_area(c)) < 1.0:
+        c = dedupe_polygon(c[keep])
+    if len(c) < 3 or abs(polygon_signed_area(c)) < 1.0:
         raise MeshingError("contour collapsed while blunting sharp tips")
     return c
 
@@ -227,29 +215,6 @@ def _insert_points(
             taken[name] = i + 1
     pts = np.asarray(interior, dtype=np.float64).reshape(-1, 2)
     return poly, taken, pts, interior_idx
-
-
-def orient_counterclockwise(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Reverse, in place, every triangle whose signed area in the (x, y) coordinates is
-    negative; returns ``triangles``."""
-    p = np.asarray(vertices)[triangles]
-    cross = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
-        p[:, 2, 0] - p[:, 0, 0]
-    )
-    triangles[cross < 0] = triangles[cross < 0][:, ::-1]
-    return triangles
-
-
-def triangle_angles(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Interior angles (degrees) of each triangle, shape (T, 3)."""
-    p = np.asarray(vertices, dtype=np.float64)[:, :2][np.asarray(triangles)]
-    out = np.empty(p.shape[:2])
-    for k in range(3):
-        u = p[:, (k + 1) % 3] - p[:, k]
-        v = p[:, (k + 2) % 3] - p[:, k]
-        cross = np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
-        out[:, k] = np.degrees(np.arctan2(cross, np.sum(u * v, axis=1)))
-    return out
 
 
 def mesh_quality(vertices: np.ndarray, triangles: np.ndarray) -> dict[str, float]:
@@ -317,7 +282,7 @@ def triangulate_silhouette(
     c = np.asarray(contour, dtype=np.float64)
     if c.ndim != 2 or c.shape[1] != 2 or len(c) < 3 or not np.all(np.isfinite(c)):
         raise MeshingError(f"contour: expected a finite (K ≥ 3, 2) array, got shape {c.shape}")
-    area = abs(_signed_area(c))
+    area = abs(polygon_signed_area(c))
     n_target = DEFAULT_VERTICES * density
     mean_tri = area / (2.0 * n_target)  # a planar mesh has about twice as many triangles
     if max_area is None:
