@@ -255,8 +255,8 @@ def _warm_retarget(deform: str) -> None:
     small grid: the kernels' types do not depend on the model."""
     import numpy as np
 
-    from .retarget.mls import MLSDeformer
     from .retarget.foldguard import FoldGuard
+    from .retarget.mls import MLSDeformer
 
     n = 6
     yy, xx = np.mgrid[0:n, 0:n].astype(np.float64)

@@ -24,6 +24,8 @@ from typing import Any
 
 from . import __version__
 from .errors import FishmocapError
+from .motion import L_NUM, U_NUM
+from .retarget.params import CLI_OPTIONS, RetargetParams, option_spec
 from .science.export import FORMATS as EXPORT_FORMATS
 
 # --------------------------------------------------------------------------- parsing helpers
@@ -94,9 +96,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _add_feature_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--u-num", type=_int_range(1, 50), default=3, help="axis samples centre→head (default 3)")
     p.add_argument(
-        "--l-num", type=_int_range(1, 100), default=15, help="axis samples centre→tail (default 15)"
+        "--u-num", type=_int_range(1, 50), default=U_NUM, help=f"axis samples centre→head (default {U_NUM})"
+    )
+    p.add_argument(
+        "--l-num", type=_int_range(1, 100), default=L_NUM, help=f"axis samples centre→tail (default {L_NUM})"
     )
     p.add_argument(
         "--harmonics",
@@ -104,6 +108,25 @@ def _add_feature_options(p: argparse.ArgumentParser) -> None:
         default=5,
         help="elliptic Fourier harmonics S (default 5)",
     )
+
+
+def _add_retarget_options(p: argparse.ArgumentParser) -> None:
+    """``fishmocap retarget``'s flags for :data:`~fishmocap.retarget.params.CLI_OPTIONS`:
+    names, defaults, choices, ranges and help from :class:`RetargetParams` (defined there once)."""
+    for name in CLI_OPTIONS:
+        s = option_spec(name)
+        kw: dict[str, Any] = {"dest": name, "default": s.default, "help": s.help.replace("%", "%%")}
+        if s.choices is not None:
+            kw["choices"] = s.choices
+        elif s.kind == "int":
+            kw["type"] = _int_range(int(s.lo), int(s.hi))  # type: ignore[arg-type]
+        if s.default is not None:
+            kw["help"] += f" (default {s.default})"
+        p.add_argument(s.flag, **kw)
+
+
+def _retarget_params(args: argparse.Namespace) -> RetargetParams:
+    return RetargetParams(**{name: getattr(args, name) for name in CLI_OPTIONS})
 
 
 def _progress_flag(p: argparse.ArgumentParser) -> None:
@@ -212,12 +235,8 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         args.motion,
         args.model,
         out,
+        _retarget_params(args),
         side_by_side=args.side_by_side,
-        interp=args.interp,
-        smooth=args.smooth,
-        deform=args.deform,
-        first_frame=args.first_frame,
-        angles=args.angles,
         size=args.size,
         background=args.background,
         source=args.source,
@@ -228,7 +247,6 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         fps=args.fps,
         glb=args.glb,
         correctives=args.correctives,
-        upright=args.upright,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
@@ -451,31 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="output: .mp4 .gif .webp .png (sequence) .glb (glTF) .json (control points)",
     )
     r.add_argument("--side-by-side", action="store_true", help="source + overlay beside the model (Fig. 6)")
-    r.add_argument(
-        "--interp",
-        type=_int_range(0, 30),
-        default=5,
-        help="frames between video frames (default 5)",
-    )
-    r.add_argument(
-        "--smooth",
-        choices=("kalman", "rts", "none"),
-        default="kalman",
-        help="kalman: causal filter; rts: forward-backward smoother; none",
-    )
-    r.add_argument("--deform", choices=("rigid", "similarity", "affine"), default="rigid")
-    r.add_argument(
-        "--first-frame",
-        type=_int_range(0, 10**9),
-        help="frame whose axis length sets init_len (Eq. 11)",
-    )
-    r.add_argument(
-        "--angles",
-        choices=("absolute", "relative"),
-        default="absolute",
-        help="absolute: the captured segment angles (paper Alg. 2-3); relative: the model's "
-        "rest angles plus their change since the first frame (keeps a curled model's curl)",
-    )
+    _add_retarget_options(r)
     r.add_argument("--size", type=_size, help="output WxH (default: the source size)")
     r.add_argument(
         "--background",
@@ -497,13 +491,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="output frame rate; plays at the source's speed at any rate (default: videos the "
         "animation's rate up to 60 fps, GIF 50; .glb keys at the source's rate, on whole frames "
         "of a scene at that rate)",
-    )
-    r.add_argument(
-        "--upright",
-        choices=("mirror", "rotate"),
-        help="how a picture follows the heading in videos: mirror (default for pictures: belly "
-        "kept down, mirrored with a smooth turn when the fish heads the other way) or rotate "
-        "(turned with the heading, upside down when heading the other way; 3D models always)",
     )
     r.add_argument(
         "--glb",

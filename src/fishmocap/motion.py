@@ -32,6 +32,10 @@ BODY_POINT_NAMES: tuple[str, ...] = ("center", "head", "tail")
 JUNCTION_NAMES: tuple[str, ...] = ("jun_tl", "jun_tr", "jun_bl", "jun_br")
 #: Fin control points of the explicit model E.C.
 FIN_NAMES: tuple[str, ...] = ("l_fin", "r_fin")
+#: Default medial-axis samples centre→head (``up_axis``) and centre→tail (``low_axis``):
+#: Table II's 3 and 15. Every default ``u_num``/``l_num`` of the package is these.
+U_NUM = 3
+L_NUM = 15
 
 
 def keypoint_names(u_num: int, l_num: int) -> tuple[str, ...]:

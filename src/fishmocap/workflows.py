@@ -15,9 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import check_outputs
+from .animation import Animation
 from .errors import FishmocapError, FormatError
 from .model import TargetModel
-from .motion import Motion
+from .motion import L_NUM, U_NUM, Motion
+from .retarget.params import RetargetParams
 
 PathLike = str | os.PathLike[str]
 
@@ -115,8 +117,8 @@ def model_to_files(
     flip: bool = False,
     flip_up: bool = False,
     texture: PathLike | None = None,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     harmonics: int = 5,
 ) -> TargetModel:
     """Build a target model from a picture or a 3D mesh; write the model file and a preview."""
@@ -164,13 +166,9 @@ def retarget_to_file(
     motion_path: PathLike,
     model_path: PathLike,
     output: PathLike,
+    params: RetargetParams | None = None,
     *,
     side_by_side: bool = False,
-    interp: int = 5,
-    smooth: str = "kalman",
-    deform: str = "rigid",
-    first_frame: int | None = None,
-    angles: str = "absolute",
     size: tuple[int, int] | None = None,
     background: str = "white",
     source: PathLike | None = None,
@@ -181,10 +179,12 @@ def retarget_to_file(
     fps: float | None = None,
     glb: str = "rig",
     correctives: int = 12,
-    upright: str | None = None,
+    **options: object,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
 
+    ``params``: the retargeting options (:class:`~fishmocap.retarget.params.RetargetParams`,
+    default ``RetargetParams()``); ``**options`` is shorthand for ``params.replace(**options)``.
     ``.json`` writes the explicit model's control points per output frame, ``.glb`` a
     glTF 2.0 binary with the animation, anything else a rendered video/GIF/WebP/PNG folder.
     ``motion_path`` may also be another tracker's pose file (DeepLabCut, SLEAP, movement,
@@ -192,7 +192,7 @@ def retarget_to_file(
     ``pose_size``), resampled to the model's axis counts.
     ``fps``: the output's rate (None: see :func:`write_animation`); ``glb``: ``"rig"``
     (skeleton + skin + ``correctives`` shape keys) or ``"exact"`` (morph targets).
-    ``upright``: how a side-view picture follows the heading in rendered outputs
+    ``params.upright``: how a side-view picture follows the heading in rendered outputs
     (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
     .glb and .json keep the rotation (a skin cannot mirror).
     """
@@ -201,6 +201,9 @@ def retarget_to_file(
     from .retarget.twolevel import retarget_motion
     from .science.poseimport import is_pose_file, load_pose_file
 
+    p = params or RetargetParams()
+    if options:
+        p = p.replace(**options)  # checked before any file is read
     if is_pose_file(motion_path):  # resampled to the model's axis counts, so the model first
         if not Path(motion_path).is_file():
             raise FileNotFoundError(f"pose file not found: {motion_path}")
@@ -225,18 +228,9 @@ def retarget_to_file(
     if model is None:
         model = load_model(model_path)
     edit_list = _load_edits(edits)
-    def retarget(target: Any) -> Any:  # the same options for the model and its mirror
-        return retarget_motion(
-            motion,
-            target,
-            interp=interp,
-            smooth=smooth,
-            deform=deform,
-            first_frame=first_frame,
-            edits=edit_list,
-            progress=progress,
-            angles=angles,  # type: ignore[arg-type]
-        )
+
+    def retarget(target: TargetModel) -> Animation:  # the same options for the model and its mirror
+        return retarget_motion(motion, target, p, edits=edit_list, progress=progress)
 
     anim = retarget(model)
     shown = anim
@@ -244,7 +238,7 @@ def retarget_to_file(
     if not name.endswith((".glb", ".json")):
         from .retarget.upright import mirror_model, resolve_upright, upright_blend
 
-        if resolve_upright(model, upright) == "mirror":
+        if resolve_upright(model, p.upright) == "mirror":
             shown = upright_blend(model, anim, retarget(mirror_model(model)))
     written = write_animation(
         model,

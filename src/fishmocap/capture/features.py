@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from ..errors import FeatureError
-from ..motion import FishPose
+from ..motion import L_NUM, U_NUM, FishPose
 from .efd import _smooth_kernel
 from .tailtrace import end_contrast, grey_crop, trace_tail
 
@@ -1249,8 +1249,8 @@ def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
 def extract_features(
     contour: np.ndarray,
     *,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     harmonics: int = 5,
     prev_m_dir: np.ndarray | None = None,
     fin_zone: tuple[float, float] | str = _FIN_ZONE,

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from ..errors import FeatureError, FishmocapError, NoFishError
-from ..motion import FishPose, Motion, MotionFrame, SourceInfo
+from ..motion import L_NUM, U_NUM, FishPose, Motion, MotionFrame, SourceInfo
 from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background, stack_median
 from .segment import mask_contour, open_mask
 from .track import FishTracker
@@ -86,8 +86,8 @@ class CaptureParams:
         (:func:`~fishmocap.capture.segment.colour_classes`). Grey input: no effect.
     """
 
-    u_num: int = 3
-    l_num: int = 15
+    u_num: int = U_NUM
+    l_num: int = L_NUM
     harmonics: int = 5
     background: str = DEFAULT_BACKGROUND
     background_options: Mapping[str, Any] = field(default_factory=dict)

@@ -50,6 +50,7 @@ import numpy as np
 from ..errors import FishmocapError, NoFishError, SourceError
 from ..model import TargetModel, compute_skeleton
 from ..motion import FishPose
+from ..retarget.params import RetargetParams
 from .stats import LiveStats
 
 __all__ = [
@@ -317,10 +318,11 @@ class LivePipeline:
     params : CaptureParams
         Capture options (select, scale, background, …); ``u_num``/``l_num`` must match the
         model's rest pose.
-    smooth : bool
-        Causal Kalman filter on the motion parameters before retargeting (§V C).
-    deform : {"rigid", "similarity", "affine"}
-        MLS variant (ref. [25]).
+    retarget : RetargetParams, optional
+        The retargeting options (default ``RetargetParams()``): ``smooth`` ``"kalman"``
+        (causal filter, §V C) or ``"none"`` (``"rts"`` looks ahead: offline only), ``deform``,
+        ``kalman``, the fin limits and the fold guard; ``angles="absolute"`` only, and
+        no interpolated frames (``interp`` is not used live).
     render_size : (W, H), optional
         Size of the rendered model; default the source's size.
     background : (r, g, b, a)
@@ -343,8 +345,7 @@ class LivePipeline:
         model: TargetModel,
         params: Any,
         *,
-        smooth: bool = True,
-        deform: str = "rigid",
+        retarget: RetargetParams | None = None,
         render_size: tuple[int, int] | None = None,
         background: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0),
         compose: bool = False,
@@ -363,8 +364,14 @@ class LivePipeline:
         self.source = source
         self.model = model
         self.params = params
-        self.smooth = smooth
-        self.deform = deform
+        self.retarget = retarget or RetargetParams()
+        if self.retarget.smooth == "rts" or self.retarget.angles != "absolute":
+            raise FishmocapError(
+                f"live: retarget: smooth={self.retarget.smooth!r}, angles={self.retarget.angles!r}: "
+                "expected smooth 'kalman' or 'none' and angles 'absolute' (the others need the whole motion)"
+            )
+        self.smooth = self.retarget.smooth == "kalman"
+        self.deform = self.retarget.deform
         self.live = bool(getattr(source, "is_live", False))
         self.fps = float(source.fps) if getattr(source, "fps", 0) else 30.0
         self.size = tuple(int(v) for v in (render_size or (source.width, source.height)))
@@ -453,7 +460,7 @@ class LivePipeline:
         from ..retarget.twolevel import Retargeter
 
         if self._retargeter_built is None:
-            rt = Retargeter(self.model, deform=self.deform, init_len=1.0)  # type: ignore[arg-type]
+            rt = Retargeter.from_params(self.model, self.retarget, init_len=1.0)
             if rt.guard is not None:  # a frame's untangling stays within real time
                 rt.guard.project_sweeps = LIVE_PROJECT_SWEEPS
                 rt.guard.project_budget = LIVE_PROJECT_BUDGET
@@ -647,7 +654,7 @@ class LivePipeline:
         self._last_tracked_index = index
         if self.smooth:
             if self._kf is None:
-                proc, meas = kalman_noise(pose, self._rt.init_len)  # as retarget_motion
+                proc, meas = kalman_noise(pose, self._rt.init_len, self.retarget.kalman)  # as retarget_motion
                 self._kf = ConstantVelocityKalman(len(z), dt=1.0 / self.fps,
                                                   process_noise=proc, measurement_noise=meas)
             elif gap is not None:

@@ -1,7 +1,26 @@
-"""Retargeting (paper §V): MLS deformation, the two-level scheme (Alg. 2–3), Eq. 11, smoothing."""
+"""Retargeting (paper §V): MLS deformation, the two-level scheme (Alg. 2–3), Eq. 11, smoothing.
 
-from .edits import PoseEdit, load_edits, save_edits
-from .mls import MLSDeformer
-from .twolevel import Retargeter, retarget_motion
+The names below are loaded on first use (PEP 562), so that importing a light submodule
+(``retarget.params``, which the CLI reads to build its options) does not compile-load the
+numba kernels of the others.
+"""
 
-__all__ = ["MLSDeformer", "PoseEdit", "Retargeter", "load_edits", "retarget_motion", "save_edits"]
+from importlib import import_module
+
+_WHERE = {
+    "MLSDeformer": "mls",
+    "PoseEdit": "edits",
+    "load_edits": "edits",
+    "save_edits": "edits",
+    "Retargeter": "twolevel",
+    "retarget_motion": "twolevel",
+    "RetargetParams": "params",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> object:
+    if name in _WHERE:
+        return getattr(import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -25,17 +25,14 @@ at 3 k points, measured in benchmarks/bench_retarget.py).
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numba
 import numpy as np
 
 from ..errors import FishmocapError
+from .params import DEFORM_KINDS, DeformKind  # the option, defined with every retarget option
 
 __all__ = ["DeformKind", "DeformationError", "MLSDeformer", "mls_deform", "DEFORM_KINDS"]
 
-DeformKind = Literal["affine", "similarity", "rigid"]
-DEFORM_KINDS: tuple[str, ...] = ("affine", "similarity", "rigid")
 
 # Points closer than this (relative to the control points' extent) to a control point are
 # snapped onto it: the limit of MLS as v -> p_k is q_k (interpolation property).

@@ -14,7 +14,16 @@ import numpy as np
 from ..geometry import direction_angle, wrap_angle
 from ..motion import FIN_NAMES, JUNCTION_NAMES, FishPose
 
-__all__ = ["REF_L", "REF_LOW", "REF_R", "REF_UP", "control_names", "local_angles", "param_size", "pose_parameters"]
+__all__ = [
+    "REF_L",
+    "REF_LOW",
+    "REF_R",
+    "REF_UP",
+    "control_names",
+    "local_angles",
+    "param_size",
+    "pose_parameters",
+]
 
 
 # Reference directions (relative to the heading) the segment angles are measured from, so

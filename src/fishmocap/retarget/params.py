@@ -7,30 +7,34 @@
 defaults, choices, ranges and help texts below are the only definition of them: the CLI
 builds its options from them (:func:`option_spec`), the editor and ``project.json``
 read and write :meth:`RetargetParams.to_dict` / :meth:`RetargetParams.from_dict`, and
-the table in docs/retargeting.md is :func:`markdown_table` (``python -m
-fishmocap.retarget.params`` prints it; a test keeps the docs current).
+the table in docs/retargeting.md is :func:`markdown_table` and docs/editor.md's
+``retarget`` block :func:`editor_json_example` (``python -m fishmocap.retarget.params``
+from the repository root rewrites both; a test keeps them current).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Literal
 
 from ..errors import FishmocapError
-from .mls import DeformKind
 from .smoothing import KalmanParams
 
 __all__ = [
     "ANGLE_MODES",
     "CLI_OPTIONS",
+    "DEFORM_KINDS",
     "FIN_CLAMP_MODES",
     "SMOOTH_MODES",
     "UPRIGHT_MODES",
     "AngleMode",
+    "DeformKind",
     "FinClampMode",
     "OptionSpec",
     "RetargetError",
@@ -53,8 +57,9 @@ FinClampMode = Literal["on_fold", "always"]
 FIN_CLAMP_MODES: tuple[str, ...] = ("on_fold", "always")
 UprightMode = Literal["mirror", "rotate"]
 UPRIGHT_MODES: tuple[str, ...] = ("mirror", "rotate")
-#: The MLS variants (ref. [25]) in the order the CLI lists them (mls.DEFORM_KINDS: any order).
-_DEFORM_CHOICES: tuple[str, ...] = ("rigid", "similarity", "affine")
+#: The MLS variants (ref. [25]; :mod:`~fishmocap.retarget.mls`).
+DeformKind = Literal["rigid", "similarity", "affine"]
+DEFORM_KINDS: tuple[str, ...] = ("rigid", "similarity", "affine")
 
 #: The options ``fishmocap retarget`` has flags for (``--first-frame`` for ``first_frame``);
 #: the others are set through the API or the editor's project.json.
@@ -84,8 +89,14 @@ def _opt(
         else:
             kind = "int" if isinstance(default, int) else "float"
     meta = {
-        "help": help, "choices": choices, "lo": lo, "hi": hi, "lo_open": lo_open,
-        "optional": optional, "kind": kind, "unit": unit,
+        "help": help,
+        "choices": choices,
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "optional": optional,
+        "kind": kind,
+        "unit": unit,
     }
     if kind == "kalman":
         return field(default_factory=KalmanParams, metadata=meta)
@@ -112,7 +123,7 @@ class RetargetParams:
         choices=SMOOTH_MODES,
     )
     deform: DeformKind = _opt(  # type: ignore[assignment]
-        "rigid", "the MLS variant of both levels (ref. [25])", choices=_DEFORM_CHOICES
+        "rigid", "the MLS variant of both levels (ref. [25])", choices=DEFORM_KINDS
     )
     first_frame: int | None = _opt(  # type: ignore[assignment]
         None,
@@ -150,16 +161,27 @@ class RetargetParams:
         "angle_accel; docs/retargeting.md, smoothing)",
     )
     alpha: float = _opt(  # type: ignore[assignment]
-        1.25, "MLS weight exponent (ref. [25]: 1; higher keeps each control point's pull more local)",
-        lo=0.0, hi=10.0, lo_open=True,
+        1.25,
+        "MLS weight exponent (ref. [25]: 1; higher keeps each control point's pull more local)",
+        lo=0.0,
+        hi=10.0,
+        lo_open=True,
     )
     fin_margin: float | None = _opt(  # type: ignore[assignment]
-        20.0, "a fin bone is kept at least this far from its base chord (null: no margin)",
-        lo=0.0, hi=90.0, optional=True, unit="degrees",
+        20.0,
+        "a fin bone is kept at least this far from its base chord (null: no margin)",
+        lo=0.0,
+        hi=90.0,
+        optional=True,
+        unit="degrees",
     )
     fin_limit: float | None = _opt(  # type: ignore[assignment]
-        30.0, "a fin turns at most this far from its rest angle to its base chord (null: no limit)",
-        lo=0.0, hi=180.0, optional=True, unit="degrees",
+        30.0,
+        "a fin turns at most this far from its rest angle to its base chord (null: no limit)",
+        lo=0.0,
+        hi=180.0,
+        optional=True,
+        unit="degrees",
     )
     fin_clamp: FinClampMode = _opt(  # type: ignore[assignment]
         "on_fold",
@@ -205,12 +227,15 @@ def _check_names(names: Mapping[str, object]) -> None:
     known = {f.name for f in fields(RetargetParams)}
     unknown = sorted(set(names) - known)
     if unknown:
-        raise RetargetError(f"retarget options: unknown {', '.join(map(repr, unknown))}; expected one of {', '.join(sorted(known))}")
+        raise RetargetError(
+            f"retarget options: unknown {', '.join(map(repr, unknown))}; "
+            f"expected one of {', '.join(sorted(known))}"
+        )
 
 
 def _range_text(m: Mapping[str, object]) -> str:
-    lo, hi = m["lo"], m["hi"]
-    text = f"({lo:g}, {hi:g}]" if m["lo_open"] else f"{lo:g}..{hi:g}"  # type: ignore[str-format]
+    lo, hi = (f"{v:g}" if isinstance(v, float) else str(v) for v in (m["lo"], m["hi"]))
+    text = f"({lo}, {hi}]" if m["lo_open"] else f"{lo}..{hi}"
     return text + (f" {m['unit']}" if m["unit"] else "")
 
 
@@ -228,7 +253,9 @@ def _checked(f: dataclasses.Field[object], v: object) -> object:
         names = sorted(k.name for k in fields(KalmanParams))
         bad = sorted(set(v) - set(names))
         if bad:
-            raise RetargetError(f"kalman: unknown {', '.join(map(repr, bad))}; expected some of {', '.join(names)}")
+            raise RetargetError(
+                f"kalman: unknown {', '.join(map(repr, bad))}; expected some of {', '.join(names)}"
+            )
         try:
             return KalmanParams(**v)
         except (TypeError, ValueError) as exc:
@@ -280,7 +307,15 @@ def option_spec(name: str) -> OptionSpec:
     kind = m["kind"]
     help_ = m["help"]
     return OptionSpec(
-        name, "--" + name.replace("_", "-"), default, m["choices"], m["lo"], m["hi"], kind, m["optional"], help_
+        name=name,
+        flag="--" + name.replace("_", "-"),
+        default=default,
+        choices=m["choices"],
+        lo=m["lo"],
+        hi=m["hi"],
+        kind=kind,
+        optional=m["optional"],
+        help=help_,
     )
 
 
@@ -317,5 +352,43 @@ def markdown_table() -> str:
     return "\n".join(rows) + "\n"
 
 
-if __name__ == "__main__":  # python -m fishmocap.retarget.params > the docs' table
-    print(markdown_table(), end="")
+def editor_json_example() -> str:
+    """project.json's ``retarget`` block with every default (docs/editor.md)."""
+    doc = {**RetargetParams().to_dict(), "background": "white"}
+    return json.dumps(doc, indent=1) + "\n"
+
+
+#: Generated blocks of the docs: (file, marker, generator). ``python -m
+#: fishmocap.retarget.params`` rewrites them; tests/retarget/test_params.py checks them.
+DOC_BLOCKS: tuple[tuple[str, str, Callable[[], str]], ...] = (
+    ("docs/retargeting.md", "retarget-options", markdown_table),
+    ("docs/editor.md", "project-retarget-json", lambda: "```json\n" + editor_json_example() + "```\n"),
+)
+
+
+def doc_block(text: str, marker: str) -> tuple[int, int]:
+    """The span of the generated block between ``<!-- MARKER -->`` and ``<!-- /MARKER -->``."""
+    begin, end = f"<!-- {marker} -->\n", f"<!-- /{marker} -->"
+    a, b = text.find(begin), text.find(end)
+    if a < 0 or b < a:
+        raise RetargetError(f"docs: no {begin.strip()} … {end} block")
+    return a + len(begin), b
+
+
+def write_docs(root: Path) -> list[Path]:
+    """Rewrite the generated blocks under ``root`` (the repository); returns those changed."""
+    changed = []
+    for rel, marker, make in DOC_BLOCKS:
+        path = root / rel
+        text = path.read_text(encoding="utf-8")
+        a, b = doc_block(text, marker)
+        new = text[:a] + make() + text[b:]
+        if new != text:
+            path.write_text(new, encoding="utf-8")
+            changed.append(path)
+    return changed
+
+
+if __name__ == "__main__":  # from the repository root: regenerate the docs' option blocks
+    for changed in write_docs(Path.cwd()):
+        print(f"rewrote {changed}")

@@ -48,6 +48,7 @@ __all__ = [
     "RetargetError",
     "Retargeter",
     "control_names",
+    "first_tracked_pose",
     "kalman_noise",
     "param_size",
     "pose_parameters",
@@ -325,6 +326,7 @@ class Retargeter:
             return self._assemble(*self._local_parts_from(a))
 
         target = controls(1.0)
+        assert self._checker is not None  # internal: called only for a 2D model's fold check
         if self._checker.count(self._explicit_mls.deform(target)) == 0:
             return  # a straight (or gently bent) model: Alg. 3 from its rest, as it is
         guard = FoldGuard(self.rest_vertices_local, triangles, fixed=fixed)  # offline budgets
@@ -581,7 +583,9 @@ def kalman_noise(
     return smoothing.kalman_noise(seg, init_len, params)  # parameter order
 
 
-def _first_tracked(motion: Motion, first_frame: int | None) -> FishPose:
+def first_tracked_pose(motion: Motion, first_frame: int | None) -> FishPose:
+    """Eq. 11's first tracking frame: frame ``first_frame`` (it must be tracked), else the
+    first tracked frame; its pose is also ``angles='relative'``'s reference."""
     if first_frame is None:
         return motion.tracked_frames[0].pose  # type: ignore[return-value]
     for f in motion.frames:
@@ -648,7 +652,7 @@ def retarget_motion(
         )
     edit_list = edits_mod.coerce_edits(edits or [])
     motion = edits_mod.apply_capture_edits(motion, edit_list)
-    pose0 = _first_tracked(motion, p.first_frame)
+    pose0 = first_tracked_pose(motion, p.first_frame)
     init_len = compute_skeleton(pose0).body_len  # Eq. 11
     if progress:  # before the bar: a first run says it compiles (MLS, the fold check)
         warm_up(deform=p.deform)

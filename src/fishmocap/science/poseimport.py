@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import FormatError
-from ..motion import JUNCTION_NAMES, FishPose, Motion, MotionFrame, SourceInfo
+from ..motion import JUNCTION_NAMES, L_NUM, U_NUM, FishPose, Motion, MotionFrame, SourceInfo
 from .export import require
 
 __all__ = [
@@ -393,8 +393,8 @@ def load_pose_file(
     *,
     fps: float | None = None,
     size: tuple[int, int] | None = None,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     individual: str | None = None,
 ) -> Motion:
     """Read another tracker's pose file as a validated :class:`Motion`.

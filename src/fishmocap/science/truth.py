@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import Motion, MotionFrame, SourceInfo
+from ..motion import L_NUM, U_NUM, Motion, MotionFrame, SourceInfo
 from ..synth.body import FishShape, truth_pose
 from ..synth.fishvideo import _default_body_length
 from ..synth.swim import SwimParams, swim
@@ -61,8 +61,8 @@ def generator_swim(
     height: int = 544,
     body_length: float | None = None,
     swim_params: SwimParams | None = None,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
 ) -> GeneratorSwim:
     """Replay the generator's swim for ``seed`` (same draws as ``generate_fish_video``)."""
     sp = swim_params or SwimParams()

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import FishPose
+from ..motion import L_NUM, U_NUM, FishPose
 
 __all__ = [
     "FinState",
@@ -446,7 +446,7 @@ def polygon_moments(poly: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     return abs(float(a)), np.array([cx, cy]), cov
 
 
-def truth_pose(body: FishBody, *, u_num: int = 3, l_num: int = 15) -> FishPose:
+def truth_pose(body: FishBody, *, u_num: int = U_NUM, l_num: int = L_NUM) -> FishPose:
     """The exact :class:`FishPose` of a posed synthetic fish (the project's definitions).
 
     * ``head``: the snout tip (midline start); ``tail``: midpoint of the fork tips, which

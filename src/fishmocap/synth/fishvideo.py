@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .._atomic import atomic_path
-from ..motion import FishPose, Motion, MotionFrame, SourceInfo
+from ..motion import L_NUM, U_NUM, FishPose, Motion, MotionFrame, SourceInfo
 from .body import FinState, FishBody, FishShape, Midline, truth_pose
 from .raster import (
     FishLook,
@@ -95,8 +95,8 @@ def _render(
     seconds: float = 10.0,
     seed: int = 0,
     body_length: float | None = None,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     swim_params: SwimParams | None = None,
     noise_sigma: float = 2.0,
     shadow: bool = True,
@@ -230,8 +230,8 @@ def render_fish_frames(
     seconds: float = 10.0,
     seed: int = 0,
     body_length: float | None = None,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     swim_params: SwimParams | None = None,
     noise_sigma: float = 2.0,
     shadow: bool = True,
@@ -303,8 +303,8 @@ def generate_fish_video(
     seconds: float = 10.0,
     seed: int = 0,
     body_length: float | None = None,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     progress: bool = False,
     crf: int = 18,
     swim_params: SwimParams | None = None,
@@ -422,8 +422,8 @@ def render_fish_picture(
     angle: float = 0.0,
     bend: float = 0.0,
     fin_angle: float = 55.0,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     supersample: int = 4,
 ) -> tuple[np.ndarray, FishPose]:
     """A top-view textured fish on a transparent background, with its exact geometry.

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from ..errors import FeatureError, FormatError, SourceError
 from ..model import TargetModel, compute_skeleton
-from ..motion import FIN_NAMES, JUNCTION_NAMES, POINT_NAMES, FishPose
+from ..motion import FIN_NAMES, JUNCTION_NAMES, L_NUM, POINT_NAMES, U_NUM, FishPose
 from .mesh2d import mesh_quality, triangulate_silhouette
 from .mesh3d import MESH_SUFFIXES, align_mesh, load_mesh, rotate_half_turn, top_view_snapshot
 from .picture import PICTURE_SUFFIXES, extract_silhouette, load_picture, main_contour
@@ -330,8 +330,8 @@ def build_model(
     density: float = 1.0,
     points: Mapping[str, Any] | None = None,
     flip: bool = False,
-    u_num: int = 3,
-    l_num: int = 15,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
     harmonics: int = 5,
     progress: bool = False,
     texture: str | os.PathLike[str] | None = None,

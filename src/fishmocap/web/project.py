@@ -25,7 +25,6 @@ same result as that command with these edits).
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -41,9 +40,14 @@ from typing import Any
 import numpy as np
 
 from .._atomic import write_bytes_atomic, write_text_atomic
-from ..errors import FishmocapError, FormatError
+from ..animation import Animation
+from ..errors import FormatError
 from ..model import TargetModel
-from ..motion import Motion
+from ..motion import FishPose, Motion
+from ..retarget.params import RetargetError, RetargetParams
+from ..retarget.twolevel import Retargeter, first_tracked_pose, retarget_motion
+from .errors import PathRefused, ProjectError
+from .frames import FrameCache, blank_frame, check_picture_size, encode_jpeg, encode_png
 from .store import EditStore, SessionStore
 
 PathLike = str | os.PathLike[str]
@@ -60,22 +64,9 @@ EXPORT_FORMATS = ("mp4", "gif", "glb", "json")
 #: What a name from a request may look like: one path component, no leading dot.
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$")
 
-#: Retargeting options of ``fishmocap retarget`` the project may set (with its defaults).
-RETARGET_DEFAULTS: dict[str, Any] = {
-    "interp": 5,
-    "smooth": "kalman",
-    "deform": "rigid",
-    "first_frame": None,
-    "background": "white",
-}
-
-
-class ProjectError(FishmocapError):
-    """A project folder is incomplete or a request names something it does not hold."""
-
-
-class PathRefused(ProjectError, ValueError):
-    """A name or path from a request or project.json would leave the project folder."""
+#: The export's background (``fishmocap retarget --background``), also in project.json's
+#: ``retarget`` block beside the :class:`RetargetParams` fields.
+DEFAULT_BACKGROUND = "white"
 
 
 def safe_name(name: str, what: str = "name") -> str:
@@ -102,7 +93,12 @@ class Layout:
     motion: Path
     models: dict[str, Path]
     video: Path | None
-    retarget: dict[str, Any] = field(default_factory=lambda: dict(RETARGET_DEFAULTS))
+    retarget: RetargetParams = field(default_factory=RetargetParams)
+    background: str = DEFAULT_BACKGROUND
+
+    def retarget_json(self) -> dict[str, Any]:
+        """project.json's ``retarget`` block: every RetargetParams field, and the background."""
+        return {**self.retarget.to_dict(), "background": self.background}
 
     def to_json(self) -> dict[str, Any]:
         rel = lambda p: p.relative_to(self.root).as_posix()  # noqa: E731
@@ -112,30 +108,25 @@ class Layout:
             "video": rel(self.video) if self.video else None,
             "motion": rel(self.motion),
             "models": {k: rel(v) for k, v in self.models.items()},
-            "retarget": self.retarget,
+            "retarget": self.retarget_json(),
         }
 
 
-def _check_retarget(opts: Any, where: str) -> dict[str, Any]:
+def _check_retarget(opts: Any, where: str) -> tuple[RetargetParams, str]:
+    """project.json's ``retarget`` block → (RetargetParams, background); FormatError if bad."""
     if not isinstance(opts, dict):
         raise FormatError(f"{where}: 'retarget' must be an object, got {type(opts).__name__}")
-    unknown = sorted(set(opts) - set(RETARGET_DEFAULTS))
-    if unknown:
+    rest = dict(opts)
+    background = rest.pop("background", DEFAULT_BACKGROUND)
+    if not isinstance(background, str) or not background:
         raise FormatError(
-            f"{where}: unknown retarget options {unknown}; expected {sorted(RETARGET_DEFAULTS)}"
+            f"{where}: retarget.background: expected a colour name, #rrggbb, a picture or 'video', "
+            f"got {background!r}"
         )
-    out = dict(RETARGET_DEFAULTS)
-    out.update(opts)
-    if not isinstance(out["interp"], int) or not 0 <= out["interp"] <= 30:
-        raise FormatError(f"{where}: retarget.interp must be an integer 0..30, got {out['interp']!r}")
-    if out["smooth"] not in ("kalman", "none"):
-        raise FormatError(f"{where}: retarget.smooth must be 'kalman' or 'none', got {out['smooth']!r}")
-    if out["deform"] not in ("rigid", "similarity", "affine"):
-        raise FormatError(f"{where}: retarget.deform must be rigid/similarity/affine, got {out['deform']!r}")
-    ff = out["first_frame"]
-    if ff is not None and (not isinstance(ff, int) or ff < 0):
-        raise FormatError(f"{where}: retarget.first_frame must be null or an integer >= 0, got {ff!r}")
-    return out
+    try:
+        return RetargetParams.from_dict(rest), background
+    except RetargetError as exc:
+        raise FormatError(f"{where}: retarget.{exc}") from None
 
 
 def read_layout(root: PathLike) -> Layout:
@@ -165,13 +156,8 @@ def read_layout(root: PathLike) -> Layout:
             raise FormatError(f"{pj}: 'models' must map names to files")
         models = {safe_name(k, "model name"): rel(v, f"model {k!r}") for k, v in models_doc.items()}
         video = rel(doc["video"], "video") if doc.get("video") else None
-        return Layout(
-            root_p,
-            rel(doc["motion"], "motion"),
-            models,
-            video,
-            _check_retarget(doc.get("retarget", {}), str(pj)),
-        )
+        retarget, background = _check_retarget(doc.get("retarget", {}), str(pj))
+        return Layout(root_p, rel(doc["motion"], "motion"), models, video, retarget, background)
     motions = sorted(root_p.glob(f"*{MOTION_SUFFIX}"))
     motions = [m for m in motions if ".truth." not in m.name] or motions
     if not motions:
@@ -241,35 +227,6 @@ def create_project(
 
 
 # -- edits in the store ------------------------------------------------------------------
-#: Largest decoded picture accepted for a new model (pixels, not bytes: a small PNG can
-#: decode to gigabytes — a decompression bomb).
-MAX_UPLOAD_PIXELS = 16_000_000
-
-
-def check_picture_size(data: bytes, *, max_pixels: int = MAX_UPLOAD_PIXELS) -> tuple[int, int]:
-    """The (width, height) of an encoded picture, read from its header without decoding it.
-
-    Raises ``ValueError`` when it cannot be read or has more than ``max_pixels`` pixels.
-    """
-    from PIL import Image
-
-    try:
-        with Image.open(io.BytesIO(data)) as im:  # reads the header only
-            w, h = im.size
-    except Image.DecompressionBombError:
-        raise ValueError(
-            f"upload: the picture decodes to far more than {max_pixels / 1e6:.0f} Mpx (the editor's limit)"
-        ) from None
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"upload: not a readable picture ({exc})") from None
-    if w * h > max_pixels:
-        raise ValueError(
-            f"upload: the picture is {w}x{h} ({w * h / 1e6:.0f} Mpx) when decoded; "
-            f"the editor takes at most {max_pixels / 1e6:.0f} Mpx"
-        )
-    return w, h
-
-
 def _edits_module() -> Any:
     from ..retarget import edits
 
@@ -299,97 +256,6 @@ def load_edits_doc(doc: Any) -> list[Any]:
 
 def edit_objects(edits: list[dict[str, Any]]) -> list[Any]:
     return list(_edits_module().coerce_edits(edits))
-
-
-# -- the frames of the source video ------------------------------------------------------
-class FrameCache:
-    """Source frames, decoded once in the background and kept as JPEG bytes.
-
-    Scrubbing needs random access; video files decode forward. A thread walks the video
-    once (``open_source``) and keeps each frame JPEG-compressed (a few tens of kB), and a
-    request for frame ``i`` waits only until that frame is decoded.
-    """
-
-    def __init__(self, spec: str | None, frame_count: int, size: tuple[int, int]) -> None:
-        self.spec = spec
-        self.size = size
-        self._frames: dict[int, bytes] = {}
-        self._done = spec is None
-        self._error: str | None = None if spec else "the project has no source video"
-        self._cond = threading.Condition()
-        self.frame_count = frame_count
-        if spec is not None:
-            threading.Thread(target=self._decode, name="fishmocap-frames", daemon=True).start()
-
-    def _decode(self) -> None:
-        import cv2
-
-        from ..io.sources import open_source
-
-        try:
-            with open_source(self.spec) as src:  # type: ignore[arg-type]
-                for frame in src:
-                    ok, buf = cv2.imencode(
-                        ".jpg",
-                        cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR),
-                        [cv2.IMWRITE_JPEG_QUALITY, 92],
-                    )
-                    with self._cond:
-                        if ok:
-                            self._frames[int(frame.index)] = buf.tobytes()
-                        self._cond.notify_all()
-        except Exception as exc:  # reported to whoever asks for a frame
-            with self._cond:
-                self._error = f"source video {self.spec!r}: {exc}"
-        finally:
-            with self._cond:
-                self._done = True
-                self._cond.notify_all()
-
-    def jpeg(self, index: int, *, timeout: float = 60.0) -> bytes | None:
-        """The frame's JPEG bytes; None when the video has no such frame."""
-        with self._cond:
-            ok = self._cond.wait_for(lambda: index in self._frames or self._done, timeout=timeout)
-            if not ok:
-                raise ProjectError(f"frame {index}: still decoding the source video, try again")
-            if index in self._frames:
-                return self._frames[index]
-            if self._error and not self._frames:
-                raise ProjectError(self._error)
-            return None
-
-    def rgb(self, index: int) -> np.ndarray | None:
-        import cv2
-
-        data = self.jpeg(index)
-        if data is None:
-            return None
-        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ProjectError(f"frame {index}: its cached JPEG does not decode")
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
-def _blank_frame(size: tuple[int, int]) -> np.ndarray:
-    w, h = size
-    return np.full((h, w, 3), 40, np.uint8)
-
-
-def encode_jpeg(rgb: np.ndarray, quality: int = 88) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        raise ProjectError("could not encode a JPEG frame")
-    return buf.tobytes()
-
-
-def encode_png(rgba: np.ndarray) -> bytes:
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(rgba).save(buf, format="PNG")
-    return buf.getvalue()
 
 
 # -- motion curves -----------------------------------------------------------------------
@@ -497,7 +363,7 @@ class Project:
         self._lock = threading.RLock()
         self._anims: dict[str, tuple[int, Any]] = {}
         self._anim_locks: dict[str, threading.Lock] = {n: threading.Lock() for n in self.models}
-        self._retargeters: dict[str, tuple[float, Any]] = {}
+        self._retargeters: dict[str, tuple[tuple[float, int | None], Retargeter]] = {}
         self._edited_motion: tuple[int, Motion] | None = None
         self._overlay_cache: OrderedDict[tuple[int, int], bytes] = OrderedDict()
         self._curves: tuple[int, dict[str, Any]] | None = None
@@ -514,6 +380,13 @@ class Project:
 
     # -- basic facts ---------------------------------------------------------------------
     @property
+    def first_pose(self) -> FishPose:
+        """The first tracked frame's pose (the project has one: checked when it opens)."""
+        pose = self.motion.tracked_frames[0].pose
+        assert pose is not None  # tracked_frames holds the frames with a pose
+        return pose
+
+    @property
     def n_frames(self) -> int:
         return len(self.motion.frames)
 
@@ -529,7 +402,7 @@ class Project:
 
     def info(self) -> dict[str, Any]:
         src = self.motion.source
-        first = self.motion.tracked_frames[0].pose
+        first = self.first_pose
         return {
             "name": self.root.name,
             "source": {
@@ -552,7 +425,7 @@ class Project:
                 for n, m in self.models.items()
             },
             "control_points": _control_names(first),
-            "retarget": self.layout.retarget,
+            "retarget": self.layout.retarget_json(),
             "export_formats": list(EXPORT_FORMATS),
             "session": self.session.get(),
         }
@@ -595,7 +468,7 @@ class Project:
             data = self.frames.jpeg(index)
             if data is not None:
                 return data
-            return encode_jpeg(_blank_frame(self.frames.size))
+            return encode_jpeg(blank_frame(self.frames.size))
         key = (index, self.edits.version)
         with self._lock:
             if key in self._overlay_cache:
@@ -605,7 +478,7 @@ class Project:
 
         img = self.frames.rgb(index)
         if img is None:
-            img = _blank_frame(self.frames.size)
+            img = blank_frame(self.frames.size)
         pose = self.edited_motion().frames[index].pose
         data = encode_jpeg(draw_overlay(img, pose))
         with self._lock:
@@ -638,19 +511,8 @@ class Project:
         return encode_png(np.ascontiguousarray(m.texture))
 
     # -- retargeting ---------------------------------------------------------------------
-    def _retarget_kwargs(self) -> dict[str, Any]:
-        r = self.layout.retarget
-        return {
-            "interp": r["interp"],
-            "smooth": r["smooth"],
-            "deform": r["deform"],
-            "first_frame": r["first_frame"],
-        }
-
-    def animation(self, name: str) -> Any:
+    def animation(self, name: str) -> Animation:
         """The whole retargeted animation with the current edits (cached per edit version)."""
-        from ..retarget.twolevel import retarget_motion
-
         model = self.model(name)
         with self._anim_locks[name]:
             v = self.edits.version
@@ -658,9 +520,8 @@ class Project:
             if cached is not None and cached[0] == v:
                 return cached[1]
             edits = edit_objects(self.edits.list())
-            anim = retarget_motion(
-                self.motion, model, edits=edits or None, progress=False, **self._retarget_kwargs()
-            )
+            p = self.layout.retarget
+            anim = retarget_motion(self.motion, model, p, edits=edits or None, progress=False)
             self._anims[name] = (v, anim)
             return anim
 
@@ -694,16 +555,18 @@ class Project:
             "edits_version": self.edits.version,
         }
 
-    def _retargeter(self, name: str, anim: Any) -> Any:
-        """A Retargeter with the animation's Eq. 11 ``init_len`` (so the same ``scale_k``)."""
-        from ..retarget.twolevel import Retargeter
-
+    def _retargeter(self, name: str, anim: Animation) -> Retargeter:
+        """A Retargeter with the project's options and the animation's Eq. 11 ``init_len``
+        (so the same ``scale_k``); ``angles='relative'``: the same reference frame."""
+        p = self.layout.retarget
         init_len = float(anim.meta["init_len"])
+        key = (init_len, self.edits.version if p.angles == "relative" else None)
         with self._lock:
             cached = self._retargeters.get(name)
-            if cached is None or cached[0] != init_len:
-                rt = Retargeter(self.model(name), deform=self.layout.retarget["deform"], init_len=init_len)
-                cached = (init_len, rt)
+            if cached is None or cached[0] != key:
+                ref = first_tracked_pose(self.edited_motion(), p.first_frame)
+                rt = Retargeter.from_params(self.model(name), p, init_len=init_len, reference=ref)
+                cached = (key, rt)
                 self._retargeters[name] = cached
             return cached[1]
 
@@ -741,7 +604,7 @@ class Project:
                         "can be moved; edit the model instead"
                     )
         point = raw.get("point")
-        names = _control_names(self.motion.tracked_frames[0].pose)
+        names = _control_names(self.first_pose)
         if isinstance(point, str) and point not in names:
             raise ValueError(f"edit point {point!r}: not a control point of this motion ({', '.join(names)})")
 
@@ -771,7 +634,7 @@ class Project:
         if space == "model":
             overrides = dict(controls)
             overrides[point] = pos
-            verts, ctrl = rt.retarget_pose(pose or self.motion.tracked_frames[0].pose, overrides=overrides)
+            verts, ctrl = rt.retarget_pose(pose or self.first_pose, overrides=overrides)
         else:
             if pose is None:
                 raise ValueError(f"frame {frame}: the fish is not tracked here, no captured point to move")
@@ -807,7 +670,7 @@ class Project:
             write_bytes_atomic(pic, data)
             try:
                 model = build_model(pic, progress=progress)
-                first = self.motion.tracked_frames[0].pose
+                first = self.first_pose
                 if model.rest.u_num != first.u_num or model.rest.l_num != first.l_num:
                     raise ProjectError(
                         f"model {name!r}: its axis has {model.rest.u_num}/{model.rest.l_num} samples, "
@@ -835,21 +698,20 @@ class Project:
         out_dir.mkdir(exist_ok=True)
         out = out_dir / f"{name}.{fmt}"
         r = self.layout.retarget
+        if r.upright is None:
+            r = r.replace(upright="rotate")  # as the editor shows and edits it
+        bg = self.layout.background
         edits = edit_objects(self.edits.list())
         job = _EXPORT_POOL.submit(
             retarget_to_file,
             self.layout.motion,
             self.layout.models[name],
             out,
-            interp=r["interp"],
-            smooth=r["smooth"],
-            deform=r["deform"],
-            first_frame=r["first_frame"],
-            background=r["background"],
-            source=self.video_spec if r["background"] == "video" else None,
+            r,
+            background=bg,
+            source=self.video_spec if bg == "video" else None,
             edits=edits or None,
             progress=progress,
-            upright="rotate",  # as the editor shows and edits it
         )
         job.result()
         return out
