@@ -19,7 +19,10 @@ from .animation import Animation
 from .errors import FishmocapError, FormatError
 from .model import TargetModel
 from .motion import L_NUM, U_NUM, Motion
+from .retarget.distortion import distortion_report
 from .retarget.params import RetargetParams
+from .retarget.twolevel import retarget_motion
+from .retarget.upright import mirror_model, resolve_upright, upright_blend
 
 PathLike = str | os.PathLike[str]
 
@@ -198,7 +201,6 @@ def retarget_to_file(
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
-    from .retarget.twolevel import retarget_motion
     from .science.poseimport import is_pose_file, load_pose_file
 
     p = params or RetargetParams()
@@ -236,8 +238,6 @@ def retarget_to_file(
     shown = anim
     name = Path(output).name.lower()
     if not name.endswith((".glb", ".json")):
-        from .retarget.upright import mirror_model, resolve_upright, upright_blend
-
         if resolve_upright(model, p.upright) == "mirror":
             shown = upright_blend(model, anim, retarget(mirror_model(model)))
     written = write_animation(
@@ -254,8 +254,6 @@ def retarget_to_file(
         glb=glb,
         correctives=correctives,
     )
-    from .retarget.distortion import distortion_report
-
     return {**written, "animation": anim, "distortion": distortion_report(model, anim)}
 
 

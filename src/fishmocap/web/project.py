@@ -41,11 +41,18 @@ import numpy as np
 
 from .._atomic import write_bytes_atomic, write_text_atomic
 from ..animation import Animation
+from ..capture.pipeline import CaptureParams
 from ..errors import FormatError
+from ..io.modelfile import load_model, save_model
+from ..io.motionfile import load_motion
 from ..model import TargetModel
-from ..motion import FishPose, Motion
+from ..motion import POINT_NAMES, FishPose, Motion
+from ..render.overlay import draw_overlay
+from ..retarget import edits as edits_mod
 from ..retarget.params import RetargetError, RetargetParams
 from ..retarget.twolevel import Retargeter, first_tracked_pose, retarget_motion
+from ..target.build import build_model
+from ..workflows import capture_to_files, model_to_files, retarget_to_file
 from .errors import PathRefused, ProjectError
 from .frames import FrameCache, blank_frame, check_picture_size, encode_jpeg, encode_png
 from .store import EditStore, SessionStore
@@ -189,8 +196,6 @@ def create_project(
     """
     import shutil
 
-    from ..capture.pipeline import CaptureParams
-    from ..workflows import capture_to_files, model_to_files
 
     root_p = Path(root)
     video_p, picture_p = Path(video), Path(picture)
@@ -227,19 +232,12 @@ def create_project(
 
 
 # -- edits in the store ------------------------------------------------------------------
-def _edits_module() -> Any:
-    from ..retarget import edits
-
-    return edits
-
-
 def validate_edit(raw: Any) -> dict[str, Any]:
     """One edit from JSON → the normalised JSON dict of :class:`~fishmocap.retarget.edits.PoseEdit`."""
-    mod = _edits_module()
     if not isinstance(raw, dict):
         raise ValueError(f"expected an edit object, got {type(raw).__name__}")
     clean = {k: v for k, v in raw.items() if k != "id"}
-    return mod.PoseEdit.from_dict(clean).to_dict()
+    return edits_mod.PoseEdit.from_dict(clean).to_dict()
 
 
 def dump_edits(edits: list[dict[str, Any]]) -> Any:
@@ -250,12 +248,11 @@ def dump_edits(edits: list[dict[str, Any]]) -> Any:
 
 
 def load_edits_doc(doc: Any) -> list[Any]:
-    mod = _edits_module()
-    return [e.to_dict() for e in mod.edits_from_dict(doc)]
+    return [e.to_dict() for e in edits_mod.edits_from_dict(doc)]
 
 
 def edit_objects(edits: list[dict[str, Any]]) -> list[Any]:
-    return list(_edits_module().coerce_edits(edits))
+    return list(edits_mod.coerce_edits(edits))
 
 
 # -- motion curves -----------------------------------------------------------------------
@@ -307,8 +304,6 @@ _EXPORT_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fishmocap-e
 
 # -- the project -------------------------------------------------------------------------
 def _control_names(pose: Any) -> list[str]:
-    from ..motion import POINT_NAMES
-
     names = list(POINT_NAMES)
     names += [f"up_axis[{i}]" for i in range(pose.u_num)]
     names += [f"low_axis[{i}]" for i in range(pose.l_num)]
@@ -318,8 +313,6 @@ def _control_names(pose: Any) -> list[str]:
 def pose_points(pose: Any) -> dict[str, list[float]]:
     """Every named control point of a pose (motion-file names), for the page's handles."""
     out: dict[str, list[float]] = {}
-    from ..motion import POINT_NAMES
-
     for n in POINT_NAMES:
         out[n] = [round(float(v), 3) for v in getattr(pose, n)]
     for i, p in enumerate(pose.up_axis):
@@ -336,9 +329,6 @@ class Project:
     """
 
     def __init__(self, root: PathLike, *, video: PathLike | None = None) -> None:
-        from ..io.modelfile import load_model
-        from ..io.motionfile import load_motion
-
         self.layout = read_layout(root)
         self.root = self.layout.root
         if not self.layout.models:
@@ -436,8 +426,7 @@ class Project:
         with self._lock:
             v = self.edits.version
             if self._edited_motion is None or self._edited_motion[0] != v:
-                mod = _edits_module()
-                m = mod.apply_capture_edits(self.motion, edit_objects(self.edits.list()))
+                m = edits_mod.apply_capture_edits(self.motion, edit_objects(self.edits.list()))
                 self._edited_motion = (v, m)
             return self._edited_motion[1]
 
@@ -474,8 +463,6 @@ class Project:
             if key in self._overlay_cache:
                 self._overlay_cache.move_to_end(key)
                 return self._overlay_cache[key]
-        from ..render.overlay import draw_overlay
-
         img = self.frames.rgb(index)
         if img is None:
             img = blank_frame(self.frames.size)
@@ -651,9 +638,6 @@ class Project:
         The picture is kept in the project as ``<name>.<ext>``, the model written as
         ``<name>.fishmodel`` and ``project.json`` updated; returns the model's facts.
         """
-        from ..io.modelfile import save_model
-        from ..target.build import build_model
-
         safe_name(name, "model name")
         kinds = {b"\x89PNG\r\n\x1a\n": ".png", b"\xff\xd8\xff": ".jpg", b"RIFF": ".webp"}
         ext = next((e for magic, e in kinds.items() if data.startswith(magic)), None)
@@ -689,8 +673,6 @@ class Project:
     # -- export --------------------------------------------------------------------------
     def export(self, name: str, fmt: str, *, progress: bool = False) -> Path:
         """Write ``exports/<model>.<fmt>`` exactly as ``fishmocap retarget`` would."""
-        from ..workflows import retarget_to_file
-
         self.model(name)
         if fmt not in EXPORT_FORMATS:
             raise ValueError(f"format {fmt!r}: expected one of {', '.join(EXPORT_FORMATS)}")
@@ -725,8 +707,6 @@ class Project:
 
 
 def _move_pose_point(pose: Any, point: str, pos: np.ndarray) -> Any:
-    from ..motion import POINT_NAMES
-
     m = re.match(r"^(up_axis|low_axis)\[(\d+)\]$", point)
     if m:
         arr = np.array(getattr(pose, m.group(1)))
