@@ -161,3 +161,13 @@ def test_keywords_and_the_dataclass_give_the_same_animation() -> None:
     np.testing.assert_array_equal(a.vertices, b.vertices)
     np.testing.assert_array_equal(a.vertices, c.vertices)
     assert a.meta["smooth"] == "rts" and a.meta["angles"] == "relative"
+
+
+def test_the_live_loop_takes_retarget_params_and_refuses_offline_only_options() -> None:
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.errors import FishmocapError
+    from fishmocap.live.loop import LivePipeline
+
+    for p in (RetargetParams(smooth="rts"), RetargetParams(angles="relative")):
+        with pytest.raises(FishmocapError, match="live: retarget: .*expected smooth 'kalman' or 'none'"):
+            LivePipeline(object(), fish_model(), CaptureParams(), retarget=p, prime=False)
