@@ -8,7 +8,9 @@ from __future__ import annotations
 import io
 import threading
 
+import cv2
 import numpy as np
+from PIL import Image
 
 from ..io.sources import open_source
 from .errors import ProjectError
@@ -23,8 +25,6 @@ def check_picture_size(data: bytes, *, max_pixels: int = MAX_UPLOAD_PIXELS) -> t
 
     Raises ``ValueError`` when it cannot be read or has more than ``max_pixels`` pixels.
     """
-    from PIL import Image
-
     try:
         with Image.open(io.BytesIO(data)) as im:  # reads the header only
             w, h = im.size
@@ -62,8 +62,6 @@ class FrameCache:
             threading.Thread(target=self._decode, name="fishmocap-frames", daemon=True).start()
 
     def _decode(self) -> None:
-        import cv2  # late: OpenCV only when a video is decoded
-
         try:
             with open_source(self.spec) as src:  # type: ignore[arg-type]
                 for frame in src:
@@ -97,8 +95,6 @@ class FrameCache:
             return None
 
     def rgb(self, index: int) -> np.ndarray | None:
-        import cv2
-
         data = self.jpeg(index)
         if data is None:
             return None
@@ -114,8 +110,6 @@ def blank_frame(size: tuple[int, int]) -> np.ndarray:
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int = 88) -> bytes:
-    import cv2
-
     ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise ProjectError("could not encode a JPEG frame")
@@ -123,8 +117,6 @@ def encode_jpeg(rgb: np.ndarray, quality: int = 88) -> bytes:
 
 
 def encode_png(rgba: np.ndarray) -> bytes:
-    from PIL import Image
-
     buf = io.BytesIO()
     Image.fromarray(rgba).save(buf, format="PNG")
     return buf.getvalue()

@@ -29,6 +29,7 @@ import json
 import math
 import os
 import re
+import shutil
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
@@ -194,8 +195,6 @@ def create_project(
 
     The video and picture are copied into the folder (the project is self-contained).
     """
-    import shutil
-
 
     root_p = Path(root)
     video_p, picture_p = Path(video), Path(picture)
