@@ -28,3 +28,11 @@ class FeatureError(FishmocapError):
 
     The capture pipeline turns it into an untracked frame; the model builder reports it.
     """
+
+
+class RenderError(FishmocapError):
+    """The renderer cannot be set up or was given unusable input."""
+
+
+class DisplayError(FishmocapError):
+    """No display for the live window (run with ``--headless``), or it cannot be opened."""

@@ -10,6 +10,7 @@ import pytest
 from fishmocap.model import TargetModel, compute_skeleton
 from fishmocap.motion import FishPose
 from fishmocap.render import gl as glmod
+from fishmocap.render import glbackend
 from fishmocap.render.gl import AMBIENT, DEFAULT_MESH_COLOR, LIGHT_DIR, Renderer, RenderError
 
 HAS_GL = glmod.gl_available()
@@ -197,7 +198,7 @@ def test_auto_falls_back_to_cpu_with_one_warning(monkeypatch) -> None:
     def broken() -> None:
         raise RenderError("cannot create an OpenGL 3.3 EGL context: test")
 
-    monkeypatch.setattr(glmod, "_shared_context", broken)
+    monkeypatch.setattr(glbackend, "_shared_context", broken)
     monkeypatch.setattr(glmod, "_warned_fallback", False)
     model = grid_picture_model(quadrant_texture(8, 8), n=1)
     with pytest.warns(RuntimeWarning, match="CPU"):

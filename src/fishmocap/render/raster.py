@@ -10,11 +10,13 @@ two-sided Lambert + ambient with interpolated normals. No antialiasing.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import cv2
 import numba
 import numpy as np
 
-from .gl import AMBIENT, LIGHT_DIR
+from .shading import AMBIENT, LIGHT_DIR
 
 __all__ = ["CpuRasterizer", "build_mipmaps"]
 
@@ -76,26 +78,39 @@ def _owns(dx, dy):  # pragma: no cover - compiled
     return dy > 0 or (dy == 0 and dx < 0)
 
 
+class _Mesh(NamedTuple):
+    """The triangles to draw, in pixels (the kernel's first argument)."""
+
+    px: np.ndarray  # (V, 2) float32 pixel x, y
+    pz: np.ndarray  # (V,) float32 depth (smaller is nearer)
+    tris: np.ndarray  # (T, 3) int32
+    uvs: np.ndarray  # (V, 2) float32
+    colors: np.ndarray  # (V, 4) float32 premultiplied RGBA 0..1
+    normals: np.ndarray  # (V, 3) float32, or (1, 3) when unlit
+
+
+class _Texture(NamedTuple):
+    """A mip pyramid from :func:`build_mipmaps` (a dummy one when there is no texture)."""
+
+    texels: np.ndarray  # (N, 4) float32, every level one after the other
+    widths: np.ndarray  # (L,) int64
+    heights: np.ndarray  # (L,) int64
+    offsets: np.ndarray  # (L,) int64
+
+
+class _Shading(NamedTuple):
+    use_tex: bool
+    use_light: bool
+    use_depth: bool
+    light: np.ndarray  # (3,) float32 toward the light
+    ambient: np.float32
+
+
 @numba.njit(cache=True)
-def _rasterize(
-    px,
-    pz,
-    tris,
-    uvs,
-    colors,
-    normals,
-    tex,
-    tw,
-    th,
-    toff,
-    use_tex,
-    use_light,
-    use_depth,
-    light,
-    ambient,
-    color_buf,
-    zbuf,
-):  # pragma: no cover - compiled
+def _rasterize(mesh, texture, shading, color_buf, zbuf):  # pragma: no cover - compiled
+    px, pz, tris, uvs, colors, normals = mesh
+    tex, tw, th, toff = texture
+    use_tex, use_light, use_depth, light, ambient = shading
     height, width = zbuf.shape
     n_levels = tw.shape[0]
     s0 = np.empty(4, np.float32)
@@ -273,25 +288,12 @@ class CpuRasterizer:
         self._px[:, 0] = positions[:, 0] * self._sx
         self._px[:, 1] = positions[:, 1] * self._sy
         self._pz[:] = -positions[:, 2] / self._z_scale
-        _rasterize(
-            self._px,
-            self._pz,
-            self._tris,
-            self._uvs,
-            self._colors,
-            normals if normals is not None else self._no_normals,
-            self._tex,
-            self._tw,
-            self._th,
-            self._toff,
-            self._use_tex,
-            self._use_light and normals is not None,
-            self._use_depth,
-            self._light,
-            np.float32(AMBIENT),
-            buf,
-            self._zbuf,
-        )
+        mesh = _Mesh(self._px, self._pz, self._tris, self._uvs, self._colors,
+                     normals if normals is not None else self._no_normals)
+        texture = _Texture(self._tex, self._tw, self._th, self._toff)
+        shading = _Shading(self._use_tex, self._use_light and normals is not None, self._use_depth,
+                           self._light, np.float32(AMBIENT))
+        _rasterize(mesh, texture, shading, buf, self._zbuf)
         if not readback:
             return None
         return (np.clip(buf, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
