@@ -4,8 +4,8 @@
 positional parameters (``self``/``cls`` and keyword-only ones do not count; numba
 kernels count like any function); (c) no import of ``fishmocap.*`` inside a function
 unless a ``# late: <why>`` comment is on its line or heads the block of imports it sits
-in; (d) no import circle among the package's modules (the graph of module-level imports,
-plus the late imports that give no reason); (e) the layering of docs/ARCHITECTURE.md:
+in; (d) no import circle among the package's modules (the graph of the module-level imports
+that run, i.e. not under ``if TYPE_CHECKING:``, plus the late imports that give no reason); (e) the layering of docs/ARCHITECTURE.md:
 data types ← stages ← io/render/science ← cli/live/web, no import (module-level or late)
 running up a floor, except the few in ``UPWARD`` that say why.
 
@@ -57,11 +57,29 @@ UPWARD: dict[tuple[str, str], str] = {
 #: Files other branches of issue 17 are changing now (file → branch), per check: their
 #: violations are a strict xfail until those branches are merged.
 PENDING: dict[str, dict[str, str]] = {
-    "module_length": {},
-    "positional_parameters": {},
-    "late_imports": {},
+    "module_length": {
+        "capture/features.py": "capseg",
+        "capture/pipeline.py": "capseg",
+        "capture/segment.py": "capseg",
+        "capture/track.py": "accuracy",
+        "retarget/twolevel.py": "params",
+        "web/project.py": "params",
+    },
+    "positional_parameters": {
+        "capture/segment.py": "capseg",
+        "retarget/twolevel.py": "params",
+    },
+    "late_imports": {
+        "capture/pipeline.py": "capseg",
+        "capture/track.py": "accuracy",
+        "retarget/twolevel.py": "params",
+        "web/project.py": "params",
+        "workflows.py": "params",
+    },
     "import_circles": {},
-    "layering": {},
+    "layering": {
+        "capture/pipeline.py": "capseg",
+    },
 }
 
 
@@ -83,6 +101,7 @@ class Import:
     line: int
     late: bool  # inside a function
     reason: str | None  # the ``# late:`` comment, if any
+    typing_only: bool = False  # under ``if TYPE_CHECKING:`` (never run: no circle)
 
 
 def _module_name(path: Path) -> str:
@@ -147,6 +166,11 @@ def _late_reason(lines: list[str], node: ast.stmt) -> str | None:
     return None
 
 
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
 @functools.cache
 def _imports() -> tuple[Import, ...]:
     out: list[Import] = []
@@ -154,13 +178,15 @@ def _imports() -> tuple[Import, ...]:
         tree, lines = _source(path)
         funcs = [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)]
         inside = {id(n) for f in funcs for n in ast.walk(f) if n is not f}
+        typing = {id(n) for b in ast.walk(tree) if isinstance(b, ast.If) and _is_type_checking(b.test)
+                  for s in b.body for n in ast.walk(s)}
         for node in ast.walk(tree):
             if not isinstance(node, ast.Import | ast.ImportFrom):
                 continue
             late = id(node) in inside
             reason = _late_reason(lines, node) if late else None
             for target in _targets(module, path, node):
-                out.append(Import(module, target, _rel(path), node.lineno, late, reason))
+                out.append(Import(module, target, _rel(path), node.lineno, late, reason, id(node) in typing))
     return tuple(out)
 
 
@@ -208,10 +234,12 @@ def check_late_imports() -> Iterator[Violation]:
 
 
 def _graph() -> dict[str, dict[str, Import]]:
-    """module → {imported module: the first import}, module-level imports and reasonless late ones."""
+    """module → {imported module: the first import}: module-level imports that run and the
+    late ones that give no reason."""
     graph: dict[str, dict[str, Import]] = {m: {} for m in _modules()}
     for imp in _imports():
-        if imp.target in graph and imp.target != imp.source and (not imp.late or imp.reason is None):
+        runs = not imp.typing_only and (not imp.late or imp.reason is None)
+        if imp.target in graph and imp.target != imp.source and runs:
             graph[imp.source].setdefault(imp.target, imp)
     return graph
 

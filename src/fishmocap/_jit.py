@@ -23,13 +23,18 @@ while this one compiles the segmentation's.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
+import subprocess
 import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the stages import this module
+    from .capture.pipeline import CaptureParams
 
 __all__ = ["cache_folder", "configure_cache", "warm_up"]
 
@@ -118,6 +123,7 @@ def _warm_features(u_num: int, l_num: int, harmonics: int) -> None:
     import cv2
     import numpy as np
 
+    # late: a real cycle (the stages call warm_up), and fishmocap's import stays light
     from .capture.features import extract_features
     from .capture.segment import mask_contour
     from .synth import render_fish_frames
@@ -140,7 +146,7 @@ def _warm_features(u_num: int, l_num: int, harmonics: int) -> None:
 
 
 def warm_up(
-    params: Any | None = None,
+    params: CaptureParams | None = None,
     *,
     deform: str | None = None,
     progress: bool = True,
@@ -208,7 +214,8 @@ def warm_up(
     return first
 
 
-def _warm_capture(params: Any, *, parallel: bool) -> None:
+def _warm_capture(params: CaptureParams, *, parallel: bool) -> None:
+    # late: a real cycle (the stages call warm_up), and fishmocap's import stays light
     from .capture.pipeline import CaptureSession
     from .synth import render_fish_frames
 
@@ -224,15 +231,13 @@ def _warm_capture(params: Any, *, parallel: bool) -> None:
         session.finish(seg)
 
 
-def _start_features_process(params: Any) -> Any:
+def _start_features_process(params: CaptureParams) -> subprocess.Popen[bytes] | None:
     """A second Python compiling the feature extractor's kernels into the same cache.
 
     A plain interpreter (not multiprocessing, which would import the caller's ``__main__``
     again), with this process's ``sys.path`` and environment (``NUMBA_CACHE_DIR``). If it
     cannot start or fails, this process compiles whatever it left.
     """
-    import subprocess
-
     code = ("from fishmocap._jit import _warm_features; "
             f"_warm_features({int(params.u_num)}, {int(params.l_num)}, {int(params.harmonics)})")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
@@ -243,10 +248,8 @@ def _start_features_process(params: Any) -> Any:
         return None
 
 
-def _session_params(params: Any) -> Any:
+def _session_params(params: CaptureParams) -> CaptureParams:
     """``params`` for the 320x192 warm-up clip: the same kernels, no selection, scale 1."""
-    import dataclasses
-
     return dataclasses.replace(params, select=None, scale=1.0, start=0)
 
 
@@ -255,6 +258,7 @@ def _warm_retarget(deform: str) -> None:
     small grid: the kernels' types do not depend on the model."""
     import numpy as np
 
+    # late: a real cycle (the stages call warm_up), and fishmocap's import stays light
     from .retarget.mls import MLSDeformer
     from .retarget.twolevel import FoldGuard
 

@@ -43,8 +43,16 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import write_text_atomic
+from .capture.pipeline import CaptureParams, capture_video
 from .errors import FishmocapError, FormatError, MissingDependencyError
+from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
+from .io.sources import open_source
 from .motion import POINT_NAMES, FishPose, Motion, MotionFrame
+from .science.export import FORMATS as EXPORT_FORMATS
+from .science.export import export_motion
+from .science.kinematics import Kinematics, KinematicsParams, compute_kinematics, kinematics_report
+from .science.plots import require_matplotlib
+from .workflows import retarget_to_file
 
 __all__ = ["BatchOptions", "VideoResult", "BatchReport", "run_batch", "process_video", "load_select_csv"]
 
@@ -267,17 +275,11 @@ def process_video(
         motion = _capture(video, stage, options, select, name if report_progress else None)
         res.frames = len(motion.frames)
         res.tracked_percent = 100.0 * motion.tracked_fraction
-        for name_ in options.exports:
-            # The exporter lives in fishmocap.science.export (the export work; imported
-            # late so that a batch without --export never needs it or its dependencies).
-            from .science.export import export_motion  # type: ignore[import-not-found]
-
+        for name_ in options.exports:  # a format's own dependencies are imported when used
             fmt = EXPORT_ALIASES.get(name_, name_)
             export_motion(motion, stage / EXPORT_NAMES.get(fmt, f"motion.{fmt}"), fmt=fmt)
-        from .science.kinematics import KinematicsParams, compute_kinematics, kinematics_report
-
         kp = KinematicsParams(px_per_mm=options.px_per_mm)
-        kin: Any = None
+        kin: Kinematics | None = None
         if options.kinematics:
             kin, _ = kinematics_report(motion, stage / "kinematics", params=kp, title=video)
         else:
@@ -289,8 +291,6 @@ def process_video(
             res.mean_speed = s[f"mean_path_speed_{kin.unit}_per_s"] or math.nan
             res.tail_beat_hz = s["tail_beat_frequency_hz"] or math.nan
         if options.models:
-            from .workflows import retarget_to_file
-
             for model in options.models:
                 retarget_to_file(
                     stage / MOTION_NAME, model, stage / f"{Path(model).stem}.mp4", progress=False
@@ -334,13 +334,11 @@ def _light(frame: MotionFrame) -> MotionFrame:
     return MotionFrame(frame.index, frame.time, thin, frame.confidence)
 
 
-def _capture(video: str, stage: Path, options: BatchOptions, select: Any, progress_name: str | None) -> Any:
+def _capture(
+    video: str, stage: Path, options: BatchOptions, select: tuple[float, float] | None, progress_name: str | None
+) -> Motion:
     """Capture ``video`` into ``stage``'s motion file, streamed (memory flat in the video's
     length); return the motion with thinned outlines (:func:`_light`) for the later steps."""
-    from .capture.pipeline import CaptureParams, capture_video
-    from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
-    from .io.sources import open_source
-
     kw = dict(options.capture)
     if select is not None:
         kw["select"] = tuple(select)
@@ -417,31 +415,15 @@ def _require_distributed() -> Any:
 
 
 def _check_options(options: BatchOptions) -> None:
-    import importlib.util
-
     for m in options.models:
         if not Path(m).is_file():
             raise FileNotFoundError(f"model file not found: {m}")
-    if options.exports:
-        try:
-            found = importlib.util.find_spec("fishmocap.science.export") is not None
-        except ImportError:
-            found = False
-        if not found:
-            raise MissingDependencyError("--export needs fishmocap.science.export, which this install lacks")
-        from .science import export  # type: ignore[attr-defined]
-
-        known = tuple(getattr(export, "FORMATS", ()))
-        for name_ in options.exports:
-            if known and EXPORT_ALIASES.get(name_, name_) not in known:
-                raise FishmocapError(f"--export {name_!r}: expected one of {', '.join(known)} (or nc)")
+    for name_ in options.exports:
+        if EXPORT_ALIASES.get(name_, name_) not in EXPORT_FORMATS:
+            raise FishmocapError(f"--export {name_!r}: expected one of {', '.join(EXPORT_FORMATS)} (or nc)")
     if options.kinematics:
-        from .science.plots import require_matplotlib
-
         require_matplotlib()
     if options.capture:
-        from .capture.pipeline import CaptureParams
-
         try:
             CaptureParams(**options.capture)
         except (TypeError, ValueError) as exc:

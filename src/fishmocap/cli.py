@@ -23,8 +23,12 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from ._atomic import check_outputs, os_error_message
 from .errors import FishmocapError
 from .science.export import FORMATS as EXPORT_FORMATS
+
+# Each subcommand imports its stage in its own function (``# late:``): importing them
+# all costs about 4 s before anything is done, one of them about 0.4 s.
 
 # --------------------------------------------------------------------------- parsing helpers
 
@@ -114,7 +118,7 @@ def _progress_flag(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_capture(args: argparse.Namespace) -> int:
-    from .capture.pipeline import CaptureParams
+    from .capture.pipeline import CaptureParams  # late: this subcommand's stage only
     from .workflows import capture_to_files
 
     out = _out_path(args.output, (".json", ".json.gz"), "motion file")
@@ -150,7 +154,7 @@ def cmd_capture(args: argparse.Namespace) -> int:
 def cmd_model(args: argparse.Namespace) -> int:
     import warnings
 
-    from .workflows import model_to_files
+    from .workflows import model_to_files  # late: this subcommand's stage only
 
     out = _out_path(args.output, (".fishmodel",), "model file")
     preview = _out_path(args.preview, (".png",), "preview") if args.preview else None
@@ -192,7 +196,7 @@ RETARGET_OUTPUTS = (".mp4", ".gif", ".webp", ".glb", ".json", ".png")
 
 
 def cmd_retarget(args: argparse.Namespace) -> int:
-    from .workflows import retarget_to_file
+    from .workflows import retarget_to_file  # late: this subcommand's stage only
 
     out = Path(args.output)
     if out.suffix == "" and not out.exists():
@@ -247,7 +251,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from .io.motionfile import load_motion
+    from .io.motionfile import load_motion  # late: this subcommand's stage only
     from .science.export import export_motion, format_for_path
 
     fmt = format_for_path(_out_path(args.output, (), "export"), args.format)  # before any work
@@ -260,8 +264,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from ._atomic import check_outputs
-    from .live.loop import run_live
+    from .live.loop import run_live  # late: this subcommand's stage only
 
     check_outputs(
         {"recording": args.record, "stats": args.stats}, {"source": args.source, "model": args.model}
@@ -285,7 +288,7 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 
 def cmd_edit(args: argparse.Namespace) -> int:
-    from .web.server import run_editor
+    from .web.server import run_editor  # late: this subcommand's stage only
 
     run_editor(
         args.project,
@@ -299,7 +302,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .workflows import run_demo
+    from .workflows import run_demo  # late: this subcommand's stage only
 
     outputs = run_demo(Path(args.output), progress=args.progress, seconds=args.seconds, fps=args.fps)
     print("demo outputs:")
@@ -309,8 +312,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
-    from ._atomic import check_outputs
-    from .io.motionfile import save_motion
+    from .io.motionfile import save_motion  # late: this subcommand's stage only
     from .synth import generate_fish_video
     from .synth.scene import get_scene
 
@@ -341,7 +343,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
 
 def cmd_kinematics(args: argparse.Namespace) -> int:
-    from .science.kinematics import KinematicsParams, kinematics_report
+    from .science.kinematics import KinematicsParams, kinematics_report  # late: this subcommand's stage only
 
     kin, paths = kinematics_report(
         args.motion,
@@ -365,7 +367,7 @@ def cmd_kinematics(args: argparse.Namespace) -> int:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from .batch import BatchOptions, run_batch
+    from .batch import BatchOptions, run_batch  # late: this subcommand's stage only
 
     opts = BatchOptions(
         models=tuple(args.model or ()),
@@ -656,8 +658,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fishmocap: error: {msg}", file=sys.stderr)
         return 1
     except OSError as exc:  # read-only or full disk, permissions, …: the old output is intact
-        from ._atomic import os_error_message
-
         print(f"fishmocap: error: {os_error_message(exc)}", file=sys.stderr)
         return 1
     except UnicodeError as exc:  # e.g. a file name that is not UTF-8 where text must be

@@ -318,7 +318,7 @@ class Motion:
         See :func:`fishmocap.science.export.to_movement`; imported here only when called,
         so this module still depends on nothing else of ours at import.
         """
-        from .science.export import to_movement
+        from .science.export import to_movement  # late: a real cycle (science.export imports motion)
 
         return to_movement(self)
 
@@ -327,6 +327,6 @@ class Motion:
 
         See :func:`fishmocap.science.export.export_motion`.
         """
-        from .science.export import export_motion
+        from .science.export import export_motion  # late: a real cycle (science.export imports motion)
 
         return export_motion(self, path, fmt)

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .._atomic import write_bytes_atomic
+from .._atomic import atomic_path, write_bytes_atomic
 from ..errors import FormatError
 from ..motion import POINT_NAMES, FishPose, Motion, MotionFrame, SourceInfo
 
@@ -424,8 +424,6 @@ class MotionWriter:
     def finish(self, source: SourceInfo, params: Mapping[str, Any]) -> None:
         """Write the file: header, then the frames written so far."""
         import shutil
-
-        from .._atomic import atomic_path
 
         p = _jsonable(dict(params), "params")
         u, l_ = self._axes or (3, 15)

@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import MissingDependencyError
-from .loop import DisplayError
+from ..errors import DisplayError, MissingDependencyError
 
 __all__ = ["LiveWindow"]
 

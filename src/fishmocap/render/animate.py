@@ -9,16 +9,24 @@ from __future__ import annotations
 import os
 import queue
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+from PIL import ImageColor
+from tqdm import tqdm
 
+from ..animation import Animation
 from ..errors import FishmocapError
+from ..io.sources import open_source
 from ..model import TargetModel
 from ..motion import Motion
+from .compose import side_by_side as compose_panels
+from .gl import Renderer
+from .overlay import draw_overlay
+from .writers import FrameWriter, open_writer, playable_fps
 
 PathLike = str | os.PathLike[str]
 
@@ -29,8 +37,6 @@ def parse_background(spec: str | None, size: tuple[int, int]) -> tuple[str, Any]
     kind is ``'color'`` (an RGBA tuple of 0..1 floats), ``'video'`` or ``'image'`` (an RGB
     array resized to ``size``).
     """
-    from PIL import ImageColor
-
     if spec is None or spec.lower() in ("none", "transparent"):
         return "color", (0.0, 0.0, 0.0, 0.0)
     if spec.lower() in ("video", "source"):
@@ -54,8 +60,6 @@ def parse_background(spec: str | None, size: tuple[int, int]) -> tuple[str, Any]
 
 def _source_frames(path: str, indices: np.ndarray) -> Iterator[np.ndarray]:
     """Yield the source frame for each (non-decreasing) integer index, decoding once."""
-    from ..io.sources import open_source
-
     with open_source(path) as src:
         it = iter(src)
         current = None
@@ -81,9 +85,9 @@ class _BackgroundWriter:
     stops the worker without writing the rest (the caller's ``with`` aborts the writer).
     """
 
-    def __init__(self, writer: Any, depth: int = 2) -> None:
+    def __init__(self, writer: FrameWriter, depth: int = 2) -> None:
         self._writer = writer
-        self._q: queue.Queue[Any] = queue.Queue(maxsize=depth)
+        self._q: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="fishmocap-encode", daemon=True)
         self._thread.start()
@@ -117,7 +121,7 @@ class _BackgroundWriter:
 
 def render_animation(
     model: TargetModel,
-    anim: Any,
+    anim: Animation,
     output: PathLike,
     *,
     motion: Motion | None = None,
@@ -137,11 +141,6 @@ def render_animation(
     written (:func:`~fishmocap.render.writers.playable_fps`: 60, GIF 50), e.g. 60 fps
     for a 30 fps source with interp 5, not 180.
     """
-    from tqdm import tqdm
-
-    from .gl import Renderer
-    from .writers import open_writer, playable_fps
-
     out_fps = playable_fps(output, anim.fps) if fps is None else float(fps)
     anim = anim.resampled(out_fps)
 
@@ -166,7 +165,7 @@ def render_animation(
     renderer = Renderer(
         model,
         size=size,
-        world_size=tuple(anim.world_size),
+        world_size=anim.world_size,
         background=value if kind == "color" else (1.0, 1.0, 1.0, 1.0),
     )
     n = len(anim.times)
@@ -176,11 +175,9 @@ def render_animation(
     )
     poses = {f.index: f.pose for f in motion.frames} if motion is not None else {}
     out_size = size
-    compose = None
+    compose: Callable[..., np.ndarray] | None = None
     if side_by_side:
-        from .compose import side_by_side as compose
-        from .overlay import draw_overlay
-
+        compose = compose_panels
         probe = compose(np.zeros((size[1], size[0], 3), np.uint8), np.zeros((size[1], size[0], 4), np.uint8))
         out_size = (probe.shape[1], probe.shape[0])
     rgba_buf = np.empty((size[1], size[0], 4), np.uint8)  # composed at once: reusable

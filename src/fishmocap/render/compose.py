@@ -10,6 +10,7 @@ import numba
 import numpy as np
 
 from ..errors import FishmocapError
+from .overlay import draw_overlay
 
 __all__ = ["ComposeError", "compose_capture", "over_background", "side_by_side"]
 
@@ -180,6 +181,4 @@ def compose_capture(
     ``pose`` is a :class:`~fishmocap.motion.FishPose` or None (untracked frame); the
     keyword arguments go to :func:`side_by_side`.
     """
-    from .overlay import draw_overlay
-
     return side_by_side(draw_overlay(source, pose), rendered, **kwargs)

@@ -50,7 +50,7 @@ def _shared_context() -> Any:
             _ctx_error = f"OpenGL rendering needs moderngl ({exc})"
             raise MissingDependencyError(_ctx_error) from exc
         try:
-            ctx = moderngl.create_standalone_context(backend="egl", require=330)
+            ctx = moderngl.create_standalone_context(backend="egl", require=330)  # type: ignore[arg-type]  # the stub says dict
         except Exception as exc:  # noqa: BLE001 - any EGL/driver failure means "no GL here"
             msg = " ".join(str(exc).split()) or type(exc).__name__
             _ctx_error = f"cannot create an OpenGL 3.3 EGL context: {msg}"

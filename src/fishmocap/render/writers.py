@@ -34,6 +34,7 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..errors import FishmocapError
+from .compose import over_background
 
 __all__ = [
     "FrameWriter",
@@ -227,9 +228,7 @@ def _over_black(frame: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
             return frame
         out[...] = frame
         return out
-    from .compose import over_background  # one integer pass, exactly rounded
-
-    return over_background(frame, (0, 0, 0), out)
+    return over_background(frame, (0, 0, 0), out)  # one integer pass, exactly rounded
 
 
 def _pick_video_codec() -> str:

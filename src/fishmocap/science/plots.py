@@ -16,7 +16,7 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..errors import MissingDependencyError
-from .kinematics import Kinematics
+from .kindata import Kinematics
 
 __all__ = [
     "require_matplotlib",

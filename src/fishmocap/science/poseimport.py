@@ -54,7 +54,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import FormatError
+from ..io.motionfile import motion_from_dict, motion_to_dict
 from ..motion import JUNCTION_NAMES, FishPose, Motion, MotionFrame, SourceInfo
+from ..synth.body import FishShape
 from .export import require
 
 __all__ = [
@@ -187,8 +189,6 @@ def pose_from_points(pts: dict[str, np.ndarray], *, u_num: int, l_num: int) -> F
     frame. None when head or tail is missing or they coincide. The derivations are
     those of the module docstring.
     """
-    from ..synth.body import FishShape
-
     if "head" not in pts or "tail" not in pts:
         return None
     ups = [pts[f"up_axis_{i}"] for i in sorted(int(r[8:]) for r in pts if r.startswith("up_axis_"))]
@@ -423,8 +423,6 @@ def load_pose_file(
     MissingDependencyError
         ``fishmocap[science]`` is not installed.
     """
-    from ..io.motionfile import motion_from_dict, motion_to_dict
-
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"pose file not found: {p}")

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from ..capture.features import extract_features  # the project's one extractor (§IV)
 from ..errors import FeatureError, FormatError, SourceError
 from ..model import TargetModel, compute_skeleton
 from ..motion import FIN_NAMES, JUNCTION_NAMES, POINT_NAMES, FishPose
@@ -110,8 +111,6 @@ def _check_placement(
 def _extract(
     contour: np.ndarray, *, u_num: int, l_num: int, harmonics: int, fin_zone: Any = None
 ) -> FishPose:
-    from ..capture.features import extract_features  # the project's one extractor (§IV)
-
     return extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics, **_side_view(fin_zone))
 
 
@@ -134,8 +133,6 @@ def _extract_flipped(
     fin_zone: Any = None,
 ) -> FishPose:
     """Ask the extractor for the other end as head (§IV A's calibration by prev_m_dir)."""
-    from ..capture.features import extract_features
-
     flipped = extract_features(
         contour, u_num=u_num, l_num=l_num, harmonics=harmonics, prev_m_dir=-pose.m_dir, **_side_view(fin_zone)
     )

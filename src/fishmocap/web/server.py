@@ -50,7 +50,7 @@ from typing import Any
 from urllib.parse import parse_qs, unquote, urlsplit
 
 from ..errors import FishmocapError
-from .project import PathRefused, Project, ProjectError, create_project, read_layout
+from .project import PathRefused, Project, ProjectError, create_project, read_layout, safe_name
 from .security import CSP, Guard, is_loopback
 
 PathLike = str | os.PathLike[str]
@@ -299,8 +299,6 @@ class EditorHandler(BaseHTTPRequestHandler):
         self._json(self.project.model_json(self._model_name(m)))
 
     def h_model_add(self, m: str) -> None:
-        from .project import safe_name
-
         name = safe_name(unquote(m), "model name")
         data = self._raw_body(MAX_UPLOAD)
         self._json({"name": name, **self.project.add_model(name, data)}, 201)
