@@ -335,7 +335,11 @@ def _light(frame: MotionFrame) -> MotionFrame:
 
 
 def _capture(
-    video: str, stage: Path, options: BatchOptions, select: tuple[float, float] | None, progress_name: str | None
+    video: str,
+    stage: Path,
+    options: BatchOptions,
+    select: tuple[float, float] | None,
+    progress_name: str | None,
 ) -> Motion:
     """Capture ``video`` into ``stage``'s motion file, streamed (memory flat in the video's
     length); return the motion with thinned outlines (:func:`_light`) for the later steps."""

@@ -9,7 +9,9 @@ Names follow the paper's Table I: ``center``, ``m_dir``, ``head``, ``tail``, ``l
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -322,7 +324,7 @@ class Motion:
 
         return to_movement(self)
 
-    def export(self, path: Any, fmt: str | None = None) -> Any:
+    def export(self, path: str | os.PathLike[str], fmt: str | None = None) -> Path:
         """Write this motion as CSV, movement (.nc), DeepLabCut, SLEAP or NWB; returns the path.
 
         See :func:`fishmocap.science.export.export_motion`.

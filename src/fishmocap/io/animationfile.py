@@ -15,13 +15,14 @@ from typing import Any
 import numpy as np
 
 from .._atomic import write_text_atomic
+from ..animation import Animation
 from ..motion import Motion
 
 _AXIS = re.compile(r"^(up_axis|low_axis)\[(\d+)\]$")
 
 
 def controls_to_dict(
-    anim: Any, *, motion: Motion | None = None, ndigits: int = 3
+    anim: Animation, *, motion: Motion | None = None, ndigits: int = 3
 ) -> dict[str, Any]:
     """The JSON-ready dict of an :class:`~fishmocap.animation.Animation`'s control points."""
     singles = {k: np.asarray(v) for k, v in anim.controls.items() if not _AXIS.match(k)}
@@ -61,7 +62,7 @@ def controls_to_dict(
 
 
 def save_controls_json(
-    anim: Any, path: str | os.PathLike[str], *, motion: Motion | None = None
+    anim: Animation, path: str | os.PathLike[str], *, motion: Motion | None = None
 ) -> None:
     """Write :func:`controls_to_dict` atomically."""
     write_text_atomic(

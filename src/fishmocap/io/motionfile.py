@@ -275,7 +275,7 @@ def frame_to_dict(
         "tracked": f.pose is not None,
     }
     if f.pose is not None:
-        d["confidence"] = round(float(f.confidence), 4)
+        d["confidence"] = round(float(f.confidence or 0.0), 4)  # a float once made
         d.update(f.pose.to_dict(include_extra=include_extra, ndigits=ndigits))
         chain = contour_to_chain(f.pose.contour, ndigits=ndigits) if compact else None
         if chain is not None:

@@ -10,6 +10,7 @@ import numba
 import numpy as np
 
 from ..errors import FishmocapError
+from ..motion import FishPose
 from .overlay import draw_overlay
 
 __all__ = ["ComposeError", "compose_capture", "over_background", "side_by_side"]
@@ -172,7 +173,7 @@ def side_by_side(
 
 def compose_capture(
     source: np.ndarray,
-    pose: Any,
+    pose: FishPose | None,
     rendered: np.ndarray,
     **kwargs: Any,
 ) -> np.ndarray:

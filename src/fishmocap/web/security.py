@@ -27,8 +27,12 @@ import hmac
 import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from email.message import Message
 from http.cookies import CookieError, SimpleCookie
 from urllib.parse import urlsplit
+
+#: Request headers: the server's ``email.message.Message`` or a plain mapping (tests).
+Headers = Mapping[str, str] | Message
 
 #: Interfaces (as the ``Host`` header names them) that are this machine only.
 LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1", "[::1]"})
@@ -114,7 +118,7 @@ class Guard:
         return morsel.value if morsel is not None else None
 
     @staticmethod
-    def header_token(headers: Mapping[str, str]) -> str | None:
+    def header_token(headers: Headers) -> str | None:
         auth = headers.get("Authorization") or ""
         if auth.lower().startswith("token "):
             return auth[6:].strip()
@@ -124,7 +128,7 @@ class Guard:
         return f"{self.cookie_name}={self.token}; Path=/; HttpOnly; SameSite=Strict"
 
     def refusal(
-        self, method: str, path: str, headers: Mapping[str, str], query: Mapping[str, str]
+        self, method: str, path: str, headers: Headers, query: Mapping[str, str]
     ) -> str | None:
         """Why this request is refused (403), or ``None`` when it may proceed."""
         host = headers.get("Host")

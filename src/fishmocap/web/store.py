@@ -270,7 +270,7 @@ class EditStore:
         for a, b in zip(chain, chain[1:], strict=False):
             undo.append({"set": b, "was": a})
         upcoming: list[Change] = []  # the next redo first
-        after = self._edits
+        after: list[EditDict] = self._edits
         for r in reversed(redo_lists):  # redo_lists[-1] is the next state to redo
             upcoming.append({"set": r, "was": after})
             after = r
