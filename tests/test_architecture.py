@@ -4,10 +4,11 @@
 positional parameters (``self``/``cls`` and keyword-only ones do not count; numba
 kernels count like any function); (c) no import of ``fishmocap.*`` inside a function
 unless a ``# late: <why>`` comment is on its line or heads the block of imports it sits
-in; (d) no import circle among the package's modules (the graph of the module-level imports
-that run, i.e. not under ``if TYPE_CHECKING:``, plus the late imports that give no reason); (e) the layering of docs/ARCHITECTURE.md:
-data types ← stages ← io/render/science ← cli/live/web, no import (module-level or late)
-running up a floor, except the few in ``UPWARD`` that say why.
+in; (d) no import circle among the package's modules (the graph of the module-level
+imports that run, i.e. not under ``if TYPE_CHECKING:``, plus the late imports that give
+no reason); (e) the floors of docs/ARCHITECTURE.md: data types ← stages ←
+io/render/science ← cli/live/web, no import (module-level or late) running up a floor,
+except the few in ``UPWARD`` that say why.
 
 Each failure lists every violation as ``path:line: what``. Files that other branches of
 issue 17 are changing right now are in ``PENDING``: their violations are checked by a
