@@ -9,7 +9,9 @@ Names follow the paper's Table I: ``center``, ``m_dir``, ``head``, ``tail``, ``l
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -322,15 +324,15 @@ class Motion:
         See :func:`fishmocap.science.export.to_movement`; imported here only when called,
         so this module still depends on nothing else of ours at import.
         """
-        from .science.export import to_movement
+        from .science.export import to_movement  # late: a real cycle (science.export imports motion)
 
         return to_movement(self)
 
-    def export(self, path: Any, fmt: str | None = None) -> Any:
+    def export(self, path: str | os.PathLike[str], fmt: str | None = None) -> Path:
         """Write this motion as CSV, movement (.nc), DeepLabCut, SLEAP or NWB; returns the path.
 
         See :func:`fishmocap.science.export.export_motion`.
         """
-        from .science.export import export_motion
+        from .science.export import export_motion  # late: a real cycle (science.export imports motion)
 
         return export_motion(self, path, fmt)

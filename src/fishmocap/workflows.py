@@ -12,17 +12,20 @@ import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ._atomic import check_outputs
 from .animation import Animation
 from .errors import FishmocapError, FormatError
 from .model import TargetModel
-from .motion import L_NUM, U_NUM, Motion
+from .motion import L_NUM, U_NUM, Motion, SourceInfo
 from .retarget.distortion import distortion_report
 from .retarget.params import RetargetParams
 from .retarget.twolevel import retarget_motion
 from .retarget.upright import mirror_model, resolve_upright, upright_blend
+
+if TYPE_CHECKING:  # the capture stage is imported only by the jobs that run it
+    from .capture.pipeline import CaptureParams
 
 PathLike = str | os.PathLike[str]
 
@@ -36,7 +39,7 @@ class CaptureSummary:
     overlay_path: Path | None
     n_frames: int
     n_tracked: int
-    source: Any  # SourceInfo
+    source: SourceInfo
     params: dict[str, Any]
 
     @property
@@ -44,6 +47,7 @@ class CaptureSummary:
         return self.n_tracked / self.n_frames if self.n_frames else 0.0
 
     def load(self) -> Motion:
+        # late: each job imports only its own stages (`fishmocap capture` stays light)
         from .io.motionfile import load_motion
 
         return load_motion(self.motion_path)
@@ -62,7 +66,7 @@ class CaptureSummary:
 
 def capture_to_files(
     video: PathLike | int,
-    params: Any,
+    params: CaptureParams,
     output: PathLike,
     *,
     overlay: PathLike | None = None,
@@ -76,6 +80,7 @@ def capture_to_files(
     :data:`~fishmocap.io.motionfile.COMPACT_ABOVE_FRAMES` frames or a camera) writes the
     contours as chain codes.
     """
+    # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .capture.pipeline import capture_video
     from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
     from .io.sources import open_source
@@ -125,6 +130,7 @@ def model_to_files(
     harmonics: int = 5,
 ) -> TargetModel:
     """Build a target model from a picture or a 3D mesh; write the model file and a preview."""
+    # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .io.modelfile import save_model
     from .target.build import build_model
     from .target.preview import save_preview
@@ -199,6 +205,7 @@ def retarget_to_file(
     (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
     .glb and .json keep the rotation (a skin cannot mirror).
     """
+    # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
     from .science.poseimport import is_pose_file, load_pose_file
@@ -259,7 +266,7 @@ def retarget_to_file(
 
 def write_animation(
     model: TargetModel,
-    anim: Any,
+    anim: Animation,
     output: PathLike,
     *,
     motion: Motion | None = None,
@@ -283,11 +290,13 @@ def write_animation(
     out = Path(output)
     name = out.name.lower()
     if name.endswith(".json"):
+        # late: each job imports only its own stages (`fishmocap capture` stays light)
         from .io.animationfile import save_controls_json
 
         save_controls_json(anim, out, motion=motion)
         return {"frames": anim.n_frames, "fps": anim.fps}
     elif name.endswith(".glb"):
+        # late: each job imports only its own stages (`fishmocap capture` stays light)
         from .render.gltf import export_glb
 
         if glb not in ("rig", "exact"):
@@ -295,6 +304,7 @@ def write_animation(
         info = export_glb(model, anim, out, rig=glb == "rig", fps=fps, correctives=correctives)
         return {"frames": info.n_frames, "fps": info.fps, "glb": info}
     else:
+        # late: each job imports only its own stages (`fishmocap capture` stays light)
         from .render.animate import render_animation
 
         return render_animation(
@@ -319,6 +329,7 @@ def _input_file(value: Any) -> PathLike | None:
 def _load_edits(edits: PathLike | list[Any] | None) -> list[Any] | None:
     if edits is None:
         return None
+    # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .retarget import edits as edits_mod
 
     if isinstance(edits, list):
@@ -332,6 +343,7 @@ def run_demo(
     """The whole pipeline on the bundled default: synthetic video → capture → model → retarget."""
     from importlib import resources
 
+    # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .capture.pipeline import CaptureParams
     from .io.motionfile import save_motion
     from .synth import generate_fish_video
@@ -359,6 +371,7 @@ def run_demo(
     outputs["motion"] = motion_path
     outputs["overlay"] = overlay_path
     say(f"      tracked {summary.n_tracked}/{summary.n_frames} frames")
+    # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .synth.score import score_capture
 
     sc = score_capture(motion, synth.truth, body_length=synth.body_length, skip_seconds=1.0)

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .._atomic import write_bytes_atomic
+from .._atomic import atomic_path, write_bytes_atomic
 from ..errors import FormatError
 from ..motion import POINT_NAMES, FishPose, Motion, MotionFrame, SourceInfo
 
@@ -275,7 +275,7 @@ def frame_to_dict(
         "tracked": f.pose is not None,
     }
     if f.pose is not None:
-        d["confidence"] = round(float(f.confidence), 4)
+        d["confidence"] = round(float(f.confidence or 0.0), 4)  # a float once made
         d.update(f.pose.to_dict(include_extra=include_extra, ndigits=ndigits))
         chain = contour_to_chain(f.pose.contour, ndigits=ndigits) if compact else None
         if chain is not None:
@@ -424,8 +424,6 @@ class MotionWriter:
     def finish(self, source: SourceInfo, params: Mapping[str, Any]) -> None:
         """Write the file: header, then the frames written so far."""
         import shutil
-
-        from .._atomic import atomic_path
 
         p = _jsonable(dict(params), "params")
         u, l_ = self._axes or (3, 15)

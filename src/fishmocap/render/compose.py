@@ -10,6 +10,8 @@ import numba
 import numpy as np
 
 from ..errors import FishmocapError
+from ..motion import FishPose
+from .overlay import draw_overlay
 
 __all__ = ["ComposeError", "compose_capture", "over_background", "side_by_side"]
 
@@ -171,7 +173,7 @@ def side_by_side(
 
 def compose_capture(
     source: np.ndarray,
-    pose: Any,
+    pose: FishPose | None,
     rendered: np.ndarray,
     **kwargs: Any,
 ) -> np.ndarray:
@@ -180,6 +182,4 @@ def compose_capture(
     ``pose`` is a :class:`~fishmocap.motion.FishPose` or None (untracked frame); the
     keyword arguments go to :func:`side_by_side`.
     """
-    from .overlay import draw_overlay
-
     return side_by_side(draw_overlay(source, pose), rendered, **kwargs)

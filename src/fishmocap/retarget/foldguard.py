@@ -10,12 +10,37 @@ vertices move, never the control points (bone lengths and angles are untouched).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 from ..geometry import triangle_signed_areas
 
 __all__ = ["FoldGuard"]
+
+
+class _Adjacency(NamedTuple):
+    """The mesh's precomputed CSR adjacency, as the relaxation kernel reads it."""
+
+    adj_ptr: np.ndarray  # vertex -> neighbours: adj_idx[adj_ptr[v]:adj_ptr[v + 1]]
+    adj_idx: np.ndarray
+    vt_ptr: np.ndarray  # vertex -> incident triangles: vt_idx[vt_ptr[v]:vt_ptr[v + 1]]
+    vt_idx: np.ndarray
+    interior: np.ndarray  # (V,) bool: not on the outline (may move in stage 1)
+    inv_deg: np.ndarray  # (V,) 1 / neighbour count
+
+
+class _Relaxation(NamedTuple):
+    """Stage 1's schedule (see :class:`FoldGuard`'s parameters of the same names)."""
+
+    rings: int
+    max_iter: int
+    grows: int
+    check_every: int
+    patience: int
+    budget: int
+    omega: float
 
 
 class FoldGuard:
@@ -140,24 +165,12 @@ class FoldGuard:
         if not n_bad:
             return xy, 0
         out = v if inplace and v is xy else np.array(v, dtype=np.float64, copy=True)
+        adjacency = _Adjacency(self._adj_ptr, self._adj_idx, self._vt_ptr, self._vt_idx,
+                               self._interior, self._inv_deg)
+        schedule = _Relaxation(self.rings, self.max_iter, self.grows, self.check_every,
+                               self.patience, self.budget, self.omega)
         self.last_left = int(_untangle(
-            out,
-            self.tris,
-            self._inv_rest,
-            self.min_ratio,
-            self._adj_ptr,
-            self._adj_idx,
-            self._vt_ptr,
-            self._vt_idx,
-            self._interior,
-            self._inv_deg,
-            self.rings,
-            self.max_iter,
-            self.grows,
-            self.check_every,
-            self.patience,
-            self.budget,
-            self.omega,
+            out, self.tris, self._inv_rest, self.min_ratio, adjacency, schedule
         ))
         if self.project:
             # Stage 2: what the relaxation left turned over (ratio <= 0), outline included.
@@ -229,26 +242,11 @@ def _count_folded_in(xy, tris, inv_rest, min_ratio, tlist, nt):  # pragma: no co
 
 
 @numba.njit(cache=True, nogil=True)
-def _untangle(
-    out,
-    tris,
-    inv_rest,
-    min_ratio,
-    adj_ptr,
-    adj_idx,
-    vt_ptr,
-    vt_idx,
-    interior,
-    inv_deg,
-    rings,
-    max_iter,
-    grows,
-    check_every,
-    patience,
-    budget,
-    omega,
-):  # pragma: no cover - numba
-    """FoldGuard's relaxation in place on ``out``; returns the folded triangles left."""
+def _untangle(out, tris, inv_rest, min_ratio, adjacency, schedule):  # pragma: no cover - numba
+    """FoldGuard's relaxation in place on ``out`` (``adjacency``: an :class:`_Adjacency`,
+    ``schedule``: a :class:`_Relaxation`); returns the folded triangles left."""
+    adj_ptr, adj_idx, vt_ptr, vt_idx, interior, inv_deg = adjacency
+    rings, max_iter, grows, check_every, patience, budget, omega = schedule
     nv, nt_all = out.shape[0], tris.shape[0]
     bad = np.empty(nt_all, np.int64)
     nb = 0
