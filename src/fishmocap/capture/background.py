@@ -381,17 +381,26 @@ def _median_apply(
 ) -> None:
     # One pass: foreground where |frame - bg| > threshold, then the approximate-median
     # step of min(rate, |frame - bg|) toward the frame, except under frozen pixels.
-    h, w = gray.shape
-    for y in range(h):
-        for x in range(w):
-            v = np.int32(gray[y, x])
-            b = np.int32(bg[y, x])
-            d = v - b
+    # Branch-free over the flat (contiguous) images, so that it vectorises: a step of 0
+    # (d = 0, rate = 0, frozen) leaves the pixel as it is.
+    g, b8, o = gray.ravel(), bg.ravel(), out.ravel()
+    thr, rt = np.int16(threshold), np.int16(rate)
+    if use_freeze:
+        f = freeze.ravel()
+        for i in range(g.size):
+            d = np.int16(g[i]) - np.int16(b8[i])
             ad = d if d >= 0 else -d
-            out[y, x] = 255 if ad > threshold else 0
-            if rate > 0 and d != 0 and not (use_freeze and freeze[y, x] != 0):
-                step = ad if ad < rate else rate
-                bg[y, x] = np.uint8(b + step if d > 0 else b - step)
+            o[i] = np.uint8(255) if ad > thr else np.uint8(0)
+            step = ad if ad < rt else rt
+            step = step if f[i] == 0 else np.int16(0)
+            b8[i] = np.uint8(np.int16(b8[i]) + (step if d > 0 else -step))
+    else:
+        for i in range(g.size):
+            d = np.int16(g[i]) - np.int16(b8[i])
+            ad = d if d >= 0 else -d
+            o[i] = np.uint8(255) if ad > thr else np.uint8(0)
+            step = ad if ad < rt else rt
+            b8[i] = np.uint8(np.int16(b8[i]) + (step if d > 0 else -step))
 
 
 class MedianBackground(BackgroundModel):

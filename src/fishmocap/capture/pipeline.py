@@ -611,7 +611,8 @@ def _seed_and_stream(src: Any, n: int) -> tuple[list[np.ndarray], Iterator[Any] 
     if src.frame_count is not None and src.frame_count <= 0:
         return [], None
     cap = max(n, SEED_BUFFER_BYTES // max(1, int(src.width) * int(src.height) * 3))
-    share_cores(src, 1)  # this pass is the capture's own: it decodes beside the capture
+    # The capture waits for these frames: their decoder gets every core (the source's own
+    # setting; the frames after them are decoded by this same decoder, beside the capture).
     it = iter(src)
     head: collections.deque[Any] = collections.deque()
     ended = True
