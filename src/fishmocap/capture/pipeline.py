@@ -26,6 +26,7 @@ import threading
 import time as _time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -408,8 +409,8 @@ class CaptureSession:
         (opening, components, tracking, Otsu, contour), which carry state from frame to
         frame. :meth:`finish` (feature extraction) depends only on the contour and on the
         previous frame's ``m_dir``, never the other way round, so it may run in another
-        thread, one or more frames behind (measured neutral on two cores, where decoding
-        already keeps both busy; see docs/capture.md). Call :meth:`finish` on the results
+        thread, one or more frames behind (:func:`capture_video` does, see
+        :data:`FEATURES_THREAD`). Call :meth:`finish` on the results
         in frame order. ``prepared``: :meth:`prepare`'s result for ``image``, if made
         already."""
         t0 = _time.perf_counter()
@@ -573,6 +574,12 @@ READ_AHEAD = 8
 #: reader starts after the seeding and fills its queue while the session is set up.
 READ_AHEAD_BYTES = 64 << 20
 READ_AHEAD_MAX = 32
+
+#: Feature extraction (:meth:`CaptureSession.finish`) runs in a worker thread, one frame
+#: behind the segmentation of the next (numba kernels and OpenCV release the GIL): on two
+#: cores it uses the core that decoding leaves idle, which a file with few keyframes
+#: leaves idle for its whole buffered start (bench_capture.py, docs/performance.md).
+FEATURES_THREAD = True
 
 
 def _seed_frames(src: Any, n: int) -> list[np.ndarray]:
@@ -778,28 +785,47 @@ def capture_video(
         seen = 0
         bar = tqdm(total=total, disable=not progress, unit="frame", desc="capture")
         frames_in: Any = ((fr, None) for fr in src) if reader is None else reader
+
+        def record(fr: Any, res: CaptureResult) -> None:
+            nonlocal n_frames, n_tracked
+            frames.append(
+                MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose, confidence=res.confidence)
+            )
+            n_frames += 1
+            n_tracked += res.pose is not None
+            recent.append(res.pose is not None)
+            if sink is not None:  # streamed, not kept
+                sink(frames.pop())
+            if on_frame is not None:
+                on_frame(fr, res)
+            bar.update(1)
+            if n_frames % 10 == 0 or res.pose is None:  # share of the last 50 frames
+                bar.set_postfix(tracked=f"{100 * sum(recent) / len(recent):.0f}%", refresh=False)
+
+        # Features (finish) of a frame in a second thread while the next is segmented:
+        # finish depends on segment's result and its own previous frame only, and one
+        # worker runs them in frame order.
+        pool = ThreadPoolExecutor(1, thread_name_prefix="capture-features") if FEATURES_THREAD else None
+        pending: collections.deque[tuple[Any, Future[CaptureResult]]] = collections.deque()
         try:
             for fr, prepared in frames_in:
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
-                res = session.process(fr.image, fr.index, fr.time, prepared)
-                frames.append(
-                    MotionFrame(
-                        index=int(fr.index), time=float(fr.time), pose=res.pose, confidence=res.confidence
-                    )
-                )
-                n_frames += 1
-                n_tracked += res.pose is not None
-                recent.append(res.pose is not None)
-                if sink is not None:  # streamed, not kept
-                    sink(frames.pop())
-                if on_frame is not None:
-                    on_frame(fr, res)
-                bar.update(1)
-                if n_frames % 10 == 0 or res.pose is None:  # share of the last 50 frames
-                    bar.set_postfix(tracked=f"{100 * sum(recent) / len(recent):.0f}%", refresh=False)
+                if pool is None:
+                    record(fr, session.process(fr.image, fr.index, fr.time, prepared))
+                    continue
+                seg = session.segment(fr.image, fr.index, prepared)
+                pending.append((fr, pool.submit(session.finish, seg)))
+                while len(pending) > 1:
+                    f, fut = pending.popleft()
+                    record(f, fut.result())
+            while pending:
+                f, fut = pending.popleft()
+                record(f, fut.result())
         finally:
+            if pool is not None:
+                pool.shutdown(cancel_futures=True)
             bar.close()
     finally:
         if reader is not None:
