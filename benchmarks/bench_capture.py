@@ -11,6 +11,11 @@ decode-alone pass; the table gives the median run and the median of the per-pair
     python benchmarks/bench_capture.py --seconds 3 --methods median,vibe
     python benchmarks/bench_capture.py --video ../shared/data/video/trout.avi --scale 0.5
     python benchmarks/bench_capture.py --seconds 30 --methods median --gop 250
+    python benchmarks/bench_capture.py --seconds 10 --methods median --gop 250 --baseline d795255
+
+``--baseline REV`` also captures every file with the package of git revision REV
+(benchmarks/_baseline.py) in each repeat, right after the working tree's run and its
+decode-alone pass, and prints its row below the working tree's: the speed-up side by side.
 
 ``--gop N`` also runs every method on the same frames re-encoded with a keyframe every N
 frames (250: x264's default, what ffmpeg writes unless told otherwise; the generator
@@ -22,6 +27,7 @@ keyframes, and is seeded from the frames decoded at its start (capture.pipeline,
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -31,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from fishmocap.capture.background import BACKGROUND_METHODS
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture import pipeline
 from fishmocap.io.sources import open_source
 
 
@@ -71,16 +77,17 @@ def keyframes(path: str) -> int:
         return sum(p.is_keyframe for p in c.demux(c.streams.video[0]) if p.size)
 
 
-def run(path: str, method: str, scale: float, truth=None, shadow: bool = False) -> dict:
+def run(path: str, method: str, scale: float, truth=None, shadow: bool = False, pl=None) -> dict:
     stages: dict[str, list[float]] = defaultdict(list)
 
     def on_frame(frame, res) -> None:
         for k, v in res.timings.items():
             stages[k].append(v)
 
+    pl = pl or pipeline
     t0 = time.perf_counter()
-    motion = capture_video(
-        path, CaptureParams(background=method, scale=scale, shadow=shadow), progress=False,
+    motion = pl.capture_video(
+        path, pl.CaptureParams(background=method, scale=scale, shadow=shadow), progress=False,
         on_frame=on_frame,
     )
     wall = time.perf_counter() - t0
@@ -113,7 +120,13 @@ def main() -> None:
     ap.add_argument("--no-fish-shadow", action="store_true", help="synthetic video without a shadow")
     ap.add_argument("--gop", type=int, default=0,
                     help="also the same frames with a keyframe every GOP frames (250: x264's default)")
+    ap.add_argument("--baseline", metavar="REV", help="also time the capture of git revision REV")
     args = ap.parse_args()
+    base = None
+    if args.baseline:
+        from _baseline import load_revision
+
+        base = load_revision(args.baseline, "capture.pipeline")
 
     tmp = tempfile.TemporaryDirectory()
     truth = None
@@ -132,9 +145,12 @@ def main() -> None:
         files.append((f"gop{args.gop}", reencode(path, str(Path(tmp.name) / f"gop{args.gop}.mp4"), args.gop)))
     for m in args.methods.split(","):  # warm-up: each method's numba kernels compiled
         run(path, m, args.scale)  # (or loaded from the cache), the file in the OS cache
+        if base is not None:
+            run(path, m, args.scale, pl=base)
     for _tag, f in files:
         dec, n = decode_alone(f)
         print(f"{f}: {n} frames, {keyframes(f)} keyframes; decode alone {1e3 * dec / n:.2f} ms/frame")
+    print(f"host load (1, 5, 15 min): {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print("stage columns: ms per frame (mean); wall and x decode: the median of --repeat pairs")
     head = (
         f"{'method':14s} {'bg ms':>6s} {'filter':>6s} {'feat':>6s} {'total':>6s} "
@@ -143,21 +159,26 @@ def main() -> None:
     if truth is not None:
         head += "  err % BL: centre head tail"
     print(head)
+    pls = [("", pipeline)] + ([(f"@{args.baseline}", base)] if base is not None else [])
     for m, (tag, path) in ((m, f) for m in args.methods.split(",") for f in files):
-        pairs = []
+        pairs: dict[str, list] = {name: [] for name, _ in pls}
         for _ in range(max(1, args.repeat)):
-            dec, _ = decode_alone(path)  # decode measured again right before each run
-            pairs.append((dec, run(path, m, args.scale, truth, args.shadow)))
-        pairs.sort(key=lambda p: p[1]["wall"] / p[0])
-        dec, r = pairs[len(pairs) // 2]  # the median pair by ratio
-        ratios = " ".join(f"{p[1]['wall'] / p[0]:.2f}" for p in pairs)
-        line = (
-            f"{(m + ' ' + tag).strip():14s} {r['background']:6.2f} {r['filter']:6.2f} {r['features']:6.2f} "
-            f"{r['total']:6.2f} {1e3 * r['wall'] / n:7.2f} {r['wall'] / dec:8.2f} {r['tracked']:7.2f}"
-        )
-        if truth is not None:
-            line += f"  {r['center_err']:.2f} {r['head_err']:.2f} {r['tail_err']:.2f}"
-        print(line + f"   (decode {1e3 * dec / n:.2f} ms/frame; ratios of all pairs: {ratios})")
+            for name, pl in pls:
+                dec, _ = decode_alone(path)  # decode measured again right before each run
+                pairs[name].append((dec, run(path, m, args.scale, truth, args.shadow, pl=pl)))
+        for name, _ in pls:
+            ps = sorted(pairs[name], key=lambda p: p[1]["wall"] / p[0])
+            dec, r = ps[len(ps) // 2]  # the median pair by ratio
+            ratios = " ".join(f"{p[1]['wall'] / p[0]:.2f}" for p in ps)
+            line = (
+                f"{(m + ' ' + tag + ' ' + name).strip():14s} {r['background']:6.2f} {r['filter']:6.2f} "
+                f"{r['features']:6.2f} {r['total']:6.2f} {1e3 * r['wall'] / n:7.2f} {r['wall'] / dec:8.2f} "
+                f"{r['tracked']:7.2f}"
+            )
+            if truth is not None:
+                line += f"  {r['center_err']:.2f} {r['head_err']:.2f} {r['tail_err']:.2f}"
+            print(line + f"   (decode {1e3 * dec / n:.2f} ms/frame; ratios of all pairs: {ratios})", flush=True)
+    print(f"host load at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     tmp.cleanup()
 
 

@@ -19,9 +19,9 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from numba import njit
 
 from ..errors import FishmocapError
+from . import _kernels_segment as K
 
 __all__ = [
     "COLOUR_BACKGROUND",
@@ -238,36 +238,6 @@ def estimate_polarity(gray: np.ndarray, mask: np.ndarray, *, ring: int = 5) -> P
 COLOUR_BACKGROUND, COLOUR_SHADOW, COLOUR_OBJECT = 0, 1, 2
 
 
-@njit(cache=True)
-def _colour_classes(
-    rgb: np.ndarray,
-    bg: np.ndarray,
-    shadow_ratio: float,
-    chroma: float,
-    min_change: float,
-    unsure: np.ndarray,
-    use_unsure: bool,
-    out: np.ndarray,
-) -> None:
-    h, w = out.shape
-    c2 = chroma * chroma
-    for y in range(h):
-        for x in range(w):
-            r, g, b = np.float32(rgb[y, x, 0]), np.float32(rgb[y, x, 1]), np.float32(rgb[y, x, 2])
-            br, bgg, bb = np.float32(bg[y, x, 0]), np.float32(bg[y, x, 1]), np.float32(bg[y, x, 2])
-            nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
-            a = (r * br + g * bgg + b * bb) / nb  # brightness distortion
-            dr, dg, db = r - a * br, g - a * bgg, b - a * bb
-            cd = (dr * dr + dg * dg + db * db) / nb  # squared chromaticity distortion
-            sure = not (use_unsure and unsure[y, x] != 0)
-            if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
-                out[y, x] = 2
-            elif a < 1.0 - min_change:
-                out[y, x] = 1
-            else:
-                out[y, x] = 0
-
-
 def colour_classes(
     rgb: np.ndarray,
     background: np.ndarray,
@@ -312,7 +282,7 @@ def colour_classes(
     if out is None:
         out = np.empty(rgb.shape[:2], np.uint8)
     uns = unsure if unsure is not None else np.zeros((1, 1), np.uint8)
-    _colour_classes(
+    K.colour_classes_kernel(
         rgb, background, float(shadow_ratio), float(chroma), float(min_change), uns, unsure is not None, out
     )
     return out
@@ -610,648 +580,13 @@ def mask_contour(mask: np.ndarray) -> np.ndarray | None:
     return c[:, 0, :].astype(np.float64)
 
 
-# ------------------------------------------------------------ fused tracked-frame kernels
+# ------------------------------------------------------------ the tracked frame, fused
 #
 # The tracker's per-frame work (components of the foreground near the fish, Otsu, growth,
-# colour, holes, the allowed-growth cut and the hysteresis) as two numba passes over the
-# crop around the fish instead of ~30 numpy/OpenCV passes. Same steps and order as
-# :func:`segment_object` followed by ``FishTracker._segment_near``; the colour classes are
-# computed only for the pixels the region growing visits (the fish and a one-pixel ring),
-# so an object-coloured region that touches nothing grown from the seed is not considered
-# (the reference path would take it if it were larger than the fish: never seen).
-
-_NB = (-1, -1, -1, 0, -1, 1, 0, -1, 0, 1, 1, -1, 1, 0, 1, 1)  # 8-neighbour offsets (dy, dx)
-
-
-@njit(cache=True, nogil=True)
-def _blob_kernel(fg, gate, min_area, blob, qy, qx):
-    """8-connected components of ``fg``: ``blob`` = the salient ones (>= min_area) with a
-    pixel in ``gate``. Returns (salient components, blob pixels)."""
-    h, w = fg.shape
-    seen = np.zeros((h, w), np.uint8)
-    n_salient = 0
-    n_blob = 0
-    for y0 in range(h):
-        for x0 in range(w):
-            blob[y0, x0] = 0
-    for y0 in range(h):
-        for x0 in range(w):
-            if fg[y0, x0] == 0 or seen[y0, x0]:
-                continue
-            seen[y0, x0] = 1
-            head, tail = 0, 1
-            qy[0] = y0
-            qx[0] = x0
-            touch = False
-            while head < tail:
-                y, x = qy[head], qx[head]
-                head += 1
-                if gate[y, x] != 0:
-                    touch = True
-                for k in range(8):
-                    yy, xx = y + _NB[2 * k], x + _NB[2 * k + 1]
-                    if 0 <= yy < h and 0 <= xx < w and fg[yy, xx] != 0 and not seen[yy, xx]:
-                        seen[yy, xx] = 1
-                        qy[tail] = yy
-                        qx[tail] = xx
-                        tail += 1
-            if tail >= min_area:
-                n_salient += 1
-                if touch:
-                    n_blob += tail
-                    for i in range(tail):
-                        blob[qy[i], qx[i]] = 255
-    return n_salient, n_blob
-
-
-@njit(cache=True, nogil=True)
-def _cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change, sure=True):
-    # As _colour_classes (Horprasert et al. 1999), one pixel. Scalars only: array
-    # arguments would cost reference counting on every call.
-    r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
-    br, bgg, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
-    nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
-    a = (r * br + g * bgg + b * bb) / nb
-    dr, dg, db = r - a * br, g - a * bgg, b - a * bb
-    cd = (dr * dr + dg * dg + db * db) / nb
-    if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
-        return np.uint8(2)
-    if a < 1.0 - min_change:
-        return np.uint8(1)
-    return np.uint8(0)
-
-
-@njit(cache=True, nogil=True)
-def _dif_val(gv, rv, use_ref, use_rgb, r8, g8, b8, br8, bg8, bb8, d_lo, dc2, m_lo):
-    # differs_from_background at one pixel (scalars only, as _cls_val).
-    if use_rgb:
-        r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
-        br, bgn, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
-        nb = br * br + bgn * bgn + bb * bb + np.float32(1.0)
-        a = (r * br + g * bgn + b * bb) / nb
-        dr, dg, db = r - a * br, g - a * bgn, b - a * bb
-        cd = (dr * dr + dg * dg + db * db) / nb
-        return cd > dc2 or a < 1.0 - m_lo or a > 1.0 + m_lo
-    if use_ref:
-        v = np.int32(gv) - np.int32(rv)
-        return (v if v >= 0 else -v) > d_lo
-    return True
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _dif_at(g, ref, rgb, bgc, y, x, use_ref, use_cls, d_lo, dc2, m_lo):
-    # _dif_val at pixel (y, x) of the frame's arrays (ref / rgb / bgc read only when used).
-    return _dif_val(
-        g[y, x],
-        ref[y, x] if use_ref else 0,
-        use_ref,
-        use_cls,
-        rgb[y, x, 0] if use_cls else 0,
-        rgb[y, x, 1] if use_cls else 0,
-        rgb[y, x, 2] if use_cls else 0,
-        bgc[y, x, 0] if use_cls else 0,
-        bgc[y, x, 1] if use_cls else 0,
-        bgc[y, x, 2] if use_cls else 0,
-        d_lo,
-        dc2,
-        m_lo,
-    )
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _reflect(i, n):
-    # BORDER_REFLECT_101, as cv2.blur.
-    if n == 1:
-        return 0
-    while i < 0 or i >= n:
-        if i < 0:
-            i = -i
-        if i >= n:
-            i = 2 * n - 2 - i
-    return i
-
-
-@njit(cache=True, nogil=True)
-def _median_of_hist(hist, lo, hi):
-    # np.median of the values whose histogram is hist[lo:hi+1] (as _median_u8).
-    n = 0
-    for v in range(lo, hi + 1):
-        n += hist[v]
-    k = (n - 1) // 2
-    c = 0
-    first = -1
-    for v in range(lo, hi + 1):
-        c += hist[v]
-        if first < 0 and c >= k + 1:
-            first = v
-            if n % 2 == 1:
-                return float(v)
-        if first >= 0 and c >= k + 2:
-            return 0.5 * (first + v)
-    return float(first)
-
-
-@njit(cache=True, nogil=True)
-def _otsu_hist(hist):
-    # otsu_threshold's t from a histogram (Eqs. 6, 7, 18, 19; plateau middle).
-    n = 0
-    for v in range(256):
-        n += hist[v]
-    if n == 0:
-        return 0
-    sb = np.zeros(256)
-    mu_t = 0.0
-    for v in range(256):
-        mu_t += v * hist[v] / n
-    om = 0.0
-    mu = 0.0
-    best = 0.0
-    for v in range(256):
-        p = hist[v] / n
-        om += p
-        mu += p * v
-        d = om * (1.0 - om)
-        s = (mu_t * om - mu) ** 2 / d if d > 1e-12 else 0.0
-        sb[v] = s
-        if s > best:
-            best = s
-    lim = best * (1.0 - 1e-9)
-    start = -1
-    end = -1
-    for v in range(256):
-        if sb[v] >= lim:
-            if start < 0:
-                start = v
-                end = v
-            elif v == end + 1:
-                end = v
-            else:
-                break
-    return (start + end) // 2
-
-
-@njit(cache=True, nogil=True)
-def _tracked_kernel(
-    g,
-    seed,
-    region,
-    sup,
-    still,
-    gate,
-    box,
-    sbox,
-    dark,
-    ring,
-    max_growth,
-    use_cls,
-    rgb,
-    bgc,
-    bgg,
-    ref,
-    use_ref,
-    unsure,
-    d_lo,
-    dc2,
-    m_lo,
-    colour_allowed,
-    shadow_ratio,
-    c2,
-    min_change,
-    hyst_drop,
-    hyst_win,
-    out,
-    stats,
-):
-    """Otsu segmentation around ``seed`` inside ``box`` (x0, y0, x1, y1 of the crop) and
-    the tracker's cut, into ``out`` (crop-sized, 0/255). ``stats``: area, bbox x0 y0 x1 y1,
-    sum x, sum y, contrast, pixels in gate, blob pixels of the shadow colour."""
-    h, w = g.shape
-    bx0, by0, bx1, by1 = box[0], box[1], box[2], box[3]
-    # The seed's box, and the dilated region's (every seed / region / sup pixel is there).
-    sx0, sy0, sx1, sy1 = sbox[0], sbox[1], sbox[2], sbox[3]
-    rx0, ry0 = max(sx0 - ring, 0), max(sy0 - ring, 0)
-    rx1, ry1 = min(sx1 + ring, w), min(sy1 + ring, h)
-    for i in range(stats.shape[0]):
-        stats[i] = 0.0
-    dys = np.array((-1, -1, -1, 0, 0, 1, 1, 1), np.int64)
-    dxs = np.array((-1, 0, 1, -1, 1, -1, 0, 1), np.int64)
-    cls = np.full((h, w), 255, np.uint8)
-    dif = np.full((h, w), 255, np.uint8)  # differs from the background (255: not yet known)
-    # Blob pixels of the floor's (shadow) colour: the merge test leaves them out.
-    if use_cls and dark:
-        ns = 0
-        for y in range(sy0, sy1):
-            for x in range(sx0, sx1):
-                if sup[y, x] != 0:
-                    c = cls[y, x]
-                    if c == 255:
-                        c = _cls_val(
-                            rgb[y, x, 0],
-                            rgb[y, x, 1],
-                            rgb[y, x, 2],
-                            bgc[y, x, 0],
-                            bgc[y, x, 1],
-                            bgc[y, x, 2],
-                            shadow_ratio,
-                            c2,
-                            min_change,
-                            unsure[y, x] == 0,
-                        )
-                        cls[y, x] = c
-                    if c == 1:
-                        ns += 1
-        stats[9] = ns
-    # Otsu [26] over the seed's dilated region (segment_object step 1).
-    hist = np.zeros(256, np.int64)
-    n_seed = 0
-    for y in range(ry0, ry1):
-        for x in range(rx0, rx1):
-            if region[y, x] != 0:
-                hist[g[y, x]] += 1
-            if seed[y, x] != 0:
-                n_seed += 1
-    t = _otsu_hist(hist)
-    if dark:
-        n_obj = 0
-        for v in range(0, t + 1):
-            n_obj += hist[v]
-        n_bg = 0
-        for v in range(t + 1, 256):
-            n_bg += hist[v]
-        if n_obj == 0 or n_bg == 0:
-            return
-        bg_level = _median_of_hist(hist, t + 1, 255)
-        contrast = abs(_median_of_hist(hist, 0, t) - bg_level)
-    else:
-        n_obj = 0
-        for v in range(t + 1, 256):
-            n_obj += hist[v]
-        n_bg = 0
-        for v in range(0, t + 1):
-            n_bg += hist[v]
-        if n_obj == 0 or n_bg == 0:
-            return
-        bg_level = _median_of_hist(hist, 0, t)
-        contrast = abs(_median_of_hist(hist, t + 1, 255) - bg_level)
-    stats[7] = contrast
-    # Grow along the object side from the seed (within box).
-    lab = np.zeros((h, w), np.uint8)  # 1 grown, 2 in the candidate, 3/4 component marks
-    qy = np.empty(h * w, np.int32)  # the pixels' rows and columns (no division by w)
-    qx = np.empty(h * w, np.int32)
-    tail = 0
-    for y in range(sy0, sy1):
-        for x in range(sx0, sx1):
-            v = g[y, x]
-            if seed[y, x] != 0 and ((v <= t) if dark else (v > t)):
-                lab[y, x] = 1
-                qy[tail] = y
-                qx[tail] = x
-                tail += 1
-    if tail == 0:
-        return
-    head = 0
-    limit = max_growth * max(n_seed, 1)
-    while head < tail and tail <= limit:
-        y, x = qy[head], qx[head]
-        head += 1
-        for k in range(8):
-            yy, xx = y + dys[k], x + dxs[k]
-            if by0 <= yy < by1 and bx0 <= xx < bx1 and lab[yy, xx] == 0:
-                v = g[yy, xx]
-                if (v <= t) if dark else (v > t):
-                    lab[yy, xx] = 1
-                    qy[tail] = yy
-                    qx[tail] = xx
-                    tail += 1
-    if tail > limit:
-        # A textured background: only the object side inside the dilated seed.
-        for i in range(tail):
-            lab[qy[i], qx[i]] = 0
-        tail = 0
-        for y in range(ry0, ry1):
-            for x in range(rx0, rx1):
-                v = g[y, x]
-                if region[y, x] != 0 and ((v <= t) if dark else (v > t)):
-                    lab[y, x] = 1
-                    qy[tail] = y
-                    qx[tail] = x
-                    tail += 1
-    delta = max(3.0, 0.1 * contrast)
-    # Candidate pixels: grown | faint moving | object colour, minus the shadow colour.
-    # lab: 1 = grown, 2 = candidate start (listed in ``sty``, ``stx``).
-    col = use_cls and dark
-    sty = np.empty(h * w, np.int32)
-    stx = np.empty(h * w, np.int32)
-    n_starts = 0
-    for i in range(tail):
-        y, x = qy[i], qx[i]
-        keep = True
-        if col:
-            c = cls[y, x]
-            if c == 255:
-                c = _cls_val(
-                    rgb[y, x, 0],
-                    rgb[y, x, 1],
-                    rgb[y, x, 2],
-                    bgc[y, x, 0],
-                    bgc[y, x, 1],
-                    bgc[y, x, 2],
-                    shadow_ratio,
-                    c2,
-                    min_change,
-                    unsure[y, x] == 0,
-                )
-                cls[y, x] = c
-            if c == 1 and bgg[y, x] > t:
-                keep = False
-        lab[y, x] = 2 if keep else 0
-        if keep:
-            sty[n_starts] = y
-            stx[n_starts] = x
-            n_starts += 1
-    for y in range(sy0, sy1):
-        for x in range(sx0, sx1):
-            if sup[y, x] == 0 or lab[y, x] != 0 or not (by0 <= y < by1 and bx0 <= x < bx1):
-                continue
-            v = g[y, x]
-            if not ((v < bg_level - delta) if dark else (v > bg_level + delta)):
-                continue
-            if col:
-                c = cls[y, x]
-                if c == 255:
-                    c = _cls_val(
-                        rgb[y, x, 0],
-                        rgb[y, x, 1],
-                        rgb[y, x, 2],
-                        bgc[y, x, 0],
-                        bgc[y, x, 1],
-                        bgc[y, x, 2],
-                        shadow_ratio,
-                        c2,
-                        min_change,
-                        unsure[y, x] == 0,
-                    )
-                    cls[y, x] = c
-                if c == 1 and bgg[y, x] > t:
-                    continue
-            lab[y, x] = 2
-            sty[n_starts] = y
-            stx[n_starts] = x
-            n_starts += 1
-    # Largest 8-connected component of the candidate, grown from its starts (lab 2);
-    # object-coloured pixels join on the way. Marks: 3 = visited.
-    best_start, best_len = 0, 0
-    tail = 0
-    for si in range(n_starts):
-        y0, x0 = sty[si], stx[si]
-        if True:
-            if lab[y0, x0] != 2:
-                continue
-            start = tail
-            lab[y0, x0] = 3
-            qy[tail] = y0
-            qx[tail] = x0
-            tail += 1
-            head = start
-            while head < tail:
-                y, x = qy[head], qx[head]
-                head += 1
-                for k in range(8):
-                    yy, xx = y + dys[k], x + dxs[k]
-                    if not (by0 <= yy < by1 and bx0 <= xx < bx1):
-                        continue
-                    m = lab[yy, xx]
-                    if m == 3:
-                        continue
-                    ok = m == 2
-                    if not ok and col:
-                        c = cls[yy, xx]
-                        if c == 255:
-                            c = _cls_val(
-                                rgb[yy, xx, 0],
-                                rgb[yy, xx, 1],
-                                rgb[yy, xx, 2],
-                                bgc[yy, xx, 0],
-                                bgc[yy, xx, 1],
-                                bgc[yy, xx, 2],
-                                shadow_ratio,
-                                c2,
-                                min_change,
-                                unsure[yy, xx] == 0,
-                            )
-                            cls[yy, xx] = c
-                        ok = c == 2
-                    if ok:
-                        lab[yy, xx] = 3
-                        qy[tail] = yy
-                        qx[tail] = xx
-                        tail += 1
-            if tail - start > best_len:
-                best_start, best_len = start, tail - start
-    if best_len == 0:
-        return
-    # M1 into out (255), its bounding box.
-    mx0, my0, mx1, my1 = w, h, -1, -1
-    for i in range(best_start, best_start + best_len):
-        y, x = qy[i], qx[i]
-        out[y, x] = 255
-        mx0, my0, mx1, my1 = min(mx0, x), min(my0, y), max(mx1, x), max(my1, y)
-    # Fill holes: background 4-connected to the ring around M1's box stays, the rest is
-    # filled. fl: 1 = reached from outside. By runs: each row's background runs inside
-    # the box; those in its first or last row or at its left or right side touch the
-    # ring; a run reaches the runs of the rows above and below that share a column.
-    fx0, fy0, fx1, fy1 = mx0 - 1, my0 - 1, mx1 + 1, my1 + 1
-    fl = np.zeros((fy1 - fy0 + 1, fx1 - fx0 + 1), np.uint8)
-    bh_, bw_ = my1 - my0 + 1, mx1 - mx0 + 1
-    cap = bh_ * (bw_ // 2 + 2)
-    ra = np.empty(cap, np.int32)  # run start column, end column (inclusive)
-    rb = np.empty(cap, np.int32)
-    rrow = np.empty(cap, np.int32)
-    rptr = np.empty(bh_ + 1, np.int32)  # runs of row r: rptr[r] .. rptr[r + 1] - 1
-    reached = np.zeros(cap, np.uint8)
-    nr = 0
-    for r in range(bh_):
-        rptr[r] = nr
-        y = my0 + r
-        x = mx0
-        while x <= mx1:
-            if out[y, x] != 0:
-                x += 1
-                continue
-            a = x
-            while x <= mx1 and out[y, x] == 0:
-                x += 1
-            ra[nr], rb[nr], rrow[nr] = a, x - 1, r
-            nr += 1
-    rptr[bh_] = nr
-    stack = np.empty(nr + 1, np.int32)
-    top = 0
-    for i in range(nr):
-        if rrow[i] == 0 or rrow[i] == bh_ - 1 or ra[i] == mx0 or rb[i] == mx1:
-            reached[i] = 1
-            stack[top] = i
-            top += 1
-    while top > 0:
-        top -= 1
-        i = stack[top]
-        a, b, r = ra[i], rb[i], rrow[i]
-        for rr in (r - 1, r + 1):
-            if rr < 0 or rr >= bh_:
-                continue
-            for j in range(rptr[rr], rptr[rr + 1]):
-                if ra[j] > b:
-                    break  # runs of a row are in column order
-                if reached[j] == 0 and rb[j] >= a:
-                    reached[j] = 1
-                    stack[top] = j
-                    top += 1
-    for i in range(nr):
-        if reached[i]:
-            for x in range(ra[i], rb[i] + 1):
-                fl[rrow[i] + 1, x - fx0] = 1
-    # Filled & allowed (support dilated by a cross, the still region, object colour);
-    # then its largest component (lab 4 = candidate, 5 = visited).
-    for y in range(my0, my1 + 1):
-        for x in range(mx0, mx1 + 1):
-            if fl[y - fy0, x - fx0] != 0:
-                out[y, x] = 0
-                continue
-            ok = still[y, x] != 0 or sup[y, x] != 0
-            if not ok:
-                ok = (
-                    (y > 0 and sup[y - 1, x] != 0)
-                    or (y < h - 1 and sup[y + 1, x] != 0)
-                    or (x > 0 and sup[y, x - 1] != 0)
-                    or (x < w - 1 and sup[y, x + 1] != 0)
-                )
-            if not ok and col and colour_allowed:
-                c = cls[y, x]
-                if c == 255:
-                    c = _cls_val(
-                        rgb[y, x, 0],
-                        rgb[y, x, 1],
-                        rgb[y, x, 2],
-                        bgc[y, x, 0],
-                        bgc[y, x, 1],
-                        bgc[y, x, 2],
-                        shadow_ratio,
-                        c2,
-                        min_change,
-                        unsure[y, x] == 0,
-                    )
-                    cls[y, x] = c
-                ok = c == 2
-            if ok:
-                # Only what the background model does not hold (a floor patch as dark as
-                # the fish does not differ from it, whatever Otsu's split said).
-                d = dif[y, x]
-                if d == 255:
-                    d = np.uint8(
-                        _dif_at(g, ref, rgb, bgc, y, x, use_ref, use_cls, d_lo, dc2, m_lo)
-                    )
-                    dif[y, x] = d
-                # Where the seed frames disagreed (a fish resting there while they were
-                # taken: the background holds it) the Otsu class decides, as before.
-                ok = d != 0 or unsure[y, x] != 0
-            out[y, x] = 255 if ok else 0
-            lab[y, x] = 4 if ok else 0
-    best_start, best_len = 0, 0
-    tail = 0
-    for y0 in range(my0, my1 + 1):
-        for x0 in range(mx0, mx1 + 1):
-            if lab[y0, x0] != 4:
-                continue
-            start = tail
-            lab[y0, x0] = 5
-            qy[tail] = y0
-            qx[tail] = x0
-            tail += 1
-            head = start
-            while head < tail:
-                y, x = qy[head], qx[head]
-                head += 1
-                for k in range(8):
-                    yy, xx = y + dys[k], x + dxs[k]
-                    if 0 <= yy < h and 0 <= xx < w and lab[yy, xx] == 4:
-                        lab[yy, xx] = 5
-                        qy[tail] = yy
-                        qx[tail] = xx
-                        tail += 1
-            if tail - start > best_len:
-                best_start, best_len = start, tail - start
-    for y in range(my0, my1 + 1):
-        for x in range(mx0, mx1 + 1):
-            out[y, x] = 0
-    for i in range(best_start, best_start + best_len):
-        out[qy[i], qx[i]] = 255
-    # Hysteresis (colour, dark fish): weak pixels (darker than the background's colour,
-    # and darker than their hyst_win-square mean by hyst_drop) connected to the fish.
-    tail = best_len
-    for i in range(best_len):
-        qy[i] = qy[best_start + i]
-        qx[i] = qx[best_start + i]
-    if col and colour_allowed and hyst_win > 0:
-        r = hyst_win // 2
-        lim = -hyst_drop * hyst_win * hyst_win
-        head = 0
-        while head < tail:
-            y, x = qy[head], qx[head]
-            head += 1
-            for k in range(8):
-                yy, xx = y + dys[k], x + dxs[k]
-                if not (0 <= yy < h and 0 <= xx < w) or out[yy, xx] != 0 or lab[yy, xx] == 6:
-                    continue
-                lab[yy, xx] = 6  # tested
-                c = cls[yy, xx]
-                if c == 255:
-                    c = _cls_val(
-                        rgb[yy, xx, 0],
-                        rgb[yy, xx, 1],
-                        rgb[yy, xx, 2],
-                        bgc[yy, xx, 0],
-                        bgc[yy, xx, 1],
-                        bgc[yy, xx, 2],
-                        shadow_ratio,
-                        c2,
-                        min_change,
-                        unsure[yy, xx] == 0,
-                    )
-                    cls[yy, xx] = c
-                if c == 0:
-                    continue
-                if unsure[yy, xx] == 0 and not _dif_at(
-                    g, ref, rgb, bgc, yy, xx, use_ref, use_cls, d_lo, dc2, m_lo
-                ):
-                    continue
-                s = 0
-                if r <= yy < h - r and r <= xx < w - r:
-                    for ry in range(yy - r, yy + r + 1):
-                        for rx in range(xx - r, xx + r + 1):
-                            s += g[ry, rx]
-                else:
-                    for dy in range(-r, r + 1):
-                        ry = _reflect(yy + dy, h)
-                        for dx in range(-r, r + 1):
-                            s += g[ry, _reflect(xx + dx, w)]
-                if hyst_win * hyst_win * np.int64(g[yy, xx]) - s < lim:
-                    out[yy, xx] = 255
-                    qy[tail] = yy
-                    qx[tail] = xx
-                    tail += 1
-    # Stats of the result.
-    sx, sy, ng = 0.0, 0.0, 0
-    mx0, my0, mx1, my1 = w, h, -1, -1
-    for i in range(tail):
-        y, x = qy[i], qx[i]
-        sx += x
-        sy += y
-        if gate[y, x] != 0:
-            ng += 1
-        mx0, my0, mx1, my1 = min(mx0, x), min(my0, y), max(mx1, x), max(my1, y)
-    stats[0] = tail
-    stats[1], stats[2], stats[3], stats[4] = mx0, my0, mx1 + 1, my1 + 1
-    stats[5], stats[6] = sx, sy
-    stats[8] = ng
+# colour, holes, the allowed-growth cut and the hysteresis) in the numba kernels of
+# ``_kernels_segment`` (one per step, named there), a few passes over the crop around the
+# fish: the steps and order of :func:`segment_object` followed by
+# ``FishTracker._segment_near``.
 
 
 def tracked_blob(fg: np.ndarray, gate: np.ndarray, min_area: int) -> tuple[np.ndarray, int, int]:
@@ -1261,7 +596,7 @@ def tracked_blob(fg: np.ndarray, gate: np.ndarray, min_area: int) -> tuple[np.nd
     blob = np.empty((h, w), np.uint8)
     qy = np.empty(h * w, np.int32)
     qx = np.empty(h * w, np.int32)
-    n_sal, n_blob = _blob_kernel(fg, gate, int(min_area), blob, qy, qx)
+    n_sal, n_blob = K.blob_kernel(fg, gate, int(min_area), blob, qy, qx)
     return blob, int(n_sal), int(n_blob)
 
 
@@ -1312,67 +647,60 @@ def segment_tracked(
     """
     h, w = gray.shape
     out = np.zeros((h, w), np.uint8)
-    stats = np.zeros(10)
     pts = cv2.findNonZero(seed)
     if pts is None:
-        out[:] = 0
         return out, dict(area=0, box=None, centroid=None, contrast=0.0, in_gate=0, blob_shadow=0)
     bx, by, bw, bh = cv2.boundingRect(pts)
     pad = max(bw, bh) + ring + 2
-    box = np.array(
-        [max(bx - pad, 0), max(by - pad, 0), min(bx + bw + pad, w), min(by + bh + pad, h)], np.int64
-    )
+    box = K.Box(max(bx - pad, 0), max(by - pad, 0), min(bx + bw + pad, w), min(by + bh + pad, h))
     # The seed dilated by the ring, only where it can be read: the seed's box and the
     # ring around it (every seed pixel is in the box, so this is the full dilation there).
+    rbox = K.Box(max(bx - ring, 0), max(by - ring, 0), min(bx + bw + ring, w), min(by + bh + ring, h))
     region = np.zeros((h, w), np.uint8)
-    rx0, ry0, rx1, ry1 = max(bx - ring, 0), max(by - ring, 0), min(bx + bw + ring, w), min(by + bh + ring, h)
-    region[ry0:ry1, rx0:rx1] = cv2.dilate(seed[ry0:ry1, rx0:rx1], _kernel(ring))
+    region[rbox.y0 : rbox.y1, rbox.x0 : rbox.x1] = cv2.dilate(
+        seed[rbox.y0 : rbox.y1, rbox.x0 : rbox.x1], _kernel(ring)
+    )
     use_cls = rgb is not None and rgb_background is not None and background is not None
     dummy3 = np.zeros((1, 1, 3), np.uint8)
     dummy2 = np.zeros((1, 1), np.uint8)
-    _tracked_kernel(
-        gray,
-        seed,
-        region,
-        support,
-        still,
-        gate,
-        box,
-        np.array([bx, by, bx + bw, by + bh], np.int64),
-        polarity == "dark",
-        int(ring),
-        float(max_growth),
-        use_cls,
-        rgb if use_cls else dummy3,
-        rgb_background if use_cls else dummy3,
-        background if use_cls else dummy2,
-        reference if reference is not None else dummy2,
-        reference is not None,
-        unsure if unsure is not None else np.zeros((h, w), np.uint8),
-        float(differ[0]),
-        float(differ[1]) ** 2,
-        float(differ[2]),
-        bool(colour_allowed),
-        float(shadow_ratio),
-        float(chroma) ** 2,
-        float(min_change),
-        float(hysteresis[0]),
-        int(hysteresis[1]),
-        out,
-        stats,
+    crop = K.Crop(
+        g=gray,
+        rgb=rgb if use_cls else dummy3,
+        bgc=rgb_background if use_cls else dummy3,
+        bgg=background if use_cls else dummy2,
+        ref=reference if reference is not None else dummy2,
+        unsure=unsure if unsure is not None else np.zeros((h, w), np.uint8),
+        seed=seed,
+        region=region,
+        sup=support,
+        still=still,
+        gate=gate,
     )
-    area = int(stats[0])
+    tests = K.Tests(
+        dark=polarity == "dark",
+        use_cls=use_cls,
+        use_ref=reference is not None,
+        shadow_ratio=float(shadow_ratio),
+        c2=float(chroma) ** 2,
+        min_change=float(min_change),
+        d_lo=float(differ[0]),
+        dc2=float(differ[1]) ** 2,
+        m_lo=float(differ[2]),
+    )
+    boxes = (box, K.Box(bx, by, bx + bw, by + bh), rbox)
+    hyst = (float(hysteresis[0]), int(hysteresis[1]))
+    st = K.tracked_mask(crop, tests, out, boxes, float(max_growth), bool(colour_allowed), hyst)
+    area = int(st.area)
     box_out = None
     cen = None
     if area:
-        x0, y0, x1, y1 = (int(v) for v in stats[1:5])
-        box_out = (x0, y0, x1 - x0, y1 - y0)
-        cen = np.array([stats[5] / area, stats[6] / area])
+        box_out = (int(st.box.x0), int(st.box.y0), int(st.box.x1 - st.box.x0), int(st.box.y1 - st.box.y0))
+        cen = np.array([st.sum_x / area, st.sum_y / area])
     return out, dict(
         area=area,
         box=box_out,
         centroid=cen,
-        contrast=float(stats[7]),
-        in_gate=int(stats[8]),
-        blob_shadow=int(stats[9]),
+        contrast=float(st.contrast),
+        in_gate=int(st.in_gate),
+        blob_shadow=int(st.blob_shadow),
     )
