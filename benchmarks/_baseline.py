@@ -11,12 +11,12 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import io
+import subprocess
 import sys
 import tarfile
 import tempfile
 from pathlib import Path
 from types import ModuleType
-import subprocess
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -25,7 +25,11 @@ def load_revision(rev: str, module: str) -> ModuleType:
     """``fishmocap.<module>`` of git revision ``rev`` (e.g. ``load_revision("HEAD~3",
     "capture.pipeline")``), imported as ``fishmocap_base.<module>``."""
     sha = subprocess.run(
-        ["git", "rev-parse", "--verify", f"{rev}^{{commit}}"], cwd=REPO, check=True, capture_output=True, text=True
+        ["git", "rev-parse", "--verify", f"{rev}^{{commit}}"],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout.strip()
     root = Path(tempfile.gettempdir()) / f"fishmocap-base-{sha}"
     pkg = root / "src" / "fishmocap"

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fishmocap.capture.background import BACKGROUND_METHODS
 from fishmocap.capture import pipeline
+from fishmocap.capture.background import BACKGROUND_METHODS
 from fishmocap.io.sources import open_source
 
 
@@ -177,7 +177,8 @@ def main() -> None:
             )
             if truth is not None:
                 line += f"  {r['center_err']:.2f} {r['head_err']:.2f} {r['tail_err']:.2f}"
-            print(line + f"   (decode {1e3 * dec / n:.2f} ms/frame; ratios of all pairs: {ratios})", flush=True)
+            line += f"   (decode {1e3 * dec / n:.2f} ms/frame; ratios of all pairs: {ratios})"
+            print(line, flush=True)
     print(f"host load at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     tmp.cleanup()
 

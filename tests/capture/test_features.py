@@ -18,13 +18,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import fishmocap.capture._kernels_features as kernels_mod
 import fishmocap.capture.features as features_mod
+from fishmocap.capture._kernels_features import _at_lengths, _hull, _project_kernel, _pw_sum, _resample_k
 from fishmocap.capture.efd import efd_smooth
 from fishmocap.capture.features import extract_features
 from fishmocap.errors import FeatureError
 from fishmocap.motion import POINT_NAMES, FishPose
 from fishmocap.synth.body import FinState, FishBody, FishShape, Midline, truth_pose
 from fishmocap.synth.swim import SwimParams, swim
+
+from . import _numpy_features
 
 L = 300.0  # body length (head to caudal peduncle), px
 
@@ -536,8 +540,6 @@ def test_axis_approaches_a_forked_tail_without_a_hook(bend):
 
 
 def test_kernels_sum_and_interp_as_numpy(rng):
-    from fishmocap.capture.features import _at_lengths, _pw_sum, _resample_k
-
     for n in [*range(1, 300), 611, 1937, 20001]:
         a = rng.normal(size=n) * 10 ** rng.uniform(-3, 3, n)
         assert _pw_sum(a, 0, n) == a.sum()  # bitwise: numpy's pairwise summation
@@ -555,7 +557,6 @@ def test_kernels_sum_and_interp_as_numpy(rng):
 def test_hull_kernel_matches_qhull_on_contours(rng):
     from scipy.spatial import ConvexHull
 
-    from fishmocap.capture.features import _hull
 
     contours = [
         make_fish(bend=b, angle=a, step=s).contour for b, a, s in ((0, 0, 1), (1.2, 0.7, 1.6), (-2, 3, 0.5))
@@ -584,27 +585,12 @@ def test_hull_kernel_matches_qhull_on_contours(rng):
 def test_same_pose_as_the_former_numpy_implementation(rng, monkeypatch):
     # The former implementation predates the body-end test (_body_end): parity of the
     # kernels is checked with it off; its own behaviour is tested below.
-    import fishmocap.capture.features as features_mod
-
     monkeypatch.setattr(features_mod, "_body_end", lambda c, s, total, e, bx, by, reach: e)
     # ... nor junctions bounded to the fin's base (_JUNCTION_REACH, tested on the trout
     # clip in test_features_real.py). The grey-image cues (image=, prev_head=) are not used.
     monkeypatch.setattr(features_mod, "_JUNCTION_REACH", 1e9)
-    # benchmarks/_features_before.py is the numpy implementation the kernels replaced.
-    import importlib
-    import sys
-    from pathlib import Path
-
-    from fishmocap.capture.features import _project_kernel
-
-    bench = Path(__file__).resolve().parents[2] / "benchmarks"
-    if not (bench / "_features_before.py").is_file():
-        pytest.skip("benchmarks/_features_before.py is absent")
-    sys.path.insert(0, str(bench))
-    try:
-        before = importlib.import_module("_features_before")
-    finally:
-        sys.path.remove(str(bench))
+    # The numpy implementation the kernels replaced (tests/capture/_numpy_features.py).
+    before = _numpy_features
     cases = []
     for i in range(24):
         f = make_fish(
@@ -666,7 +652,7 @@ def test_pectoral_fin_tip_on_a_sharp_c_bend_is_not_the_head():
 
 def _cap_thickness_numpy(c, s, total, e):
     # The former numpy implementation (reference for the numba kernel).
-    d = features_mod._CAP_REACH * total
+    d = kernels_mod._CAP_REACH * total
     w = np.linspace(s[e] - d, s[e] + d, 61) % total
     ss = np.append(s, total)
     x = np.interp(w, ss, np.append(c[:, 0], c[0, 0]))
@@ -676,7 +662,7 @@ def _cap_thickness_numpy(c, s, total, e):
 
 
 def _body_end_numpy(c, s, total, e, bx, by, reach):
-    f = features_mod
+    f = kernels_mod
     d0 = np.hypot(c[:, 0] - bx, c[:, 1] - by)
     arc = np.abs(s - s[e])
     arc = np.minimum(arc, total - arc)
@@ -715,9 +701,9 @@ def test_body_end_kernel_matches_the_numpy_reference():
         reach = features_mod._LOCAL_CENTRE * total
         for e in range(0, len(c), 7):
             np.testing.assert_allclose(
-                features_mod._cap_thickness(c, s, total, e), _cap_thickness_numpy(c, s, total, e), rtol=1e-9
+                kernels_mod._cap_thickness(c, s, total, e), _cap_thickness_numpy(c, s, total, e), rtol=1e-9
             )
-            assert features_mod._body_end(c, s, total, e, bx, by, reach) == _body_end_numpy(
+            assert kernels_mod._body_end(c, s, total, e, bx, by, reach) == _body_end_numpy(
                 c, s, total, e, bx, by, reach
             )
             checked += 1

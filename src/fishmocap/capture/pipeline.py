@@ -606,7 +606,7 @@ def _seed_and_stream(src: Any, n: int) -> tuple[list[np.ndarray], Iterator[Any] 
     """
     import collections
 
-    from ..io.sources import VideoFileSource, share_cores
+    from ..io.sources import VideoFileSource
 
     if not isinstance(src, VideoFileSource):
         return src.sample_frames(n), None
@@ -788,9 +788,8 @@ def capture_video(
 
         def record(fr: Any, res: CaptureResult) -> None:
             nonlocal n_frames, n_tracked
-            frames.append(
-                MotionFrame(index=int(fr.index), time=float(fr.time), pose=res.pose, confidence=res.confidence)
-            )
+            pose, conf = res.pose, res.confidence
+            frames.append(MotionFrame(index=int(fr.index), time=float(fr.time), pose=pose, confidence=conf))
             n_frames += 1
             n_tracked += res.pose is not None
             recent.append(res.pose is not None)

@@ -1,25 +1,6 @@
-"""Elliptic Fourier descriptors of a closed contour (paper §IV C, Eqs. 2–6).
-
-The contour is the closed polygon through its points (the last point joins the first);
-it is parametrised by arc length ``t`` in ``[0, T)``, ``T`` the perimeter (Kuhl &
-Giardina, paper ref. [4]). Then::
-
-    x(t) = a0 + sum_k a_k cos(2 k pi t / T) + b_k sin(2 k pi t / T)      # Eq. 2
-    y(t) = c0 + sum_k c_k cos(2 k pi t / T) + d_k sin(2 k pi t / T)
-
-The paper writes ``t = 2 pi l / T`` but then uses ``2 k pi t / T`` in every formula, which
-only makes sense with ``t = l`` (arc length); we follow Kuhl & Giardina's original.
-
-Two remarks worth knowing:
-
-* Eq. 3 as printed gives the mean of ``x(t) - x_1`` (Kuhl & Giardina's ``A0`` is relative
-  to the first point); we add the first point back, so ``a0, c0`` are the contour's
-  centroid of arc length.
-* Only a *circle* has a single harmonic under the arc-length parametrisation. An
-  eccentric ellipse's arc length is not uniform in its angle parameter, so its odd
-  harmonics 3, 5, … are not zero (the third is about 7 % of the first for a 2:1
-  ellipse, 2 % for 1.2:1); even harmonics vanish by symmetry.
-"""
+"""The numpy reference of ``capture/efd.py``'s kernels (tests only): the elliptic Fourier
+smoothing (paper Eqs. 2–6) as it was before its numba kernel; used by
+:mod:`._numpy_features`."""
 
 from __future__ import annotations
 
@@ -122,9 +103,7 @@ def efd_coefficients(contour: np.ndarray, *, harmonics: int = 5) -> EllipticFour
     cum = np.cumsum(d, axis=0) - d
     zeta = cum - ratio * t_start[:, None]
     # Eq. 3, then + first point (see module doc).
-    a0c0 = (ratio / 2.0 * (t_end**2 - t_start**2)[:, None] + zeta * dt[:, None]).sum(
-        axis=0
-    ) / T + c[0]
+    a0c0 = (ratio / 2.0 * (t_end**2 - t_start**2)[:, None] + zeta * dt[:, None]).sum(axis=0) / T + c[0]
     return EllipticFourier(
         a0=float(a0c0[0]),
         c0=float(a0c0[1]),

@@ -1,21 +1,10 @@
-"""Contour → :class:`~fishmocap.motion.FishPose`: the feature extraction of paper §IV A–D.
+"""The numpy reference of the feature extraction's numba kernels (tests only).
 
-The one feature extractor of the project: video frames (``capture.pipeline``) and target
-pictures / 3D snapshots (``target.build``) both call :func:`extract_features`.
-
-Steps (each cited next to its code):
-
-A. global motion: PCA of the region inside the contour → barycentre, major axis ``m_dir``;
-B. head and tail: farthest point from the barycentre, head in the opposite half, forked
-   caudal fin → tail = midpoint of the two tips; orientation from ``prev_m_dir`` or shape;
-C. medial axis: Eq. 1 on the elliptic-Fourier smoothed contour (Eqs. 2–6), centre moved
-   onto it, ``up_axis`` / ``low_axis`` sampled uniformly by arc length;
-D. fins: on each side, the contour point farthest from the medial axis; junctions by Fig. 4.
-
-Where the paper leaves a choice open, the choice made here is documented at its code:
-polygon area moments instead of pixel counts (A), the shape cue for head vs tail (B),
-arc-length matching in Eq. 1 (C), the fin search zone, the junction tie-break and the
-junction of a fin whose edge bows outward (D), and the caudal fork from the convex hull (B).
+``capture/features.py`` as it was before its per-point loops became the numba kernels of
+``capture/_kernels_features.py``, each kernel following its numpy expression here
+operation for operation; tests/capture/test_features.py compares the two on recorded and
+analytic contours (to 1e-9 px). Steps added to the extraction since (the body-end test,
+the junction reach, the grey-image cues) have their own references in the tests.
 """
 
 from __future__ import annotations
@@ -25,11 +14,12 @@ from typing import Any, NamedTuple
 import cv2
 import numba
 import numpy as np
-from _efd_before import efd_smooth
 from scipy.spatial import ConvexHull, QhullError  # type: ignore[import-untyped]
 
 from fishmocap.errors import FeatureError
 from fishmocap.motion import FishPose
+
+from ._numpy_efd import efd_smooth
 
 __all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
 
