@@ -1,7 +1,7 @@
 """The numpy reference of the feature extraction's numba kernels (tests only).
 
 ``capture/features.py`` as it was before its per-point loops became the numba kernels of
-``capture/_kernels_features.py``, each kernel following its numpy expression here
+``capture/_kernels_axis.py`` and ``_kernels_ends.py``, each kernel following its numpy expression here
 operation for operation; tests/capture/test_features.py compares the two on recorded and
 analytic contours (to 1e-9 px). Steps added to the extraction since (the body-end test,
 the junction reach, the grey-image cues) have their own references in the tests.

@@ -18,9 +18,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import fishmocap.capture._kernels_features as kernels_mod
+import fishmocap.capture._kernels_ends as kernels_mod
 import fishmocap.capture.features as features_mod
-from fishmocap.capture._kernels_features import _at_lengths, _hull, _project_kernel, _pw_sum, _resample_k
+from fishmocap.capture._kernels_axis import _at_lengths, _project_kernel, _pw_sum, _resample_k
+from fishmocap.capture._kernels_ends import _hull
 from fishmocap.capture.efd import efd_smooth
 from fishmocap.capture.features import extract_features
 from fishmocap.errors import FeatureError

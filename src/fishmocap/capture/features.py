@@ -28,25 +28,27 @@ import numpy as np
 
 from ..errors import FeatureError
 from ..motion import FishPose
-from ._kernels_features import (  # the compiled steps (numba)
-    _ANGLE_TOL_PX,
-    _JUNCTION_REACH,
+from ._kernels_axis import (  # §IV A, C (numba)
     _at_len,
     _at_lengths,
     _axis_kernel,
-    _body_end,
     _contour_arc,
     _cumlen_k,
+    _pca_kernel,
+    _project_kernel,
+    _resample_k,
+    _samples,
+)
+from ._kernels_ends import (  # §IV B, D (numba)
+    _ANGLE_TOL_PX,
+    _JUNCTION_REACH,
+    _body_end,
     _far_points,
     _fin_k,
     _fork_kernel,
     _hull_depth_k,
     _junction_k,
     _local_centre_k,
-    _pca_kernel,
-    _project_kernel,
-    _resample_k,
-    _samples,
     _shape_score_k,
     _walk_end,
 )
