@@ -198,24 +198,22 @@ def colour_classes_kernel(
 
 
 @njit(**_JIT)
-def dif_val(gv, rv, use_ref, use_rgb, r8, g8, b8, br8, bg8, bb8, d_lo, dc2, m_lo):
-    """:func:`~.segment.differs_from_background` at one pixel (scalars only)."""
-    if use_rgb:
+def dif_val(gv, rv, r8, g8, b8, br8, bg8, bb8, ts):
+    """:func:`~.segment.differs_from_background` at one pixel (scalars, and the
+    thresholds of ``ts``): in colour with ``ts.use_cls``, else in grey with
+    ``ts.use_ref``, else True."""
+    if ts.use_cls:
         r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
         br, bgn, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
         nb = br * br + bgn * bgn + bb * bb + np.float32(1.0)
         a = (r * br + g * bgn + b * bb) / nb
         dr, dg, db = r - a * br, g - a * bgn, b - a * bb
         cd = (dr * dr + dg * dg + db * db) / nb
-        return cd > dc2 or a < 1.0 - m_lo or a > 1.0 + m_lo
-    if use_ref:
+        return cd > ts.dc2 or a < 1.0 - ts.m_lo or a > 1.0 + ts.m_lo
+    if ts.use_ref:
         v = np.int32(gv) - np.int32(rv)
-        return (v if v >= 0 else -v) > d_lo
+        return (v if v >= 0 else -v) > ts.d_lo
     return True
-
-
-# The helpers below take the arrays themselves, not the named tuple holding them: an
-# array read out of a tuple is reference-counted at every read, in the inner loops.
 
 
 @njit(**_JIT, inline="always")
@@ -246,17 +244,13 @@ def _differs_at(g, ref, rgb, bgc, y, x, ts):
     return dif_val(
         g[y, x],
         ref[y, x] if use_ref else 0,
-        use_ref,
-        use_cls,
         rgb[y, x, 0] if use_cls else 0,
         rgb[y, x, 1] if use_cls else 0,
         rgb[y, x, 2] if use_cls else 0,
         bgc[y, x, 0] if use_cls else 0,
         bgc[y, x, 1] if use_cls else 0,
         bgc[y, x, 2] if use_cls else 0,
-        ts.d_lo,
-        ts.dc2,
-        ts.m_lo,
+        ts,
     )
 
 
