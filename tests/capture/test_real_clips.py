@@ -42,8 +42,10 @@ XFAIL = {
     ("stytra-free-swim-crop", "tail"): "tail 7.0 / 8.7 % BL, 9.3 % at frame 160",
     ("stytra-head-restrained-tail", "head"): "frame 0 not tracked (segmentation); head 3.8 / 6.1 % BL",
     ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked (segmentation); tail 3.6 / 7.0 % BL",
-    ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL; frame 182 untracked (in the splash)",
-    ("tracktor-faststart-overlay", "tail"): "tail 6.0 / 11.5 % BL; frame 182 untracked (in the splash)",
+    ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
+    ("tracktor-faststart-overlay", "tail"): (
+        "tail 6.1 / 29.7 % BL, 83.3 % at frame 182: the faint-tail trace runs on along the splash's rim"
+    ),
 }
 XFAIL_JUNCTIONS = (
     "trout rear junctions on the body behind the fin base at the test's scale 0.5: up to 0.44 BL from "
@@ -119,6 +121,20 @@ def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
             if d > 0.35:
                 far.append(f"frame {i} {name} {d:.2f} BL")
     assert not far, "junctions off the fore body: " + ", ".join(far[:6])
+
+
+def test_tracktor_fish_followed_through_the_splash(shared_data: Path) -> None:
+    # Where the fish touches the splash (frames ~145-200) the segmentation's largest
+    # region is the splash: the tracker keeps to the fish's last clean shape (on the grey
+    # levels where the colour classes join the fish to the splash) instead of losing it.
+    # Before (issue 12): 39 of the 61 frames 140-200 untracked, labelled frame 182 among them.
+    lab, motion = _captured(shared_data, "tracktor-faststart-overlay")
+    window = motion.frames[140:201]
+    tracked = sum(f.pose is not None for f in window)
+    assert tracked >= 0.75 * len(window), f"{tracked} of {len(window)} frames tracked in the splash"
+    err = label_errors(motion, lab)["head"]
+    for i in (156, 182):
+        assert err[i] < 0.1, f"frame {i}: head {err[i] * 100:.1f} % BL from the label"
 
 
 def _jumps(motion) -> float:

@@ -29,17 +29,14 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from ..errors import NoFishError
 from .segment import (
     COLOUR_OBJECT,
     COLOUR_SHADOW,
-    Component,
     Polarity,
     SegmentError,
     ShapeEvidence,
     colour_classes,
     differs_from_background,
-    estimate_polarity,
     find_components,
     fish_likeness,
     labels_touching,
@@ -48,6 +45,8 @@ from .segment import (
     segment_tracked,
     tracked_blob,
 )
+from .select import Selection
+from .select import disc as _disc
 
 __all__ = ["FishTracker", "TrackResult"]
 
@@ -60,11 +59,6 @@ HYSTERESIS_DROP = 6.0
 #: Searching, a frame whose foreground covers more than this fraction of it holds no
 #: fish that can be told apart (sensor noise, a strong flicker, a camera that moved).
 MAX_FOREGROUND = 0.2
-#: Foreground components (largest first) weighed as the fish when searching for it.
-ACQUIRE_CANDIDATES = 8
-#: Least ``support`` (:func:`~fishmocap.capture.segment.fish_likeness`) of an object taken as the fish
-#: without ``select`` (a fish scores 0.6–1; discs, rings, sprays and noise below 0.25).
-MIN_FISH_SCORE = 0.25
 #: A tracked region whose fish-likeness falls below this fraction of the fish's own (at
 #: acquisition) while it grows is the fish merged with something (a splash, a drain, a
 #: floor patch): it is cut back to the fish's last clean shape.
@@ -74,13 +68,6 @@ SHAPE_DROP = 0.5
 MAX_MERGED = 20
 #: Growth over the reference size above which the shape is checked (and scored).
 GROWTH = 1.15
-#: Re-acquisition: grey levels of mean-colour difference at which a candidate's likeness
-#: to the lost fish falls to 1/e, and the least combined score taken.
-LOOK_SCALE = 30.0
-MIN_REACQUIRE_SCORE = 0.05
-#: A tracked region whose mean colour is farther than this (grey levels, RMS over the
-#: channels) from the fish's is not the fish (:meth:`FishTracker._looks_like_the_fish`).
-LOOK_JUMP = 40.0
 HYSTERESIS_WINDOW = 7
 
 
@@ -124,26 +111,7 @@ def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
     return out
 
 
-def _look_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Distance between two mean colours (or grey levels), grey levels: the brightness
-    difference and twice the RMS difference of the colour offsets (each channel minus the
-    pixel's grey), so that a red fish and a grey splash of its brightness are far apart."""
-    if a.size == 1:
-        return float(abs(a[0] - b[0]))
-    ga, gb = float(a.mean()), float(b.mean())
-    chroma = float(np.linalg.norm((a - ga) - (b - gb))) / math.sqrt(a.size)
-    return math.hypot(ga - gb, 2.0 * chroma)
-
-
-def _disc(radius: int) -> np.ndarray:
-    # Small radii: a disc. Large ones (gates, freeze regions) are rough by nature, and a
-    # square kernel is much faster for OpenCV (separable) than a large ellipse.
-    r = max(int(radius), 1)
-    shape = cv2.MORPH_ELLIPSE if r <= 3 else cv2.MORPH_RECT
-    return cv2.getStructuringElement(shape, (2 * r + 1, 2 * r + 1))
-
-
-class FishTracker:
+class FishTracker(Selection):
     """Follow one fish through a sequence of foreground masks.
 
     Parameters
@@ -382,63 +350,6 @@ class FishTracker:
         self._mask = None
         return TrackResult(mask=None, freeze=None, components=n_comp, state=state)
 
-    def _acquire_from(
-        self, gray: np.ndarray, labels: np.ndarray, comp: Component
-    ) -> tuple[np.ndarray, float, Polarity] | None:
-        seed = (labels == comp.label).astype(np.uint8) * np.uint8(255)
-        pol = self._polarity or self._colour_polarity(seed) or self._scene_polarity(gray, seed)
-        m, contrast = self._segment(gray, seed, pol, seed)
-        if not self._accept(m, contrast):
-            return None
-        # A still fish is only partly in the foreground: grow once more from the result.
-        m2, c2 = self._segment(gray, m, pol, seed)
-        if self._accept(m2, c2) and np.count_nonzero(m2) <= 3 * np.count_nonzero(m):
-            m, contrast = m2, c2
-        return m, contrast, pol
-
-    def _colour_polarity(self, seed: np.ndarray) -> Polarity | None:
-        """With colour: "dark" where the seed's pixels that differ from the background
-        are mostly darker than it (brightness distortion < 1), "bright" where mostly
-        brighter. An orange fish over a grey floor is darker than the floor's light
-        patches and brighter than its dark ones; in colour it is one object, followed
-        on the colour path (dark), whatever the grey level under it."""
-        if self._acq_rgb is None:
-            return None
-        rgb, bg = self._acq_rgb
-        pts = cv2.findNonZero(seed)
-        if pts is None:
-            return None
-        x, y, w, h = cv2.boundingRect(pts)
-        m = seed[y : y + h, x : x + w] > 0
-        if self._differs is not None:
-            d = self._differs
-            m &= d(x, y, x + w, y + h) if callable(d) else d[y : y + h, x : x + w]
-        if not m.any():
-            return None
-        i = rgb[y : y + h, x : x + w][m][:, :3].astype(np.float32)
-        b = bg[y : y + h, x : x + w][m][:, :3].astype(np.float32)
-        a = (i * b).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)
-        d = i - a[:, None] * b
-        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0))
-        if float(np.median(chroma)) > 0.08:
-            return "dark"  # a coloured fish: the colour path decides, not its grey level
-        return "dark" if float(np.median(a)) <= 1.0 else "bright"
-
-    @staticmethod
-    def _scene_polarity(gray: np.ndarray, seed: np.ndarray) -> Polarity:
-        # The object is the Otsu class farther from the scene's typical grey level (the
-        # background dominates a frame); a partial motion blob may hold both classes.
-        region = cv2.dilate(seed, _disc(4)) > 0
-        vals = gray[region]
-        from .segment import otsu_threshold
-
-        t, _ = otsu_threshold(vals)
-        low, high = vals[vals <= t], vals[vals > t]
-        if low.size == 0 or high.size == 0:
-            return estimate_polarity(gray, seed)
-        scene = float(np.median(gray[::4, ::4]))
-        return "dark" if abs(float(low.mean()) - scene) >= abs(float(high.mean()) - scene) else "bright"
-
     # ---------------------------------------------------------------------- API
 
     def update(
@@ -556,138 +467,6 @@ class FishTracker:
             d |= self._unsure[y0:y1, x0:x1] > 0
         return d
 
-    def _acquire_selected(
-        self, gray: np.ndarray, labels: np.ndarray, comps: list[Component], index: int
-    ) -> TrackResult:
-        assert self.select is not None
-        h, w = gray.shape
-        x, y = float(self.select[0]), float(self.select[1])
-        if not (0 <= x < w and 0 <= y < h):
-            raise NoFishError(f"select point ({x:g}, {y:g}) is outside the {w}x{h} frame {index}")
-        xi, yi = int(x), int(y)
-        # The component under the point, or within 3 pixels of it.
-        win = labels[max(yi - 3, 0) : yi + 4, max(xi - 3, 0) : xi + 4]
-        by_label = {c.label: c for c in comps}
-        hit = [by_label[v] for v in np.unique(win) if v in by_label]
-        result = None
-        if hit:
-            result = self._acquire_from(gray, labels, max(hit, key=lambda c: c.area))
-        if result is None:
-            # A still fish may be missing from the foreground: segment around the point.
-            seed = np.zeros_like(gray)
-            cv2.circle(seed, (xi, yi), 3, 255, -1)
-            pol = self._polarity or estimate_polarity(gray, seed, ring=6)
-            m, contrast = self._segment(gray, seed, pol)
-            if self._accept(m, contrast) and m[yi, xi] > 0:
-                m2, c2 = self._segment(gray, m, pol)
-                if self._accept(m2, c2):
-                    m, contrast = m2, c2
-                result = (m, contrast, pol)
-        if result is None:
-            raise NoFishError(
-                f"select point ({x:g}, {y:g}) in frame {index} is not on a fish: "
-                "no moving or contrasted object there"
-            )
-        mask, contrast, pol = result
-        self._polarity = pol
-        ev = fish_likeness(mask)
-        self._shape_ref = ev
-        conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
-        self._contrast = float(contrast)
-        return self._commit(mask, "acquired", len(comps), confidence=conf)
-
-    def _reacquire(self, gray: np.ndarray, labels: np.ndarray, comps: list[Component]) -> TrackResult:
-        """Search the frame: the most fish-like moving object (first acquisition), or the
-        object most like the lost fish (shape, size, appearance) near its last place."""
-        if not comps:
-            return self._lose(0, "searching" if not self._ever else "lost")
-        if self._ever and self._centroid is not None:
-            lo, hi = 0.25 * self._area, 4.0 * self._area
-            cands = [c for c in comps if lo <= c.area <= hi] or comps[:1]
-            cands.sort(key=lambda c: float(np.hypot(*(c.centroid - self._centroid))))
-            cands = cands[:ACQUIRE_CANDIDATES]
-        else:
-            cands = comps[:ACQUIRE_CANDIDATES]  # largest first
-        best: tuple[float, np.ndarray, Polarity, ShapeEvidence, float] | None = None
-        for comp in cands:
-            got = self._acquire_from(gray, labels, comp)
-            if got is None:
-                continue
-            mask, contrast, pol = got
-            area = int(np.count_nonzero(mask))
-            if self._ever and not (0.2 * self._area <= area <= 5 * self._area):
-                continue
-            ev = fish_likeness(mask)
-            if ev.support < MIN_FISH_SCORE:
-                continue  # a disc, a ring of ripples, a spray, noise: not a fish
-            # First acquisition: the most fish-like, salient (larger, contrasted) object.
-            score = (
-                ev.score
-                * (1.0 + 0.25 * math.log(max(area, 1) / self.min_area))
-                * min(1.0, contrast / (3.0 * self.min_contrast))
-            )
-            if self._ever and self._centroid is not None:
-                score = ev.support
-                # Like the lost fish: size, appearance (mean colour), near its last place.
-                size = math.sqrt(max(self._ref_area, 1.0))
-                ys, xs = np.nonzero(mask)
-                cen = np.array([xs.mean(), ys.mean()])
-                dist = float(np.hypot(*(cen - self._centroid)))
-                score *= math.exp(-abs(math.log(area / max(self._ref_area, 1.0))))
-                score *= 1.0 / (1.0 + dist / (6.0 * size))
-                look = self._look_of(mask, ys, xs)
-                if look is not None and self._look is not None:
-                    d = _look_distance(look, self._look)
-                    if d > self._look_limit(look):
-                        continue  # another colour: a splash, a bubble, the drain
-                    score *= math.exp(-((d / LOOK_SCALE) ** 2))
-            if best is None or score > best[0]:
-                best = (score, mask, pol, ev, contrast)
-        if best is None or (self._ever and best[0] < MIN_REACQUIRE_SCORE):
-            return self._lose(len(comps), "searching" if not self._ever else "lost")
-        _, mask, pol, ev, contrast = best
-        self._polarity = pol
-        if self._shape_ref is None:
-            self._shape_ref = ev
-        conf = min(1.0, contrast / (3.0 * self.min_contrast)) * ev.support
-        self._contrast = float(contrast)
-        return self._commit(mask, "acquired", len(comps), confidence=conf)
-
-    def _looks_like_the_fish(self, mask_crop: np.ndarray, roi: tuple[int, int, int, int]) -> bool:
-        """Appearance continuity: the region's mean colour within :data:`LOOK_JUMP` grey
-        levels of the fish's (a splash, a bubble or the drain the fish passes is another
-        colour: the fish has left the gate, search again rather than follow them)."""
-        if self._look is None or self._img is None:
-            return True
-        look = self._look_in(mask_crop, roi[0], roi[1])
-        if look is None:
-            return True
-        return _look_distance(look, self._look) <= self._look_limit(look)
-
-    def _look_limit(self, look: np.ndarray) -> float:
-        if look.size == 1:
-            # Grey: a mean grey level moves with how much of a faint tail is segmented;
-            # allow for a fraction of the fish's contrast.
-            return max(LOOK_JUMP, 0.6 * self._contrast)
-        return LOOK_JUMP
-
-    def _look_in(self, mask_crop: np.ndarray, x0: int, y0: int) -> np.ndarray | None:
-        """The mean colour (or grey level) of this frame under ``mask_crop``, a crop whose
-        top-left pixel is (x0, y0); None for an empty mask."""
-        img = self._img
-        if img is None or cv2.countNonZero(mask_crop) == 0:
-            return None
-        h, w = mask_crop.shape
-        n = img.shape[2] if img.ndim == 3 else 1
-        return np.array(cv2.mean(img[y0 : y0 + h, x0 : x0 + w], mask=mask_crop)[:n])
-
-    def _look_of(self, mask: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray | None:
-        """The fish's mean colour (or grey level) over ``mask``'s pixels ``ys, xs``."""
-        img = self._img
-        if img is None or ys.size == 0:
-            return None
-        return img[ys, xs].reshape(ys.size, -1).mean(axis=0)
-
     def search_region(self, shape: tuple[int, int]) -> tuple[int, int, int, int] | None:
         """(x0, y0, x1, y1) of the crop the next :meth:`update` looks at, or None when it
         searches the whole frame (so the caller may prepare only that crop)."""
@@ -736,6 +515,8 @@ class FishTracker:
         merged = bool(blob_size > limit or np.count_nonzero(mask) > limit)
         ev = None
         n_mask = int(np.count_nonzero(mask))
+        # Mostly outside the gate: the fish touched something bigger (as _follow_fused).
+        merged = merged or int(np.count_nonzero(cv2.bitwise_and(mask, gate))) < 0.5 * n_mask
         if not merged and n_mask > GROWTH * self._ref_area:
             ev = self._evidence(mask, roi, gray_full.shape)
             merged = self._grew_unlike_a_fish(n_mask, ev)
@@ -818,6 +599,9 @@ class FishTracker:
         )
         limit = self._limit()
         merged = bool(blob_px - st["blob_shadow"] > limit or st["area"] > limit)
+        # The largest region mostly outside the gate: the fish touched something bigger (a
+        # splash) and the segmentation took that; cut back to the fish's shape as merged.
+        merged = merged or st["in_gate"] < 0.5 * st["area"]
         ev = None
         if not merged and st["area"] > GROWTH * self._ref_area:
             # Shape evidence only where a leak would show (it costs a distance transform).
@@ -841,16 +625,23 @@ class FishTracker:
                 colour_allowed=False,
                 **colour,
             )
+            if "rgb" in colour and not self._is_the_fish(mask, st, roi):
+                # The colour classes joined the fish to an object-coloured splash bigger
+                # than it (the largest region is chosen before the cut to the fish's
+                # shape): within that shape, the grey levels and the background model.
+                grey_only = {k: v for k, v in colour.items() if k in ("reference", "unsure")}
+                mask, st = segment_tracked(
+                    gray,
+                    cv2.bitwise_or(blob, clean),
+                    blob,
+                    clean,
+                    gate,
+                    polarity=self._polarity,
+                    colour_allowed=False,
+                    **grey_only,
+                )
         area = st["area"]
-        ok = (
-            area > 0
-            and st["contrast"] >= self.min_contrast
-            and area >= self.min_area
-            and area >= 0.35 * self._ref_area
-            and st["in_gate"] >= 0.5 * area
-            and self._looks_like_the_fish(mask, roi)
-        )
-        if not ok:
+        if not self._is_the_fish(mask, st, roi):
             self._velocity = np.zeros(2)
             return self._lose(n_comp)
         if merged and self._merged_for >= MAX_MERGED:
@@ -869,6 +660,20 @@ class FishTracker:
             centroid=st["centroid"] + np.array([x0, y0]),
             area=area,
             confidence=conf,
+        )
+
+    def _is_the_fish(self, mask: np.ndarray, st: dict, roi: tuple[int, int, int, int]) -> bool:
+        """Whether a tracked frame's segmentation (``segment_tracked``'s mask and stats,
+        on the crop ``roi``) can be the fish: contrasted, of its size (at least 35 % of
+        the reference), mostly in the gate, and of its colour."""
+        area = st["area"]
+        return bool(
+            area > 0
+            and st["contrast"] >= self.min_contrast
+            and area >= self.min_area
+            and area >= 0.35 * self._ref_area
+            and st["in_gate"] >= 0.5 * area
+            and self._looks_like_the_fish(mask, roi)
         )
 
     def _segment_near(
