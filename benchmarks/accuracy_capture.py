@@ -6,7 +6,7 @@ options (what a user gets; the "crossing" cell selects the first fish at frame 0
 user would with ``--select``) and scored against the generator's truth in body lengths
 (BL) after a one-second warm-up. The truth is the generator's geometry: the head is the
 snout, the tail the caudal fork's midpoint, ``m_dir`` the spine's heading (centre →
-snout), not the silhouette's PCA (which is what the capture computes).
+snout), as the capture's (its centre to its head), not the silhouette's PCA.
 
 Seeds: by default one seed per run, drawn from the operating system's entropy and
 printed, so the figures are never those of seeds a tuning commit looked at; pass

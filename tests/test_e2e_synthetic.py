@@ -29,20 +29,8 @@ def score(tmp_path_factory: pytest.TempPathFactory) -> CaptureScore:
 
 
 def _target(name: str, op: str, limit: float):
-    if name == "m_dir_median_deg":
-        # The truth's m_dir is the spine's heading (centre -> snout) since issue 12, no
-        # longer the silhouette's PCA (the capture's own computation).
-        return pytest.param(
-            name,
-            op,
-            limit,
-            id=name,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="issue 12: the capture's m_dir is the mask's PCA axis, "
-                "33.9 deg from the spine's heading in the median on this clip",
-            ),
-        )
+    # m_dir: the capture's heading (centre -> head) against the truth's spine heading
+    # (centre -> snout), both since issue 12 (the capture's was the mask's PCA, 33.9 deg off).
     return pytest.param(name, op, limit, id=name)
 
 

@@ -76,7 +76,8 @@ class FishPose:
     center : (2,) float
         Fish centre: the PCA barycentre moved onto the medial axis (§IV A, C).
     m_dir : (2,) float
-        Unit vector of the major direction, pointing toward the head (§IV A).
+        The heading: the unit vector from ``center`` to ``head`` (§IV A; files written
+        before issue 12 hold the silhouette's PCA major axis, signed toward the head).
     head, tail : (2,) float
         Head tip and tail tip (midpoint of the two caudal tips when forked, §IV B).
     l_fin, r_fin : (2,) float

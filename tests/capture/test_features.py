@@ -202,9 +202,11 @@ def test_bent_fish_every_feature(bend):
     samples = np.vstack([pose.up_axis, pose.low_axis, [pose.center]])
     assert _dist_to_polyline(samples, fish.midline).max() < 0.02 * L
     assert pose.m_dir @ (pose.head - pose.tail) > 0
-    # m_dir is the PCA major axis of the pixels inside (up to sign), §IV A
-    bary, major = _pixel_pca(fish.contour)
-    assert abs(pose.m_dir @ major) > np.cos(np.radians(1.0))
+    # m_dir is the heading, the unit vector from the centre to the head (issue 12; §IV A's
+    # PCA gives the barycentre, below)
+    to_head = (pose.head - pose.center) / np.hypot(*(pose.head - pose.center))
+    np.testing.assert_allclose(pose.m_dir, to_head, atol=1e-9)
+    bary, _ = _pixel_pca(fish.contour)
     # the centre is the barycentre moved onto the axis: the closest point to it
     d_axis = _dist_to_polyline(bary[None], pose.medial_axis)[0]
     assert abs(np.hypot(*(pose.center - bary)) - d_axis) < 1e-6 + 1.0
@@ -646,8 +648,11 @@ def test_same_pose_as_the_former_numpy_implementation(rng, monkeypatch):
                 extract_features(c, **kw)
             continue
         got = extract_features(c, **kw)
+        # m_dir is the heading from the centre to the head since issue 12 (the former: PCA)
+        heading = (want.head - want.center) / np.hypot(*(want.head - want.center))
         for n in names:
-            np.testing.assert_allclose(getattr(got, n), getattr(want, n), rtol=0, atol=1e-9, err_msg=n)
+            ref = heading if n == "m_dir" else getattr(want, n)
+            np.testing.assert_allclose(getattr(got, n), ref, rtol=0, atol=1e-9, err_msg=n)
 
 
 def test_pectoral_fin_tip_on_a_sharp_c_bend_is_not_the_head():

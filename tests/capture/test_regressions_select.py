@@ -39,20 +39,20 @@ def _scene() -> tuple[np.ndarray, dict[str, np.ndarray]]:
 
 def test_a_fish_on_the_floor_keeps_its_contrast() -> None:
     g, m = _scene()
-    assert on_the_floor(g, m["fish"], "dark", contrast=130.0) == pytest.approx(1.0)
+    assert on_the_floor(g, m["fish"], contrast=130.0) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize(("what", "polarity", "contrast"), [("glint", "bright", 195.0), ("slab", "bright", 150.0)])
-def test_objects_that_stand_out_only_from_a_drain_do_not(what: str, polarity, contrast: float) -> None:
+@pytest.mark.parametrize(("what", "contrast"), [("glint", 195.0), ("slab", 150.0)])
+def test_objects_that_stand_out_only_from_a_drain_do_not(what: str, contrast: float) -> None:
     # Their Otsu contrast is against the drain (40); against the floor (190) they have
     # little (the glint, 45 of 195) or none (the slab is floor).
     g, m = _scene()
-    assert on_the_floor(g, m[what], polarity, contrast=contrast) < 0.25
+    assert on_the_floor(g, m[what], contrast=contrast) < 0.25
 
 
 def test_an_empty_mask_scores_nothing() -> None:
     g, _ = _scene()
-    assert on_the_floor(g, np.zeros_like(g), "dark", contrast=50.0) == 0.0
+    assert on_the_floor(g, np.zeros_like(g), contrast=50.0) == 0.0
 
 
 @pytest.mark.slow

@@ -5,7 +5,8 @@ pictures / 3D snapshots (``target.build``) both call :func:`extract_features`.
 
 Steps (each cited next to its code):
 
-A. global motion: PCA of the region inside the contour → barycentre, major axis ``m_dir``;
+A. global motion: PCA of the region inside the contour → barycentre (the centre is its
+   projection on the medial axis); ``m_dir``, the heading, from the centre to the head;
 B. head and tail: farthest point from the barycentre, head in the opposite half, forked
    caudal fin → tail = midpoint of the two tips; orientation from ``prev_m_dir`` or shape;
 C. medial axis: Eq. 1 on the elliptic-Fourier smoothed contour (Eqs. 2–6), centre moved
@@ -1472,8 +1473,9 @@ def extract_features(
     else:
         tail = c[t].copy()
 
-    # §IV A: m_dir is the major eigenvector, signed toward the head (by prev_m_dir when the
-    # heading cannot say, e.g. a U-bend whose major axis is across the head-tail chord).
+    # §IV A's major eigenvector, signed toward the head (by prev_m_dir when the heading
+    # cannot say, e.g. a U-bend whose major axis is across the head-tail chord): m_dir's
+    # fallback only (below).
     vh = float(v @ heading)
     if abs(vh) < 0.2 and prev is not None:
         m_dir = v if v @ prev >= 0.0 else -v
@@ -1511,6 +1513,12 @@ def extract_features(
     if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")
     centre, up, low = _samples(poly, cum, s_c, u_num, l_num)
+    # m_dir, the heading: the unit vector from the centre (on the medial axis) to the head
+    # (docs/motion-format.md). §IV A's PCA gives the centre; its major axis is the body's
+    # mean direction, which a swimming wave or a C-bend turns away from the head by 10-30°.
+    to_head = head - centre
+    if np.hypot(*to_head) > 1e-6 * length:
+        m_dir = to_head / np.hypot(*to_head)
 
     # §IV D: the two sides from head to tail; farthest from the axis = pectoral fin tip.
     nf, nb = (t - h) % k + 1, (h - t) % k + 1

@@ -53,6 +53,10 @@ MIN_REACQUIRE_SCORE = 0.05
 #: A tracked region whose mean colour is farther than this (grey levels, RMS over the
 #: channels) from the fish's is not the fish (:meth:`Selection._looks_like_the_fish`).
 LOOK_JUMP = 40.0
+#: :func:`on_the_floor`: the percentile of an object's difference from the floor's grey
+#: level that stands for its contrast with the floor (a larva's bright head, not its
+#: faint tail).
+FLOOR_PERCENTILE = 90
 
 
 def disc(radius: int) -> np.ndarray:
@@ -75,19 +79,21 @@ def look_distance(a: np.ndarray, b: np.ndarray) -> float:
     return math.hypot(ga - gb, 2.0 * chroma)
 
 
-def on_the_floor(gray: np.ndarray, mask: np.ndarray, polarity: Polarity, contrast: float) -> float:
-    """In [0, 1]: how much of the object's segmentation ``contrast`` (grey levels, Otsu's
-    classes) holds against the scene's typical grey level (the frame's median, mostly
-    floor), toward its polarity. A fish on the floor stands out from the floor as from its
-    own surroundings: 1. A patch of floor segmented against a dark drain beside it, a glint
-    in the drain: about as grey as the floor, 0."""
+def on_the_floor(gray: np.ndarray, mask: np.ndarray, contrast: float) -> float:
+    """In [0, 1]: how much of the object's segmentation ``contrast`` (grey levels between
+    Otsu's classes) holds against the scene's typical grey level (the frame's median,
+    mostly floor): the 90th percentile of the object's pixels' difference from it, over
+    ``contrast``. A fish on the floor stands out from the floor as from its own
+    surroundings: 1 (a larva, faint but for its head, by its head). A slab of floor
+    segmented against a dark drain beside it, a glint in the drain: about as grey as the
+    floor, near 0. Either polarity (a colour fish's tracked polarity says nothing of its
+    grey level)."""
     if cv2.countNonZero(mask) == 0 or contrast <= 0.0:
         return 0.0
     x, y, w, h = cv2.boundingRect(cv2.findNonZero(mask))
-    obj = float(np.median(gray[y : y + h, x : x + w][mask[y : y + h, x : x + w] > 0]))
-    sign = 1.0 if polarity == "dark" else -1.0
-    scene = sign * (float(np.median(gray[::4, ::4])) - obj)
-    return float(np.clip(scene / contrast, 0.0, 1.0))
+    vals = gray[y : y + h, x : x + w][mask[y : y + h, x : x + w] > 0].astype(np.float64)
+    scene = float(np.median(gray[::4, ::4]))
+    return float(np.clip(np.percentile(np.abs(vals - scene), FLOOR_PERCENTILE) / contrast, 0.0, 1.0))
 
 
 class Selection:
@@ -235,7 +241,7 @@ class Selection:
             ev = fish_likeness(mask)
             if ev.support < MIN_FISH_SCORE:
                 continue  # a disc, a ring of ripples, a spray, noise: not a fish
-            floor = on_the_floor(gray, mask, pol, contrast)
+            floor = on_the_floor(gray, mask, contrast)
             # First acquisition: the most fish-like, salient (larger, contrasted) object.
             score = (
                 ev.score

@@ -453,8 +453,8 @@ def truth_pose(body: FishBody, *, u_num: int = 3, l_num: int = 15) -> FishPose:
       is the midline's end;
     * ``center``: the silhouette barycentre projected onto the midline;
     * ``m_dir``: the heading, taken from the spine: the unit vector from ``center`` to
-      the snout (not the silhouette's PCA, which is what the capture computes, so the
-      score of ``m_dir`` measures the heading rather than the mask);
+      the snout (the capture's definition, from its own centre and head; not the
+      silhouette's PCA, so the score of ``m_dir`` measures the heading, not the mask);
     * ``up_axis`` / ``low_axis``: midline points from the centre toward the head / tail at
       arc-length fractions ``i/(u_num+1)`` / ``i/(l_num+1)`` of those segments;
     * fins, junctions: the pectoral fins' tips and front (``t``) / back (``b``)
