@@ -47,16 +47,12 @@ def cstart(shared_data: Path):
     return _capture(shared_data / "video" / "larva-cstart", CaptureParams())
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 12, open: with the background-difference segmentation (capture-seg) the "
-    "curling larva's silhouette loses part of its body (frame 43: 263 px^2 against 562 "
-    "before), the head lands on the tail loop in frame 45 (35 px from the eyes) and frame "
-    "47 is untracked; each half alone passes",
-)
 def test_larva_cstart_head_stays_on_the_head_through_the_c_bend(cstart) -> None:
     # Frames 45-54: the larva curled into a C (head-to-tail well under 0.6 BL); the
-    # capture had the head on the curled tail.
+    # capture had the head on the curled tail. Then (issue 12), with the silhouette cut by
+    # the segmentation: frame 45's end contrasts of 8 and 0 grey levels put the head on the
+    # tail loop (features._IMAGE_MIN), and frame 47's far points, both on the loop, gave
+    # way to the one thick tip (untracked: "head and tail cannot be told apart").
     poses, grays = cstart
     bl = 105.0  # snout to tail tip in frame 0, read off the frame (px)
     for i in range(40, 60):

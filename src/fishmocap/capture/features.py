@@ -75,6 +75,10 @@ _SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
 _SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
 _IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
+# ... when the more contrasted end stands out by at least this many grey levels (a larva's
+# head by 60-130): ends within the noise of the background say nothing, whatever their
+# ratio (a curled larva cut by the segmentation: 8 against 0, the head put on the tail).
+_IMAGE_MIN = 15.0
 _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
@@ -1372,10 +1376,20 @@ def extract_features(
     # fork test below takes the tail between them); the head-tail chord stands in for L.
     chord = float(np.hypot(*(c[ia] - c[ib])))
     if body_end:
-        ia, ib = (
+        ea, eb = (
             e if _fork_kernel(c, s, total, e, chord, bx, by)[4] else _body_end(c, s, total, e, bx, by, reach)
             for e in (ia, ib)
         )
+        if ea == eb != ia and eb != ib:
+            # Curled into a C, both far points can lie on the tail's loop, and both give way
+            # to the one thick tip (the head): it takes the place of the nearer one (along
+            # the contour), the farther one stays the other end.
+            def arc(i: int) -> float:
+                d = abs(float(s[i] - s[ea]))
+                return min(d, total - d)
+
+            ea, eb = (ea, ib) if arc(ia) <= arc(ib) else (ia, eb)
+        ia, ib = ea, eb
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
     if ph is not None:
@@ -1427,7 +1441,7 @@ def extract_features(
             pts_a, pts_b = _end_points(poly, cum, width, frac)
             ca, cb = end_contrast(crop, pts_a), end_contrast(crop, pts_b)
             top = max(ca, cb)
-            img_score = (ca - cb) / top if top > 0.0 else 0.0
+            img_score = (ca - cb) / top if top >= _IMAGE_MIN else 0.0
     near = 0  # +1: end a is clearly nearer the previous head, -1: end b
     if ph is not None:
         da, db = float(np.hypot(*(c[ia] - ph))), float(np.hypot(*(c[ib] - ph)))
