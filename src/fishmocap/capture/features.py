@@ -78,7 +78,7 @@ _IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tai
 # ... when the more contrasted end stands out by at least this many grey levels (a larva's
 # head by 60-130): ends within the noise of the background say nothing, whatever their
 # ratio (a curled larva cut by the segmentation: 8 against 0, the head put on the tail).
-_IMAGE_MIN = 15.0
+_IMAGE_MIN = 10.0
 _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
