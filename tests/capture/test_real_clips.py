@@ -28,7 +28,7 @@ LABELS = Path(__file__).parent / "data" / "labels"
 CLIPS = sorted(p.stem for p in LABELS.glob("*.json"))
 P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
 
-# Measured after session 5's capture work (benchmarks/real_clips.py): median / p95 / worst % BL.
+# Measured after the accuracy round of 2026-12-18 (benchmarks/real_clips.py): median / p95 / worst % BL.
 XFAIL = {
     ("larva-3fish-1024", "head"): "head 8.9 / 20.6 % BL, 24.3 % at frame 65 (on a corner, C-bend)",
     ("larva-3fish-1024", "tail"): "tail 19.1 / 28.7 % BL, 37.2 % at frame 55: the faint tail is cut",
@@ -40,8 +40,14 @@ XFAIL = {
     ("stytra-arena", "tail"): "tail 6.5 / 11.7 % BL, 14.2 % at frame 30",
     ("stytra-free-swim-crop", "head"): "head 4.5 / 8.8 % BL, 9.2 % at frame 340",
     ("stytra-free-swim-crop", "tail"): "tail 7.0 / 8.7 % BL, 9.3 % at frame 160",
-    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked (segmentation); head 3.8 / 6.1 % BL",
-    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked (segmentation); tail 3.6 / 7.0 % BL",
+    ("stytra-head-restrained-tail", "head"): (
+        "frames 0-18 not tracked (the larva is still until frame 19: in the background model); "
+        "head 3.8 / 6.1 % BL"
+    ),
+    ("stytra-head-restrained-tail", "tail"): (
+        "frames 0-18 not tracked (the larva is still until frame 19: in the background model); "
+        "tail 3.6 / 7.0 % BL"
+    ),
     ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
     ("tracktor-faststart-overlay", "tail"): (
         "tail 6.1 / 29.7 % BL, 83.3 % at frame 182: the faint-tail trace runs on along the splash's rim"
