@@ -28,7 +28,7 @@ LABELS = Path(__file__).parent / "data" / "labels"
 CLIPS = sorted(p.stem for p in LABELS.glob("*.json"))
 P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
 
-# Measured after session 5's capture work (benchmarks/real_clips.py): median / p95 / worst % BL.
+# Measured after the accuracy round of 2026-12-18 (benchmarks/real_clips.py): median / p95 / worst % BL.
 XFAIL = {
     ("larva-3fish-1024", "head"): "head 8.9 / 20.6 % BL, 24.3 % at frame 65 (on a corner, C-bend)",
     ("larva-3fish-1024", "tail"): "tail 19.1 / 28.7 % BL, 37.2 % at frame 55: the faint tail is cut",
@@ -40,10 +40,18 @@ XFAIL = {
     ("stytra-arena", "tail"): "tail 6.5 / 11.7 % BL, 14.2 % at frame 30",
     ("stytra-free-swim-crop", "head"): "head 4.5 / 8.8 % BL, 9.2 % at frame 340",
     ("stytra-free-swim-crop", "tail"): "tail 7.0 / 8.7 % BL, 9.3 % at frame 160",
-    ("stytra-head-restrained-tail", "head"): "frame 0 not tracked (segmentation); head 3.8 / 6.1 % BL",
-    ("stytra-head-restrained-tail", "tail"): "frame 0 not tracked (segmentation); tail 3.6 / 7.0 % BL",
-    ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL; frame 182 untracked (in the splash)",
-    ("tracktor-faststart-overlay", "tail"): "tail 6.0 / 11.5 % BL; frame 182 untracked (in the splash)",
+    ("stytra-head-restrained-tail", "head"): (
+        "frames 0-18 not tracked (the larva is still until frame 19: in the background model); "
+        "head 3.8 / 6.1 % BL"
+    ),
+    ("stytra-head-restrained-tail", "tail"): (
+        "frames 0-18 not tracked (the larva is still until frame 19: in the background model); "
+        "tail 3.6 / 7.0 % BL"
+    ),
+    ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
+    ("tracktor-faststart-overlay", "tail"): (
+        "tail 6.1 / 29.7 % BL, 83.3 % at frame 182: the faint-tail trace runs on along the splash's rim"
+    ),
 }
 XFAIL_JUNCTIONS = (
     "trout rear junctions on the body behind the fin base at the test's scale 0.5: up to 0.44 BL from "
@@ -119,6 +127,20 @@ def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
             if d > 0.35:
                 far.append(f"frame {i} {name} {d:.2f} BL")
     assert not far, "junctions off the fore body: " + ", ".join(far[:6])
+
+
+def test_tracktor_fish_followed_through_the_splash(shared_data: Path) -> None:
+    # Where the fish touches the splash (frames ~145-200) the segmentation's largest
+    # region is the splash: the tracker keeps to the fish's last clean shape (on the grey
+    # levels where the colour classes join the fish to the splash) instead of losing it.
+    # Before (issue 12): 39 of the 61 frames 140-200 untracked, labelled frame 182 among them.
+    lab, motion = _captured(shared_data, "tracktor-faststart-overlay")
+    window = motion.frames[140:201]
+    tracked = sum(f.pose is not None for f in window)
+    assert tracked >= 0.75 * len(window), f"{tracked} of {len(window)} frames tracked in the splash"
+    err = label_errors(motion, lab)["head"]
+    for i in (156, 182):
+        assert err[i] < 0.1, f"frame {i}: head {err[i] * 100:.1f} % BL from the label"
 
 
 def _jumps(motion) -> float:

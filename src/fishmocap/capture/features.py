@@ -5,7 +5,8 @@ pictures / 3D snapshots (``target.build``) both call :func:`extract_features`.
 
 Steps (each cited next to its code):
 
-A. global motion: PCA of the region inside the contour → barycentre, major axis ``m_dir``;
+A. global motion: PCA of the region inside the contour → barycentre (the centre is its
+   projection on the medial axis); ``m_dir``, the heading, from the centre to the head;
 B. head and tail: farthest point from the barycentre, head in the opposite half, forked
    caudal fin → tail = midpoint of the two tips; orientation from ``prev_m_dir`` or shape;
 C. medial axis: Eq. 1 on the elliptic-Fourier smoothed contour (Eqs. 2–6), centre moved
@@ -82,6 +83,10 @@ _SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
 _SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
 _IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
+# ... when the more contrasted end stands out by at least this many grey levels (a larva's
+# head by 60-130): ends within the noise of the background say nothing, whatever their
+# ratio (a curled larva cut by the segmentation: 8 against 0, the head put on the tail).
+_IMAGE_MIN = 10.0
 _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
@@ -349,12 +354,22 @@ def extract_features(
     # fork test below takes the tail between them); the head-tail chord stands in for L.
     chord = float(np.hypot(*(c[ia] - c[ib])))
     if body_end:
-        ia, ib = (
+        ea, eb = (
             e
             if _fork_kernel(c, s, total, e, chord, bx, by).axial
             else _body_end(c, s, total, e, bx, by, reach)
             for e in (ia, ib)
         )
+        if ea == eb != ia and eb != ib:
+            # Curled into a C, both far points can lie on the tail's loop, and both give way
+            # to the one thick tip (the head): it takes the place of the nearer one (along
+            # the contour), the farther one stays the other end.
+            def arc(i: int) -> float:
+                d = abs(float(s[i] - s[ea]))
+                return min(d, total - d)
+
+            ea, eb = (ea, ib) if arc(ia) <= arc(ib) else (ia, eb)
+        ia, ib = ea, eb
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
     if ph is not None:
@@ -406,7 +421,7 @@ def extract_features(
             pts_a, pts_b = _end_points(poly, cum, width, frac)
             ca, cb = end_contrast(crop, pts_a), end_contrast(crop, pts_b)
             top = max(ca, cb)
-            img_score = (ca - cb) / top if top > 0.0 else 0.0
+            img_score = (ca - cb) / top if top >= _IMAGE_MIN else 0.0
     near = 0  # +1: end a is clearly nearer the previous head, -1: end b
     if ph is not None:
         da, db = float(np.hypot(*(c[ia] - ph))), float(np.hypot(*(c[ib] - ph)))
@@ -452,8 +467,9 @@ def extract_features(
     else:
         tail = c[t].copy()
 
-    # §IV A: m_dir is the major eigenvector, signed toward the head (by prev_m_dir when the
-    # heading cannot say, e.g. a U-bend whose major axis is across the head-tail chord).
+    # §IV A's major eigenvector, signed toward the head (by prev_m_dir when the heading
+    # cannot say, e.g. a U-bend whose major axis is across the head-tail chord): m_dir's
+    # fallback only (below).
     vh = float(v @ heading)
     if abs(vh) < 0.2 and prev is not None:
         m_dir = v if v @ prev >= 0.0 else -v
@@ -491,6 +507,12 @@ def extract_features(
     if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")
     centre, up, low = _samples(poly, cum, s_c, u_num, l_num)
+    # m_dir, the heading: the unit vector from the centre (on the medial axis) to the head
+    # (docs/motion-format.md). §IV A's PCA gives the centre; its major axis is the body's
+    # mean direction, which a swimming wave or a C-bend turns away from the head by 10-30°.
+    to_head = head - centre
+    if np.hypot(*to_head) > 1e-6 * length:
+        m_dir = to_head / np.hypot(*to_head)
 
     # §IV D: the two sides from head to tail; farthest from the axis = pectoral fin tip.
     nf, nb = (t - h) % k + 1, (h - t) % k + 1
