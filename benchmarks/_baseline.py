@@ -16,7 +16,7 @@ import sys
 import tarfile
 import tempfile
 from pathlib import Path
-from types import ModuleType
+from types import ModuleType, SimpleNamespace
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -52,3 +52,14 @@ def load_revision(rev: str, module: str) -> ModuleType:
         sys.modules["fishmocap_base"] = mod
         spec.loader.exec_module(mod)  # type: ignore[union-attr]
     return importlib.import_module(f"fishmocap_base.{module}")
+
+
+def load_capture(rev: str) -> SimpleNamespace:
+    """``CaptureParams`` and ``capture_video`` of git revision ``rev``, wherever that
+    revision kept them (``capture_video`` moved from capture.pipeline to io.videocapture)."""
+    params = load_revision(rev, "capture.pipeline")
+    try:
+        video = load_revision(rev, "io.videocapture")
+    except ModuleNotFoundError:
+        video = params
+    return SimpleNamespace(CaptureParams=params.CaptureParams, capture_video=video.capture_video)

@@ -168,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", type=Path, default=None, help="keep the videos in this folder")
     args = ap.parse_args(argv)
 
-    from fishmocap.capture.pipeline import CaptureParams, capture_video
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.videocapture import capture_video
 
     cells = list(QUICK) if args.quick else (args.cells or list(SCENES))
     unknown = [c for c in cells if c not in SCENES]

@@ -33,12 +33,16 @@ import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
-from fishmocap.capture import pipeline
 from fishmocap.capture.background import BACKGROUND_METHODS
+from fishmocap.capture.pipeline import CaptureParams
 from fishmocap.io.sources import open_source
+from fishmocap.io.videocapture import capture_video
+
+pipeline = SimpleNamespace(CaptureParams=CaptureParams, capture_video=capture_video)
 
 
 def decode_alone(path: str) -> tuple[float, int]:
@@ -124,9 +128,9 @@ def main() -> None:
     args = ap.parse_args()
     base = None
     if args.baseline:
-        from _baseline import load_revision
+        from _baseline import load_capture
 
-        base = load_revision(args.baseline, "capture.pipeline")
+        base = load_capture(args.baseline)
 
     tmp = tempfile.TemporaryDirectory()
     truth = None

@@ -23,7 +23,8 @@ from pathlib import Path
 CHILD = r"""
 import sys, time
 t0 = time.perf_counter()
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 first = []
 def on_frame(fr, res):
     if not first:

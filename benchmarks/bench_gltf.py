@@ -39,7 +39,8 @@ SHARED = (
 
 
 def _motion(cache: Path, seconds: float):
-    from fishmocap.capture.pipeline import CaptureParams, capture_video
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.videocapture import capture_video
     from fishmocap.synth import generate_fish_video
 
     cached = cache / f"motion-{seconds:g}s.pkl"

@@ -97,7 +97,8 @@ def build_models(only: set[str] | None) -> list[tuple[str, Any]]:
 
 def swims(l_nums: set[int], seconds: float, tmp: Path) -> dict[int, tuple[Any, Any]]:
     """{l_num: (truth motion, captured motion)} of one synthetic swim per l_num."""
-    from fishmocap.capture.pipeline import CaptureParams, capture_video
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.videocapture import capture_video
     from fishmocap.synth import generate_fish_video
 
     out = {}

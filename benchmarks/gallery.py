@@ -22,7 +22,8 @@ import cv2
 import numpy as np
 from PIL import Image
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 from fishmocap.render.compose import side_by_side
 from fishmocap.render.gl import Renderer
 from fishmocap.render.overlay import draw_overlay

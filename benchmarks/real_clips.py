@@ -24,7 +24,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 from fishmocap.io.sources import open_source
 from fishmocap.synth.score import LABEL_POINTS, ClipLabels, label_errors, load_labels
 

@@ -19,12 +19,16 @@ import sys
 import tempfile
 from dataclasses import fields
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
-from _baseline import REPO, load_revision
+from _baseline import REPO, load_capture
 
-from fishmocap.capture import pipeline
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 from fishmocap.motion import Motion
+
+pipeline = SimpleNamespace(CaptureParams=CaptureParams, capture_video=capture_video)
 
 LABELS = REPO / "tests" / "capture" / "data" / "labels"
 SHARED = REPO.parent / "shared" / "data"
@@ -72,7 +76,7 @@ def main() -> None:
     ap.add_argument("--no-scenes", action="store_true", help="real clips only")
     ap.add_argument("--tol", type=float, default=1e-9)
     args = ap.parse_args()
-    base = load_revision(args.baseline, "capture.pipeline")
+    base = load_capture(args.baseline)
     jobs: list[tuple[str, str, dict]] = []
     only = set(args.clips.split(",")) if args.clips else None
     for lab in sorted(LABELS.glob("*.json")):

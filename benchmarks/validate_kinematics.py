@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 from fishmocap.science.kinematics import compute_kinematics
 from fishmocap.science.truth import fundamental_amplitude, generator_swim
 from fishmocap.synth import SwimParams, generate_fish_video

@@ -10,10 +10,7 @@ no reason); (e) the floors of docs/ARCHITECTURE.md: data types ← stages ←
 io/render/science ← cli/live/web, no import (module-level or late) running up a floor,
 except the few in ``UPWARD`` that say why.
 
-Each failure lists every violation as ``path:line: what``. Files that other branches of
-issue 17 are changing right now are in ``PENDING``: their violations are checked by a
-strict xfail, so each check still fails loudly on new violations anywhere else, and an
-xfail that starts passing (``XPASS``) says the entry is done and can go.
+Each failure lists every violation as ``path:line: what``.
 """
 
 from __future__ import annotations
@@ -54,29 +51,6 @@ UPWARD: dict[tuple[str, str], str] = {
     ("fishmocap._jit", "fishmocap.retarget.foldguard"): "warm_up compiles the stages' kernels",
     ("fishmocap._jit", "fishmocap.synth"): "warm_up runs the kernels on a generated clip",
 }
-
-#: Files other branches of issue 17 are changing now (file → branch), per check: their
-#: violations are a strict xfail until those branches are merged.
-PENDING: dict[str, dict[str, str]] = {
-    "module_length": {
-        "capture/features.py": "capseg",
-        "capture/pipeline.py": "capseg",
-        "capture/segment.py": "capseg",
-        "capture/track.py": "accuracy",
-    },
-    "positional_parameters": {
-        "capture/segment.py": "capseg",
-    },
-    "late_imports": {
-        "capture/pipeline.py": "capseg",
-        "capture/track.py": "accuracy",
-    },
-    "import_circles": {},
-    "layering": {
-        "capture/pipeline.py": "capseg",
-    },
-}
-
 
 @dataclass(frozen=True)
 class Violation:
@@ -299,28 +273,11 @@ CHECKS = {
 }
 
 
-def _cases() -> Iterator[object]:
-    for name in CHECKS:
-        yield pytest.param(name, False, id=f"{name}")
-        pending = PENDING[name]
-        if pending:
-            files = ", ".join(f"{p} ({who})" for p, who in sorted(pending.items()))
-            yield pytest.param(name, True, id=f"{name}-pending", marks=pytest.mark.xfail(
-                strict=True, reason=f"being fixed on other branches of issue 17: {files}"))
-
-
-@pytest.mark.parametrize(("check", "pending"), list(_cases()))
-def test_structure(check: str, pending: bool) -> None:
-    """No violation of the rule, in the files of ``PENDING[check]`` (pending) or the others."""
-    files = PENDING[check]
-    found = [v for v in CHECKS[check]() if (v.path in files) == pending]
+@pytest.mark.parametrize("check", list(CHECKS))
+def test_structure(check: str) -> None:
+    """No violation of the rule anywhere in the package."""
+    found = list(CHECKS[check]())
     assert not found, f"{len(found)} violation(s) of {check}:\n" + "\n".join(map(str, found))
-
-
-def test_pending_files_exist() -> None:
-    """A PENDING entry names a real file (a typo would hide nothing and check nothing)."""
-    missing = [p for files in PENDING.values() for p in files if not (PKG / p).is_file()]
-    assert not missing
 
 
 def test_checks_can_fail(tmp_path: Path) -> None:

@@ -43,10 +43,11 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import write_text_atomic
-from .capture.pipeline import CaptureParams, capture_video
+from .capture.pipeline import CaptureParams
 from .errors import FishmocapError, FormatError, MissingDependencyError
 from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
 from .io.sources import open_source
+from .io.videocapture import capture_video
 from .motion import POINT_NAMES, FishPose, Motion, MotionFrame
 from .science.export import FORMATS as EXPORT_FORMATS
 from .science.export import export_motion

@@ -81,9 +81,9 @@ def capture_to_files(
     contours as chain codes.
     """
     # late: each job imports only its own stages (`fishmocap capture` stays light)
-    from .capture.pipeline import capture_video
     from .io.motionfile import COMPACT_ABOVE_FRAMES, MotionWriter
     from .io.sources import open_source
+    from .io.videocapture import capture_video
     from .render.overlay import draw_overlay
     from .render.writers import open_writer
 

@@ -152,7 +152,8 @@ def turning(params: SwimParams | None = None) -> SwimParams:
 
 def capture_scene(scene: Scene, params=None, **kw):  # noqa: ANN001, ANN201 - test helper
     """Capture the scene's frames (seeded as a file is) and return the Motion."""
-    from fishmocap.capture.pipeline import CaptureParams, capture_video
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.videocapture import capture_video
 
     from .test_pipeline import MemorySource
 

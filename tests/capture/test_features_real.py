@@ -15,7 +15,8 @@ import cv2
 import numpy as np
 import pytest
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 
 pytestmark = pytest.mark.slow
 

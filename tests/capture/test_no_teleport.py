@@ -14,9 +14,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
 from fishmocap.capture.segment import fish_likeness
 from fishmocap.errors import NoFishError
+from fishmocap.io.videocapture import capture_video
 
 from ._scenes import blotchy_floor
 from .test_pipeline import MemorySource

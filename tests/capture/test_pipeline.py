@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from fishmocap.capture import pipeline as pl
-from fishmocap.capture.pipeline import CaptureParams, CaptureSession, capture_video
+from fishmocap.capture.pipeline import CaptureParams, CaptureSession
 from fishmocap.errors import FeatureError, NoFishError
+from fishmocap.io import videocapture as vc
 from fishmocap.io.sources import Frame, FrameSource
+from fishmocap.io.videocapture import capture_video
 from fishmocap.synth.fishvideo import render_fish_frames
 
 W, H = 256, 160
@@ -236,7 +238,7 @@ def test_seeding_from_keyframes_leaves_no_ghost(fish_file, monkeypatch: pytest.M
 
     motion = capture_video(str(fish_file.path), CaptureParams(), progress=False, on_frame=on_frame)
     # Seeded from keyframes alone: one exact=False call, no sequential seeding pass.
-    assert len(calls) == 1 and not calls[0][0] and calls[0][1] >= pl.KEYFRAME_SEED_MIN
+    assert len(calls) == 1 and not calls[0][0] and calls[0][1] >= vc.KEYFRAME_SEED_MIN
     assert len(passes) == 1  # the capture's own pass only
     # Tracked from the first frame, accurately, and nothing moving where the fish was.
     assert motion.tracked_fraction == 1.0 and motion.frames[0].pose is not None
@@ -265,14 +267,14 @@ def test_short_clip_falls_back_to_the_sequential_pass(fish_file, tmp_path) -> No
     )
     with VideoFileSource(short.path) as src:
         assert len(src.sample_frames(15, exact=False)) == 3  # 3 keyframes < KEYFRAME_SEED_MIN
-        seeds = pl._seed_frames(src, 15)
+        seeds = vc._seed_frames(src, 15)
         frames = [f.image for f in src]
     assert len(seeds) == 15
     for img, i in zip(seeds, np.linspace(0, len(frames) - 1, 15).round().astype(int), strict=True):
         np.testing.assert_array_equal(img, frames[i])
     with VideoFileSource(fish_file.path) as src:
-        assert len(pl._seed_frames(src, 15)) == len(src.sample_frames(15, exact=False)) >= 8
-        assert len(pl._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN
+        assert len(vc._seed_frames(src, 15)) == len(src.sample_frames(15, exact=False)) >= 8
+        assert len(vc._seed_frames(src, 4)) == 4  # seed_count below KEYFRAME_SEED_MIN
 
 
 @pytest.fixture(scope="module")
@@ -292,7 +294,7 @@ def test_few_keyframes_are_seeded_without_a_second_pass(few_keyframes, kept, mon
     from fishmocap.io.sources import VideoFileSource
 
     if kept is not None:
-        monkeypatch.setattr(pl, "SEED_BUFFER_BYTES", kept * W * H * 3)
+        monkeypatch.setattr(vc, "SEED_BUFFER_BYTES", kept * W * H * 3)
     passes: list[int] = []
     iterate = VideoFileSource.__iter__
 
@@ -311,7 +313,7 @@ def test_few_keyframes_are_seeded_without_a_second_pass(few_keyframes, kept, mon
     monkeypatch.setattr(VideoFileSource, "__iter__", iterate)
     if kept is None:  # the same seed as the sequential pass gave: the same capture
         with VideoFileSource(few_keyframes.path) as src:
-            seeds = pl._seed_frames(src, 15)
+            seeds = vc._seed_frames(src, 15)
             frames = list(src)
         s = CaptureSession(W, H, CaptureParams(), seed_frames=seeds)
         for f, fr in zip(motion.frames, frames, strict=True):

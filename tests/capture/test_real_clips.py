@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
 from fishmocap.synth.score import ClipLabels, label_errors, load_labels
 
 pytestmark = pytest.mark.slow

@@ -15,8 +15,9 @@ import cv2
 import numpy as np
 import pytest
 
-from fishmocap.capture.pipeline import CaptureParams, capture_video
+from fishmocap.capture.pipeline import CaptureParams
 from fishmocap.capture.select import on_the_floor
+from fishmocap.io.videocapture import capture_video
 from fishmocap.synth.score import label_errors, load_labels
 
 LABELS = Path(__file__).parent / "data" / "labels"

@@ -24,7 +24,8 @@ from fishmocap.motion import Motion, MotionFrame
 
 @pytest.fixture(scope="module")
 def captured(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Motion]:
-    from fishmocap.capture.pipeline import CaptureParams, capture_video
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.videocapture import capture_video
     from fishmocap.synth import generate_fish_video
 
     d = tmp_path_factory.mktemp("stream")

@@ -61,7 +61,8 @@ def test_frames_are_read_as_displayed(clips: dict[str, Path], deg: str) -> None:
 
 
 def test_capture_and_select_in_displayed_coordinates(clips: dict[str, Path]) -> None:
-    from fishmocap.capture.pipeline import CaptureParams, capture_video
+    from fishmocap.capture.pipeline import CaptureParams
+    from fishmocap.io.videocapture import capture_video
 
     upright = capture_video(clips["upright"], CaptureParams(), progress=False)
     first = upright.tracked_frames[0]

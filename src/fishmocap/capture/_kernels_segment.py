@@ -26,7 +26,8 @@ seed's dilated region, growth along the object side) followed by the tracker's c
    not of the background's colour, differing from the model, and darker than the mean
    of their ``hyst_win`` square by ``hyst_drop`` (lobe tips faded by 4:2:0 chroma).
 
-The colour classes are computed only for the pixels the growth visits (the fish and a
+The per-pixel tests (colour classes, background difference, Otsu) are in
+:mod:`._kernels_pixel`. The colour classes are computed only for the pixels the growth visits (the fish and a
 one-pixel ring) and kept in ``Work.cls`` (255: not yet known), as the background-
 difference test in ``Work.dif``; so an object-coloured region that touches nothing grown
 from the seed is not considered (the numpy path would take it if it were larger than
@@ -43,6 +44,15 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from ._kernels_pixel import (  # the per-pixel tests
+    _cls_at,
+    _differs_at,
+    _neighbours,
+    _reflect,
+    median_of_hist,
+    otsu_hist,
+)
 
 _JIT = {"cache": True, "nogil": True}
 # The steps are inlined into :func:`tracked_mask` (numba IR): there the scratch arrays are
@@ -143,194 +153,6 @@ class TrackedStats(NamedTuple):
     contrast: float
     in_gate: int
     blob_shadow: int
-
-
-# ----------------------------------------------------------------------- per pixel
-
-
-@njit(**_JIT)
-def cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change, sure=True):
-    """As :func:`~.segment.colour_classes` (Horprasert et al. 1999), one pixel: 2 object,
-    1 shadow, 0 background. Scalars only: array arguments would cost reference counting
-    on every call."""
-    r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
-    br, bgg, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
-    nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
-    a = (r * br + g * bgg + b * bb) / nb
-    dr, dg, db = r - a * br, g - a * bgg, b - a * bb
-    cd = (dr * dr + dg * dg + db * db) / nb
-    if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
-        return np.uint8(2)
-    if a < 1.0 - min_change:
-        return np.uint8(1)
-    return np.uint8(0)
-
-
-@njit(cache=True)
-def colour_classes_kernel(
-    rgb: np.ndarray,
-    bg: np.ndarray,
-    shadow_ratio: float,
-    chroma: float,
-    min_change: float,
-    unsure: np.ndarray,
-    use_unsure: bool,
-    out: np.ndarray,
-) -> None:
-    """:func:`~.segment.colour_classes` into ``out`` (as :func:`cls_val`, every pixel)."""
-    h, w = out.shape
-    c2 = chroma * chroma
-    for y in range(h):
-        for x in range(w):
-            r, g, b = np.float32(rgb[y, x, 0]), np.float32(rgb[y, x, 1]), np.float32(rgb[y, x, 2])
-            br, bgg, bb = np.float32(bg[y, x, 0]), np.float32(bg[y, x, 1]), np.float32(bg[y, x, 2])
-            nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
-            a = (r * br + g * bgg + b * bb) / nb  # brightness distortion
-            dr, dg, db = r - a * br, g - a * bgg, b - a * bb
-            cd = (dr * dr + dg * dg + db * db) / nb  # squared chromaticity distortion
-            sure = not (use_unsure and unsure[y, x] != 0)
-            if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
-                out[y, x] = 2
-            elif a < 1.0 - min_change:
-                out[y, x] = 1
-            else:
-                out[y, x] = 0
-
-
-@njit(**_JIT)
-def dif_val(gv, rv, r8, g8, b8, br8, bg8, bb8, ts):
-    """:func:`~.segment.differs_from_background` at one pixel (scalars, and the
-    thresholds of ``ts``): in colour with ``ts.use_cls``, else in grey with
-    ``ts.use_ref``, else True."""
-    if ts.use_cls:
-        r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
-        br, bgn, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
-        nb = br * br + bgn * bgn + bb * bb + np.float32(1.0)
-        a = (r * br + g * bgn + b * bb) / nb
-        dr, dg, db = r - a * br, g - a * bgn, b - a * bb
-        cd = (dr * dr + dg * dg + db * db) / nb
-        return cd > ts.dc2 or a < 1.0 - ts.m_lo or a > 1.0 + ts.m_lo
-    if ts.use_ref:
-        v = np.int32(gv) - np.int32(rv)
-        return (v if v >= 0 else -v) > ts.d_lo
-    return True
-
-
-@njit(**_JIT, inline="always")
-def _cls_at(rgb, bgc, unsure, cls, y, x, ts):
-    # The colour class at (y, x), computed once (cls: 255 = not yet).
-    c = cls[y, x]
-    if c == 255:
-        c = cls_val(
-            rgb[y, x, 0],
-            rgb[y, x, 1],
-            rgb[y, x, 2],
-            bgc[y, x, 0],
-            bgc[y, x, 1],
-            bgc[y, x, 2],
-            ts.shadow_ratio,
-            ts.c2,
-            ts.min_change,
-            unsure[y, x] == 0,
-        )
-        cls[y, x] = c
-    return c
-
-
-@njit(**_JIT, inline="always")
-def _differs_at(g, ref, rgb, bgc, y, x, ts):
-    # dif_val at pixel (y, x) (ref / rgb / bgc read only when used).
-    use_ref, use_cls = ts.use_ref, ts.use_cls
-    return dif_val(
-        g[y, x],
-        ref[y, x] if use_ref else 0,
-        rgb[y, x, 0] if use_cls else 0,
-        rgb[y, x, 1] if use_cls else 0,
-        rgb[y, x, 2] if use_cls else 0,
-        bgc[y, x, 0] if use_cls else 0,
-        bgc[y, x, 1] if use_cls else 0,
-        bgc[y, x, 2] if use_cls else 0,
-        ts,
-    )
-
-
-@njit(**_JIT, inline="always")
-def _neighbours():
-    # The 8-neighbour offsets as arrays (a tuple indexed at run time is slower).
-    return np.array((-1, -1, -1, 0, 0, 1, 1, 1), np.int64), np.array((-1, 0, 1, -1, 1, -1, 0, 1), np.int64)
-
-
-@njit(**_JIT, inline="always")
-def _reflect(i, n):
-    # BORDER_REFLECT_101, as cv2.blur.
-    if n == 1:
-        return 0
-    while i < 0 or i >= n:
-        if i < 0:
-            i = -i
-        if i >= n:
-            i = 2 * n - 2 - i
-    return i
-
-
-@njit(**_JIT)
-def median_of_hist(hist, lo, hi):
-    """np.median of the values whose histogram is ``hist[lo:hi+1]`` (as ``_median_u8``)."""
-    n = 0
-    for v in range(lo, hi + 1):
-        n += hist[v]
-    k = (n - 1) // 2
-    c = 0
-    first = -1
-    for v in range(lo, hi + 1):
-        c += hist[v]
-        if first < 0 and c >= k + 1:
-            first = v
-            if n % 2 == 1:
-                return float(v)
-        if first >= 0 and c >= k + 2:
-            return 0.5 * (first + v)
-    return float(first)
-
-
-@njit(**_JIT)
-def otsu_hist(hist):
-    """:func:`~.segment.otsu_threshold`'s t from a histogram ([26] Eqs. 6, 7, 18, 19;
-    the middle of a plateau)."""
-    n = 0
-    for v in range(256):
-        n += hist[v]
-    if n == 0:
-        return 0
-    sb = np.zeros(256)
-    mu_t = 0.0
-    for v in range(256):
-        mu_t += v * hist[v] / n
-    om = 0.0
-    mu = 0.0
-    best = 0.0
-    for v in range(256):
-        p = hist[v] / n
-        om += p
-        mu += p * v
-        d = om * (1.0 - om)
-        s = (mu_t * om - mu) ** 2 / d if d > 1e-12 else 0.0
-        sb[v] = s
-        if s > best:
-            best = s
-    lim = best * (1.0 - 1e-9)
-    start = -1
-    end = -1
-    for v in range(256):
-        if sb[v] >= lim:
-            if start < 0:
-                start = v
-                end = v
-            elif v == end + 1:
-                end = v
-            else:
-                break
-    return (start + end) // 2
 
 
 # --------------------------------------------------------------------- components

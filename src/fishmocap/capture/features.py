@@ -487,7 +487,7 @@ def extract_features(
         if ok:
             h, head, poly, cum, width = h2, head2, poly2, cum2, width2
     length = float(cum[-1])
-    if crop is not None and not fork.found:
+    if crop is not None and gray is not None and not fork.found:
         # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
         back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
         half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0

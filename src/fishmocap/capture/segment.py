@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from ..errors import FishmocapError
+from . import _kernels_pixel as P
 from . import _kernels_segment as K
 
 __all__ = [
@@ -282,7 +283,7 @@ def colour_classes(
     if out is None:
         out = np.empty(rgb.shape[:2], np.uint8)
     uns = unsure if unsure is not None else np.zeros((1, 1), np.uint8)
-    K.colour_classes_kernel(
+    P.colour_classes_kernel(
         rgb, background, float(shadow_ratio), float(chroma), float(min_change), uns, unsure is not None, out
     )
     return out
@@ -660,14 +661,16 @@ def segment_tracked(
     region[rbox.y0 : rbox.y1, rbox.x0 : rbox.x1] = cv2.dilate(
         seed[rbox.y0 : rbox.y1, rbox.x0 : rbox.x1], _kernel(ring)
     )
-    use_cls = rgb is not None and rgb_background is not None and background is not None
     dummy3 = np.zeros((1, 1, 3), np.uint8)
     dummy2 = np.zeros((1, 1), np.uint8)
+    use_cls = rgb is not None and rgb_background is not None and background is not None
+    c_rgb, c_bgc, c_bgg = (rgb, rgb_background, background) if use_cls else (dummy3, dummy3, dummy2)
+    assert c_rgb is not None and c_bgc is not None and c_bgg is not None
     crop = K.Crop(
         g=gray,
-        rgb=rgb if use_cls else dummy3,
-        bgc=rgb_background if use_cls else dummy3,
-        bgg=background if use_cls else dummy2,
+        rgb=c_rgb,
+        bgc=c_bgc,
+        bgg=c_bgg,
         ref=reference if reference is not None else dummy2,
         unsure=unsure if unsure is not None else np.zeros((h, w), np.uint8),
         seed=seed,

@@ -210,7 +210,7 @@ class VideoFileSource(FrameSource):
         FFmpeg picks for the machine (fastest when decoding is all that runs). An integer
         n: at most n threads (1, or False: decode in the iterating thread only, which is
         best when other work keeps the remaining cores busy, as in
-        :func:`~fishmocap.capture.pipeline.capture_video`). The attribute ``threads`` may
+        :func:`~fishmocap.io.videocapture.capture_video`). The attribute ``threads`` may
         be changed; it applies from the next iteration or sample on.
     """
 
@@ -716,7 +716,7 @@ def share_cores(src: FrameSource, busy: int) -> None:
 
     A :class:`VideoFileSource` (or the file behind a :class:`RealtimeSource`) still on its
     default ``threads=True`` gets ``os.cpu_count() - busy`` decoding threads, at least one
-    (:func:`~fishmocap.capture.pipeline.capture_video` keeps one core busy, the live loop
+    (:func:`~fishmocap.io.videocapture.capture_video` keeps one core busy, the live loop
     two). On two cores a file then decodes in the reader thread alone, which measured
     faster than FFmpeg's own threads competing with the capture (docs/performance.md).
     Sources given other ``threads`` by their caller are left as they are.
