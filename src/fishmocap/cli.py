@@ -229,6 +229,7 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         glb=args.glb,
         correctives=args.correctives,
         upright=args.upright,
+        fit=args.fit,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
@@ -504,6 +505,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="how a picture follows the heading in videos: mirror (default for pictures: belly "
         "kept down, mirrored with a smooth turn when the fish heads the other way) or rotate "
         "(turned with the heading, upside down when heading the other way; 3D models always)",
+    )
+    r.add_argument(
+        "--fit",
+        help="framing of videos: follow (default: the character's length 0.6 of the width, a "
+        "smoothed camera keeps it in the frame), follow:F or F (another share), all (a still "
+        "camera on the whole path) or none (the tank as is; the default on --background video)",
     )
     r.add_argument(
         "--glb",

@@ -182,6 +182,7 @@ def retarget_to_file(
     glb: str = "rig",
     correctives: int = 12,
     upright: str | None = None,
+    fit: str | None = None,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
 
@@ -195,6 +196,7 @@ def retarget_to_file(
     ``upright``: how a side-view picture follows the heading in rendered outputs
     (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
     .glb and .json keep the rotation (a skin cannot mirror).
+    ``fit``: the rendered outputs' framing (:func:`fishmocap.render.camera.parse_fit`).
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
@@ -212,6 +214,9 @@ def retarget_to_file(
         motion = load_motion(motion_path)
         model = None
     bg = background if isinstance(background, str) and os.path.isfile(background) else None
+    from .render.camera import parse_fit
+
+    parse_fit(fit)  # a bad --fit fails before any work
     check_outputs(
         {"output": output},
         {
@@ -259,6 +264,7 @@ def retarget_to_file(
         fps=fps,
         glb=glb,
         correctives=correctives,
+        fit=fit,
     )
     from .retarget.distortion import distortion_report
 
@@ -279,6 +285,7 @@ def write_animation(
     fps: float | None = None,
     glb: str = "rig",
     correctives: int = 12,
+    fit: str | None = None,
 ) -> dict[str, Any]:
     """Write an already retargeted animation, the format chosen by ``output``'s extension.
 
@@ -316,6 +323,7 @@ def write_animation(
             source=source,
             progress=progress,
             fps=fps,
+            fit=fit,
         )
 
 

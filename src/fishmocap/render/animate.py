@@ -127,6 +127,7 @@ def render_animation(
     source: PathLike | None = None,
     progress: bool = True,
     fps: float | None = None,
+    fit: str | None = None,
 ) -> dict[str, Any]:
     """Render ``anim`` and write ``output`` (format by extension, atomic); returns the
     ``frames`` written and their ``fps``.
@@ -136,9 +137,15 @@ def render_animation(
     animation's own rate (the source's × (interp + 1)) up to what the format plays as
     written (:func:`~fishmocap.render.writers.playable_fps`: 60, GIF 50), e.g. 60 fps
     for a 30 fps source with interp 5, not 180.
+
+    ``fit``: the framing (:func:`~fishmocap.render.camera.parse_fit`: ``follow[:F]``,
+    ``all`` or ``none``). None: ``follow`` at 0.6 of the width, but ``none`` on the source
+    video (``background='video'``), where the character sits on the fish; a fit asked for
+    on the video zooms the video with the camera.
     """
     from tqdm import tqdm
 
+    from .camera import frame_camera
     from .gl import Renderer
     from .writers import open_writer, playable_fps
 
@@ -163,6 +170,12 @@ def render_animation(
             raise FishmocapError(
                 f"source video {src_path!r} not found; pass --source with the video the motion came from"
             )
+    camera = frame_camera(
+        anim.vertices,
+        world_size=tuple(anim.world_size),
+        fps=out_fps,
+        fit=fit if fit is not None or kind != "video" else "none",
+    )
     renderer = Renderer(
         model,
         size=size,
@@ -195,10 +208,12 @@ def render_animation(
                     bg_img = src_frame
                     if (src_frame.shape[1], src_frame.shape[0]) != size:
                         bg_img = cv2.resize(src_frame, size, interpolation=cv2.INTER_AREA)
+                    if not camera.is_identity:  # the video moves with the camera
+                        bg_img = cv2.warpAffine(bg_img, camera.pixel_affine(i, size), size, flags=cv2.INTER_LINEAR)
                 elif kind == "image":
                     bg_img = value
                 if compose is not None and src_frame is not None:
-                    rgba = renderer.render(anim.vertices[i], background_image=bg_img, out=rgba_buf)
+                    rgba = renderer.render(camera.apply(i, anim.vertices[i]), background_image=bg_img, out=rgba_buf)
                     # several output frames share a source frame (interpolated frames):
                     # draw its capture overlay once
                     key = (id(src_frame), int(src_idx[i]))
@@ -207,8 +222,8 @@ def render_animation(
                         left_key = key
                     bg_writer.write(compose(left, rgba))
                 else:  # the writer thread may still hold the previous frame: a new array
-                    bg_writer.write(renderer.render(anim.vertices[i], background_image=bg_img))
+                    bg_writer.write(renderer.render(camera.apply(i, anim.vertices[i]), background_image=bg_img))
     close = getattr(renderer, "close", None)
     if close:
         close()
-    return {"frames": n, "fps": float(anim.fps)}
+    return {"frames": n, "fps": float(anim.fps), "camera": camera}
