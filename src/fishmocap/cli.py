@@ -233,6 +233,11 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
+    if info.get("angles_probe"):
+        probe = info["angles_probe"]
+        print(f"--angles auto: {info['angles']} (" + "; ".join(
+            f"{m}: {100 * d.median_area_change:.1f} % area change, {d.folded_triangles} folded" for m, d in probe.items()
+        ) + ")")
     if info.get("distortion") is not None:
         print(info["distortion"].summary())
     g = info.get("glb")
@@ -472,10 +477,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--angles",
-        choices=("absolute", "relative"),
-        default="absolute",
+        choices=("auto", "absolute", "relative"),
+        default="auto",
         help="absolute: the captured segment angles (paper Alg. 2-3); relative: the model's "
-        "rest angles plus their change since the first frame (keeps a curled model's curl)",
+        "rest angles plus their change since the first frame (keeps a curled model's curl); "
+        "auto (default): the one that folds and distorts this model least on this motion",
     )
     r.add_argument("--size", type=_size, help="output WxH (default: the source size)")
     r.add_argument(

@@ -170,7 +170,7 @@ def retarget_to_file(
     smooth: str = "kalman",
     deform: str = "rigid",
     first_frame: int | None = None,
-    angles: str = "absolute",
+    angles: str = "auto",
     size: tuple[int, int] | None = None,
     background: str = "white",
     source: PathLike | None = None,
@@ -197,6 +197,8 @@ def retarget_to_file(
     (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
     .glb and .json keep the rotation (a skin cannot mirror).
     ``fit``: the rendered outputs' framing (:func:`fishmocap.render.camera.parse_fit`).
+    ``angles="auto"``: the mode of :func:`fishmocap.retarget.distortion.pick_angles`
+    (returned as ``"angles"``, with each mode's probe as ``"angles_probe"``).
     """
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
@@ -230,6 +232,12 @@ def retarget_to_file(
     if model is None:
         model = load_model(model_path)
     edit_list = _load_edits(edits)
+    picked = None
+    if angles == "auto":  # the mode that folds / distorts this model least on this motion
+        from .retarget.distortion import pick_angles
+
+        angles, picked = pick_angles(motion, model, deform=deform)
+
     def retarget(target: Any) -> Any:  # the same options for the model and its mirror
         return retarget_motion(
             motion,
@@ -268,7 +276,13 @@ def retarget_to_file(
     )
     from .retarget.distortion import distortion_report
 
-    return {**written, "animation": anim, "distortion": distortion_report(model, anim)}
+    return {
+        **written,
+        "animation": anim,
+        "distortion": distortion_report(model, anim),
+        "angles": angles,
+        "angles_probe": picked,
+    }
 
 
 def write_animation(
