@@ -156,4 +156,4 @@ def test_cli_exposes_angles():
     )
     assert args.angles == "relative"
     args = build_parser().parse_args(["retarget", "m.json", "x.fishmodel", "-o", "o.mp4"])
-    assert args.angles == "absolute"
+    assert args.angles == "auto"  # issue 14: picked per model by the distortion probe
