@@ -39,7 +39,9 @@ __all__ = [
     "UNSURE_BELOW",
     "apply_points",
     "build_model",
+    "head_is_blunt",
     "placement_confidence",
+    "search_placement",
 ]
 
 #: placement confidence under which ``build_model`` warns (and ``fishmocap model`` says so)
@@ -84,6 +86,98 @@ def placement_confidence(rest: FishPose, body_len: float) -> dict[str, Any]:
     span = float(np.hypot(*(np.asarray(rest.head) - np.asarray(rest.tail))[:2]) / max(diameter, 1e-12))
     conf = min(np.clip((inside - 0.5) / 0.4, 0.0, 1.0), np.clip((span - 0.5) / 0.35, 0.0, 1.0))
     return {"confidence": round(float(conf), 3), "axis_inside": round(inside, 3), "span": round(span, 3)}
+
+
+def _inscribed(contour: np.ndarray, axis: np.ndarray, fracs: np.ndarray) -> np.ndarray:
+    """The silhouette's half-thickness along the medial axis (head → tail) at arc-length
+    fractions: each axis point's distance to the outline (fins barely add to it)."""
+    seg = np.diff(axis, axis=0)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+    xs = np.interp(fracs * cum[-1], cum, axis[:, 0])
+    ys = np.interp(fracs * cum[-1], cum, axis[:, 1])
+    c = np.asarray(contour, np.float32).reshape(-1, 1, 2)
+    return np.array([cv2.pointPolygonTest(c, (float(x), float(y)), True) for x, y in zip(xs, ys, strict=True)])
+
+
+def head_is_blunt(pose: FishPose) -> bool:
+    """Whether ``pose`` has the thicker end of its body at the head (a fish's head is
+    blunt, its body tapers to the peduncle): the mean half-thickness over 10–30 % of the
+    medial axis from the head against 70–90 %."""
+    axis = pose.medial_axis
+    if axis is None:  # a pose from points alone: its axis samples
+        axis = np.vstack([[pose.head], pose.up_axis[::-1], [pose.center], pose.low_axis, [pose.tail]])
+    r = _inscribed(np.asarray(pose.contour, np.float64), np.asarray(axis, np.float64), np.linspace(0.1, 0.9, 9))
+    return bool(r[:3].mean() >= r[-3:].mean())
+
+
+def _head_candidates(contour: np.ndarray, n: int = 24) -> np.ndarray:
+    """Points of the outline where a head may be: the convex hull's corners, at least 1/n
+    of the perimeter apart (the farthest-apart first)."""
+    c = np.asarray(contour, np.float64)
+    hull = cv2.convexHull(c.astype(np.float32).reshape(-1, 1, 2))[:, 0].astype(np.float64)
+    seg = np.diff(np.vstack([c, c[:1]]), axis=0)
+    perimeter = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+    bary = c.mean(axis=0)
+    order = np.argsort(-np.hypot(*(hull - bary).T))
+    picked: list[np.ndarray] = []
+    for i in order:
+        if all(np.hypot(*(hull[i] - q)) >= perimeter / n for q in picked):
+            picked.append(hull[i])
+    return np.array(picked)
+
+
+def search_placement(
+    contour: np.ndarray, pose: FishPose, *, u_num: int, l_num: int, harmonics: int, fin_zone: Any = None
+) -> tuple[FishPose, dict[str, Any]]:
+    """A better head/tail placement than the extractor's first one, when that is unsure.
+
+    The extractor takes the two outline points farthest apart for the body's ends (§IV B);
+    on a tall fish (the tropical fish: a high dorsal fin and a forked tail) that is the
+    dorsal fin's tip and a tail lobe. Asked with each of the outline's corners as the
+    previous head (``extract_features(prev_head=)``, the head near it, the tail half the
+    perimeter round), it gives other placements; the one with the highest
+    :func:`placement_confidence` is kept when it is clearly surer (by 0.25). Its head is
+    the first placement's head where that is one of its ends (the extractor's head/tail
+    cues held there: a curled fish), else its blunt end (:func:`head_is_blunt`). Returns
+    the pose and what was done (``meta["placement_search"]``).
+    """
+    from ..capture.features import extract_features  # the project's one extractor (§IV)
+
+    def conf(p: FishPose) -> float:
+        return float(placement_confidence(p, compute_skeleton(p).body_len)["confidence"])
+
+    first = conf(pose)
+    best, best_c = pose, first
+    kw = {"u_num": u_num, "l_num": l_num, "harmonics": harmonics, **_side_view(fin_zone)}
+    for ph in _head_candidates(contour):
+        try:
+            cand = extract_features(contour, prev_head=ph, **kw)
+        except FeatureError:
+            continue
+        cc = conf(cand)
+        if cc > best_c + 1e-9:
+            best, best_c = cand, cc
+    info: dict[str, Any] = {"first_confidence": round(first, 3), "changed": False}
+    if best is pose or best_c < first + 0.25:
+        return pose, info
+    # Which end is the head: where the first placement's head is one of the new ends, the
+    # extractor's head/tail cues decided it there (a curled fish's axis leaves its outline,
+    # but its head was right); otherwise the blunt end.
+    near = 0.1 * compute_skeleton(best).body_len
+    head0 = np.asarray(pose.head, np.float64)
+    kept_head = float(np.hypot(*(np.asarray(best.head) - head0))) < near
+    on_tail = float(np.hypot(*(np.asarray(best.tail) - head0))) < near
+    turn = on_tail if (kept_head or on_tail) else not head_is_blunt(best)
+    if turn:  # the same ends, the other way round
+        try:
+            other = extract_features(contour, prev_head=np.asarray(best.tail, np.float64), **kw)
+        except FeatureError:
+            other = None
+        if other is None or conf(other) < best_c - 0.1:
+            return pose, info  # the ends only fit the other way round: keep the first
+        best, best_c = other, conf(other)
+    info.update(changed=True, confidence=round(best_c, 3))
+    return best, info
 
 
 def _unsure_note(name: str, pc: dict[str, Any]) -> str:
@@ -418,6 +512,12 @@ def _build_picture(
             fin_zone=PICTURE_FIN_ZONE,
         )  # §IV A–D on the picture's contour
         manual: tuple[str, ...] = ()
+        searched: dict[str, Any] | None = None
+        if pose is not None and not flip and not (points and {"head", "tail"} & set(points)):
+            if placement_confidence(pose, compute_skeleton(pose).body_len)["confidence"] < UNSURE_BELOW:
+                pose, searched = search_placement(
+                    sil.contour, pose, u_num=u_num, l_num=l_num, harmonics=harmonics, fin_zone=PICTURE_FIN_ZONE
+                )
         if points:
             pose, manual = apply_points(
                 pose, points, contour=sil.contour, u_num=u_num, l_num=l_num, name=p.name
@@ -450,6 +550,8 @@ def _build_picture(
             "params": {"u_num": u_num, "l_num": l_num, "harmonics": harmonics, "flip": flip},
             "notes": list(sil.notes),
         }
+        if searched is not None:
+            meta["placement_search"] = searched
         _check_placement(meta, rest, skeleton.body_len, manual, p.name)
         bar.update()
     return TargetModel(
