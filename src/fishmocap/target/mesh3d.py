@@ -35,6 +35,7 @@ from PIL import Image
 from scipy.spatial import cKDTree
 
 from ..errors import SourceError
+from . import fbx as fbx_mod
 
 __all__ = [
     "MESH_SUFFIXES",
@@ -50,7 +51,7 @@ __all__ = [
 ]
 
 #: File suffixes read as 3D meshes (through trimesh).
-MESH_SUFFIXES: tuple[str, ...] = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off")
+MESH_SUFFIXES: tuple[str, ...] = (".obj", ".glb", ".gltf", ".ply", ".stl", ".off", ".fbx")
 #: Longest side (pixels) of a texture kept in a model; larger ones are downscaled.
 MAX_TEXTURE_SIZE = 4096  # what every GPU samples
 _TEXTURE_WORDS = ("texture", "diffuse", "albedo", "basecolor", "base_color", "color")
@@ -257,7 +258,10 @@ _DRACO_MESSAGE = (
 def load_mesh(
     path: str | os.PathLike[str], *, texture: str | os.PathLike[str] | None = None
 ) -> Mesh3D:
-    """Read an OBJ / GLB / glTF / PLY / STL / OFF mesh with its texture or vertex colours.
+    """Read an OBJ / GLB / glTF / PLY / STL / OFF / FBX mesh with its texture or vertex colours.
+
+    FBX is read by Blender's importer in a subprocess (:mod:`fishmocap.target.fbx`; the
+    ``blender`` extra); without ``bpy`` it is a one-line :class:`MeshError`.
 
     Parameters
     ----------
@@ -279,6 +283,8 @@ def load_mesh(
         raise MeshError(f"mesh {p}: file not found")
     if p.stat().st_size == 0:
         raise MeshError(f"mesh {p}: the file is empty")
+    if p.suffix.lower() == ".fbx":
+        return _load_fbx(p, texture=texture)
     draco = p.suffix.lower() in (".glb", ".gltf") and _uses_draco(p)
     if draco:
         try:
@@ -386,6 +392,24 @@ def load_mesh(
         None if colors is None else colors.astype(np.uint8),
         material,
         tuple(notes),
+    )
+
+
+def _load_fbx(p: Path, *, texture: str | os.PathLike[str] | None) -> Mesh3D:
+    """An FBX through Blender's importer (:mod:`fishmocap.target.fbx`), read back as glTF."""
+    import tempfile
+
+    if not fbx_mod.bpy_available():
+        raise MeshError(f"mesh {p}: {fbx_mod.NEEDS_BPY}")
+    with tempfile.TemporaryDirectory(prefix="fishmocap-fbx-") as tmp:
+        glb = Path(tmp) / (p.stem + ".glb")
+        err = fbx_mod.convert_in_subprocess(p, glb)
+        if err is not None:
+            raise MeshError(f"mesh {p}: not a readable FBX ({err})")
+        mesh = load_mesh(glb, texture=texture if texture is not None else _sibling_texture(p))
+    return Mesh3D(
+        mesh.vertices, mesh.faces, mesh.uvs, mesh.texture, mesh.colors,
+        {**mesh.material, "via": "Blender FBX importer"}, mesh.notes,
     )
 
 
