@@ -4,6 +4,7 @@
     python benchmarks/bench_gltf.py --seconds 10 --tolerance 9e-4 --no-joints
     python benchmarks/bench_gltf.py --rig --seconds 10      # rig: cartoon, Blub, mermaid; Blender import
     python benchmarks/bench_gltf.py --rig --seconds 10 --exact-too   # also import the exact layout
+    python benchmarks/bench_gltf.py --rig --seconds 10 --fold-max-move 3   # FoldGuard's moves bounded
 
 Generates a 960x544 synthetic video (seed 7, as ``fishmocap demo``), captures it, builds
 the model(s), retargets with interp 5 and exports; the retargeted animations are cached in
@@ -56,7 +57,10 @@ def _case(cache: Path, seconds: float, label: str, path: Path, angles: str):
     from fishmocap.retarget.twolevel import retarget_motion
     from fishmocap.target.build import build_model
 
-    cached = cache / f"anim-{label}-{seconds:g}s.pkl"
+    from fishmocap.retarget import twolevel
+
+    bound = twolevel.FOLD_MAX_MOVE
+    cached = cache / f"anim-{label}-{seconds:g}s{'' if bound is None else f'-move{bound:g}'}.pkl"
     if cached.exists():
         return pickle.loads(cached.read_bytes())
     model = build_model(path)
@@ -189,10 +193,20 @@ def main() -> None:
     ap.add_argument("--correctives", type=int, default=12)
     ap.add_argument("--fps", type=float, default=None, help="rig key rate (default: the source's)")
     ap.add_argument("--no-blender", action="store_true", help="skip the Blender import")
+    ap.add_argument(
+        "--fold-max-move",
+        type=float,
+        help="bound FoldGuard's stage-2 moves (retarget.twolevel.FOLD_MAX_MOVE, in mean edges; "
+        "animations cached per value)",
+    )
     ap.add_argument("--exact-too", action="store_true", help="--rig: also export/import the exact layout")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "fishmocap-bench-gltf")
     a = ap.parse_args()
     a.cache.mkdir(parents=True, exist_ok=True)
+    if a.fold_max_move is not None:
+        from fishmocap.retarget import twolevel
+
+        twolevel.FOLD_MAX_MOVE = a.fold_max_move
     (run_rig if a.rig else run_exact)(a)
 
 

@@ -147,6 +147,15 @@ def _local_angles(c: np.ndarray, u_num: int, l_num: int) -> np.ndarray:
     return _wrap(np.concatenate([a_up, a_low, rest]))
 
 
+#: FoldGuard's default ``max_move``: None, stage 2 unbounded. Its moves add up over the
+#: sweeps and can carry one outline vertex far from its neighbours (the 10 s demo swim's
+#: cartoon, output frame 1404, vertex 76: 44 world px, a spike across the picture and the
+#: rig's largest error). Bounded at 3 mean edges that frame's spike goes but 7 folded
+#: triangle-frames stay (in 6 of 1,795 frames; none unbounded): a trade-off, measured by
+#: ``benchmarks/bench_gltf.py --rig --fold-max-move 3``, not taken by default.
+FOLD_MAX_MOVE: float | None = None
+
+
 class FoldGuard:
     """Cheap post-check of a deformed 2D mesh: find inverted triangles and untangle them.
 
@@ -193,6 +202,9 @@ class FoldGuard:
     rest : (V, 2) float array
         Rest positions (any orientation; each triangle's rest sign is its reference).
     triangles : (T, 3) int array
+    max_move : float or None
+        Stage 2 moves a vertex at most this many of its mean edge lengths (scaled by the
+        frame's median stretch); None: unbounded; negative (default): :data:`FOLD_MAX_MOVE`.
     """
 
     def __init__(
@@ -213,6 +225,7 @@ class FoldGuard:
         project_budget: int = 30_000,
         project_settle: float = 0.005,
         fixed: np.ndarray | None = None,
+        max_move: float | None = -1.0,
     ) -> None:
         self.tris = np.ascontiguousarray(triangles, dtype=np.int64)
         rest = np.asarray(rest, dtype=np.float64)[:, :2]
@@ -230,6 +243,7 @@ class FoldGuard:
         self.project, self.project_sweeps = bool(project), int(project_sweeps)
         self.project_budget = int(project_budget)
         self.project_settle = float(project_settle)
+        self.max_move = FOLD_MAX_MOVE if max_move is not None and max_move < 0 else max_move
         self._fixed = np.zeros(n, dtype=np.bool_)
         if fixed is not None:
             self._fixed[np.asarray(fixed, dtype=np.int64)] = True
@@ -247,6 +261,12 @@ class FoldGuard:
         self._vt_ptr, self._vt_idx = _csr(
             self.tris.ravel(), np.repeat(np.arange(len(self.tris), dtype=np.int64), 3), n
         )
+        # for the bound on stage 2's moves: the edges, their rest lengths, each vertex's mean
+        self._edges = uniq
+        self._edge_len = np.maximum(np.hypot(*(rest[uniq[:, 0]] - rest[uniq[:, 1]]).T), 1e-300)
+        self._vertex_edge = np.bincount(uniq.ravel(), np.repeat(self._edge_len, 2), n) / np.maximum(
+            np.bincount(uniq.ravel(), minlength=n), 1
+        )
 
     def ratios(self, xy: np.ndarray) -> np.ndarray:
         """Signed area / rest signed area per triangle, ``(T,)`` (< 0: inverted)."""
@@ -259,6 +279,21 @@ class FoldGuard:
     def count(self, xy: np.ndarray) -> int:
         """Triangles (with a rest orientation) turned over or below ``min_ratio``."""
         return int(_count_folded(_as_f64_xy(xy), self.tris, self._inv_rest, self.min_ratio))
+
+    def _bound_moves(self, out: np.ndarray, before: np.ndarray) -> bool:
+        """Shorten stage 2's moves to at most ``max_move`` of a vertex's mean edge (rest
+        length × the frame's median edge stretch); True if any was (see
+        :data:`FOLD_MAX_MOVE`)."""
+        d = out - before
+        moved = np.hypot(d[:, 0], d[:, 1])
+        e = self._edges
+        stretch = np.hypot(*(before[e[:, 0]] - before[e[:, 1]]).T) / self._edge_len
+        limit = float(self.max_move or 0.0) * self._vertex_edge * float(np.median(stretch))
+        far = moved > limit
+        if not far.any():
+            return False
+        out[far] = before[far] + d[far] * (limit[far] / moved[far])[:, None]
+        return True
 
     def fix(self, xy: np.ndarray, *, inplace: bool = False) -> tuple[np.ndarray, int]:
         """Untangle ``xy`` (V, 2); returns (fixed copy, or ``xy`` itself when nothing is
@@ -290,6 +325,7 @@ class FoldGuard:
         ))
         if self.project:
             # Stage 2: what the relaxation left turned over (ratio <= 0), outline included.
+            before = out.copy() if self.max_move is not None else out
             self.last_left = int(
                 _project_untangle(
                     out,
@@ -304,6 +340,8 @@ class FoldGuard:
                     self.project_settle,
                 )
             )
+            if self.max_move is not None and self._bound_moves(out, before):
+                self.last_left = int(_count_folded(out, self.tris, self._inv_rest, 0.0))
         else:
             self.last_left = int(_count_folded(out, self.tris, self._inv_rest, 0.0))
         if inplace and out is not xy:
