@@ -7,8 +7,8 @@
 
 A generated swim (``generate_fish_video``, 960x544, 30 fps, seed 7, its exact truth
 motion: no capture error in it) is retargeted with interp 5 onto each picture: the bundled
-cartoon fish and, from ../shared/data, the twemoji fish, tropical fish, mermaid and
-hibiscus flower, the larva template, and a curled fish (benchmarks/_curled.py: the twemoji
+cartoon fish (the twemoji fish) and, from ../shared/data, the twemoji tropical fish,
+mermaid and hibiscus flower, the larva template, and a curled fish (benchmarks/_curled.py: the twemoji
 fish bent into a C, as the issue's twemoji shark is). Per model and ``--angles`` mode it
 prints, over 200 evenly spread output frames (retarget/distortion.py): the median and p95
 of |area ratio − 1| per triangle, the median angle change, and the folded (turned-over)
@@ -46,7 +46,6 @@ SHARED = (
     else Path("/work/shared/data")
 )
 PICTURES = {
-    "fish": "pictures/twemoji-1f41f_fish.png",
     "tropical": "pictures/twemoji-1f420_tropical_fish.png",
     "mermaid": "pictures/twemoji-1f9dc-200d-2640-fe0f_mermaid.png",
     "flower": "pictures/twemoji-1f33a_hibiscus.png",

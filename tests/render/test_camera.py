@@ -139,3 +139,15 @@ def test_rendered_character_fills_the_chosen_share(tmp_path, case) -> None:
         assert xs.min() > 0 and ys.min() > 0 and xs.max() < 479 and ys.max() < 271
     assert widths["none"] < 0.12 * 480  # the character is lost in the frame today
     assert widths[None] > 0.45 * 480
+
+
+def test_a_vertex_torn_away_for_a_frame_is_not_followed(case) -> None:
+    """One output frame with a vertex flung across the tank (the fold guard's spikes,
+    docs/animators.md) must not zoom the whole clip out."""
+    _, anim = case
+    torn = anim.vertices.copy()
+    torn[100, 7] += (700.0, 400.0)
+    clean = frame_camera(anim.vertices, world_size=WORLD, fps=FPS)
+    cam = frame_camera(torn, world_size=WORLD, fps=FPS)
+    np.testing.assert_allclose(cam.zoom, clean.zoom, rtol=1e-9)
+    np.testing.assert_allclose(cam.centre, clean.centre, atol=1e-9)

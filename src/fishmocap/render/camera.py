@@ -15,7 +15,8 @@ Modes (:func:`parse_fit`):
     character along a smoothing spline (time constant :data:`FOLLOW_SECONDS`), constrained
     so that the character's bounding box stays inside the frame with a :data:`MARGIN` on
     every frame. Both paths are smooth: the beat of the tail and a captured pose's jitter
-    are not followed.
+    are not followed, nor a box that lasts one or two frames (a vertex torn away by the
+    fold guard, :data:`BOX_MEDIAN`).
 ``all``
     A still camera: the whole path of the character fills the frame (with the margin).
 ``none``
@@ -37,7 +38,7 @@ from functools import cached_property
 
 import numpy as np
 from scipy.linalg import solveh_banded
-from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d, median_filter
 
 from ..errors import FishmocapError
 
@@ -126,9 +127,25 @@ class Camera:
         return np.array([[z, 0.0, size[0] / 2.0 - z * cx], [0.0, z, size[1] / 2.0 - z * cy]])
 
 
+#: output frames over which the character's box is median-filtered: an edge of the box
+#: that jumps out by more than :data:`BOX_JUMP` of the character's size for fewer than
+#: half of them (a vertex torn away for a frame or two) is not followed
+BOX_MEDIAN = 5
+BOX_JUMP = 0.25
+
+
 def _boxes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, the character's box (min, max), each (N, 2); an edge that jumps out for
+    a frame or two is replaced by its running median."""
     xy = np.asarray(vertices)[:, :, :2]
-    return xy.min(axis=1).astype(np.float64), xy.max(axis=1).astype(np.float64)
+    lo, hi = xy.min(axis=1).astype(np.float64), xy.max(axis=1).astype(np.float64)
+    if len(lo) >= BOX_MEDIAN:
+        mlo = median_filter(lo, size=(BOX_MEDIAN, 1), mode="nearest")
+        mhi = median_filter(hi, size=(BOX_MEDIAN, 1), mode="nearest")
+        jump = BOX_JUMP * np.median(mhi - mlo, axis=0)
+        lo = np.where(mlo - lo > jump, mlo, lo)
+        hi = np.where(hi - mhi > jump, mhi, hi)
+    return lo, hi
 
 
 def _principal_length(vertices: np.ndarray) -> float:
