@@ -147,13 +147,14 @@ def _local_angles(c: np.ndarray, u_num: int, l_num: int) -> np.ndarray:
     return _wrap(np.concatenate([a_up, a_low, rest]))
 
 
-#: FoldGuard's default ``max_move``: None, stage 2 unbounded. Its moves add up over the
-#: sweeps and can carry one outline vertex far from its neighbours (the 10 s demo swim's
-#: cartoon, output frame 1404, vertex 76: 44 world px, a spike across the picture and the
-#: rig's largest error). Bounded at 3 mean edges that frame's spike goes but 7 folded
-#: triangle-frames stay (in 6 of 1,795 frames; none unbounded): a trade-off, measured by
-#: ``benchmarks/bench_gltf.py --rig --fold-max-move 3``, not taken by default.
-FOLD_MAX_MOVE: float | None = None
+#: FoldGuard's default ``max_move``, in a vertex's mean edge lengths. Stage 2's moves
+#: add up over its sweeps and could carry one vertex far from its neighbours: 1,243 world
+#: px on the mirrored mermaid (6 s generated swim, output frame 94: a spike across the
+#: whole frame, which also zoomed the follow camera out), 44 px on the 10 s demo swim's
+#: cartoon (output frame 1404, vertex 76: the rig's largest error). At 40 edges those
+#: spikes go and no fold stays where none did (docs/animators.md); tighter bounds trade
+#: spikes for folds (``benchmarks/bench_gltf.py --rig --fold-max-move 3``). None: unbounded.
+FOLD_MAX_MOVE: float | None = 40.0
 
 
 class FoldGuard:
