@@ -4,7 +4,8 @@
     python benchmarks/bench_gltf.py --seconds 10 --tolerance 9e-4 --no-joints
     python benchmarks/bench_gltf.py --rig --seconds 10      # rig: cartoon, Blub, mermaid; Blender import
     python benchmarks/bench_gltf.py --rig --seconds 10 --exact-too   # also import the exact layout
-    python benchmarks/bench_gltf.py --rig --seconds 10 --fold-max-move 3   # FoldGuard's moves bounded
+    python benchmarks/bench_gltf.py --rig --seconds 10 --fold-max-move 3   # FoldGuard's moves bounded tighter
+    python benchmarks/bench_gltf.py --rig --seconds 10 --fold-max-move 0   # unbounded (before issue 14)
 
 Generates a 960x544 synthetic video (seed 7, as ``fishmocap demo``), captures it, builds
 the model(s), retargets with interp 5 and exports; the retargeted animations are cached in
@@ -88,6 +89,7 @@ def run_rig(a: argparse.Namespace) -> None:
     from importlib import resources
 
     from fishmocap.render.gltf import export_glb
+    from fishmocap.retarget.distortion import distortion_report
 
     cases = []
     with resources.as_file(resources.files("fishmocap") / "data" / "cartoon_fish.png") as pic:
@@ -102,6 +104,7 @@ def run_rig(a: argparse.Namespace) -> None:
     for label, path, angles in cases:
         model, anim = _case(a.cache, a.seconds, label, path, angles)
         print(f"\n{label}: {model.n_vertices} vertices, {anim.n_frames} output frames at {anim.fps:g} fps")
+        print("  " + distortion_report(model, anim, max_frames=anim.n_frames).summary())
         glb = a.cache / f"{label}-rig.glb"
         t = time.perf_counter()
         info = export_glb(model, anim, glb, rig=True, correctives=a.correctives, fps=a.fps)
@@ -197,7 +200,7 @@ def main() -> None:
         "--fold-max-move",
         type=float,
         help="bound FoldGuard's stage-2 moves (retarget.twolevel.FOLD_MAX_MOVE, in mean edges; "
-        "animations cached per value)",
+        "0: unbounded, as before issue 14's bound; animations cached per value)",
     )
     ap.add_argument("--exact-too", action="store_true", help="--rig: also export/import the exact layout")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "fishmocap-bench-gltf")
@@ -206,7 +209,7 @@ def main() -> None:
     if a.fold_max_move is not None:
         from fishmocap.retarget import twolevel
 
-        twolevel.FOLD_MAX_MOVE = a.fold_max_move
+        twolevel.FOLD_MAX_MOVE = a.fold_max_move if a.fold_max_move > 0 else None
     (run_rig if a.rig else run_exact)(a)
 
 

@@ -42,4 +42,4 @@ def test_stage2_moves_stay_within_the_bound() -> None:
 
 
 def test_default_bound_is_generous() -> None:
-    assert FOLD_MAX_MOVE is not None and FOLD_MAX_MOVE >= 20  # spikes only, not every untangle
+    assert FOLD_MAX_MOVE is not None and FOLD_MAX_MOVE >= 70  # spikes only: a fin in the belly needs > 70

@@ -150,11 +150,12 @@ def _local_angles(c: np.ndarray, u_num: int, l_num: int) -> np.ndarray:
 #: FoldGuard's default ``max_move``, in a vertex's mean edge lengths. Stage 2's moves
 #: add up over its sweeps and could carry one vertex far from its neighbours: 1,243 world
 #: px on the mirrored mermaid (6 s generated swim, output frame 94: a spike across the
-#: whole frame, which also zoomed the follow camera out), 44 px on the 10 s demo swim's
-#: cartoon (output frame 1404, vertex 76: the rig's largest error). At 40 edges those
-#: spikes go and no fold stays where none did (docs/animators.md); tighter bounds trade
-#: spikes for folds (``benchmarks/bench_gltf.py --rig --fold-max-move 3``). None: unbounded.
-FOLD_MAX_MOVE: float | None = 40.0
+#: whole frame, which also zoomed the follow camera out). At 100 edges that spike is cut
+#: to a few hundred px and a fin pressed deep into the belly (test_cartoon_swim's captured
+#: folds, which need over 70) is still untangled with its exact angles; tighter bounds
+#: trade spikes for folds (docs/animators.md, ``benchmarks/bench_gltf.py --rig
+#: --fold-max-move 3``). None: unbounded, as before.
+FOLD_MAX_MOVE: float | None = 100.0
 
 
 class FoldGuard:
