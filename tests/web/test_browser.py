@@ -190,6 +190,10 @@ def test_scrub_drag_reload_export(page: Any, server: Any, project_dir: Path) -> 
                 str(plain),
                 "--upright",
                 "rotate",  # the editor shows, edits and exports the rotated picture
+                "--angles",
+                "absolute",  # and retargets with the paper's angles, in the tank's frame
+                "--fit",
+                "none",
                 "--no-progress",
             ],
             check=True,

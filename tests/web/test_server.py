@@ -219,6 +219,10 @@ def test_export_is_fishmocap_retarget_with_the_edits(server: Any, project_dir: P
                 str(project_dir / "edits.json"),
                 "--upright",
                 "rotate",  # the editor exports what it shows
+                "--angles",
+                "absolute",  # as the editor retargets, in the tank's frame
+                "--fit",
+                "none",
                 "--no-progress",
             ],
             check=True,

@@ -850,6 +850,8 @@ class Project:
             edits=edits or None,
             progress=progress,
             upright="rotate",  # as the editor shows and edits it
+            angles="absolute",  # as the editor retargets it (not the CLI's --angles auto)
+            fit="none",  # the tank as the editor shows it, no follow camera
         )
         job.result()
         return out
