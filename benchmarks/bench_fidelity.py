@@ -146,7 +146,9 @@ def main() -> None:
     ap.add_argument("--models", help="comma-separated labels (default: all found)")
     ap.add_argument("--angles", default="absolute,relative")
     ap.add_argument("--sheets", type=Path, help="write the contact sheets into this folder")
-    ap.add_argument("--framing", action="store_true", help="measure --fit none against the follow camera only")
+    ap.add_argument(
+        "--framing", action="store_true", help="measure --fit none against the follow camera only"
+    )
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "fishmocap-bench-fidelity")
     a = ap.parse_args()
     a.cache.mkdir(parents=True, exist_ok=True)
@@ -209,7 +211,11 @@ def main() -> None:
                 shown = anim  # what a video shows: a picture kept belly down (--upright mirror)
                 if resolve_upright(model, None) == "mirror":
                     mirrored = retarget_motion(
-                        motion, mirror_model(model), interp=5, angles=mode, progress=False  # type: ignore[arg-type]
+                        motion,
+                        mirror_model(model),
+                        interp=5,
+                        angles=mode,
+                        progress=False,  # type: ignore[arg-type]
                     )
                     shown = upright_blend(model, anim, mirrored)
                 fmed, fp95, ffold = per_frame(r)
@@ -224,7 +230,7 @@ def main() -> None:
             a.sheets.mkdir(parents=True, exist_ok=True)
             width = max(r.shape[1] for _, r in rows)
             stacked = []
-            for mode, row in rows:
+            for _, row in rows:
                 pad = np.full((row.shape[0], width - row.shape[1], 3), 255, np.uint8)
                 stacked.append(np.concatenate([row, pad], axis=1))
                 stacked.append(np.full((6, width + width % 2, 3), 200, np.uint8))

@@ -55,10 +55,9 @@ def _motion(cache: Path, seconds: float):
 
 
 def _case(cache: Path, seconds: float, label: str, path: Path, angles: str):
+    from fishmocap.retarget import twolevel
     from fishmocap.retarget.twolevel import retarget_motion
     from fishmocap.target.build import build_model
-
-    from fishmocap.retarget import twolevel
 
     bound = twolevel.FOLD_MAX_MOVE
     cached = cache / f"anim-{label}-{seconds:g}s{'' if bound is None else f'-move{bound:g}'}.pkl"

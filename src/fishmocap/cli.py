@@ -235,9 +235,11 @@ def cmd_retarget(args: argparse.Namespace) -> int:
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
     if info.get("angles_probe"):
         probe = info["angles_probe"]
-        print(f"--angles auto: {info['angles']} (" + "; ".join(
-            f"{m}: {100 * d.median_area_change:.1f} % area change, {d.folded_triangles} folded" for m, d in probe.items()
-        ) + ")")
+        why = "; ".join(
+            f"{m}: {100 * d.median_area_change:.1f} % area change, {d.folded_triangles} folded"
+            for m, d in probe.items()
+        )
+        print(f"--angles auto: {info['angles']} ({why})")
     if info.get("distortion") is not None:
         print(info["distortion"].summary())
     g = info.get("glb")

@@ -132,7 +132,9 @@ def test_rendered_character_fills_the_chosen_share(tmp_path, case) -> None:
     widths = {}
     for fit in (None, "none"):
         out = tmp_path / f"{fit}"
-        render_animation(model, anim, out, size=(480, 272), background="none", progress=False, fps=10, fit=fit)
+        render_animation(
+            model, anim, out, size=(480, 272), background="none", progress=False, fps=10, fit=fit
+        )
         frame = cv2.imread(str(out / "frame_00025.png"), cv2.IMREAD_UNCHANGED)  # at 2.5 s: heading along x
         ys, xs = np.nonzero(frame[:, :, 3] > 0)
         widths[fit] = xs.max() - xs.min()

@@ -27,13 +27,20 @@ CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
 TROPICAL = "twemoji-1f420_tropical_fish.png"
 #: read off the 512x512 picture by hand: the lips' middle, the caudal fork's lobes' midpoint
 #: (the paper's tail, §IV B), the dorsal and ventral fins' tips
-TROPICAL_TRUTH = {"head": (4.0, 308.0), "tail": (502.0, 270.0), "dorsal": (378.0, 4.0), "ventral": (380.0, 505.0)}
+TROPICAL_TRUTH = {
+    "head": (4.0, 308.0),
+    "tail": (502.0, 270.0),
+    "dorsal": (378.0, 4.0),
+    "ventral": (380.0, 505.0),
+}
 
 
 def _curled(shared_data: Path, tmp_path: Path) -> Path:
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("_curled", Path(__file__).parents[2] / "benchmarks" / "_curled.py")
+    spec = importlib.util.spec_from_file_location(
+        "_curled", Path(__file__).parents[2] / "benchmarks" / "_curled.py"
+    )
     mod = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
     spec.loader.exec_module(mod)  # type: ignore[union-attr]
     return mod.curled_picture(shared_data / mod.SOURCE, tmp_path / "curled.png")

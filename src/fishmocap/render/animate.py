@@ -209,11 +209,13 @@ def render_animation(
                     if (src_frame.shape[1], src_frame.shape[0]) != size:
                         bg_img = cv2.resize(src_frame, size, interpolation=cv2.INTER_AREA)
                     if not camera.is_identity:  # the video moves with the camera
-                        bg_img = cv2.warpAffine(bg_img, camera.pixel_affine(i, size), size, flags=cv2.INTER_LINEAR)
+                        m = camera.pixel_affine(i, size)
+                        bg_img = cv2.warpAffine(bg_img, m, size, flags=cv2.INTER_LINEAR)
                 elif kind == "image":
                     bg_img = value
                 if compose is not None and src_frame is not None:
-                    rgba = renderer.render(camera.apply(i, anim.vertices[i]), background_image=bg_img, out=rgba_buf)
+                    shown = camera.apply(i, anim.vertices[i])
+                    rgba = renderer.render(shown, background_image=bg_img, out=rgba_buf)
                     # several output frames share a source frame (interpolated frames):
                     # draw its capture overlay once
                     key = (id(src_frame), int(src_idx[i]))
@@ -222,7 +224,8 @@ def render_animation(
                         left_key = key
                     bg_writer.write(compose(left, rgba))
                 else:  # the writer thread may still hold the previous frame: a new array
-                    bg_writer.write(renderer.render(camera.apply(i, anim.vertices[i]), background_image=bg_img))
+                    shown = camera.apply(i, anim.vertices[i])
+                    bg_writer.write(renderer.render(shown, background_image=bg_img))
     close = getattr(renderer, "close", None)
     if close:
         close()

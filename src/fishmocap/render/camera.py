@@ -80,7 +80,9 @@ def parse_fit(spec: str | FitSpec | None) -> FitSpec:
             f"--fit {spec!r}: expected follow, follow:F, a number F in (0, 1], all or none"
         ) from None
     if not (0.0 < fill <= 1.0):
-        raise FishmocapError(f"--fit {spec!r}: the share of the frame's width must be in (0, 1], got {fill:g}")
+        raise FishmocapError(
+            f"--fit {spec!r}: the share of the frame's width must be in (0, 1], got {fill:g}"
+        )
     return FitSpec(mode="follow", fill=fill)
 
 
@@ -98,7 +100,7 @@ class Camera:
         The world (and view) rectangle's width and height.
     """
 
-    zoom: float
+    zoom: np.ndarray
     centre: np.ndarray
     world_size: tuple[float, float]
 
@@ -171,10 +173,14 @@ def _upper_envelope(x: np.ndarray, k: int) -> np.ndarray:
     if x.shape[0] < 3 or k < 1:
         return x.copy()
     size, sigma = 2 * k + 1, k / 2.0
-    e = gaussian_filter1d(maximum_filter1d(x, size=size, axis=0, mode="nearest"), sigma, axis=0, mode="nearest")
+    e = gaussian_filter1d(
+        maximum_filter1d(x, size=size, axis=0, mode="nearest"), sigma, axis=0, mode="nearest"
+    )
     for _ in range(2):
         r = np.maximum(x - e, 0.0)
-        e = e + gaussian_filter1d(maximum_filter1d(r, size=size, axis=0, mode="nearest"), sigma, axis=0, mode="nearest")
+        e = e + gaussian_filter1d(
+            maximum_filter1d(r, size=size, axis=0, mode="nearest"), sigma, axis=0, mode="nearest"
+        )
     return e
 
 

@@ -96,7 +96,8 @@ def _inscribed(contour: np.ndarray, axis: np.ndarray, fracs: np.ndarray) -> np.n
     xs = np.interp(fracs * cum[-1], cum, axis[:, 0])
     ys = np.interp(fracs * cum[-1], cum, axis[:, 1])
     c = np.asarray(contour, np.float32).reshape(-1, 1, 2)
-    return np.array([cv2.pointPolygonTest(c, (float(x), float(y)), True) for x, y in zip(xs, ys, strict=True)])
+    pts = zip(xs, ys, strict=True)
+    return np.array([cv2.pointPolygonTest(c, (float(x), float(y)), True) for x, y in pts])
 
 
 def head_is_blunt(pose: FishPose) -> bool:
@@ -106,7 +107,8 @@ def head_is_blunt(pose: FishPose) -> bool:
     axis = pose.medial_axis
     if axis is None:  # a pose from points alone: its axis samples
         axis = np.vstack([[pose.head], pose.up_axis[::-1], [pose.center], pose.low_axis, [pose.tail]])
-    r = _inscribed(np.asarray(pose.contour, np.float64), np.asarray(axis, np.float64), np.linspace(0.1, 0.9, 9))
+    c = np.asarray(pose.contour, np.float64)
+    r = _inscribed(c, np.asarray(axis, np.float64), np.linspace(0.1, 0.9, 9))
     return bool(r[:3].mean() >= r[-3:].mean())
 
 
@@ -516,7 +518,12 @@ def _build_picture(
         if pose is not None and not flip and not (points and {"head", "tail"} & set(points)):
             if placement_confidence(pose, compute_skeleton(pose).body_len)["confidence"] < UNSURE_BELOW:
                 pose, searched = search_placement(
-                    sil.contour, pose, u_num=u_num, l_num=l_num, harmonics=harmonics, fin_zone=PICTURE_FIN_ZONE
+                    sil.contour,
+                    pose,
+                    u_num=u_num,
+                    l_num=l_num,
+                    harmonics=harmonics,
+                    fin_zone=PICTURE_FIN_ZONE,
                 )
         if points:
             pose, manual = apply_points(
