@@ -25,8 +25,8 @@ import cv2
 import numpy as np
 
 from fishmocap.capture.pipeline import CaptureParams
-from fishmocap.io.videocapture import capture_video
 from fishmocap.io.sources import open_source
+from fishmocap.io.videocapture import capture_video
 from fishmocap.synth.score import LABEL_POINTS, ClipLabels, label_errors, load_labels
 
 LABELS = Path(__file__).resolve().parents[1] / "tests" / "capture" / "data" / "labels"

@@ -119,13 +119,13 @@ def _add_retarget_options(p: argparse.ArgumentParser) -> None:
     names, defaults, choices, ranges and help from :class:`RetargetParams` (defined there once)."""
     for name in CLI_OPTIONS:
         s = option_spec(name)
-        kw: dict[str, Any] = {"dest": name, "default": s.default, "help": s.help.replace("%", "%%")}
+        kw: dict[str, Any] = {"dest": name, "default": s.cli_default, "help": s.help.replace("%", "%%")}
         if s.choices is not None:
             kw["choices"] = s.choices
         elif s.kind == "int":
             kw["type"] = _int_range(int(s.lo), int(s.hi))  # type: ignore[arg-type]
-        if s.default is not None:
-            kw["help"] += f" (default {s.default})"
+        if s.cli_default is not None:
+            kw["help"] += f" (default {s.cli_default})"
         p.add_argument(s.flag, **kw)
 
 
@@ -251,9 +251,17 @@ def cmd_retarget(args: argparse.Namespace) -> int:
         fps=args.fps,
         glb=args.glb,
         correctives=args.correctives,
+        fit=args.fit,
     )
     dt = time.perf_counter() - t0
     print(f"{info['frames']} output frames at {info['fps']:g} fps in {dt:.1f} s")
+    if info.get("angles_probe"):
+        probe = info["angles_probe"]
+        why = "; ".join(
+            f"{m}: {100 * d.median_area_change:.1f} % area change, {d.folded_triangles} folded"
+            for m, d in probe.items()
+        )
+        print(f"--angles auto: {info['angles']} ({why})")
     if info.get("distortion") is not None:
         print(info["distortion"].summary())
     g = info.get("glb")
@@ -493,6 +501,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="output frame rate; plays at the source's speed at any rate (default: videos the "
         "animation's rate up to 60 fps, GIF 50; .glb keys at the source's rate, on whole frames "
         "of a scene at that rate)",
+    )
+    r.add_argument(
+        "--fit",
+        help="framing of videos: follow (default: the character's length 0.6 of the width, a "
+        "smoothed camera keeps it in the frame), follow:F or F (another share), all (a still "
+        "camera on the whole path) or none (the tank as is; the default on --background video)",
     )
     r.add_argument(
         "--glb",

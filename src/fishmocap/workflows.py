@@ -19,7 +19,7 @@ from .animation import Animation
 from .errors import FishmocapError, FormatError
 from .model import TargetModel
 from .motion import L_NUM, U_NUM, Motion, SourceInfo
-from .retarget.distortion import distortion_report
+from .retarget.distortion import distortion_report, pick_angles
 from .retarget.params import RetargetParams
 from .retarget.twolevel import retarget_motion
 from .retarget.upright import mirror_model, resolve_upright, upright_blend
@@ -188,6 +188,7 @@ def retarget_to_file(
     fps: float | None = None,
     glb: str = "rig",
     correctives: int = 12,
+    fit: str | None = None,
     **options: object,
 ) -> dict[str, Any]:
     """Retarget a motion file onto a model file and write the result, chosen by extension.
@@ -204,11 +205,15 @@ def retarget_to_file(
     ``params.upright``: how a side-view picture follows the heading in rendered outputs
     (:mod:`fishmocap.retarget.upright`; None: ``mirror`` for pictures, ``rotate`` for 3D);
     .glb and .json keep the rotation (a skin cannot mirror).
+    ``fit``: the rendered outputs' framing (:func:`fishmocap.render.camera.parse_fit`).
+    ``angles="auto"``: the mode of :func:`fishmocap.retarget.distortion.pick_angles`
+    (returned as ``"angles"``, with each mode's probe as ``"angles_probe"``).
     """
     # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
     from .science.poseimport import is_pose_file, load_pose_file
+    from .render.camera import parse_fit
 
     p = params or RetargetParams()
     if options:
@@ -224,6 +229,7 @@ def retarget_to_file(
         motion = load_motion(motion_path)
         model = None
     bg = background if isinstance(background, str) and os.path.isfile(background) else None
+    parse_fit(fit)  # a bad --fit fails before any work
     check_outputs(
         {"output": output},
         {
@@ -237,6 +243,10 @@ def retarget_to_file(
     if model is None:
         model = load_model(model_path)
     edit_list = _load_edits(edits)
+    picked = None
+    if p.angles == "auto":  # the mode that folds / distorts this model least on this motion
+        angles, picked = pick_angles(motion, model, deform=p.deform)
+        p = p.replace(angles=angles)
 
     def retarget(target: TargetModel) -> Animation:  # the same options for the model and its mirror
         return retarget_motion(motion, target, p, edits=edit_list, progress=progress)
@@ -260,8 +270,15 @@ def retarget_to_file(
         fps=fps,
         glb=glb,
         correctives=correctives,
+        fit=fit,
     )
-    return {**written, "animation": anim, "distortion": distortion_report(model, anim)}
+    return {
+        **written,
+        "animation": anim,
+        "distortion": distortion_report(model, anim),
+        "angles": p.angles,
+        "angles_probe": picked,
+    }
 
 
 def write_animation(
@@ -278,6 +295,7 @@ def write_animation(
     fps: float | None = None,
     glb: str = "rig",
     correctives: int = 12,
+    fit: str | None = None,
 ) -> dict[str, Any]:
     """Write an already retargeted animation, the format chosen by ``output``'s extension.
 
@@ -318,6 +336,7 @@ def write_animation(
             source=source,
             progress=progress,
             fps=fps,
+            fit=fit,
         )
 
 

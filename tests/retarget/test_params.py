@@ -126,7 +126,8 @@ def test_the_cli_flags_are_built_from_retarget_params() -> None:
     for name in CLI_OPTIONS:
         act = next(a for a in sub._actions if a.dest == name)
         s = option_spec(name)
-        assert act.default == s.default and (act.choices is None or tuple(act.choices) == s.choices)
+        assert act.default == s.cli_default and (act.choices is None or tuple(act.choices) == s.choices)
+    assert option_spec("angles").cli_default == "auto" != RetargetParams().angles  # the CLI picks
 
 
 def test_the_docs_list_every_option_with_its_default_and_choices() -> None:

@@ -27,12 +27,14 @@ from ..errors import FishmocapError
 from .smoothing import KalmanParams
 
 __all__ = [
+    "ANGLE_CHOICES",
     "ANGLE_MODES",
     "CLI_OPTIONS",
     "DEFORM_KINDS",
     "FIN_CLAMP_MODES",
     "SMOOTH_MODES",
     "UPRIGHT_MODES",
+    "AngleChoice",
     "AngleMode",
     "DeformKind",
     "FinClampMode",
@@ -51,8 +53,14 @@ class RetargetError(FishmocapError, ValueError):
 
 SmoothMode = Literal["kalman", "rts", "none"]
 SMOOTH_MODES: tuple[str, ...] = ("kalman", "rts", "none")
+#: The segment-angle modes a :class:`~fishmocap.retarget.twolevel.Retargeter` runs.
 AngleMode = Literal["absolute", "relative"]
 ANGLE_MODES: tuple[str, ...] = ("absolute", "relative")
+#: ``angles`` may also be ``"auto"``: :func:`~fishmocap.retarget.twolevel.retarget_motion`
+#: then runs the mode that folds, then distorts, the model least on the motion
+#: (:func:`~fishmocap.retarget.distortion.pick_angles`).
+AngleChoice = Literal["auto", "absolute", "relative"]
+ANGLE_CHOICES: tuple[str, ...] = ("auto", *ANGLE_MODES)
 FinClampMode = Literal["on_fold", "always"]
 FIN_CLAMP_MODES: tuple[str, ...] = ("on_fold", "always")
 UprightMode = Literal["mirror", "rotate"]
@@ -77,6 +85,7 @@ def _opt(
     optional: bool = False,
     kind: str | None = None,
     unit: str = "",
+    cli_default: object = None,
 ) -> object:
     """A field with its definition in ``metadata`` (read by :func:`option_spec`)."""
     if kind is None:
@@ -97,6 +106,7 @@ def _opt(
         "optional": optional,
         "kind": kind,
         "unit": unit,
+        "cli_default": default if cli_default is None else cli_default,
     }
     if kind == "kalman":
         return field(default_factory=KalmanParams, metadata=meta)
@@ -134,11 +144,13 @@ class RetargetParams:
         optional=True,
         kind="int",
     )
-    angles: AngleMode = _opt(  # type: ignore[assignment]
+    angles: AngleChoice = _opt(  # type: ignore[assignment]
         "absolute",
         "absolute: the captured segment angles (paper Alg. 2-3); relative: the model's rest angles "
-        "plus their change since the first frame (keeps a curled model's curl)",
-        choices=ANGLE_MODES,
+        "plus their change since the first frame (keeps a curled model's curl); auto: the one that "
+        "folds, then distorts, this model least on this motion (the command line's default)",
+        choices=ANGLE_CHOICES,
+        cli_default="auto",
     )
     upright: UprightMode | None = _opt(  # type: ignore[assignment]
         None,
@@ -295,6 +307,7 @@ class OptionSpec:
     kind: str  # "int", "float", "bool", "choice", "kalman"
     optional: bool
     help: str
+    cli_default: object  # the command line's default (``default`` unless it says otherwise)
 
 
 def option_spec(name: str) -> OptionSpec:
@@ -316,6 +329,7 @@ def option_spec(name: str) -> OptionSpec:
         kind=kind,
         optional=m["optional"],
         help=help_,
+        cli_default=KalmanParams() if kind == "kalman" else m["cli_default"],
     )
 
 
@@ -348,7 +362,10 @@ def markdown_table() -> str:
             allowed = "`true`, `false`"
         else:
             allowed = "numbers >= 0"
-        rows.append(f"| {name} | {_md_value(s.default)} | {allowed} | {s.help} |")
+        default = _md_value(s.default)
+        if s.name in CLI_OPTIONS and s.cli_default != s.default:
+            default += f" (command line: {_md_value(s.cli_default)})"
+        rows.append(f"| {name} | {default} | {allowed} | {s.help} |")
     return "\n".join(rows) + "\n"
 
 

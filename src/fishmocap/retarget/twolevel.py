@@ -287,7 +287,10 @@ class Retargeter:
     def from_params(
         cls, model: TargetModel, params: RetargetParams, *, init_len: float, reference: FishPose | None = None
     ) -> Retargeter:
-        """A retargeter with the options of ``params`` (``reference``: ``angles='relative'``)."""
+        """A retargeter with the options of ``params`` (``reference``: ``angles='relative'``;
+        ``angles='auto'`` is resolved on a motion by :func:`retarget_motion`, not here)."""
+        if params.angles == "auto":
+            raise RetargetError("angles 'auto': expected 'absolute' or 'relative' (auto needs the motion)")
         return cls(
             model,
             deform=params.deform,
@@ -296,7 +299,7 @@ class Retargeter:
             fin_margin=params.fin_margin,
             fin_limit=params.fin_limit,
             untangle=params.untangle,
-            angles=params.angles,
+            angles=params.angles,  # type: ignore[arg-type]  # not "auto" (above)
             reference=reference,
             fin_clamp=params.fin_clamp,
             straighten=params.straighten,
@@ -650,6 +653,11 @@ def retarget_motion(
             f"motion: no tracked frame ({len(motion.tracked_frames)} of {len(motion.frames)} "
             "frames has a pose); nothing to retarget"
         )
+    if p.angles == "auto":
+        # late: a real cycle (distortion.pick_angles probes by calling retarget_motion)
+        from .distortion import pick_angles
+
+        p = p.replace(angles=pick_angles(motion, model, deform=p.deform)[0])
     edit_list = edits_mod.coerce_edits(edits or [])
     motion = edits_mod.apply_capture_edits(motion, edit_list)
     pose0 = first_tracked_pose(motion, p.first_frame)

@@ -693,6 +693,7 @@ class Project:
             source=self.video_spec if bg == "video" else None,
             edits=edits or None,
             progress=progress,
+            fit="none",  # the tank as the editor shows it, no follow camera
         )
         job.result()
         return out
