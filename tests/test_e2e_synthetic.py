@@ -23,7 +23,8 @@ def score(tmp_path_factory: pytest.TempPathFactory) -> CaptureScore:
     capture = pytest.importorskip("fishmocap.capture.pipeline")
     out: Path = tmp_path_factory.mktemp("e2e") / "fish.mp4"
     video = generate_fish_video(out, width=960, height=544, fps=30.0, seconds=3.0, seed=1)
-    motion = capture.capture_video(str(video.path), capture.CaptureParams(), progress=False)
+    videocapture = pytest.importorskip("fishmocap.io.videocapture")
+    motion = videocapture.capture_video(str(video.path), capture.CaptureParams(), progress=False)
     assert len(motion.frames) == len(video.truth.frames)
     return score_capture(motion, video.truth, body_length=video.body_length, skip_seconds=1.0)
 

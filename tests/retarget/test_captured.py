@@ -15,6 +15,7 @@ from .test_twolevel import _check_bones_and_angles
 
 synth = pytest.importorskip("fishmocap.synth")
 pipeline = pytest.importorskip("fishmocap.capture.pipeline")
+videocapture = pytest.importorskip("fishmocap.io.videocapture")
 build = pytest.importorskip("fishmocap.target.build")
 
 CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
@@ -24,7 +25,7 @@ CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
 def captured(tmp_path_factory):
     out = tmp_path_factory.mktemp("cap") / "fish.mp4"
     video = synth.generate_fish_video(out, width=320, height=192, seconds=1.5, seed=3)
-    motion = pipeline.capture_video(str(video.path), pipeline.CaptureParams(), progress=False)
+    motion = videocapture.capture_video(str(video.path), pipeline.CaptureParams(), progress=False)
     model = build.build_model(CARTOON, density=0.3)
     return video, motion, model
 

@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
         ({"smooth": "gauss"}, "smooth: expected one of 'kalman', 'rts', 'none', got 'gauss'"),
         ({"deform": "bendy"}, "deform: expected one of 'rigid', 'similarity', 'affine', got 'bendy'"),
         ({"first_frame": -1}, "first_frame: expected a whole number in 0..1000000000 or None, got -1"),
-        ({"angles": "sideways"}, "angles: expected one of 'absolute', 'relative', got 'sideways'"),
+        ({"angles": "sideways"}, "angles: expected one of 'auto', 'absolute', 'relative', got 'sideways'"),
         ({"upright": "flip"}, "upright: expected one of 'mirror', 'rotate' or None, got 'flip'"),
         ({"max_gap": -2}, "max_gap: expected a whole number"),
         ({"kalman": {"noise": 1.0}}, "kalman: unknown 'noise'"),
@@ -96,7 +96,7 @@ def test_every_field_has_a_definition_the_cli_and_docs_read() -> None:
 def test_the_cli_flags_are_built_from_retarget_params() -> None:
     parser = build_parser()
     args = parser.parse_args(["retarget", "m.motion.json", "c.fishmodel", "-o", "x.mp4"])
-    assert _retarget_params(args) == RetargetParams()
+    assert _retarget_params(args) == RetargetParams(angles="auto")  # the CLI's own default
     args = parser.parse_args(
         [
             "retarget",

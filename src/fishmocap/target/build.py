@@ -144,7 +144,6 @@ def search_placement(
     cues held there: a curled fish), else its blunt end (:func:`head_is_blunt`). Returns
     the pose and what was done (``meta["placement_search"]``).
     """
-    from ..capture.features import extract_features  # the project's one extractor (§IV)
 
     def conf(p: FishPose) -> float:
         return float(placement_confidence(p, compute_skeleton(p).body_len)["confidence"])
