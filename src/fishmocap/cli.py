@@ -192,6 +192,8 @@ def cmd_model(args: argparse.Namespace) -> int:
             density=args.density,
             flip=args.flip,
             flip_up=args.flip_up,
+            head=args.head,
+            tail=args.tail,
             texture=args.texture,
             u_num=args.u_num,
             l_num=args.l_num,
@@ -450,6 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--points", help="JSON of named control points set by hand")
     m.add_argument("--density", type=_float_range(0.0, 10.0), default=1.0, help="mesh density factor")
     m.add_argument("--flip", action="store_true", help="swap head and tail (when the shape is ambiguous)")
+    m.add_argument("--head", type=_point, help="pictures: X,Y near the head (pixels): that end is the head")
+    m.add_argument("--tail", type=_point, help="pictures: X,Y near the tail (pixels): that end is the tail")
     m.add_argument(
         "--flip-up",
         action="store_true",

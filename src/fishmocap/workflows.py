@@ -128,8 +128,11 @@ def model_to_files(
     u_num: int = U_NUM,
     l_num: int = L_NUM,
     harmonics: int = 5,
+    head: tuple[float, float] | None = None,
+    tail: tuple[float, float] | None = None,
 ) -> TargetModel:
-    """Build a target model from a picture or a 3D mesh; write the model file and a preview."""
+    """Build a target model from a picture or a 3D mesh; write the model file and a preview
+    (``head``/``tail``: pictures only, a point near that end; see ``build_model``)."""
     # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .io.modelfile import save_model
     from .target.build import build_model
@@ -150,6 +153,8 @@ def model_to_files(
         u_num=u_num,
         l_num=l_num,
         harmonics=harmonics,
+        head=head,
+        tail=tail,
     )
     save_model(model, output)
     if preview is not None:
@@ -212,8 +217,8 @@ def retarget_to_file(
     # late: each job imports only its own stages (`fishmocap capture` stays light)
     from .io.modelfile import load_model
     from .io.motionfile import load_motion
-    from .science.poseimport import is_pose_file, load_pose_file
     from .render.camera import parse_fit
+    from .science.poseimport import is_pose_file, load_pose_file
 
     p = params or RetargetParams()
     if options:

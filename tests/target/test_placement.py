@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 import fishmocap
+from fishmocap.errors import FormatError
 from fishmocap.target.build import UNSURE_BELOW, build_model, head_is_blunt, placement_confidence
 
 CARTOON = Path(fishmocap.__file__).parent / "data" / "cartoon_fish.png"
@@ -110,3 +111,29 @@ def test_cli_prints_the_unsure_placement_as_one_line(shared_data, tmp_path, caps
     assert main(["model", str(pic), "-o", str(tmp_path / "t.fishmodel"), "--density", "0.3"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert any(line.startswith("warning: ") and "--points" in line for line in err), err
+
+
+def test_head_and_tail_points_name_the_ends(shared_data, cartoon, tmp_path) -> None:
+    """``--head X,Y`` / ``--tail X,Y``: the end nearest the point is that end, without the
+    search: the tropical fish's first placement (head on the lower tail lobe) is right
+    with the lips as ``head``; the cartoon turned round by a ``head`` on its tail, or a
+    ``tail`` on its head; a 3D mesh refuses them in one line."""
+    from fishmocap.cli import main
+
+    t = {k: np.asarray(v) for k, v in TROPICAL_TRUTH.items()}
+    m = build_model(shared_data / "pictures" / TROPICAL, density=0.3, head=TROPICAL_TRUTH["head"])
+    r, bl = m.rest, m.skeleton.body_len
+    assert np.hypot(*(r.head - t["head"])) < 0.08 * bl and np.hypot(*(r.tail - t["tail"])) < 0.08 * bl
+    assert "placement_search" not in m.meta
+    c, cbl = cartoon.rest, cartoon.skeleton.body_len
+    for kw in ({"head": tuple(c.tail)}, {"tail": tuple(c.head)}):
+        turned = build_model(CARTOON, density=0.3, **kw).rest
+        assert np.hypot(*(turned.tail - c.head)) < 0.05 * cbl  # the old head is the tail
+        assert np.hypot(*(turned.head - c.tail)) < 0.35 * cbl  # a tip of the caudal fin
+    same = build_model(CARTOON, density=0.3, head=tuple(c.head), tail=tuple(c.tail)).rest
+    assert np.allclose(same.head, c.head) and np.allclose(same.tail, c.tail)
+    out = tmp_path / "t.fishmodel"
+    args = ["model", str(CARTOON), "-o", str(out), "--density", "0.3", "--tail", f"{c.head[0]},{c.head[1]}"]
+    assert main(args) == 0 and out.is_file()
+    with pytest.raises(FormatError, match="head/tail points are for pictures"):
+        build_model(shared_data / "models3d" / "blub" / "fish_low_resolution.obj", head=(0.0, 0.0))

@@ -187,7 +187,7 @@ def _unsure_note(name: str, pc: dict[str, Any]) -> str:
         f"{name}: unsure of the head/tail placement (confidence {pc['confidence']:.2f}: "
         f"{100 * (1 - pc['axis_inside']):.0f} % of the medial axis lies outside the silhouette, "
         f"head to tail spans {100 * pc['span']:.0f} % of its length); check the preview and "
-        "fix it with --flip or --points"
+        "fix it with --head X,Y / --tail X,Y (a point near that end), --flip or --points"
     )
 
 
@@ -375,6 +375,44 @@ def apply_points(
     return new, tuple(names)
 
 
+def _extract_with_ends(
+    contour: np.ndarray,
+    *,
+    head: tuple[float, float] | None,
+    tail: tuple[float, float] | None,
+    u_num: int,
+    l_num: int,
+    harmonics: int,
+    name: str,
+) -> FishPose:
+    """The extractor asked for the ends the user named (``--head X,Y`` / ``--tail X,Y``,
+    picture pixels): the head is the outline's end nearest ``head`` (§IV B through
+    ``prev_head``, the tail half the perimeter round); given only ``tail``, the end
+    farthest from it. With ``tail`` too, the ends are turned when the tail came out
+    nearer it as the head."""
+    c = np.asarray(contour, np.float64).reshape(-1, 2)
+    for what, v in (("head", head), ("tail", tail)):
+        if v is not None and not (len(v) == 2 and np.all(np.isfinite(np.asarray(v, np.float64)))):
+            raise FormatError(f"{name}: {what}: expected a finite X,Y pair, got {v!r}")
+    if head is not None:
+        hint = np.asarray(head, np.float64)
+    else:
+        t = np.asarray(tail, np.float64)
+        hint = c[int(np.argmax(np.hypot(*(c - t).T)))]  # the outline point farthest from it
+    kw: dict[str, Any] = {
+        "u_num": u_num, "l_num": l_num, "harmonics": harmonics, **_side_view(PICTURE_FIN_ZONE)
+    }
+    try:
+        pose = extract_features(c, prev_head=hint, **kw)
+        if tail is not None:
+            t = np.asarray(tail, np.float64)
+            if np.hypot(*(pose.head - t)) < np.hypot(*(pose.tail - t)):
+                pose = extract_features(c, prev_head=np.asarray(pose.tail, np.float64), **kw)
+    except FeatureError as exc:
+        raise FeatureError(f"{name}: no control points found with the head/tail given ({exc})") from None
+    return pose
+
+
 def _extract_or_none(
     contour: np.ndarray,
     *,
@@ -429,6 +467,8 @@ def build_model(
     texture: str | os.PathLike[str] | None = None,
     flip_up: bool = False,
     max_size: int = 2048,
+    head: tuple[float, float] | None = None,
+    tail: tuple[float, float] | None = None,
 ) -> TargetModel:
     """Build the target model of a picture or a 3D mesh (§III, §V; skeleton by Alg. 1).
 
@@ -455,6 +495,10 @@ def build_model(
     max_size : int, keyword-only
         Pictures only: longest side kept; larger pictures are downscaled (recorded in
         ``meta["downscale"]``; coordinates are the stored texture's pixels).
+    head, tail : (x, y), keyword-only
+        Pictures only: a point near the head (and/or the tail), in the stored texture's
+        pixels: the extractor takes the outline's end nearest it as the head (the tail
+        half the perimeter round), the fix for a placement it is unsure of.
 
     Raises
     ------
@@ -474,7 +518,11 @@ def build_model(
         points=points, flip=flip, u_num=int(u_num), l_num=int(l_num), harmonics=int(harmonics)
     )
     if suffix in PICTURE_SUFFIXES:
-        return _build_picture(p, density=density, progress=progress, max_size=max_size, **opts)
+        return _build_picture(
+            p, density=density, progress=progress, max_size=max_size, ends=(head, tail), **opts
+        )
+    if head is not None or tail is not None:
+        raise FormatError(f"{p.name}: head/tail points are for pictures; for a 3D mesh use flip or points")
     if suffix in MESH_SUFFIXES:
         return _build_mesh(p, progress=progress, texture=texture, flip_up=flip_up, **opts)
     raise SourceError(
@@ -494,6 +542,7 @@ def _build_picture(
     u_num: int,
     l_num: int,
     harmonics: int,
+    ends: tuple[tuple[float, float] | None, tuple[float, float] | None] = (None, None),
 ) -> TargetModel:
     with tqdm(total=4, desc=f"model {p.name}", disable=not progress, leave=False) as bar:
         pic = load_picture(p, max_size=max_size)
@@ -511,7 +560,13 @@ def _build_picture(
         )  # §IV A–D on the picture's contour
         manual: tuple[str, ...] = ()
         searched: dict[str, Any] | None = None
-        if pose is not None and not flip and not (points and {"head", "tail"} & set(points)):
+        if ends != (None, None):  # --head / --tail: the user said which end is which
+            pose = _extract_with_ends(
+                sil.contour, head=ends[0], tail=ends[1], u_num=u_num, l_num=l_num, harmonics=harmonics,
+                name=p.name,
+            )
+            manual = tuple(n for n, v in zip(("head", "tail"), ends, strict=True) if v is not None)
+        elif pose is not None and not flip and not (points and {"head", "tail"} & set(points)):
             if placement_confidence(pose, compute_skeleton(pose).body_len)["confidence"] < UNSURE_BELOW:
                 pose, searched = search_placement(
                     sil.contour,
@@ -522,9 +577,10 @@ def _build_picture(
                     fin_zone=PICTURE_FIN_ZONE,
                 )
         if points:
-            pose, manual = apply_points(
+            pose, named = apply_points(
                 pose, points, contour=sil.contour, u_num=u_num, l_num=l_num, name=p.name
             )
+            manual = (*manual, *named)
         assert pose is not None  # noqa: S101 - _extract_or_none raises when no points
         bar.update()
         # §V / Eq. 7: the four junctions are vertices of I.V, so insert them into the mesh
