@@ -23,6 +23,7 @@ The paper does not say how; this module does it with position/size continuity:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -170,7 +171,8 @@ class FishTracker(Selection):
         self._bg_gray: np.ndarray | None = None
         self._reference: np.ndarray | None = None  # the background model's grey levels
         self._unsure: np.ndarray | None = None  # where that model is not known
-        self._differs: np.ndarray | None = None  # differs_from_background, same region
+        # differs_from_background over the region, or (acquisition) a function of a box giving it
+        self._differs: np.ndarray | Callable[[int, int, int, int], np.ndarray] | None = None
         self._acq_rgb: tuple[np.ndarray, np.ndarray] | None = None  # colour, acquisition
         self._shape_ref: ShapeEvidence | None = None  # the fish's shape when acquired
         self._img: np.ndarray | None = None  # this frame, colour (or grey): appearance
@@ -429,10 +431,14 @@ class FishTracker(Selection):
         self._bg_gray_crop = self._bg_gray if colour else None
         if colour or reference is not None:
             rgb_c = rgb if colour else None
-            self._differs = lambda x0, y0, x1, y1: self._differs_in(
-                gray, rgb_c, rgb_background, (x0, y0, x1, y1)
-            )
-        self._acq_rgb = (rgb, rgb_background) if colour else None
+
+            def differs_in_box(x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+                d = self._differs_in(gray, rgb_c, rgb_background, (x0, y0, x1, y1))
+                assert d is not None  # a model exists: colour, or a grey reference (above)
+                return d
+
+            self._differs = differs_in_box
+        self._acq_rgb = (rgb, rgb_background) if rgb is not None and rgb_background is not None else None
         if not (first and self.select is not None):
             if foreground_fraction is None:
                 foreground_fraction = cv2.countNonZero(foreground) / foreground.size
@@ -698,7 +704,7 @@ class FishTracker(Selection):
         if colour and self._classes is not None and self._polarity == "dark":
             # A colour difference from the background is as good as a grey one (faint fins).
             allowed[self._classes == COLOUR_OBJECT] = 255
-        if differs is not None:
+        if isinstance(differs, np.ndarray):  # tracking: the region's array (a box's function only acquires)
             allowed[~differs] = 0
         mask = cv2.bitwise_and(mask, allowed)
         big = largest_component(mask)

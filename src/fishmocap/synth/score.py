@@ -6,6 +6,7 @@ Errors are in body lengths (``BL``); frames are matched by index. The thresholds
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -110,8 +111,8 @@ def _dist_to_polyline(p: np.ndarray, line: np.ndarray) -> np.ndarray:
     return np.min(np.linalg.norm(p[:, None, :] - q, axis=2), axis=1)
 
 
-def _q(v: list[float], q: float) -> float:
-    return float(np.percentile(v, q)) if v else float("nan")
+def _q(v: Sequence[float | np.floating[Any]], q: float) -> float:
+    return float(np.percentile(np.asarray(v, dtype=np.float64), q)) if len(v) else float("nan")
 
 
 def score_capture(
@@ -138,7 +139,7 @@ def score_capture(
         raise ValueError(f"body_length: expected a positive length, got {body_length!r}")
     bl = float(body_length)
     got = {f.index: f for f in captured.frames}
-    head, tail, axis, along, fins, junc, cen, ang = ([] for _ in range(8))
+    head, tail, axis, along, fins, junc, cen, ang = (list[Any]() for _ in range(8))
     swaps = fin_swaps = tracked = n = 0
     for tf in truth.frames:
         if tf.time < skip_seconds or tf.pose is None:
