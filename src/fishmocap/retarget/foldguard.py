@@ -158,6 +158,9 @@ class FoldGuard:
         self._vt_ptr, self._vt_idx = _csr(
             self.tris.ravel(), np.repeat(np.arange(len(self.tris), dtype=np.int64), 3), n
         )
+        self._adjacency = _Adjacency(
+            self._adj_ptr, self._adj_idx, self._vt_ptr, self._vt_idx, self._interior, self._inv_deg
+        )
         # for the bound on stage 2's moves: the edges, their rest lengths, each vertex's mean
         self._edges = uniq
         self._edge_len = np.maximum(np.hypot(*(rest[uniq[:, 0]] - rest[uniq[:, 1]]).T), 1e-300)
@@ -201,12 +204,11 @@ class FoldGuard:
         if not n_bad:
             return xy, 0
         out = v if inplace and v is xy else np.array(v, dtype=np.float64, copy=True)
-        adjacency = _Adjacency(self._adj_ptr, self._adj_idx, self._vt_ptr, self._vt_idx,
-                               self._interior, self._inv_deg)
+        # from the attributes on each call: callers may tune them (the live loop does)
         schedule = _Relaxation(self.rings, self.max_iter, self.grows, self.check_every,
                                self.patience, self.budget, self.omega)
         self.last_left = int(_untangle(
-            out, self.tris, self._inv_rest, self.min_ratio, adjacency, schedule
+            out, self.tris, self._inv_rest, self.min_ratio, self._adjacency, schedule
         ))
         if self.project:
             # Stage 2: what the relaxation left turned over (ratio <= 0), outline included.
