@@ -150,10 +150,10 @@ def search_placement(
 
     first = conf(pose)
     best, best_c = pose, first
-    kw = {"u_num": u_num, "l_num": l_num, "harmonics": harmonics, **_side_view(fin_zone)}
+    kw: dict[str, Any] = dict(u_num=u_num, l_num=l_num, harmonics=harmonics, fin_zone=fin_zone)
     for ph in _head_candidates(contour):
         try:
-            cand = extract_features(contour, prev_head=ph, **kw)
+            cand = _extract(contour, prev_head=ph, **kw)
         except FeatureError:
             continue
         cc = conf(cand)
@@ -172,7 +172,7 @@ def search_placement(
     turn = on_tail if (kept_head or on_tail) else not head_is_blunt(best)
     if turn:  # the same ends, the other way round
         try:
-            other = extract_features(contour, prev_head=np.asarray(best.tail, np.float64), **kw)
+            other = _extract(contour, prev_head=np.asarray(best.tail, np.float64), **kw)
         except FeatureError:
             other = None
         if other is None or conf(other) < best_c - 0.1:
@@ -204,9 +204,17 @@ def _check_placement(
 
 
 def _extract(
-    contour: np.ndarray, *, u_num: int, l_num: int, harmonics: int, fin_zone: Any = None
+    contour: np.ndarray,
+    *,
+    u_num: int,
+    l_num: int,
+    harmonics: int,
+    fin_zone: Any = None,
+    prev_head: np.ndarray | None = None,
 ) -> FishPose:
-    return extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics, **_side_view(fin_zone))
+    return extract_features(
+        contour, u_num=u_num, l_num=l_num, harmonics=harmonics, prev_head=prev_head, **_side_view(fin_zone)
+    )
 
 
 def _side_view(fin_zone: Any) -> dict[str, Any]:
@@ -399,15 +407,13 @@ def _extract_with_ends(
     else:
         t = np.asarray(tail, np.float64)
         hint = c[int(np.argmax(np.hypot(*(c - t).T)))]  # the outline point farthest from it
-    kw: dict[str, Any] = {
-        "u_num": u_num, "l_num": l_num, "harmonics": harmonics, **_side_view(PICTURE_FIN_ZONE)
-    }
+    kw: dict[str, Any] = dict(u_num=u_num, l_num=l_num, harmonics=harmonics, fin_zone=PICTURE_FIN_ZONE)
     try:
-        pose = extract_features(c, prev_head=hint, **kw)
+        pose = _extract(c, prev_head=hint, **kw)
         if tail is not None:
             t = np.asarray(tail, np.float64)
             if np.hypot(*(pose.head - t)) < np.hypot(*(pose.tail - t)):
-                pose = extract_features(c, prev_head=np.asarray(pose.tail, np.float64), **kw)
+                pose = _extract(c, prev_head=np.asarray(pose.tail, np.float64), **kw)
     except FeatureError as exc:
         raise FeatureError(f"{name}: no control points found with the head/tail given ({exc})") from None
     return pose
