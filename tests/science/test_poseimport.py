@@ -47,12 +47,10 @@ def test_deeplabcut_import_retargets_like_the_original(motion, tmp_path, name):
     _same_points(motion, back)  # every body point equals the motion file's
     np.testing.assert_array_equal(back.confidence, motion.confidence)
     assert back.source.fps == motion.source.fps and back.params["imported_from"] == "DeepLabCut"
-    # m_dir is not a keypoint: re-derived as the midline's major axis, signed toward the
-    # head. (The truth's m_dir is the spine's heading since issue 12, which the swimming
-    # wave yaws away from the body's axis.) Measured: within 4.5 deg of the tail->head chord.
+    # m_dir is not a keypoint: re-derived as the heading from center to head, the
+    # capture's definition and the truth's (head minus the body's centre on the spine).
     for fa, fb in zip(motion.tracked_frames, back.tracked_frames, strict=True):
-        chord = (fa.pose.head - fa.pose.tail) / np.linalg.norm(fa.pose.head - fa.pose.tail)
-        assert float(chord @ fb.pose.m_dir) > np.cos(np.radians(8))
+        np.testing.assert_allclose(fb.pose.m_dir, fa.pose.m_dir, atol=1e-3)
     model = fish_model(n_vertices=300)
     a = retarget_motion(motion, model, interp=0, smooth="none", progress=False)
     b = retarget_motion(back, model, interp=0, smooth="none", progress=False)
@@ -243,8 +241,11 @@ def test_multi_animal_centroid_alias_and_no_scores(motion, tmp_path):
         np.testing.assert_array_equal(pb.center, pa.center)
         np.testing.assert_array_equal(pb.l_fin, pa.l_fin)
         np.testing.assert_array_equal(pb.r_fin, pa.r_fin)
-        # The centre splits the chain: up_axis between centre and head, low_axis after it.
-        assert np.all((pb.up_axis - pb.center) @ pb.m_dir > 0)
-        assert np.all((pb.low_axis - pb.center) @ pb.m_dir < 0)
+        # The centre splits the chain: up_axis between centre and head, low_axis after it
+        # (along the tail -> head chord; m_dir, the heading, yaws with the bend).
+        chord = pb.head - pb.tail
+        assert np.all((pb.up_axis - pb.center) @ chord > 0)
+        assert np.all((pb.low_axis - pb.center) @ chord < 0)
+        np.testing.assert_allclose(pb.m_dir, pa.m_dir, atol=1e-3)  # points kept to 3 decimals
     with pytest.raises(FormatError, match="individual 'c' not in the file"):
         load_pose_file(path, individual="c")

@@ -30,7 +30,8 @@ hyphens into ``_``:
   samples the medial axis (``u_num`` points between centre and head, ``l_num`` between
   centre and tail, evenly in arc length), unless the file has all of them at the
   wanted counts, when they are taken as they are;
-* ``m_dir`` is the major axis (PCA) of the midline, signed toward the head;
+* ``m_dir`` is the heading, the unit vector from ``center`` to ``head`` (as the capture
+  defines it, docs/motion-format.md);
 * missing fins and junctions are put on the body at the generator's default
   proportions (:class:`fishmocap.synth.body.FishShape`): junctions at 20.5 % and 29 %
   of the midline from the head, at the body's half-width there; fin tips 15 % of the
@@ -237,13 +238,12 @@ def pose_from_points(pts: dict[str, np.ndarray], *, u_num: int, l_num: int) -> F
     length = float(cum[-1])
     if length <= 1e-9:
         return None
-    # m_dir: major axis of the midline sampled evenly in arc length, signed toward the head.
-    dense = _at(poly, cum, np.linspace(0.0, length, 64))
-    centred = dense - dense.mean(axis=0)
-    _, vecs = np.linalg.eigh(centred.T @ centred)
-    m_dir = vecs[:, -1]
-    if float(m_dir @ (head - tail)) < 0:
-        m_dir = -m_dir
+    # m_dir: the heading, from the centre to the head, as the capture defines it.
+    heading = head - center
+    norm = float(np.hypot(heading[0], heading[1]))
+    if norm <= 1e-9:
+        return None
+    m_dir = heading / norm
     # Fins and junctions absent from the file: on the body at the generator's proportions.
     shape = FishShape()
     got: dict[str, np.ndarray] = {}
