@@ -32,19 +32,28 @@ def draw_larva(
     noise: float = 4.0,
     size: int = 320,
     seed: int = 0,
+    head_at: tuple[float, float] | None = None,
+    floor: np.ndarray | None = None,
+    faint_from: float = 0.66,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(grey image, silhouette contour (K, 2), snout, tail tip) of a larva.
 
     ``turn``: the midline's total turn (radians; a C-bend); ``faint``: grey levels
     between the last third of the tail and the background; ``dark``: a dark larva on a
-    light background (backlit dish) or a bright one on a dark background.
+    light background (backlit dish) or a bright one on a dark background; ``head_at``:
+    the snout there (default: the larva centred); ``faint_from``: where the faint part
+    starts (fraction of the body from the snout); ``floor``: (size, size) float32 grey
+    levels added to the background (a texture), the larva drawn over it.
     """
     z = 4
     u = np.linspace(0.0, 1.0, 400)
     phi = angle + turn * u
     step = np.diff(u, prepend=0.0) * bl
     mid = np.cumsum(np.c_[np.cos(phi) * step, np.sin(phi) * step], axis=0)
-    mid += np.array([size / 2, size / 2]) - 0.5 * (mid.min(0) + mid.max(0))
+    if head_at is None:
+        mid += np.array([size / 2, size / 2]) - 0.5 * (mid.min(0) + mid.max(0))
+    else:
+        mid += np.asarray(head_at, np.float64) - mid[0]
     nrm = np.c_[-np.sin(phi), np.cos(phi)]
     w_head = 0.075 * bl  # half-width of the head (eyes included)
     half = np.where(
@@ -54,8 +63,9 @@ def draw_larva(
     )
     bg, body, head = (215.0, 120.0, 45.0) if dark else (25.0, 150.0, 230.0)
     tail_level = bg - faint if dark else bg + faint
-    level = np.where(u < 0.22, head, np.where(u < 0.66, body, tail_level))
+    level = np.where(u < 0.22, head, np.where(u < faint_from, body, tail_level))
     img = np.full((size * z, size * z), bg, np.float32)
+    cover = np.zeros_like(img)
     for i in range(len(u) - 1):
         quad = np.array(
             [
@@ -65,8 +75,12 @@ def draw_larva(
                 mid[i] - half[i] * nrm[i],
             ]
         )
-        cv2.fillConvexPoly(img, np.round(quad * z * 16).astype(np.int32), float(level[i]), cv2.LINE_8, 4)
+        q = np.round(quad * z * 16).astype(np.int32)
+        cv2.fillConvexPoly(img, q, float(level[i]), cv2.LINE_8, 4)
+        cv2.fillConvexPoly(cover, q, 1.0, cv2.LINE_8, 4)
     img = cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
+    if floor is not None:  # the floor shows where the larva does not cover it
+        img += floor * (1.0 - cv2.resize(cover, (size, size), interpolation=cv2.INTER_AREA))
     img += np.random.default_rng(seed).normal(0.0, noise, img.shape).astype(np.float32)
     gray = np.clip(np.round(img), 0, 255).astype(np.uint8)
     # The segmentation's silhouette: half way between background and trunk (the faint
@@ -161,3 +175,46 @@ def test_bad_image_and_prev_head_raise_value_error():
         extract_features(contour, image=np.dstack([gray] * 3))
     with pytest.raises(ValueError, match="prev_head"):
         extract_features(contour, prev_head=np.array([np.nan, 1.0]))
+
+
+def _textured(bl: float, dark: bool, amp: float, faint: float, k: int):
+    """A larva over a mottled floor (``amp`` grey levels, blotches ~2 px: the dish's fixed
+    pattern in the real clips at scale 0.5) and that floor alone, as a seeded background
+    model holds it (the floor plus a little noise)."""
+    rng = np.random.default_rng(100 + k)
+    z = cv2.GaussianBlur(rng.standard_normal((320, 320)).astype(np.float32), (0, 0), 2.0)
+    z *= amp / z.std()
+    gray, contour, snout, tip = draw_larva(
+        bl=bl, turn=(0.0, 1.2, -1.5)[k % 3], angle=0.3 + k, faint=faint, seed=k, floor=z, dark=dark
+    )
+    base = 215.0 if dark else 25.0
+    bg = np.clip(np.round(base + z + rng.normal(0.0, 1.0, z.shape)), 0, 255).astype(np.uint8)
+    return gray, bg, contour, snout, tip
+
+
+@pytest.mark.parametrize(
+    ("bl", "dark", "faint"),
+    [(120.0, True, 20.0), (60.0, False, 30.0)],  # the C-start's larva; a bright one at half scale
+)
+def test_faint_tail_over_a_textured_floor_is_traced_against_the_background(bl, dark, faint):
+    # On a mottled floor (±12 grey levels) the ridge of a faint tail (20-30 levels) is
+    # within the floor's own ridges: traced on the frame alone it stops at the silhouette
+    # (a third of the body short). Traced on the frame's difference from the background
+    # model (``background=``, what the capture passes), the floor is gone and the tail
+    # is followed to its tip. (Before issue 12's larva work: no ``background``, tails
+    # cut short on cstart-full-1024 and 3fish, 13.7 and 19.1 % BL in the median.)
+    plain, traced = [], []
+    for k in range(6):
+        gray, bg, contour, snout, tip = _textured(bl, dark, 12.0, faint, k)
+        plain.append(_err(extract_features(contour, image=gray).tail, tip, bl))
+        p = extract_features(contour, image=gray, background=bg)
+        traced.append(_err(p.tail, tip, bl))
+        assert _err(p.head, snout, bl) < 0.06, k
+    assert np.median(plain) > 0.2, np.round(plain, 3)
+    assert np.median(traced) < 0.035 and max(traced) < 0.06, np.round(traced, 3)
+
+
+def test_background_of_another_size_raises_value_error():
+    gray, contour, _, _ = draw_larva()
+    with pytest.raises(ValueError, match="background"):
+        extract_features(contour, image=gray, background=gray[:-1])

@@ -91,6 +91,11 @@ _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the oth
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
 _TRACE_MIN_POINTS = 3  # a traced tail shorter than this many px is noise
+#: The faint tail is followed up to this×L beyond the silhouette for a larva-like fish (its head
+#: far darker or brighter than its tail end: the silhouette may stop half way along), ...
+TRACE_REACH = 1.2
+#: ... and this×L for others (a fish's caudal fin, faint at its edge: a splash's rim beyond).
+TRACE_REACH_BODY = 0.8
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -228,6 +233,50 @@ def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
     return int(over[0]) if over.size else len(a)
 
 
+def _faint_tail(
+    gray: np.ndarray,
+    background: np.ndarray | None,
+    poly: np.ndarray,
+    cum: np.ndarray,
+    width: np.ndarray,
+    polarity: float,
+    contour: np.ndarray | None = None,
+    *,
+    reach: float = 0.8,
+) -> np.ndarray | None:
+    """(N, 2) points of the faint tail beyond the silhouette's tail end ``poly[-1]``, in
+    order, or None when the image shows no tail there.
+
+    The trace (:func:`~.tailtrace.trace_tail`) is run on the frame's difference from
+    ``background`` (the floor's texture gone: a faint tail stands out of the sensor noise
+    alone) and on the frame itself (for a fish the background holds, resting there while
+    the seed was taken); the one reaching farther is kept.
+    """
+    length = float(cum[-1])
+    half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
+    tail = poly[-1]
+    out_dir = _unit(tail - np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0))))
+    # the crop where the trace can go: ahead of the tail end, bending by up to ~45°
+    reach_t = reach * length
+    ahead = np.array([tail, tail + reach_t * out_dir])
+    best = np.empty((0, 2))
+    for bg in (None,) if background is None else (background, None):
+        tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=polarity, background=bg)
+        if tcrop is None:
+            continue
+        more = trace_tail(tcrop, tail, out_dir, axis_length=length, half_width=half, max_fraction=reach)
+        if len(more) > len(best):
+            best = more
+    if len(best) and contour is not None:
+        # a tail beyond the silhouette does not run back into it (along a line drawn on the
+        # fish, or its own edge): the trace ends where it enters the outline
+        poly_c = np.ascontiguousarray(contour, dtype=np.float32).reshape(-1, 1, 2)
+        inside = [cv2.pointPolygonTest(poly_c, (float(x), float(y)), True) > 1.0 for x, y in best]
+        if any(inside):
+            best = best[: inside.index(True)]
+    return best if len(best) >= _TRACE_MIN_POINTS else None
+
+
 # ----------------------------------------------------------------------------- public
 def extract_features(
     contour: np.ndarray,
@@ -240,6 +289,7 @@ def extract_features(
     body_end: bool = True,
     image: np.ndarray | None = None,
     prev_head: np.ndarray | None = None,
+    background: np.ndarray | None = None,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -330,6 +380,7 @@ def extract_features(
         if ph.shape != (2,) or not np.all(np.isfinite(ph)):
             raise ValueError(f"prev_head: expected a finite (2,) point, got {prev_head!r}")
     gray: np.ndarray | None = None
+    bgimg: np.ndarray | None = None
     if image is not None:
         gray = np.asarray(image)
         if gray.ndim != 2 or gray.dtype != np.uint8:
@@ -337,6 +388,14 @@ def extract_features(
                 f"image: expected an (H, W) uint8 grey image, got {getattr(image, 'shape', '?')} "
                 f"{getattr(image, 'dtype', type(image).__name__)}"
             )
+        if background is not None:
+            bgimg = np.asarray(background)
+            if bgimg.shape != gray.shape or bgimg.dtype != np.uint8:
+                raise ValueError(
+                    f"background: expected a {gray.shape[1]}x{gray.shape[0]} uint8 grey image as "
+                    f"image, got {getattr(background, 'shape', '?')} "
+                    f"{getattr(background, 'dtype', type(background).__name__)}"
+                )
 
     smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
@@ -489,20 +548,12 @@ def extract_features(
     length = float(cum[-1])
     if crop is not None and gray is not None and not fork.found:
         # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
-        back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
-        half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
-        # the crop where the trace can go: ahead of the tail end, bending by up to ~45°
-        out_dir = _unit(tail - back_pt)
-        reach_t = 0.8 * length
-        ahead = np.array([tail, tail + reach_t * out_dir])
-        tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=crop.polarity)
-        if tcrop is not None:
-            more = trace_tail(tcrop, tail, out_dir, axis_length=length, half_width=half)
-            if len(more) >= _TRACE_MIN_POINTS:
-                tail = more[-1].copy()
-                poly = np.vstack([poly, more])
-                cum = _cumlen_k(poly)
-                length = float(cum[-1])
+        more = _faint_tail(gray, bgimg, poly, cum, width, crop.polarity, c, reach=TRACE_REACH)
+        if more is not None:
+            poly = np.vstack([poly, more])
+            tail = poly[-1].copy()
+            cum = _cumlen_k(poly)
+            length = float(cum[-1])
     s_c = float(_project_kernel(bary[None, :], poly, cum)[2][0])
     if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")

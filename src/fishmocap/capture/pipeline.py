@@ -217,6 +217,7 @@ class Segmented:
     epoch: int
     gray: np.ndarray | None = None  # the grey frame at processing scale (features' image cues)
     confidence: float = 0.0
+    background: np.ndarray | None = None  # the seed's background there (the faint-tail trace)
 
 
 #: A background pixel is *unsure* where more than this fraction of the seed frames differ
@@ -297,11 +298,15 @@ class CaptureSession:
         self._buffer: list[np.ndarray] = []
         self._bg_rgb: np.ndarray | None = None  # the background's colour (colour input)
         self._unsure: np.ndarray | None = None
+        self._seed_ref: np.ndarray | None = None
         if seed_frames:
             grey_seed = [self._gray(f) for f in seed_frames]
             self._bg.seed(grey_seed)
             self._unsure = unsure_background(grey_seed, self._bg.reference())
             del grey_seed
+            # the seed's median, kept as it is (the model's own may learn a still fish's
+            # faint tail): the scene the faint tail is traced against (features)
+            self._seed_ref = self._bg.reference().copy()
             if params.colour:
                 self._bg_rgb = self._colour_background(seed_frames)
         self._tracker = self._new_tracker(params.select)
@@ -365,6 +370,13 @@ class CaptureSession:
         self._epoch += 1  # finish() forgets the orientation history at the next frame
 
     # --------------------------------------------------------------------- API
+
+    def resume_from(self, pose: FishPose) -> None:
+        """Take ``pose`` (source pixels; a neighbouring frame's) as the previous frame's:
+        its ``m_dir`` and head decide the next frame's head (the backward pass of
+        :mod:`~fishmocap.capture.backfill`)."""
+        self._prev_m_dir = np.asarray(pose.m_dir, dtype=np.float64).copy()
+        self._prev_head = np.asarray(pose.head, dtype=np.float64) / self._back
 
     def prepare(self, image: np.ndarray) -> Prepared:
         """The grey (and, with a colour background, colour) image of ``image`` at
@@ -458,7 +470,7 @@ class CaptureSession:
         bg_ms = (t1 - t0) * 1e3 + prep_ms
         return Segmented(
             index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray,
-            tr.confidence,
+            tr.confidence, background=self._seed_ref,
         )
 
     def finish(self, seg: Segmented) -> CaptureResult:
@@ -482,6 +494,7 @@ class CaptureSession:
                     prev_m_dir=self._prev_m_dir,
                     image=seg.gray,
                     prev_head=self._prev_head,
+                    background=seg.background if seg.gray is not None else None,
                 )
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.
@@ -545,6 +558,7 @@ class CaptureSession:
         if n in LIVE_RESEED_AT:
             self._bg.seed(self._buffer)
             self._unsure = unsure_background(self._buffer, self._bg.reference())
+            self._seed_ref = self._bg.reference().copy()
         if n >= LIVE_RESEED_AT[-1]:
             self._buffer.clear()
             self._live = False

@@ -33,6 +33,8 @@ _STEP = 1.0
 #: Directions tried at each step, either side of the current one (radians, count).
 _TURN_MAX = 0.6
 _TURNS = 9
+#: The first step may turn this many times as far (the silhouette may end in a bend).
+_FIRST_TURN = 3
 #: The ridge's two sides are sampled this far either side of it (px, at least) ...
 _SIDE_MIN = 3.5
 #: ... and the trace needs a response of this many noise standard deviations ...
@@ -43,8 +45,13 @@ _ABS_MIN = 4.0
 _AHEAD = 8
 #: Consecutive steps below the threshold that end the trace (a gap of one step is bridged).
 _MISSES = 3
+#: The trace ends unless its first this many steps are all on the ridge.
+_FIRST_HITS = 1
 #: Once the trace has found that many points, it goes on above this fraction of the threshold.
 _HYSTERESIS = 0.6
+#: ... and above this fraction of the strongest response of its first _START_STEPS points.
+_RELATIVE = 0.3
+_START_STEPS = 4
 #: Longest trace, as a fraction of the silhouette's medial-axis length.
 _MAX_FRACTION = 0.8
 
@@ -86,6 +93,7 @@ def grey_crop(
     *,
     polarity: float | None = None,
     trace: bool = True,
+    background: np.ndarray | None = None,
 ) -> GreyCrop | None:
     """The crop of ``gray`` (H, W) uint8 around the points ``pts`` (K, 2) grown by ``margin`` px.
 
@@ -93,6 +101,10 @@ def grey_crop(
     grey level against the border's median sets the polarity (unless ``polarity`` is
     given). None when the crop is empty or the fish does not differ from its background.
     ``trace=False``: for :func:`end_contrast` only (no blur, no noise estimate: cheaper).
+    ``background`` (H, W) uint8, the scene without the fish at the same pixels: the crop
+    is then the frame's difference from it (``gray - background``, so the background's
+    level is 0), where a textured floor and the dish's fixed pattern are gone and a faint
+    tail stands out of the sensor noise alone.
     """
     if gray.ndim != 2 or gray.size == 0:
         return None
@@ -103,7 +115,10 @@ def grey_crop(
     x1, y1 = min(int(hi[0]), w), min(int(hi[1]), h)
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
-    if trace:
+    if background is not None:
+        diff = gray[y0:y1, x0:x1].astype(np.float32) - background[y0:y1, x0:x1].astype(np.float32)
+        img = cv2.GaussianBlur(diff, (0, 0), _BLUR_SIGMA) if trace else diff
+    elif trace:
         img = cv2.GaussianBlur(gray[y0:y1, x0:x1].astype(np.float32), (0, 0), _BLUR_SIGMA)
     else:
         img = np.ascontiguousarray(gray[y0:y1, x0:x1])  # sampled as it is (uint8)
@@ -251,9 +266,9 @@ def _trace_kernel(
     for it in range(n_max + _MISSES):
         best = -np.inf
         bx = by = 0.0
-        # the first step may turn twice as far: the silhouette's end may stop in a bend
-        turn = 2.0 * _TURN_MAX if it == 0 else _TURN_MAX
-        nt = 2 * _TURNS - 1 if it == 0 else _TURNS
+        # the first step may turn further: the silhouette's end may stop in a bend
+        turn = _FIRST_TURN * _TURN_MAX if it == 0 else _TURN_MAX
+        nt = _FIRST_TURN * (_TURNS - 1) + 1 if it == 0 else _TURNS
         for k in range(nt):
             a = -turn + 2.0 * turn * k / (nt - 1)
             ca, sa = math.cos(a), math.sin(a)
@@ -276,9 +291,15 @@ def _trace_kernel(
                 break
         else:
             miss += 1
-            if miss >= _MISSES:
+            # a faint tail goes on from the silhouette's end: a ridge only found a few px
+            # away is something else there (a splash's rim)
+            if miss >= _MISSES or n < _FIRST_HITS:
                 break
-        # the direction follows the ridge, smoothly (a tail bends, noise does not)
+        # the direction follows the ridge, smoothly (a tail bends, noise does not); the
+        # first step's is taken as it is (it corrects the silhouette end's direction)
+        if it == 0:
+            dx, dy = bx, by
+            continue
         ex, ey = 0.6 * dx + 0.4 * bx, 0.6 * dy + 0.4 * by
         en = math.hypot(ex, ey)
         dx, dy = ex / en, ey / en
@@ -293,6 +314,7 @@ def trace_tail(
     axis_length: float,
     half_width: float,
     floor: float = 0.0,
+    max_fraction: float = _MAX_FRACTION,
 ) -> np.ndarray:
     """Follow the tail as a ridge of the grey image beyond the silhouette's tail end.
 
@@ -333,7 +355,7 @@ def trace_tail(
         side,
         crop.polarity,
         thr,
-        _MAX_FRACTION * float(axis_length),
+        float(max_fraction) * float(axis_length),
     )
     return pts + np.array([crop.x0, crop.y0], np.float64)
 

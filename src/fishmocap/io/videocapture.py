@@ -22,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .._jit import warm_up
+from ..capture.backfill import Backfill
 from ..capture.pipeline import CaptureParams, CaptureResult, CaptureSession
 from ..errors import NoFishError
 from ..motion import Motion, MotionFrame, SourceInfo
@@ -271,22 +272,34 @@ def capture_video(
         # worker runs them in frame order.
         pool = ThreadPoolExecutor(1, thread_name_prefix="capture-features") if FEATURES_THREAD else None
         pending: collections.deque[tuple[Any, Future[CaptureResult]]] = collections.deque()
+        # A fish still from the start is found when it moves: the frames before, captured
+        # backwards from there (capture/backfill.py; files only, nothing decoded twice).
+        fill = None if src.is_live else Backfill()
+
+        def deliver(fr: Any, res: CaptureResult) -> None:
+            for f, r in [(fr, res)] if fill is None else fill.deliver(fr, res):
+                record(f, r)
+
         try:
             for fr, prepared in frames_in:
                 seen = max(seen, fr.index + 1)
                 if fr.index < params.start:
                     continue
-                if pool is None:
-                    record(fr, session.process(fr.image, fr.index, fr.time, prepared))
-                    continue
                 seg = session.segment(fr.image, fr.index, prepared)
+                if fill is not None and fill.active:
+                    fill.segmented(session, seg)
+                if pool is None:
+                    deliver(fr, session.finish(seg))
+                    continue
                 pending.append((fr, pool.submit(session.finish, seg)))
                 while len(pending) > 1:
                     f, fut = pending.popleft()
-                    record(f, fut.result())
+                    deliver(f, fut.result())
             while pending:
                 f, fut = pending.popleft()
-                record(f, fut.result())
+                deliver(f, fut.result())
+            for f, r in [] if fill is None else fill.flush():
+                record(f, r)
         finally:
             if pool is not None:
                 pool.shutdown(cancel_futures=True)
