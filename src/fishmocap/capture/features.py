@@ -78,8 +78,10 @@ _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this
 # §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
 _SNOUT_ARC = (0.1, 0.16)  # the snout: the midline of pairs this×T either side of the head ...
 _SNOUT_AXIS = (0.12, 0.3)  # ... or the medial axis over these fractions of L (from the head)
+_SNOUT_HEAD = 0.2  # ... or the outline's mean over the head (this×L) and the trunk (below)
+_SNOUT_TRUNK = (0.25, 0.45)
 _SNOUT_BAND = 0.08  # ... its front: the outline within this×L of that line, farthest along it
-_SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
+_SNOUT_MOVE = 0.2  # ... kept when within this×L of the far-point head
 _SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
 _IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
@@ -178,8 +180,17 @@ def _snout(
     no crossing near them.
     """
     if poly is not None:
-        m1 = np.array(_at_len(poly, cum, _SNOUT_AXIS[0] * length))
-        m2 = np.array(_at_len(poly, cum, _SNOUT_AXIS[1] * length))
+        # The midline near the head: from the mean of the outline over the trunk to the
+        # mean over the head (both sides alike: a larva's two eyes, whichever of them the
+        # far point is on), not the axis, which runs from that far point.
+        _, _, along = _project_kernel(c, poly, cum)
+        fr = along <= _SNOUT_HEAD * length
+        bk = (along >= _SNOUT_TRUNK[0] * length) & (along <= _SNOUT_TRUNK[1] * length)
+        if np.count_nonzero(fr) >= 3 and np.count_nonzero(bk) >= 3:
+            m1, m2 = c[fr].mean(axis=0), c[bk].mean(axis=0)
+        else:
+            m1 = np.array(_at_len(poly, cum, _SNOUT_AXIS[0] * length))
+            m2 = np.array(_at_len(poly, cum, _SNOUT_AXIS[1] * length))
     else:
         m1 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[0] * total))
         m2 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[1] * total))
@@ -515,7 +526,7 @@ def extract_features(
     # head.
     # (A forked caudal fin marks a fish whose head tapers: the synthetic fish's far point
     # is nearer its snout than the trunk's line, bent by the pectoral fins, gives.)
-    snout = abs(img_score) >= _IMAGE_STRONG and not fork.found
+    snout = gray is not None and not fork.found
     head = c[h].copy()
     if snout:
         pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
