@@ -35,6 +35,7 @@ def draw_larva(
     head_at: tuple[float, float] | None = None,
     floor: np.ndarray | None = None,
     faint_from: float = 0.66,
+    eyes: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(grey image, silhouette contour (K, 2), snout, tail tip) of a larva.
 
@@ -42,7 +43,10 @@ def draw_larva(
     between the last third of the tail and the background; ``dark``: a dark larva on a
     light background (backlit dish) or a bright one on a dark background; ``head_at``:
     the snout there (default: the larva centred); ``faint_from``: where the faint part
-    starts (fraction of the body from the snout); ``floor``: (size, size) float32 grey
+    starts (fraction of the body from the snout); ``eyes``: the head as a larva's two
+    dark eyes either side of the midline with pale tissue between and ahead of them (the
+    silhouette two lobes and a notch; the returned snout is then the midline at the eyes'
+    front edges, as the real clips are labelled); ``floor``: (size, size) float32 grey
     levels added to the background (a texture), the larva drawn over it.
     """
     z = 4
@@ -78,6 +82,33 @@ def draw_larva(
         q = np.round(quad * z * 16).astype(np.int32)
         cv2.fillConvexPoly(img, q, float(level[i]), cv2.LINE_8, 4)
         cv2.fillConvexPoly(cover, q, 1.0, cv2.LINE_8, 4)
+    if eyes:  # pale tissue ahead of and between two dark eyes
+        pale = bg - 0.25 * (bg - body) if dark else bg + 0.25 * (body - bg)
+        ue, re = 0.075, 0.035  # the eyes' centre along the body, their radius (×bl)
+        k = int(np.searchsorted(u, ue))
+        for i in range(k):
+            quad = np.array(
+                [
+                    mid[i] + half[i] * nrm[i],
+                    mid[i + 1] + half[i + 1] * nrm[i + 1],
+                    mid[i + 1] - half[i + 1] * nrm[i + 1],
+                    mid[i] - half[i] * nrm[i],
+                ]
+            )
+            cv2.fillConvexPoly(img, np.round(quad * z * 16).astype(np.int32), float(pale), cv2.LINE_8, 4)
+        ie = int(np.searchsorted(u, ue))
+        for side in (1.0, -1.0):
+            ctr = mid[ie] + side * 0.045 * bl * nrm[ie]
+            cv2.circle(
+                img,
+                tuple(int(v) for v in np.round(ctr * z * 16)),
+                int(re * bl * z * 16),
+                float(head),
+                -1,
+                cv2.LINE_8,
+                4,
+            )
+        front = mid[int(np.searchsorted(u, ue - re))].copy()
     img = cv2.resize(img, (size, size), interpolation=cv2.INTER_AREA)
     if floor is not None:  # the floor shows where the larva does not cover it
         img += floor * (1.0 - cv2.resize(cover, (size, size), interpolation=cv2.INTER_AREA))
@@ -92,7 +123,7 @@ def draw_larva(
     keep = (lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))).astype(np.uint8)
     cs, _ = cv2.findContours(keep, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     contour = max(cs, key=cv2.contourArea)[:, 0, :].astype(np.float64)
-    return gray, contour, mid[0].copy(), mid[-1].copy()
+    return gray, contour, front if eyes else mid[0].copy(), mid[-1].copy()
 
 
 def _err(p: np.ndarray, q: np.ndarray, bl: float) -> float:
@@ -218,3 +249,18 @@ def test_background_of_another_size_raises_value_error():
     gray, contour, _, _ = draw_larva()
     with pytest.raises(ValueError, match="background"):
         extract_features(contour, image=gray, background=gray[:-1])
+
+
+@pytest.mark.parametrize("faint", [60.0, 150.0])
+def test_head_between_the_eyes_on_the_midline(faint):
+    # A larva's two dark eyes make the silhouette's head two lobes with a notch between
+    # them: its far point is a lobe's corner, 4-7 % BL off the snout. The head is the
+    # midline at the eyes' front edges (how the real clips are labelled), also when the
+    # tail end is about as dark as the head (``faint`` 150: the grey image cannot say
+    # which end is the head, as on stytra's head-restrained larva). Before (issue 12):
+    # 4.3-6.7 % BL with the dark tail, the head-restrained clip's head 3.8 % in the median.
+    errs = []
+    for k, angle in enumerate(np.linspace(0.0, 2 * np.pi, 12, endpoint=False)):
+        gray, contour, snout, _ = draw_larva(angle=angle, seed=k, faint=faint, eyes=True)
+        errs.append(_err(extract_features(contour, image=gray).head, snout, 120.0))
+    assert np.median(errs) < 0.015 and max(errs) < 0.025, np.round(errs, 3)

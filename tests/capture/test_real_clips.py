@@ -29,29 +29,28 @@ LABELS = Path(__file__).parent / "data" / "labels"
 CLIPS = sorted(p.stem for p in LABELS.glob("*.json"))
 P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
 
-# Measured after the accuracy round of 2026-12-18 (benchmarks/real_clips.py): median / p95 / worst % BL.
+# Measured after the larva round of 2026-12-18 (benchmarks/real_clips.py): median / p95 / worst % BL.
 XFAIL = {
-    ("larva-3fish-1024", "head"): "head 8.9 / 20.6 % BL, 24.3 % at frame 65 (on a corner, C-bend)",
-    ("larva-3fish-1024", "tail"): "tail 19.1 / 28.7 % BL, 37.2 % at frame 55: the faint tail is cut",
-    ("larva-cstart", "head"): "head 2.7 / 4.6 % BL, 12.2 % at frame 44 (the C-bend)",
-    ("larva-cstart", "tail"): "tail 4.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
-    ("larva-cstart-full-1024", "head"): "head 3.1 / 7.0 % BL, 10.7 % at frame 44",
-    ("larva-cstart-full-1024", "tail"): "tail 13.7 / 44.5 % BL, 47 % at frame 10: the faint tail is cut",
-    ("stytra-arena", "head"): "head 3.9 / 9.2 % BL, 10.2 % at frame 30",
-    ("stytra-arena", "tail"): "tail 6.5 / 11.7 % BL, 14.2 % at frame 30",
-    ("stytra-free-swim-crop", "head"): "head 4.5 / 8.8 % BL, 9.2 % at frame 340",
-    ("stytra-free-swim-crop", "tail"): "tail 7.0 / 8.7 % BL, 9.3 % at frame 160",
-    ("stytra-head-restrained-tail", "head"): (
-        "frames 0-18 not tracked (the larva is still until frame 19: in the background model); "
-        "head 3.8 / 6.1 % BL"
+    ("larva-3fish-1024", "head"): (
+        "head 9.9 / 20.6 % BL, 24.3 % at frame 65: the silhouette misses an eye (still 0-45, the fish "
+        "is in the seed's background) and the head after the C-start (50-97)"
     ),
+    ("larva-3fish-1024", "tail"): (
+        "tail 10.4 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start)"
+    ),
+    ("larva-cstart", "tail"): "tail 3.5 / 38.0 % BL, 38.3 % at frame 42 (a tight C: the end part-way round)",
+    ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
+    ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 30.3 % at frame 44 (the C-bend's loop)",
+    ("stytra-arena", "head"): "head 3.8 / 8.4 % BL, 11.0 % at frame 30",
+    ("stytra-arena", "tail"): "tail 6.5 / 12.4 % BL, 14.2 % at frame 30",
+    ("stytra-free-swim-crop", "head"): "head 4.4 / 8.7 % BL, 9.0 % at frame 370",
+    ("stytra-free-swim-crop", "tail"): "tail 2.9 / 7.9 % BL, 8.5 % at frame 160",
     ("stytra-head-restrained-tail", "tail"): (
-        "frames 0-18 not tracked (the larva is still until frame 19: in the background model); "
-        "tail 3.6 / 7.0 % BL"
+        "tail 1.4 / 6.2 % BL, 6.7 % at frame 60 (tracked from frame 0 by the backward pass)"
     ),
     ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
     ("tracktor-faststart-overlay", "tail"): (
-        "tail 6.1 / 29.7 % BL, 83.3 % at frame 182: the faint-tail trace runs on along the splash's rim"
+        "tail 6.1 / 29.7 % BL, 110.5 % at frame 182: the faint-tail trace runs on along the splash's rim"
     ),
 }
 XFAIL_JUNCTIONS = (
