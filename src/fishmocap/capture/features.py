@@ -275,7 +275,9 @@ def _faint_tail(
         tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=polarity, background=bg)
         if tcrop is None:
             continue
-        more = trace_tail(tcrop, tail, out_dir, axis_length=length, half_width=half, max_fraction=reach)
+        more = trace_tail(
+            tcrop, tail, out_dir, axis_length=length, half_width=half, max_fraction=reach, outline=contour
+        )
         if len(more) > len(best):
             best = more
     if len(best) and contour is not None:

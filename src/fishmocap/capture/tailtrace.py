@@ -257,8 +257,10 @@ def _trace_kernel(
     pol: float,
     thr: float,
     max_len: float,
+    blocked: np.ndarray,
 ) -> np.ndarray:  # pragma: no cover - compiled
     n_max = int(max_len / _STEP) + 1
+    bh, bw = blocked.shape
     out = np.empty((n_max, 2))
     n = 0
     miss = 0
@@ -274,6 +276,10 @@ def _trace_kernel(
             ca, sa = math.cos(a), math.sin(a)
             ux, uy = dx * ca - dy * sa, dx * sa + dy * ca
             qx, qy = px + _STEP * ux, py + _STEP * uy
+            # not back into the silhouette (its thin tail end is a ridge too)
+            ahx, ahy = int(round(qx + 2.0 * ux)), int(round(qy + 2.0 * uy))
+            if 0 <= ahx < bw and 0 <= ahy < bh and blocked[ahy, ahx]:
+                continue
             r = _ridge_ahead(img, qx, qy, ux, uy, side, pol)
             if r == r:
                 r -= 0.15 * thr * abs(a) / turn  # prefer going straight on
@@ -315,6 +321,7 @@ def trace_tail(
     half_width: float,
     floor: float = 0.0,
     max_fraction: float = _MAX_FRACTION,
+    outline: np.ndarray | None = None,
 ) -> np.ndarray:
     """Follow the tail as a ridge of the grey image beyond the silhouette's tail end.
 
@@ -333,6 +340,11 @@ def trace_tail(
         about this distance (at least ``_SIDE_MIN``).
     floor : float
         Smallest response (grey levels) counted as tail, besides the noise threshold.
+    max_fraction : float
+        The longest trace, as a fraction of ``axis_length``.
+    outline : (K, 2) float, optional
+        The silhouette's contour (image pixels): the trace does not step into it (the
+        silhouette's own thin tail end is a ridge that leads back along the body).
 
     Returns
     -------
@@ -346,6 +358,10 @@ def trace_tail(
     dn = math.hypot(d[0], d[1])
     if not dn > 0.0:
         return np.empty((0, 2))
+    blocked = np.zeros((1, 1), np.uint8)
+    if outline is not None and len(outline) >= 3:
+        blocked = np.zeros(crop.img.shape, np.uint8)
+        cv2.fillPoly(blocked, [np.round(outline - (crop.x0, crop.y0)).astype(np.int32)], 1)
     pts = _trace_kernel(
         crop.img,
         float(tail[0] - crop.x0),
@@ -356,6 +372,7 @@ def trace_tail(
         crop.polarity,
         thr,
         float(max_fraction) * float(axis_length),
+        blocked,
     )
     return pts + np.array([crop.x0, crop.y0], np.float64)
 
