@@ -38,9 +38,9 @@ XFAIL = {
     ("larva-3fish-1024", "tail"): (
         "tail 10.4 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start)"
     ),
-    ("larva-cstart", "tail"): "tail 3.5 / 38.0 % BL, 38.3 % at frame 42 (a tight C: the end part-way round)",
+    ("larva-cstart", "tail"): "tail 3.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
     ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
-    ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 30.3 % at frame 44 (the C-bend's loop)",
+    ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 25.2 % at frame 44 (the C-bend's loop)",
     ("stytra-arena", "head"): "head 3.8 / 8.4 % BL, 11.0 % at frame 30",
     ("stytra-arena", "tail"): "tail 6.5 / 12.4 % BL, 14.2 % at frame 30",
     ("stytra-free-swim-crop", "head"): "head 4.4 / 8.7 % BL, 9.0 % at frame 370",
