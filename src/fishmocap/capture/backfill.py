@@ -44,6 +44,12 @@ def _area(res: CaptureResult | Segmented) -> int:
     return 0 if mask is None else int(np.count_nonzero(mask))
 
 
+def _held_bytes(frame: Any, res: CaptureResult) -> int:
+    """Memory a held frame keeps: its image and its result's masks."""
+    masks = (res.mask, res.fish_mask)
+    return int(getattr(frame.image, "nbytes", 0)) + sum(int(m.nbytes) for m in masks if m is not None)
+
+
 class Backfill:
     """Holds the untracked frames at the start of a capture and fills them backwards.
 
@@ -97,11 +103,11 @@ class Backfill:
         if res.pose is None:
             self._snapshots.pop(frame.index, None)
             self._held.append((frame, res))
-            self._bytes += int(getattr(frame.image, "nbytes", 0))
+            self._bytes += _held_bytes(frame, res)
             out = []
             while self._held and (len(self._held) > self.max_frames or self._bytes > self.max_bytes):
                 f, r = self._held.popleft()
-                self._bytes -= int(getattr(f.image, "nbytes", 0))
+                self._bytes -= _held_bytes(f, r)
                 out.append((f, r))
             return out
         self._found = True
