@@ -74,3 +74,27 @@ def test_no_backward_pass_where_the_background_cannot_be_copied(background):
     images, _ = _restrained(48)
     m = capture_video(MemorySource(images), CaptureParams(background=background), progress=False)
     assert len(m.frames) == 48 and m.frames[-1].pose is not None
+
+
+def test_no_fish_is_made_up_before_it_appears():
+    # Frames 0..9 are empty floor; the larva appears at frame 10 and swims on. The
+    # backward pass from frame 10 finds no fish in frame 9 (nothing of its size there)
+    # and stops: frames 0..9 stay untracked.
+    images = []
+    for i in range(40):
+        gray, _, _, _ = draw_larva(
+            bl=BL,
+            turn=0.6 * np.sin(i / 3.0),
+            angle=0.2,
+            faint=60.0,
+            size=160,
+            seed=i,
+            head_at=(40.0 + 2.0 * i, 80.0),
+        )
+        if i < 10:
+            rng = np.random.default_rng(1000 + i)
+            gray = np.clip(np.round(215.0 + rng.normal(0.0, 4.0, gray.shape)), 0, 255).astype(np.uint8)
+        images.append(np.dstack([gray] * 3))
+    m = capture_video(MemorySource(images), CaptureParams(), progress=False)
+    assert all(f.pose is None for f in m.frames[:10])
+    assert sum(f.pose is not None for f in m.frames[10:]) >= 28
