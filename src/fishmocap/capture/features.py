@@ -78,8 +78,10 @@ _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this
 # §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
 _SNOUT_ARC = (0.1, 0.16)  # the snout: the midline of pairs this×T either side of the head ...
 _SNOUT_AXIS = (0.12, 0.3)  # ... or the medial axis over these fractions of L (from the head)
+_SNOUT_HEAD = 0.2  # ... or the outline's mean over the head (this×L) and the trunk (below)
+_SNOUT_TRUNK = (0.25, 0.45)
 _SNOUT_BAND = 0.08  # ... its front: the outline within this×L of that line, farthest along it
-_SNOUT_MOVE = 0.12  # ... kept when within this×L of the far-point head
+_SNOUT_MOVE = 0.2  # ... kept when within this×L of the far-point head
 _SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
 _IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
@@ -91,6 +93,11 @@ _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the oth
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
 _TRACE_MIN_POINTS = 3  # a traced tail shorter than this many px is noise
+#: The faint tail is followed up to this×L beyond the silhouette for a larva-like fish (its head
+#: far darker or brighter than its tail end: the silhouette may stop half way along), ...
+TRACE_REACH = 1.2
+#: ... and this×L for others (a fish's caudal fin, faint at its edge: a splash's rim beyond).
+TRACE_REACH_BODY = 0.8
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -173,8 +180,17 @@ def _snout(
     no crossing near them.
     """
     if poly is not None:
-        m1 = np.array(_at_len(poly, cum, _SNOUT_AXIS[0] * length))
-        m2 = np.array(_at_len(poly, cum, _SNOUT_AXIS[1] * length))
+        # The midline near the head: from the mean of the outline over the trunk to the
+        # mean over the head (both sides alike: a larva's two eyes, whichever of them the
+        # far point is on), not the axis, which runs from that far point.
+        _, _, along = _project_kernel(c, poly, cum)
+        fr = along <= _SNOUT_HEAD * length
+        bk = (along >= _SNOUT_TRUNK[0] * length) & (along <= _SNOUT_TRUNK[1] * length)
+        if np.count_nonzero(fr) >= 3 and np.count_nonzero(bk) >= 3:
+            m1, m2 = c[fr].mean(axis=0), c[bk].mean(axis=0)
+        else:
+            m1 = np.array(_at_len(poly, cum, _SNOUT_AXIS[0] * length))
+            m2 = np.array(_at_len(poly, cum, _SNOUT_AXIS[1] * length))
     else:
         m1 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[0] * total))
         m2 = np.array(_local_centre_k(c, s, total, h, _SNOUT_ARC[1] * total))
@@ -228,6 +244,52 @@ def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
     return int(over[0]) if over.size else len(a)
 
 
+def _faint_tail(
+    gray: np.ndarray,
+    background: np.ndarray | None,
+    poly: np.ndarray,
+    cum: np.ndarray,
+    width: np.ndarray,
+    polarity: float,
+    contour: np.ndarray | None = None,
+    *,
+    reach: float = 0.8,
+) -> np.ndarray | None:
+    """(N, 2) points of the faint tail beyond the silhouette's tail end ``poly[-1]``, in
+    order, or None when the image shows no tail there.
+
+    The trace (:func:`~.tailtrace.trace_tail`) is run on the frame's difference from
+    ``background`` (the floor's texture gone: a faint tail stands out of the sensor noise
+    alone) and on the frame itself (for a fish the background holds, resting there while
+    the seed was taken); the one reaching farther is kept.
+    """
+    length = float(cum[-1])
+    half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
+    tail = poly[-1]
+    out_dir = _unit(tail - np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0))))
+    # the crop where the trace can go: ahead of the tail end, bending by up to ~45°
+    reach_t = reach * length
+    ahead = np.array([tail, tail + reach_t * out_dir])
+    best = np.empty((0, 2))
+    for bg in (None,) if background is None else (background, None):
+        tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=polarity, background=bg)
+        if tcrop is None:
+            continue
+        more = trace_tail(
+            tcrop, tail, out_dir, axis_length=length, half_width=half, max_fraction=reach, outline=contour
+        )
+        if len(more) > len(best):
+            best = more
+    if len(best) and contour is not None:
+        # a tail beyond the silhouette does not run back into it (along a line drawn on the
+        # fish, or its own edge): the trace ends where it enters the outline
+        poly_c = np.ascontiguousarray(contour, dtype=np.float32).reshape(-1, 1, 2)
+        inside = [cv2.pointPolygonTest(poly_c, (float(x), float(y)), True) > 1.0 for x, y in best]
+        if any(inside):
+            best = best[: inside.index(True)]
+    return best if len(best) >= _TRACE_MIN_POINTS else None
+
+
 # ----------------------------------------------------------------------------- public
 def extract_features(
     contour: np.ndarray,
@@ -240,6 +302,7 @@ def extract_features(
     body_end: bool = True,
     image: np.ndarray | None = None,
     prev_head: np.ndarray | None = None,
+    background: np.ndarray | None = None,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -330,6 +393,7 @@ def extract_features(
         if ph.shape != (2,) or not np.all(np.isfinite(ph)):
             raise ValueError(f"prev_head: expected a finite (2,) point, got {prev_head!r}")
     gray: np.ndarray | None = None
+    bgimg: np.ndarray | None = None
     if image is not None:
         gray = np.asarray(image)
         if gray.ndim != 2 or gray.dtype != np.uint8:
@@ -337,6 +401,14 @@ def extract_features(
                 f"image: expected an (H, W) uint8 grey image, got {getattr(image, 'shape', '?')} "
                 f"{getattr(image, 'dtype', type(image).__name__)}"
             )
+        if background is not None:
+            bgimg = np.asarray(background)
+            if bgimg.shape != gray.shape or bgimg.dtype != np.uint8:
+                raise ValueError(
+                    f"background: expected a {gray.shape[1]}x{gray.shape[0]} uint8 grey image as "
+                    f"image, got {getattr(background, 'shape', '?')} "
+                    f"{getattr(background, 'dtype', type(background).__name__)}"
+                )
 
     smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
@@ -456,7 +528,7 @@ def extract_features(
     # head.
     # (A forked caudal fin marks a fish whose head tapers: the synthetic fish's far point
     # is nearer its snout than the trunk's line, bent by the pectoral fins, gives.)
-    snout = abs(img_score) >= _IMAGE_STRONG and not fork.found
+    snout = gray is not None and not fork.found
     head = c[h].copy()
     if snout:
         pa, ca = (poly, cum) if a_is_head else (poly[::-1].copy(), cum[-1] - cum[::-1])
@@ -489,20 +561,12 @@ def extract_features(
     length = float(cum[-1])
     if crop is not None and gray is not None and not fork.found:
         # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
-        back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
-        half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0
-        # the crop where the trace can go: ahead of the tail end, bending by up to ~45°
-        out_dir = _unit(tail - back_pt)
-        reach_t = 0.8 * length
-        ahead = np.array([tail, tail + reach_t * out_dir])
-        tcrop = grey_crop(gray, ahead, 0.45 * reach_t + 8.0, tail[None, :], polarity=crop.polarity)
-        if tcrop is not None:
-            more = trace_tail(tcrop, tail, out_dir, axis_length=length, half_width=half)
-            if len(more) >= _TRACE_MIN_POINTS:
-                tail = more[-1].copy()
-                poly = np.vstack([poly, more])
-                cum = _cumlen_k(poly)
-                length = float(cum[-1])
+        more = _faint_tail(gray, bgimg, poly, cum, width, crop.polarity, c, reach=TRACE_REACH)
+        if more is not None:
+            poly = np.vstack([poly, more])
+            tail = poly[-1].copy()
+            cum = _cumlen_k(poly)
+            length = float(cum[-1])
     s_c = float(_project_kernel(bary[None, :], poly, cum)[2][0])
     if not 0.0 < s_c < length:
         raise FeatureError("contour: barycentre does not project inside the medial axis")
