@@ -391,6 +391,38 @@ def test_fan_fins_junctions_are_the_attachment_points(fin_deg, bend):
     assert np.all(_errs(pose, truth, ("l_fin", "r_fin")) < 0.005)
 
 
+def _hidden_fin_trout(phase: float, angle: float = 0.3) -> FishBody:
+    """A fish whose pectoral fins do not show (folded flat, 1 % BL long: a backlit trout)
+    on a swimming wave of the given phase, which bends the rear body into S-curves."""
+    n = 300
+    head = np.array([480.0, 272.0]) + 0.5 * BL * np.array([np.cos(angle), np.sin(angle)])
+    u = np.linspace(0.0, 1.0, n)
+    curv = 2.5 * u * np.sin(2.0 * np.pi * (1.1 * u - phase)) / BL
+    mid = Midline.from_curvature(curv, BL / n, origin=head, theta0=angle + np.pi)
+    fin = FinState(angle=0.0, length=0.01)
+    return FishBody.build(mid, FishShape(), left_fin=fin, right_fin=fin)
+
+
+def test_hidden_fins_junctions_stay_at_the_fin_base_through_the_body_wave():
+    """Issue 12 (the trout): where the fins do not show, Fig. 4's deepest point under QR
+    was a bend of the swimming body, up to half the body back (0.22 BL from the fin's
+    rear attachment at phase 5/8, 0.11 BL at others), and the fin tip wandered over the
+    flat of the body (0.22 → 0.35 of the chord). Now both stay at the fin's base, within
+    0.08 BL of the attachment points in every phase, moving < 0.05 BL between phases."""
+    prev = None
+    for phase in np.arange(8) / 8.0:
+        body = _hidden_fin_trout(phase)
+        truth = truth_pose(body)
+        pose = extract_features(_pixel_contour(body.contour))
+        err = _errs(pose, truth, JUNCTIONS + ("l_fin", "r_fin"))
+        assert np.all(err < 0.08), (phase, err)
+        ht = pose.tail - pose.head
+        frac = np.array([(pose.point(n) - pose.head) @ ht / (ht @ ht) for n in JUNCTIONS + ("l_fin", "r_fin")])
+        if prev is not None:
+            assert np.all(np.abs(frac - prev) < 0.05), (phase, frac, prev)
+        prev = frac
+
+
 @pytest.mark.parametrize("bend", [0.0, 2.0, -3.0])
 def test_forked_tail_is_the_midpoint_of_both_tips(bend):
     body = _synth_fish(60.0, bend)
@@ -592,6 +624,8 @@ def test_same_pose_as_the_former_numpy_implementation(rng, monkeypatch):
     # ... nor junctions bounded to the fin's base (_JUNCTION_REACH, tested on the trout
     # clip in test_features_real.py). The grey-image cues (image=, prev_head=) are not used.
     monkeypatch.setattr(features_mod, "_JUNCTION_REACH", 1e9)
+    # ... nor fins hidden in the outline (_hidden_fin; tested on the body wave above).
+    monkeypatch.setattr(features_mod, "_FIN_SHOWS", -1e9)
     # The numpy implementation the kernels replaced (tests/capture/_numpy_features.py).
     before = _numpy_features
     cases = []

@@ -104,3 +104,14 @@ def test_trout_rear_junctions_on_the_pectoral_fin_base(shared_data: Path) -> Non
     assert not bad, bad
     p = poses[30]
     assert min(np.hypot(*(p.jun_br - (500.0, 292.0))), np.hypot(*(p.jun_bl - (500.0, 292.0)))) > 100
+    # At full scale too (the CLI default; tests/capture/test_real_clips.py checks scale
+    # 0.5): the junctions on the fore body and steady. Before (issue 12): rear junctions
+    # up to 0.46 of the chord back (frame 47), jumps of up to 0.26 BL between frames.
+    bl = 423.3  # the labelled body length (tests/capture/data/labels/trout.json)
+    names = ("jun_tl", "jun_tr", "jun_bl", "jun_br")
+    for i, p in poses.items():
+        ht = p.tail - p.head
+        a = [float((getattr(p, n) - p.head) @ ht) / float(ht @ ht) for n in names]
+        assert max(a) < 0.33, (i, a)
+    pts = np.array([[getattr(poses[i], n) for n in names] for i in sorted(poses)])
+    assert np.linalg.norm(np.diff(pts, axis=0), axis=2).max() / bl < 0.05

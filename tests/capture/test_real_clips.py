@@ -54,11 +54,6 @@ XFAIL = {
         "tail 6.1 / 29.7 % BL, 83.3 % at frame 182: the faint-tail trace runs on along the splash's rim"
     ),
 }
-XFAIL_JUNCTIONS = (
-    "trout rear junctions on the body behind the fin base at the test's scale 0.5: up to 0.44 BL from "
-    "the snout (frame 3 jun_bl; 0.9 BL before the session's junction reach)"
-)
-
 _cache: dict[str, tuple[ClipLabels, object]] = {}
 
 
@@ -113,10 +108,11 @@ def test_point_within_targets_of_hand_labels(shared_data: Path, clip: str, point
     )
 
 
-@pytest.mark.xfail(strict=True, reason=f"issue 12: {XFAIL_JUNCTIONS}")
 def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
-    # The pectoral fins do not show in the trout's silhouette (LABELS.md), but their bases
-    # are on the fore body: every junction within 0.35 BL of the labelled snout.
+    # The pectoral fins do not show in the trout's silhouette (LABELS.md; the labels carry
+    # no fin bases or tips), but their bases are on the fore body: every junction within
+    # 0.35 BL of the labelled snout. Before (issue 12), at this scale 0.5, rear junctions
+    # were on bends of the body up to 0.46 BL back (frame 48 jun_br; 11 of 80 too far).
     lab, motion = _captured(shared_data, "trout")
     got = {f.index: f for f in motion.frames}
     far = []
@@ -128,6 +124,21 @@ def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
             if d > 0.35:
                 far.append(f"frame {i} {name} {d:.2f} BL")
     assert not far, "junctions off the fore body: " + ", ".join(far[:6])
+
+
+def test_trout_junctions_stable_frame_to_frame(shared_data: Path) -> None:
+    # A fin base moves with the body: at 100 fps the trout's fore body moves well under
+    # 0.03 BL a frame. Before (issue 12) the junctions jumped up to 0.31 BL between frames
+    # (p95 0.09-0.18 BL), the fin tips up to 0.19 BL (both wandered over the body's flat).
+    lab, motion = _captured(shared_data, "trout")
+    poses = [f.pose for f in motion.frames]
+    assert all(p is not None for p in poses)
+    names = ("jun_tl", "jun_tr", "jun_bl", "jun_br", "l_fin", "r_fin")
+    pts = np.array([[getattr(p, n) for n in names] for p in poses])  # (F, 6, 2)
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=2) / lab.body_length
+    worst = np.unravel_index(int(np.argmax(step)), step.shape)
+    assert step.max() < 0.05, f"frame {worst[0] + 1} {names[worst[1]]} moved {step.max():.3f} BL"
+    assert np.percentile(step, 95) < 0.03
 
 
 def test_tracktor_fish_followed_through_the_splash(shared_data: Path) -> None:

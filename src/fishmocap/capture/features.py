@@ -75,6 +75,11 @@ _PEDUNCLE_BINS = 48  # ... as the narrowest of this many slices of the axis
 _FIN_OUTSIDE = 0.01  # fin_zone="body": a fin point lies this×L outside the smooth contour
 _AXIS_QUERY_POINTS = 64  # the axis is resampled to this many points for distance queries
 _JUNCTION_NOTCH = 0.006  # Fig. 4: a notch between fin and body is at least this×L deep
+# A fin shows in the outline when its tip stands this×L farther from the axis than the
+# smooth body (Eqs. 2-6, which cut a fin off) beside it; the generator's fins 2-11 %, a
+# backlit trout's hidden pectoral fins -0.6-1.1 % (the outline's pixel steps).
+_FIN_SHOWS = 0.015
+_HIDDEN_BASE = 0.08  # a hidden fin's base: this×L of the outline around its tip (Fig. 4's S)
 # §IV B with the grey image (``image=``) and the previous head (``prev_head=``)
 _SNOUT_ARC = (0.1, 0.16)  # the snout: the midline of pairs this×T either side of the head ...
 _SNOUT_AXIS = (0.12, 0.3)  # ... or the medial axis over these fractions of L (from the head)
@@ -226,6 +231,47 @@ def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
     < 0), or ``len(a)``."""
     over = np.flatnonzero(sign * (a - limit) > 0.0)
     return int(over[0]) if over.size else len(a)
+
+
+def _hidden_fin(
+    c: np.ndarray,
+    side: np.ndarray,
+    qi: int,
+    dist: np.ndarray,
+    along: np.ndarray,
+    s_dist: np.ndarray,
+    s_along: np.ndarray,
+    zone: tuple[float, float],
+    length: float,
+) -> tuple[int, int, int] | None:
+    """§IV D for a fin that does not show in the outline, where the paper is silent.
+
+    ``side`` holds one side's contour indices from head to tail, ``qi`` the paper's fin
+    tip (farthest from the axis) among them; ``dist``/``along`` and ``s_dist``/``s_along``
+    every contour / smooth-contour point's distance from the medial axis and arc length
+    along it (the smooth contour has the raw one's indices), ``zone`` the fin zone (px).
+    Returns None when the tip stands ``_FIN_SHOWS``×L or more out of the smooth body
+    (the fin shows: Fig. 4 as the paper has it); else the contour indices of
+    (tip, front junction, rear junction): the tip nearest, along the axis, to where the
+    smooth side is widest in the zone (the farthest outline point wanders over the
+    flat of the body from one frame to the next), the junctions ``_HIDDEN_BASE``/2 × L
+    ahead of and behind it.
+    """
+    a_s, d_s = s_along[side], s_dist[side]
+    order = np.argsort(a_s, kind="stable")
+    if float(dist[qi]) - float(np.interp(along[qi], a_s[order], d_s[order])) >= _FIN_SHOWS * length:
+        return None
+    a_side = along[side]
+    inz = (a_s >= zone[0]) & (a_s <= zone[1])
+    if not np.any(inz) or not np.any((a_side >= zone[0]) & (a_side <= zone[1])):
+        return None
+    widest = float(a_s[inz][int(np.argmax(d_s[inz]))])
+    half = 0.5 * _HIDDEN_BASE * length
+
+    def nearest(a: float) -> int:
+        return int(side[int(np.argmin(np.abs(a_side - a)))])
+
+    return nearest(widest), nearest(widest - half), nearest(widest + half)
 
 
 # ----------------------------------------------------------------------------- public
@@ -539,10 +585,24 @@ def extract_features(
     else:
         zone = (zone_frac[0] * length, zone_frac[1] * length)
         fin_like = np.ones(k, dtype=bool)
+    s_dist = s_along = None
+    if zone_frac is not None:
+        # The smooth body's distance from the axis (same indices as c: Eqs. 2-6 keep them)
+        _, s_dist, s_along = _project_kernel(smooth, axis_q, cum_q)
     for name, side in (("l", left), ("r", right)):
         j = _fin_k(dist, along, side, zone[0], zone[1], fin_like)
         qi = int(side[j])
         toward_tail = orient if side is fwd else -orient  # fish side of Q→R, Fig. 4
+        if s_dist is not None and s_along is not None:
+            hidden = _hidden_fin(c, side, qi, dist, along, s_dist, s_along, zone, length)
+            if hidden is not None:
+                # The fin does not show (a backlit trout's pectoral fins): Fig. 4 has no
+                # fin edge to work on, and the deepest point under QR is a bend of the
+                # swimming body, up to 0.44 L back. The tip where the smooth body is widest,
+                # its base the outline around it (stable frame to frame).
+                for key, ci in zip(("fin", "jun_t", "jun_b"), hidden, strict=True):
+                    out[f"{name}_fin" if key == "fin" else f"{key}{name}"] = c[ci].copy()
+                continue
         out[f"{name}_fin"] = c[qi].copy()
         path_t, path_b = side[:j][::-1].copy(), side[j + 1 :]
         # Fig. 4 means the junctions at the fin's base: R is the paper's, but a junction
