@@ -51,7 +51,8 @@ XFAIL = {
     ),
     ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
     ("tracktor-faststart-overlay", "tail"): (
-        "tail 6.1 / 29.7 % BL, 83.3 % at frame 182: the faint-tail trace runs on along the splash's rim"
+        "tail 6.0 / 12.0 % BL, 22.7 % at frame 442 (the caudal fin's faint end; was 83.3 % at "
+        "frame 182, the faint-tail trace along the splash's rim)"
     ),
 }
 _cache: dict[str, tuple[ClipLabels, object]] = {}
@@ -144,15 +145,20 @@ def test_trout_junctions_stable_frame_to_frame(shared_data: Path) -> None:
 def test_tracktor_fish_followed_through_the_splash(shared_data: Path) -> None:
     # Where the fish touches the splash (frames ~145-200) the segmentation's largest
     # region is the splash: the tracker keeps to the fish's last clean shape (on the grey
-    # levels where the colour classes join the fish to the splash) instead of losing it.
-    # Before (issue 12): 39 of the 61 frames 140-200 untracked, labelled frame 182 among them.
+    # levels where the colour classes join the fish to the splash), held where the cut-back
+    # fish lies, and no faint-tail trace runs on from the cut (along the splash's rim).
+    # Before (issue 12): 39 of the 61 frames 140-200 untracked, then 13 (165-177: the held
+    # shape slid off the fish at a velocity the splash had skewed); the tail 29.7 % BL off
+    # at frame 156 and 83.3 % at 182 (the trace along the rim). Now 3 (175-177).
     lab, motion = _captured(shared_data, "tracktor-faststart-overlay")
     window = motion.frames[140:201]
-    tracked = sum(f.pose is not None for f in window)
-    assert tracked >= 0.75 * len(window), f"{tracked} of {len(window)} frames tracked in the splash"
-    err = label_errors(motion, lab)["head"]
+    untracked = [f.index for f in window if f.pose is None]
+    assert len(untracked) <= 3, f"frames {untracked} untracked in the splash"
+    err = label_errors(motion, lab)
+    for i in (156, 182, 286):
+        assert err["head"][i] < 0.1, f"frame {i}: head {err['head'][i] * 100:.1f} % BL from the label"
     for i in (156, 182):
-        assert err[i] < 0.1, f"frame {i}: head {err[i] * 100:.1f} % BL from the label"
+        assert err["tail"][i] < 0.15, f"frame {i}: tail {err['tail'][i] * 100:.1f} % BL from the label"
 
 
 def _jumps(motion) -> float:

@@ -134,3 +134,26 @@ def test_fast_move_after_acquisition_stays_inside_the_gate(axes: tuple[int, int]
     res = tr.update(g, fg, 1)
     assert res.state == "tracked" and res.mask is not None
     assert abs(_centroid(res.mask)[1] - (100 + move)) < 1.0
+
+
+def test_fish_resting_against_a_splash_is_held_where_it_lies(rng: np.random.Generator) -> None:
+    # Issue 12 (the tracktor clip, frames 158-177): a fish swims right, then stops against
+    # a splash as dark as itself. While the two touch, the tracker holds the fish's last
+    # clean shape; moved on at the fish's last velocity for every merged frame, that shape
+    # slid off the resting fish (2 px a frame: 69 % of it in the mask at frame 16) and the
+    # fish was lost in frames 20-29. Held where the cut-back fish lies, it stays on the
+    # fish (81 % at worst, frame 15) until the splash goes.
+    tr = FishTracker(min_area=10)
+    for t in range(34):
+        x = 30 + 2 * min(t, 10)
+        blobs = [(x, 40, 9, 4)]
+        if 10 <= t < 30:
+            blobs.append((x + 4, 40 - 4 - 9, 11, 10))  # the splash, touching the fish's side
+        g, fg = _frame(rng, blobs)
+        res = tr.update(g, fg, t)
+        assert res.mask is not None, f"frame {t}: fish lost ({res.state})"
+        fish = np.zeros((H, W), np.uint8)
+        cv2.ellipse(fish, (x, 40), (9, 4), 0, 0, 360, 255, -1)
+        inside = np.count_nonzero(res.mask & fish) / np.count_nonzero(fish)
+        assert inside > 0.8, f"frame {t}: {inside:.0%} of the fish in the tracked mask"
+        assert res.merged == (10 <= t < 30) or t in (10, 30), (t, res.merged)

@@ -217,6 +217,7 @@ class Segmented:
     epoch: int
     gray: np.ndarray | None = None  # the grey frame at processing scale (features' image cues)
     confidence: float = 0.0
+    merged: bool = False  # the tracker cut the fish back from something it touched
 
 
 #: A background pixel is *unsure* where more than this fraction of the seed frames differ
@@ -458,7 +459,7 @@ class CaptureSession:
         bg_ms = (t1 - t0) * 1e3 + prep_ms
         return Segmented(
             index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray,
-            tr.confidence,
+            tr.confidence, tr.merged,
         )
 
     def finish(self, seg: Segmented) -> CaptureResult:
@@ -482,6 +483,7 @@ class CaptureSession:
                     prev_m_dir=self._prev_m_dir,
                     image=seg.gray,
                     prev_head=self._prev_head,
+                    tail_trace=not seg.merged,  # beyond a merged fish's cut: the splash
                 )
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.

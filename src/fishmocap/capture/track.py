@@ -46,7 +46,7 @@ from .segment import (
     segment_tracked,
     tracked_blob,
 )
-from .select import Selection
+from .select import LOOK_JUMP, Selection
 from .select import disc as _disc
 
 __all__ = ["FishTracker", "TrackResult"]
@@ -92,6 +92,9 @@ class TrackResult:
     confidence : float
         In [0, 1], how sure the tracker is that ``mask`` is the fish and all of it
         (:meth:`FishTracker._confidence`; 0 when untracked).
+    merged : bool
+        The fish touched something bigger (a splash, debris) and ``mask`` is cut back
+        to its last clean shape: beyond the cut lies that thing, not the fish.
     """
 
     mask: np.ndarray | None
@@ -100,6 +103,7 @@ class TrackResult:
     state: str
     box: tuple[int, int, int, int] | None = None
     confidence: float = 0.0
+    merged: bool = False
 
 
 def _shift(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
@@ -155,6 +159,8 @@ class FishTracker(Selection):
         self._mask: np.ndarray | None = None  # last tracked mask
         self._freeze: tuple[np.ndarray, int] | None = None  # last freeze region, its margin
         self._centroid: np.ndarray | None = None
+        self._held_at: np.ndarray | None = None  # a merged frame's centroid (see _held_shift)
+        self._held_for = 0  # ... and its count of merged frames
         self._area = 0
         self._ref_area = 0.0
         self._full_area = 0.0  # the reference size while fully in view (0: never)
@@ -236,17 +242,20 @@ class FishTracker(Selection):
         else:
             bx, by, bw, bh = box
         h, w = mask.shape
-        if merged:
-            # Measurements are polluted: keep velocity, reference size and clean shape.
-            self._merged_for += 1
+        if centroid is None or area is None:
+            m = mask[by : by + bh, bx : bx + bw] > 0
+            ys, xs = np.nonzero(m)
+            c = np.array([xs.mean() + bx, ys.mean() + by])
+            area = int(m.sum())
         else:
-            if centroid is None or area is None:
-                m = mask[by : by + bh, bx : bx + bw] > 0
-                ys, xs = np.nonzero(m)
-                c = np.array([xs.mean() + bx, ys.mean() + by])
-                area = int(m.sum())
-            else:
-                c = np.asarray(centroid, np.float64)
+            c = np.asarray(centroid, np.float64)
+        if merged:
+            # Measurements are polluted: keep velocity, reference size and clean shape;
+            # where the cut-back fish lies is the next merged frame's anchor (_held_shift).
+            self._merged_for += 1
+            if area <= self.merge_ratio * self._ref_area:  # not swollen by what it touches
+                self._held_at, self._held_for = c, self._merged_for
+        else:
             if self._centroid is not None and self._missing == 0 and state != "acquired":
                 self._velocity = 0.5 * self._velocity + 0.5 * (c - self._centroid)
             else:
@@ -267,6 +276,7 @@ class FishTracker(Selection):
             self._at_border = border
             self._clean_mask = mask
             self._merged_for = 0
+            self._held_at = None
             if self._img is not None:
                 look = self._look_in(mask[by : by + bh, bx : bx + bw], bx, by)
                 if look is not None:
@@ -287,8 +297,29 @@ class FishTracker(Selection):
         freeze[fy0:fy1, fx0:fx1] = cv2.dilate(mask[fy0:fy1, fx0:fx1], _disc(margin))
         self._freeze = (freeze, margin)
         return TrackResult(
-            mask=mask, freeze=freeze, components=n_comp, state=state, box=self._box, confidence=confidence
+            mask=mask,
+            freeze=freeze,
+            components=n_comp,
+            state=state,
+            box=self._box,
+            confidence=confidence,
+            merged=merged,
         )
+
+    def _held_shift(self) -> tuple[int, int]:
+        """A merged frame: how far the fish's last clean shape is moved (px) to stand for
+        the fish. From the last clean place on at the last clean velocity until a merged
+        frame's cut-back fish is of about the fish's size (within ``merge_ratio`` of the
+        reference: not swollen by what it touches); from then on, where the latest such
+        one lay, one velocity step on (the cut keeps it on the fish's own pixels). Moved
+        on at the velocity for every merged frame, the shape slid off a fish resting
+        against a splash (the tracktor clip, frames 158-177: 13 frames lost, now 3)."""
+        age = self._merged_for + 1
+        if self._held_at is None or self._centroid is None or self._held_for > self._merged_for:
+            off = self._velocity * age
+        else:
+            off = self._held_at - self._centroid + self._velocity * min(age - self._held_for, 1)
+        return int(round(float(off[0]))), int(round(float(off[1])))
 
     def _limit(self) -> float:
         """The largest plausible area: ``merge_ratio`` times the reference size. Entering
@@ -317,6 +348,26 @@ class FishTracker(Selection):
         if self._full_area <= 0:
             return False  # never fully in view yet: entering through the border, it grows
         return ev.support < SHAPE_DROP * ref.support
+
+    def _grew_off_colour(self, mask: np.ndarray, pred: np.ndarray, roi: tuple[int, int, int, int]) -> bool:
+        """A region that grew (by 15 % or more): the part outside the predicted shape
+        ``pred`` (both crops of ``roi``) is another object when its hue is far from the
+        fish's: the colour offsets (each channel minus the grey, as :func:`look_distance`
+        weighs them) differ by more than ``LOOK_JUMP``. Brightness is left out (a faint
+        fin or tail is lighter than the body, not of another hue), so grey footage never
+        says so. A grey splash beside an orange fish passes the whole region's look and
+        shape checks, and the head went onto the splash (a generated splash beside the
+        fish: 70 % BL off)."""
+        if self._look is None or self._img is None or self._look.size < 3:
+            return False
+        grown = cv2.bitwise_and(mask, cv2.bitwise_not(pred))
+        if cv2.countNonZero(grown) < (GROWTH - 1.0) * self._ref_area:
+            return False
+        look = self._look_in(grown, roi[0], roi[1])
+        if look is None:
+            return False
+        chroma = (look - look.mean()) - (self._look - self._look.mean())
+        return 2.0 * float(np.linalg.norm(chroma)) / math.sqrt(look.size) > LOOK_JUMP
 
     def _confidence(
         self, contrast: float, area: int, ev: ShapeEvidence | None, state: str, merged: bool
@@ -526,12 +577,12 @@ class FishTracker(Selection):
         if not merged and n_mask > GROWTH * self._ref_area:
             ev = self._evidence(mask, roi, gray_full.shape)
             merged = self._grew_unlike_a_fish(n_mask, ev)
+            merged = merged or self._grew_off_colour(mask, cv2.dilate(pred, slack), roi)
         if merged:
             ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity (brief contacts), until the two separate again.
-            age = self._merged_for + 1
-            sx, sy = (int(round(v * age)) for v in self._velocity)
+            sx, sy = self._held_shift()
             clean = cv2.dilate(_shift(clean_prev, sx, sy), slack)
             blob &= clean > 0
             mask, contrast, moved = self._segment_near(gray, blob, clean, clean, colour=False)
@@ -613,12 +664,12 @@ class FishTracker(Selection):
             # Shape evidence only where a leak would show (it costs a distance transform).
             ev = self._evidence(mask, roi, gray_full.shape)
             merged = self._grew_unlike_a_fish(st["area"], ev)
+            merged = merged or self._grew_off_colour(mask, still, roi)
         if merged:
             ev = None
             # Touching debris or another fish: keep to the last clean shape, moved on at the
             # last clean velocity, until the two separate again (as _follow).
-            age = self._merged_for + 1
-            sx, sy = (int(round(v * age)) for v in self._velocity)
+            sx, sy = self._held_shift()
             clean = cv2.dilate(_shift(self._clean_mask[y0:y1, x0:x1], sx, sy), slack)
             blob = cv2.bitwise_and(blob, clean)
             mask, st = segment_tracked(
