@@ -68,7 +68,7 @@ def test_grey_splash_beside_an_orange_fish_is_not_the_fish(monkeypatch: pytest.M
     # without reaching the merge's area limit or losing its fish shape, and the head was
     # put on the splash's far side in frames 26-30 (68-76 % BL off). Now the growth, grey
     # against an orange fish, is a merge: cut back to the fish, no faint-tail trace from
-    # the cut (features' tail_trace, off in merged frames).
+    # the cut for a fish whose ends are alike (features' held=True in merged frames).
     w, h = 320, 224
     scene = render_scene(
         width=w,
@@ -79,11 +79,11 @@ def test_grey_splash_beside_an_orange_fish_is_not_the_fish(monkeypatch: pytest.M
         flicker=(0.0, 0.7),
         splash=Splash(start=25, frames=20, offset=(0.0, 0.35), radius=0.18, delta=-60.0),
     )
-    traced: dict[int, bool] = {}
+    held: dict[int, bool] = {}
     extract = pipeline_mod.extract_features
 
     def spy(contour, **kw):  # noqa: ANN001, ANN202 - test spy
-        traced[len(traced)] = kw.get("tail_trace", True)
+        held[len(held)] = kw.get("held", False)
         return extract(contour, **kw)
 
     monkeypatch.setattr(pipeline_mod, "extract_features", spy)
@@ -94,7 +94,7 @@ def test_grey_splash_beside_an_orange_fish_is_not_the_fish(monkeypatch: pytest.M
     # BL; an end-choice miss of its own, not the splash's)
     worst = int(np.argmax(head[20:36])) + 20
     assert head[worst] < 0.1, f"frame {worst}: head {head[worst] * 100:.0f} % BL off (on the splash)"
-    merged = [i for i, t in traced.items() if not t]  # one extraction per frame: all tracked
+    merged = [i for i, h in held.items() if h]  # one extraction per frame: all tracked
     assert merged and all(25 <= i < 46 for i in merged), merged
 
 

@@ -286,7 +286,7 @@ def extract_features(
     body_end: bool = True,
     image: np.ndarray | None = None,
     prev_head: np.ndarray | None = None,
-    tail_trace: bool = True,
+    held: bool = False,
 ) -> FishPose:
     """Every Table I attribute of a fish from its closed contour (§IV A–D).
 
@@ -325,11 +325,13 @@ def extract_features(
         The previous frame's head. An end clearly nearer to it is the head (continuity of
         position, which holds through a C-bend where ``m_dir`` turns over), unless the
         grey image says otherwise.
-    tail_trace : bool
-        With ``image``: follow the faint tail beyond the silhouette (above). Off where the
-        silhouette was cut back from something it touches (the tracker's merged frames):
-        there the grey image beyond the cut is that thing, and the trace followed a
-        splash's rim (the tracktor clip, frame 182: the tail 83 % BL off).
+    held : bool
+        The silhouette was cut back from something it touches (the tracker's merged
+        frames). Beyond the cut the grey image is that thing, so the faint tail is traced
+        there only for a larva-like fish (one end far more contrasted than the other, as
+        for the head-vs-tail cue above): on the tracktor clip, frame 182, the trace ran
+        along a splash's rim and put the adult fish's tail 83 % BL off, while a larva's
+        C-start, merged with its own motion, keeps its traced tail.
 
     Returns
     -------
@@ -539,7 +541,11 @@ def extract_features(
         if ok:
             h, head, poly, cum, width = h2, head2, poly2, cum2, width2
     length = float(cum[-1])
-    if crop is not None and gray is not None and not fork.found and tail_trace:
+    # Cut back from what it touches (held), only a larva-like fish (an end far more
+    # contrasted than the other: the faint tail) is followed beyond the cut; for one whose
+    # ends are alike the grey image there is what it touches (a splash's rim).
+    faint_tail = not held or abs(img_score) >= _IMAGE_STRONG
+    if crop is not None and gray is not None and not fork.found and faint_tail:
         # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
         back_pt = np.array(_at_len(poly, cum, max(length - 0.08 * length, 0.0)))
         half = 0.5 * float(np.median(width[-max(3, len(width) // 10) :])) if len(width) else 1.0

@@ -483,7 +483,7 @@ class CaptureSession:
                     prev_m_dir=self._prev_m_dir,
                     image=seg.gray,
                     prev_head=self._prev_head,
-                    tail_trace=not seg.merged,  # beyond a merged fish's cut: the splash
+                    held=seg.merged,  # beyond the cut: what the fish touches (a splash)
                 )
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.

@@ -159,7 +159,7 @@ class FishTracker(Selection):
         self._mask: np.ndarray | None = None  # last tracked mask
         self._freeze: tuple[np.ndarray, int] | None = None  # last freeze region, its margin
         self._centroid: np.ndarray | None = None
-        self._held_at: np.ndarray | None = None  # a merged frame's centroid (see _held_shift)
+        self._held_at: np.ndarray | None = None  # a merged frame's centroid (see _held_shifts)
         self._held_for = 0  # ... and its count of merged frames
         self._area = 0
         self._ref_area = 0.0
@@ -251,7 +251,7 @@ class FishTracker(Selection):
             c = np.asarray(centroid, np.float64)
         if merged:
             # Measurements are polluted: keep velocity, reference size and clean shape;
-            # where the cut-back fish lies is the next merged frame's anchor (_held_shift).
+            # where the cut-back fish lies is the next merged frame's anchor (_held_shifts).
             self._merged_for += 1
             if area <= self.merge_ratio * self._ref_area:  # not swollen by what it touches
                 self._held_at, self._held_for = c, self._merged_for
@@ -306,20 +306,23 @@ class FishTracker(Selection):
             merged=merged,
         )
 
-    def _held_shift(self) -> tuple[int, int]:
-        """A merged frame: how far the fish's last clean shape is moved (px) to stand for
-        the fish. From the last clean place on at the last clean velocity until a merged
-        frame's cut-back fish is of about the fish's size (within ``merge_ratio`` of the
-        reference: not swollen by what it touches); from then on, where the latest such
-        one lay, one velocity step on (the cut keeps it on the fish's own pixels). Moved
-        on at the velocity for every merged frame, the shape slid off a fish resting
-        against a splash (the tracktor clip, frames 158-177: 13 frames lost, now 3)."""
+    def _held_shifts(self) -> list[tuple[int, int]]:
+        """A merged frame: how far the fish's last clean shape may be moved (px) to stand
+        for the fish, in the order tried. First on from the last clean place at the last
+        clean velocity; then, where that gives no fish, from where the cut-back fish lay in
+        the latest merged frame of about the fish's size (within ``merge_ratio`` of the
+        reference: not swollen by what it touches), one velocity step on. Moved on at
+        the velocity alone, the shape slid off a fish resting against a splash at a
+        velocity the splash had skewed (the tracktor clip, frames 158-177: 13 frames
+        lost, 3 with the second try). (Tried first in every merged frame, the second made
+        larva-3fish, larvae touching each other, worse.)"""
         age = self._merged_for + 1
+        first = (int(round(float(self._velocity[0] * age))), int(round(float(self._velocity[1] * age))))
         if self._held_at is None or self._centroid is None or self._held_for > self._merged_for:
-            off = self._velocity * age
-        else:
-            off = self._held_at - self._centroid + self._velocity * min(age - self._held_for, 1)
-        return int(round(float(off[0]))), int(round(float(off[1])))
+            return [first]
+        off = self._held_at - self._centroid + self._velocity
+        second = (int(round(float(off[0]))), int(round(float(off[1]))))
+        return [first] if second == first else [first, second]
 
     def _limit(self) -> float:
         """The largest plausible area: ``merge_ratio`` times the reference size. Entering
@@ -578,22 +581,24 @@ class FishTracker(Selection):
             ev = self._evidence(mask, roi, gray_full.shape)
             merged = self._grew_unlike_a_fish(n_mask, ev)
             merged = merged or self._grew_off_colour(mask, cv2.dilate(pred, slack), roi)
-        if merged:
-            ev = None
-            # Touching debris or another fish: keep to the last clean shape, moved on at the
-            # last clean velocity (brief contacts), until the two separate again.
-            sx, sy = self._held_shift()
-            clean = cv2.dilate(_shift(clean_prev, sx, sy), slack)
-            blob &= clean > 0
-            mask, contrast, moved = self._segment_near(gray, blob, clean, clean, colour=False)
-        area = int(np.count_nonzero(mask))
-        ok = (
-            area > 0
-            and self._accept(mask, contrast)
-            and area >= 0.35 * self._ref_area
-            and np.count_nonzero(cv2.bitwise_and(mask, gate)) >= 0.5 * area
-            and self._looks_like_the_fish(mask, roi)
-        )
+        shifts = self._held_shifts() if merged else [(0, 0)]
+        for k, (sx, sy) in enumerate(shifts):
+            if merged:
+                ev = None
+                # Touching debris or another fish: keep to the last clean shape, moved on
+                # (_held_shifts: brief contacts), until the two separate again.
+                clean = cv2.dilate(_shift(clean_prev, sx, sy), slack)
+                mask, contrast, moved = self._segment_near(gray, blob & (clean > 0), clean, clean, colour=False)
+            area = int(np.count_nonzero(mask))
+            ok = (
+                area > 0
+                and self._accept(mask, contrast)
+                and area >= 0.35 * self._ref_area
+                and np.count_nonzero(cv2.bitwise_and(mask, gate)) >= 0.5 * area
+                and self._looks_like_the_fish(mask, roi)
+            )
+            if ok:
+                break
         if not ok:
             # Gone (left the frame, hidden): untracked; look for it again next frame.
             self._velocity = np.zeros(2)
@@ -667,26 +672,12 @@ class FishTracker(Selection):
             merged = merged or self._grew_off_colour(mask, still, roi)
         if merged:
             ev = None
-            # Touching debris or another fish: keep to the last clean shape, moved on at the
-            # last clean velocity, until the two separate again (as _follow).
-            sx, sy = self._held_shift()
-            clean = cv2.dilate(_shift(self._clean_mask[y0:y1, x0:x1], sx, sy), slack)
-            blob = cv2.bitwise_and(blob, clean)
-            mask, st = segment_tracked(
-                gray,
-                cv2.bitwise_or(blob, clean),
-                blob,
-                clean,
-                gate,
-                polarity=self._polarity,
-                colour_allowed=False,
-                **colour,
-            )
-            if "rgb" in colour and not self._is_the_fish(mask, st, roi):
-                # The colour classes joined the fish to an object-coloured splash bigger
-                # than it (the largest region is chosen before the cut to the fish's
-                # shape): within that shape, the grey levels and the background model.
-                grey_only = {k: v for k, v in colour.items() if k in ("reference", "unsure")}
+            # Touching debris or another fish: keep to the last clean shape, moved on
+            # (_held_shifts), until the two separate again (as _follow).
+            moving = blob
+            for sx, sy in self._held_shifts():
+                clean = cv2.dilate(_shift(self._clean_mask[y0:y1, x0:x1], sx, sy), slack)
+                blob = cv2.bitwise_and(moving, clean)
                 mask, st = segment_tracked(
                     gray,
                     cv2.bitwise_or(blob, clean),
@@ -695,8 +686,25 @@ class FishTracker(Selection):
                     gate,
                     polarity=self._polarity,
                     colour_allowed=False,
-                    **grey_only,
+                    **colour,
                 )
+                if "rgb" in colour and not self._is_the_fish(mask, st, roi):
+                    # The colour classes joined the fish to an object-coloured splash bigger
+                    # than it (the largest region is chosen before the cut to the fish's
+                    # shape): within that shape, the grey levels and the background model.
+                    grey_only = {k: v for k, v in colour.items() if k in ("reference", "unsure")}
+                    mask, st = segment_tracked(
+                        gray,
+                        cv2.bitwise_or(blob, clean),
+                        blob,
+                        clean,
+                        gate,
+                        polarity=self._polarity,
+                        colour_allowed=False,
+                        **grey_only,
+                    )
+                if self._is_the_fish(mask, st, roi):
+                    break
         area = st["area"]
         if not self._is_the_fish(mask, st, roi):
             self._velocity = np.zeros(2)
