@@ -417,7 +417,9 @@ def test_hidden_fins_junctions_stay_at_the_fin_base_through_the_body_wave():
         err = _errs(pose, truth, JUNCTIONS + ("l_fin", "r_fin"))
         assert np.all(err < 0.08), (phase, err)
         ht = pose.tail - pose.head
-        frac = np.array([(pose.point(n) - pose.head) @ ht / (ht @ ht) for n in JUNCTIONS + ("l_fin", "r_fin")])
+        frac = np.array(
+            [(pose.point(n) - pose.head) @ ht / (ht @ ht) for n in JUNCTIONS + ("l_fin", "r_fin")]
+        )
         if prev is not None:
             assert np.all(np.abs(frac - prev) < 0.05), (phase, frac, prev)
         prev = frac
@@ -591,7 +593,6 @@ def test_kernels_sum_and_interp_as_numpy(rng):
 
 def test_hull_kernel_matches_qhull_on_contours(rng):
     from scipy.spatial import ConvexHull
-
 
     contours = [
         make_fish(bend=b, angle=a, step=s).contour for b, a, s in ((0, 0, 1), (1.2, 0.7, 1.6), (-2, 3, 0.5))

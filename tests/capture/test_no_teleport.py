@@ -89,7 +89,9 @@ def test_grey_splash_beside_an_orange_fish_is_not_the_fish(monkeypatch: pytest.M
     monkeypatch.setattr(pipeline_mod, "extract_features", spy)
     motion = capture_video(MemorySource(scene.frames), CaptureParams(), progress=False)
     assert all(f.pose is not None for f in motion.frames)
-    head = [np.linalg.norm(f.pose.head - scene.truth[f.index].head) / scene.body_length for f in motion.frames]
+    head = [
+        np.linalg.norm(f.pose.head - scene.truth[f.index].head) / scene.body_length for f in motion.frames
+    ]
     # (frame 38, the splash behind the fish by then: the head on a pectoral fin's tip, 41 %
     # BL; an end-choice miss of its own, not the splash's)
     worst = int(np.argmax(head[20:36])) + 20

@@ -459,7 +459,7 @@ class CaptureSession:
         bg_ms = (t1 - t0) * 1e3 + prep_ms
         return Segmented(
             index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray,
-            tr.confidence, tr.merged,
+            tr.confidence, merged=tr.merged,
         )
 
     def finish(self, seg: Segmented) -> CaptureResult:

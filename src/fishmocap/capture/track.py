@@ -582,13 +582,15 @@ class FishTracker(Selection):
             merged = self._grew_unlike_a_fish(n_mask, ev)
             merged = merged or self._grew_off_colour(mask, cv2.dilate(pred, slack), roi)
         shifts = self._held_shifts() if merged else [(0, 0)]
-        for k, (sx, sy) in enumerate(shifts):
+        for sx, sy in shifts:
             if merged:
                 ev = None
                 # Touching debris or another fish: keep to the last clean shape, moved on
                 # (_held_shifts: brief contacts), until the two separate again.
                 clean = cv2.dilate(_shift(clean_prev, sx, sy), slack)
-                mask, contrast, moved = self._segment_near(gray, blob & (clean > 0), clean, clean, colour=False)
+                mask, contrast, moved = self._segment_near(
+                    gray, blob & (clean > 0), clean, clean, colour=False
+                )
             area = int(np.count_nonzero(mask))
             ok = (
                 area > 0
