@@ -50,14 +50,10 @@ XFAIL = {
     ),
     ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
     ("tracktor-faststart-overlay", "tail"): (
-        "tail 6.1 / 29.7 % BL, 110.5 % at frame 182: the faint-tail trace runs on along the splash's rim"
+        "tail 6.1 / 22.7 % BL, 29.7 % at frame 156 (the splash's bits in the outline; 22.7 % at 442, "
+        "the caudal fin's faint end; was 83.3 % at frame 182, the faint-tail trace along the splash's rim)"
     ),
 }
-XFAIL_JUNCTIONS = (
-    "trout rear junctions on the body behind the fin base at the test's scale 0.5: up to 0.44 BL from "
-    "the snout (frame 3 jun_bl; 0.9 BL before the session's junction reach)"
-)
-
 _cache: dict[str, tuple[ClipLabels, object]] = {}
 
 
@@ -112,10 +108,11 @@ def test_point_within_targets_of_hand_labels(shared_data: Path, clip: str, point
     )
 
 
-@pytest.mark.xfail(strict=True, reason=f"issue 12: {XFAIL_JUNCTIONS}")
 def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
-    # The pectoral fins do not show in the trout's silhouette (LABELS.md), but their bases
-    # are on the fore body: every junction within 0.35 BL of the labelled snout.
+    # The pectoral fins do not show in the trout's silhouette (LABELS.md; the labels carry
+    # no fin bases or tips), but their bases are on the fore body: every junction within
+    # 0.35 BL of the labelled snout. Before (issue 12), at this scale 0.5, rear junctions
+    # were on bends of the body up to 0.46 BL back (frame 48 jun_br; 11 of 80 too far).
     lab, motion = _captured(shared_data, "trout")
     got = {f.index: f for f in motion.frames}
     far = []
@@ -129,18 +126,37 @@ def test_trout_junctions_on_the_fore_body(shared_data: Path) -> None:
     assert not far, "junctions off the fore body: " + ", ".join(far[:6])
 
 
+def test_trout_junctions_stable_frame_to_frame(shared_data: Path) -> None:
+    # A fin base moves with the body: at 100 fps the trout's fore body moves well under
+    # 0.03 BL a frame. Before (issue 12) the junctions jumped up to 0.31 BL between frames
+    # (p95 0.09-0.18 BL), the fin tips up to 0.19 BL (both wandered over the body's flat).
+    lab, motion = _captured(shared_data, "trout")
+    poses = [f.pose for f in motion.frames]
+    assert all(p is not None for p in poses)
+    names = ("jun_tl", "jun_tr", "jun_bl", "jun_br", "l_fin", "r_fin")
+    pts = np.array([[getattr(p, n) for n in names] for p in poses])  # (F, 6, 2)
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=2) / lab.body_length
+    worst = np.unravel_index(int(np.argmax(step)), step.shape)
+    assert step.max() < 0.05, f"frame {worst[0] + 1} {names[worst[1]]} moved {step.max():.3f} BL"
+    assert np.percentile(step, 95) < 0.03
+
+
 def test_tracktor_fish_followed_through_the_splash(shared_data: Path) -> None:
     # Where the fish touches the splash (frames ~145-200) the segmentation's largest
     # region is the splash: the tracker keeps to the fish's last clean shape (on the grey
-    # levels where the colour classes join the fish to the splash) instead of losing it.
-    # Before (issue 12): 39 of the 61 frames 140-200 untracked, labelled frame 182 among them.
+    # levels where the colour classes join the fish to the splash), held where the cut-back
+    # fish lies, and no faint-tail trace runs on from the cut (along the splash's rim).
+    # Before (issue 12): 39 of the 61 frames 140-200 untracked, then 13 (165-177: the held
+    # shape slid off the fish at a velocity the splash had skewed); the tail 83.3 % BL off
+    # at frame 182 (the trace along the rim; now 12.0 %). Now 3 untracked (175-177).
     lab, motion = _captured(shared_data, "tracktor-faststart-overlay")
     window = motion.frames[140:201]
-    tracked = sum(f.pose is not None for f in window)
-    assert tracked >= 0.75 * len(window), f"{tracked} of {len(window)} frames tracked in the splash"
-    err = label_errors(motion, lab)["head"]
-    for i in (156, 182):
-        assert err[i] < 0.1, f"frame {i}: head {err[i] * 100:.1f} % BL from the label"
+    untracked = [f.index for f in window if f.pose is None]
+    assert len(untracked) <= 3, f"frames {untracked} untracked in the splash"
+    err = label_errors(motion, lab)
+    for i in (156, 182, 286):
+        assert err["head"][i] < 0.1, f"frame {i}: head {err['head'][i] * 100:.1f} % BL from the label"
+    assert err["tail"][182] < 0.15, f"frame 182: tail {err['tail'][182] * 100:.1f} % BL from the label"
 
 
 def _jumps(motion) -> float:

@@ -218,6 +218,7 @@ class Segmented:
     gray: np.ndarray | None = None  # the grey frame at processing scale (features' image cues)
     confidence: float = 0.0
     background: np.ndarray | None = None  # the seed's background there (the faint-tail trace)
+    merged: bool = False  # the tracker cut the fish back from something it touched
 
 
 #: A background pixel is *unsure* where more than this fraction of the seed frames differ
@@ -470,7 +471,7 @@ class CaptureSession:
         bg_ms = (t1 - t0) * 1e3 + prep_ms
         return Segmented(
             index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray,
-            tr.confidence, background=self._seed_ref,
+            tr.confidence, background=self._seed_ref, merged=tr.merged,
         )
 
     def finish(self, seg: Segmented) -> CaptureResult:
@@ -495,6 +496,7 @@ class CaptureSession:
                     image=seg.gray,
                     prev_head=self._prev_head,
                     background=seg.background if seg.gray is not None else None,
+                    held=seg.merged,  # beyond the cut: what the fish touches (a splash)
                 )
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.
