@@ -41,10 +41,15 @@ XFAIL = {
     ("larva-cstart", "tail"): "tail 3.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
     ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
     ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 25.2 % at frame 44 (the C-bend's loop)",
-    ("stytra-arena", "head"): "head 3.8 / 8.4 % BL, 11.0 % at frame 30",
-    ("stytra-arena", "tail"): "tail 6.5 / 12.4 % BL, 14.2 % at frame 30",
-    ("stytra-free-swim-crop", "head"): "head 4.4 / 8.7 % BL, 9.0 % at frame 370",
-    ("stytra-free-swim-crop", "tail"): "tail 2.9 / 7.9 % BL, 8.5 % at frame 160",
+    # (stytra heads pass since their labels were re-placed at LABELS.md's eye point: 3.8 and
+    # 4.4 % BL median before, the hand readings' own offset; benchmarks/real_clips_signed.py)
+    ("stytra-arena", "tail"): (
+        "tail 6.7 / 12.7 % BL, 14.5 % at frame 30 (errors along and across both ways, +2.8 / -0.7 % BL "
+        "median signed: no systematic offset; several labels lie beside the faint tail's line)"
+    ),
+    ("stytra-free-swim-crop", "tail"): (
+        "tail 2.8 / 7.6 % BL, 8.2 % at frame 160 (short through the bend: -1.2 % BL median along)"
+    ),
     ("stytra-head-restrained-tail", "tail"): (
         "tail 1.4 / 6.2 % BL, 6.7 % at frame 60 (tracked from frame 0 by the backward pass)"
     ),
