@@ -115,7 +115,8 @@ def _eye_pair(v: np.ndarray, level: float, length: float, heading: np.ndarray, o
 
 def eyes_rows(data: Path, lab, motion) -> list[tuple[int, float, float, float, float]]:
     """Per labelled frame: (frame, label→eyes point along, across, capture→eyes point along,
-    across), % BL, the axis the labelled chord (the capture's where no tail label)."""
+    across), % BL, the axis the labelled chord (the capture's where no tail label). The
+    label is the hand reading (``head_hand`` where the head was re-placed, :func:`relabel`)."""
     got = {f.index: f for f in motion.frames}
     bl = lab.body_length
     out = []
@@ -131,10 +132,11 @@ def eyes_rows(data: Path, lab, motion) -> list[tuple[int, float, float, float, f
             ax = ax / np.hypot(*ax)
             left = np.array([ax[1], -ax[0]])
             g = fr.image if fr.image.ndim == 2 else cv2.cvtColor(fr.image, cv2.COLOR_RGB2GRAY)
-            q = eyes_point(g, pts["head"], ax, bl)
+            hand = pts.get("head_hand", pts["head"])  # the hand reading, where re-placed since
+            q = eyes_point(g, hand, ax, bl)
             if q is None:
                 continue
-            dl, dc = pts["head"] - q, p.head - q
+            dl, dc = hand - q, p.head - q
             out.append((fr.index, *(100 * np.array([dl @ ax, dl @ left, dc @ ax, dc @ left]) / bl)))
     finally:
         src.close()
@@ -269,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
             er = eyes_rows(args.data, lab, motion)
             print(
                 f"  the eyes' point (LABELS.md's larval head), found in {len(er)} frames, % BL: "
-                "frame  label along across  capture along across"
+                "frame  hand-label along across  capture along across"
             )
             for r in er:
                 print(f"  {r[0]:5d}  " + "  ".join(f"{v:+7.2f}" for v in r[1:]))
