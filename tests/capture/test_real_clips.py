@@ -53,7 +53,11 @@ XFAIL = {
     ("stytra-head-restrained-tail", "tail"): (
         "tail 1.4 / 6.2 % BL, 6.7 % at frame 60 (tracked from frame 0 by the backward pass)"
     ),
-    ("tracktor-faststart-overlay", "head"): "head 4.2 / 9.3 % BL, 9.5 % at frame 286",
+    ("tracktor-faststart-overlay", "head"): (
+        "head 4.2 / 9.3 % BL, 9.5 % at frame 286 (the head ~4 px ahead of the snout in the motion blur, "
+        "the label on its lower corner); signed: +1.7 along, 3.2 % BL across in the median, several "
+        "labels on or below the snout's lower edge (130, 312-390, 520)"
+    ),
     ("tracktor-faststart-overlay", "tail"): (
         "tail 6.1 / 22.7 % BL, 29.7 % at frame 156 (the splash's bits in the outline; 22.7 % at 442, "
         "the caudal fin's faint end; was 83.3 % at frame 182, the faint-tail trace along the splash's rim)"
