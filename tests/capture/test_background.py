@@ -13,6 +13,7 @@ from fishmocap.capture.background import (
     ViBeBackground,
     make_background,
     median_image,
+    seed_image,
     stack_median,
 )
 
@@ -153,3 +154,55 @@ def test_median_update_steps_toward_the_frame() -> None:
     np.testing.assert_array_equal(fg[1], [0, 0, 0, 255, 255])
     np.testing.assert_array_equal(m.background_image()[1], [100, 101, 97, 103, 97])
     np.testing.assert_array_equal(m.background_image()[0], bg[0])  # frozen: not updated
+
+
+def _slow_fish(
+    rng: np.random.Generator, *, fish: float, floor: float, n: int = 15
+) -> tuple[list, np.ndarray, np.ndarray]:
+    """A textured floor with a fish-like bar (body and a paler fin beside it) that covers
+    its middle in most of the seed frames (a slow fish in a short clip): frames, the
+    floor, and where the plain median holds the fish while the floor shows in at least a
+    quarter of the frames (where it never shows, nothing can tell it)."""
+    yy, xx = np.mgrid[0:H, 0:W]
+    ground = floor + 18 * np.sin(xx / 5.0) * np.cos(yy / 7.0)  # pebble-like texture, +-18
+    frames, covered = [], np.zeros((H, W), int)
+    for t in range(n):
+        f = ground + rng.normal(0, 2, (H, W))
+        x = 4 + 3 * t  # 3 px a frame: a 30 px bar covers its middle in up to 10 frames
+        body = (yy >= 28) & (yy < 40) & (xx >= x) & (xx < x + 30)
+        fin = (yy >= 40) & (yy < 46) & (xx >= x + 6) & (xx < x + 24)
+        f[body] = fish + rng.normal(0, 3, body.sum())
+        f[fin] = 0.5 * (fish + floor)
+        covered += body | fin
+        frames.append(np.clip(f, 0, 255).astype(np.uint8))
+    return frames, ground, (covered > n // 2) & (covered <= n - 4)
+
+
+@pytest.mark.parametrize(("fish", "floor"), [(50.0, 170.0), (210.0, 40.0)])  # dark fish / bright larva
+def test_seed_image_has_no_ghost_where_the_fish_covered_most_frames(
+    rng: np.random.Generator, fish: float, floor: float
+) -> None:
+    frames, ground, ghost = _slow_fish(rng, fish=fish, floor=floor)
+    assert ghost.sum() > 250
+    med = median_image(frames)
+    # The plain median holds the fish there (the failure seed_image removes) ...
+    assert np.median(np.abs(med[ghost] - ground[ghost])) > 50
+    got, _ = seed_image(frames)
+    # ... the seed has the floor, texture and all, whatever the fish's polarity.
+    assert np.percentile(np.abs(got[ghost].astype(float) - ground[ghost]), 95) < 8
+    # Elsewhere it is the median, untouched.
+    clean = ~ghost & (np.abs(med - ground) < 8)
+    np.testing.assert_array_equal(got[clean], med[clean])
+
+
+def test_seed_image_colour_follows_the_grey_decision(rng: np.random.Generator) -> None:
+    frames, ground, ghost = _slow_fish(rng, fish=50.0, floor=170.0)
+    tint = np.array([1.0, 0.8, 0.6])
+    colour = [np.clip(f[..., None] * tint, 0, 255).astype(np.uint8) for f in frames]
+    grey, rgb = seed_image(frames, colour=colour)
+    assert rgb is not None and rgb.shape == (H, W, 3)
+    want = ground[..., None] * tint
+    assert np.percentile(np.abs(rgb[ghost].astype(float) - want[ghost]), 95) < 8
+    np.testing.assert_array_equal(seed_image(frames[:2], colour=colour[:2])[0], median_image(frames[:2]))
+    with pytest.raises(BackgroundError, match="as many colour frames"):
+        seed_image(frames, colour=colour[:3])

@@ -6,6 +6,9 @@ Every method is a :class:`BackgroundModel` with
 * ``seed(frames)`` — initialise from grey ``(H, W) uint8`` frames. With one frame it is used
   as is; with several, their per-pixel temporal median is the initial background, so a fish
   that is in view from the first frame (but moves somewhere in the file) leaves no ghost;
+  where the fish covered a pixel in most of the frames (a short clip, a slow fish) the
+  median holds the fish, and there the frames showing the floor are found instead
+  (:func:`seed_image`);
 * ``apply(gray, *, freeze=None) -> mask`` — classify one grey frame (``(H, W) uint8 {0, 255}``,
   255 = foreground) and update the model. Pixels where ``freeze`` is non-zero are not updated,
   so a tracked fish that stops is not absorbed into the background;
@@ -49,11 +52,23 @@ __all__ = [
     "ViBeBackground",
     "make_background",
     "median_image",
+    "seed_image",
     "stack_median",
 ]
 
 #: The default method (chosen by measured accuracy and speed, see docs/capture.md).
 DEFAULT_BACKGROUND = "median"
+
+#: Seeding: a pixel whose seed frames split into two groups of grey levels whose means are
+#: more than this far apart saw something pass over the floor (:func:`seed_image`).
+GHOST_LEVELS = 25
+#: ... looked for where more than this fraction of the frames differ from their median by
+#: more than :data:`GHOST_LEVELS` (as the capture's *unsure* background).
+GHOST_FRACTION = 0.25
+#: ... and the floor's group is the one nearer the floor around such pixels: the mean
+#: over the pixels nothing passed over, Gaussian-weighted at the finest of these scales
+#: (pixels) that reaches them.
+GHOST_SCALES = (6.0, 18.0, 54.0)
 
 
 class BackgroundError(FishmocapError, ValueError):
@@ -89,6 +104,165 @@ def median_image(frames: Sequence[np.ndarray]) -> np.ndarray:
     if len(frames) == 1:
         return first.copy()
     return stack_median([_check_gray(f, first.shape) for f in frames])
+
+
+def seed_image(
+    frames: Sequence[np.ndarray], *, colour: Sequence[np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The background seen in seed frames: their per-pixel median, without the fish.
+
+    The median holds the floor where the fish covered a pixel in fewer than half of the
+    frames. Where it covered it in more (a short clip, a slow fish, one that lay still
+    at the start and then left), the median is a *ghost* of the fish, its fins or its
+    shadow; a fish swimming over it later is not told from it, and the fish's lighter
+    parts (its translucent fins) over the ghost's dark ones differ the wrong way. So at
+    each pixel whose seed values split into two groups (Otsu's split of the sorted
+    values [26]) more than :data:`GHOST_LEVELS` apart, the group whose mean is nearer the
+    floor around those pixels (the local mean of the pixels nothing passed over) is the
+    floor, split again while it holds two such groups (fish, fins, shadow), and the
+    background is its median. Neither the
+    fish's polarity nor its share of the frames is assumed.
+
+    Parameters
+    ----------
+    frames : sequence of (H, W) uint8
+        Grey seed frames.
+    colour : sequence of (H, W, C) uint8, optional
+        The same frames in colour: their background is the per-channel median over the
+        frames the grey decision keeps at each pixel.
+
+    Returns
+    -------
+    grey : (H, W) uint8
+    colour : (H, W, C) uint8 or None
+        None when ``colour`` is not given.
+    """
+    med = median_image(frames)
+    rgb = None
+    if colour is not None:
+        if len(colour) != len(frames):
+            raise BackgroundError(
+                "background seed: expected as many colour frames as grey ones, "
+                f"got {len(colour)} and {len(frames)}"
+            )
+        rgb = stack_median(colour)
+    n = len(frames)
+    if n < 3:
+        return med, rgb
+    # Only where a quarter of the frames or more disagree with the median (the floor seen
+    # in them, a fish in the others; or the reverse, where the median is right already).
+    count = np.zeros(med.shape, np.uint8)
+    for f in frames:
+        count += cv2.absdiff(f, med) > GHOST_LEVELS
+    ys, xs = np.nonzero(count > GHOST_FRACTION * n)
+    if len(ys) == 0:
+        return med, rgb
+    stack = np.stack([f[ys, xs] for f in frames], axis=1)  # (P, n) uint8
+    order = np.argsort(stack, axis=1, kind="stable")
+    v = np.take_along_axis(stack, order, axis=1).astype(np.float64)
+    csum = np.concatenate([np.zeros((len(v), 1)), np.cumsum(v, axis=1)], axis=1)  # csum[:, j] = sum v[:, :j]
+    # The floor around: the median's local mean over the pixels nothing passed over (their
+    # frames' range within GHOST_LEVELS, a little way off the others), a normalised
+    # convolution at the finest of a few scales that reaches such pixels.
+    lo, hi = frames[0].copy(), frames[0].copy()
+    for f in frames[1:]:
+        cv2.min(lo, f, dst=lo)
+        cv2.max(hi, f, dst=hi)
+    passed = cv2.dilate(
+        (cv2.subtract(hi, lo) > GHOST_LEVELS).view(np.uint8),
+        cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)),
+    )
+    floor = _floor_around(med, passed, ys, xs)
+    # Each pixel's values v[a:b] (sorted) split in two by Otsu [26] (the split k that
+    # maximises the between-group variance w0 w1 (m0 - m1)^2) while the two groups' means
+    # lie more than GHOST_LEVELS apart, and the floor's group kept: a few rounds, as a
+    # fish, its fins and its shadow are three groups, darker and darker. The floor's group
+    # is the one nearer the floor around where that is clear (nearer by GHOST_LEVELS); a
+    # textured floor's pebbles lie as far from its local mean as a faint shadow, and there
+    # the side the clear pixels found (the floor brighter than what passed over it, or
+    # darker) decides, if they agree on it; else the median's group stays.
+    a = np.zeros(len(v), np.int64)
+    b = np.full(len(v), n, np.int64)
+    k = np.arange(1, n)[None, :]
+    mid = (n - 1) // 2  # the median's rank (the lower of the two for even n)
+    side = 0  # +1: the floor is the brighter group, -1: the darker, 0: not known
+    for r in range(3):
+        w0, w1 = k - a[:, None], b[:, None] - k
+        inside = (w0 > 0) & (w1 > 0)
+        s_k = csum[:, 1:n]
+        s_a = np.take_along_axis(csum, a[:, None], axis=1)
+        s_b = np.take_along_axis(csum, b[:, None], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            m0 = (s_k - s_a) / w0
+            m1 = (s_b - s_k) / w1
+            between = np.where(inside, w0 * w1 * (m0 - m1) ** 2, -1.0)
+        best = np.argmax(between, axis=1)
+        rows = np.arange(len(v))
+        lo_m, hi_m = m0[rows, best], m1[rows, best]
+        go = (between[rows, best] >= 0.0) & (hi_m - lo_m > GHOST_LEVELS)
+        if not go.any():
+            break
+        d_lo, d_hi = np.abs(lo_m - floor), np.abs(hi_m - floor)
+        clear = np.abs(d_lo - d_hi) > GHOST_LEVELS
+        low = d_lo < d_hi
+        cut = best + 1
+        if r == 0:
+            found = go & clear
+            if found.any():
+                bright = float(np.mean(~low[found]))
+                side = 1 if bright >= 0.8 else -1 if bright <= 0.2 else 0
+        unclear = go & ~clear
+        if side != 0:
+            low = np.where(unclear, side < 0, low)
+        else:
+            low = np.where(unclear, mid < cut, low)
+        a = np.where(go & ~low, cut, a)
+        b = np.where(go & low, cut, b)
+    # The median stays where it is of the floor's group (where the fish covered the pixel
+    # in fewer than half of the frames): the floor group's median elsewhere.
+    ghost = ~((a <= mid) & (n // 2 < b))
+    if not ghost.any():
+        return med, rgb
+    ys, xs, v, order, a, b = ys[ghost], xs[ghost], v[ghost], order[ghost], a[ghost], b[ghost]
+    rows = np.arange(len(v))
+    lo_mid, hi_mid = (a + b - 1) // 2, (a + b) // 2
+    out = med.copy()
+    out[ys, xs] = np.round(0.5 * (v[rows, lo_mid] + v[rows, hi_mid])).astype(np.uint8)
+    if rgb is not None:
+        # Each channel over the same frames: the kept ranks' frames, the others at +inf.
+        rank = np.arange(n)[None, :]
+        keep = np.zeros(v.shape, bool)
+        np.put_along_axis(keep, order, (rank >= a[:, None]) & (rank < b[:, None]), axis=1)
+        col = np.stack([np.asarray(c)[ys, xs] for c in colour], axis=1).astype(np.float64)  # (P, n, C)
+        col[~keep] = np.inf
+        col.sort(axis=1)
+        m = (b - a)[:, None]
+        lo_c = np.take_along_axis(col, ((m - 1) // 2)[:, :, None], axis=1)[:, 0]
+        hi_c = np.take_along_axis(col, (m // 2)[:, :, None], axis=1)[:, 0]
+        rgb[ys, xs] = np.round(0.5 * (lo_c + hi_c)).astype(np.uint8)
+    return out, rgb
+
+
+def _floor_around(med: np.ndarray, passed: np.ndarray, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """(P,) the floor's local grey level at pixels (ys, xs): the mean of ``med`` over the
+    pixels not ``passed`` (uint8 {0, 1}), Gaussian-weighted, at the finest of the scales
+    :data:`GHOST_SCALES` at which such pixels carry some weight."""
+    known = (1 - passed).astype(np.float32)
+    val = med.astype(np.float32) * known
+    h, w = med.shape
+    out = np.full(len(ys), np.nan)
+    for sigma in GHOST_SCALES:
+        # Coarser scales on a reduced image (a blur this wide needs no full resolution).
+        f = max(1, int(sigma // GHOST_SCALES[0]))
+        size = (max(1, w // f), max(1, h // f))
+        kn = cv2.resize(known, size, interpolation=cv2.INTER_AREA) if f > 1 else known
+        vl = cv2.resize(val, size, interpolation=cv2.INTER_AREA) if f > 1 else val
+        qy, qx = np.minimum(ys // f, size[1] - 1), np.minimum(xs // f, size[0] - 1)
+        wt = cv2.GaussianBlur(kn, (0, 0), sigma / f)[qy, qx]
+        m = cv2.GaussianBlur(vl, (0, 0), sigma / f)[qy, qx]
+        todo = np.isnan(out) & (wt > 0.05)
+        out[todo] = m[todo] / wt[todo]
+    return np.where(np.isnan(out), float(np.median(med)), out)
 
 
 def _batcher_pairs(n: int) -> list[tuple[int, int]]:
@@ -167,8 +341,9 @@ class BackgroundModel(ABC):
         return self._shape is not None
 
     def seed(self, frames: Sequence[np.ndarray]) -> None:
-        """Initialise the model from one or more grey ``(H, W) uint8`` frames (their median)."""
-        med = median_image(frames)
+        """Initialise the model from one or more grey ``(H, W) uint8`` frames (their median,
+        without the fish where it covered most of them: :func:`seed_image`)."""
+        med = seed_image(frames)[0] if len(frames) > 1 else median_image(frames)
         self._shape = (int(med.shape[0]), int(med.shape[1]))
         self._reference = med
         self._seed(med, [np.ascontiguousarray(f) for f in frames])

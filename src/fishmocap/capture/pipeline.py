@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import FeatureError, FishmocapError
 from ..motion import L_NUM, U_NUM, FishPose
-from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background, stack_median
+from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background, seed_image
 from .features import extract_features
 from .segment import mask_contour, open_mask
 from .track import FishTracker
@@ -301,9 +301,9 @@ class CaptureSession:
             grey_seed = [self._gray(f) for f in seed_frames]
             self._bg.seed(grey_seed)
             self._unsure = unsure_background(grey_seed, self._bg.reference())
-            del grey_seed
             if params.colour:
-                self._bg_rgb = self._colour_background(seed_frames)
+                self._bg_rgb = self._colour_background(seed_frames, grey_seed)
+            del grey_seed
         self._tracker = self._new_tracker(params.select)
         self._freeze: np.ndarray | None = None
         self._prev_m_dir: np.ndarray | None = None
@@ -336,15 +336,16 @@ class CaptureSession:
             rgb = cv2.resize(rgb, self.proc_size, interpolation=cv2.INTER_AREA)
         return rgb
 
-    def _colour_background(self, frames: list[np.ndarray]) -> np.ndarray | None:
-        """Per-pixel median colour of the seed frames, or None for grey footage."""
+    def _colour_background(self, frames: list[np.ndarray], grey: list[np.ndarray]) -> np.ndarray | None:
+        """Per-pixel median colour of the seed frames (without the fish, as the grey
+        background: :func:`~.background.seed_image`), or None for grey footage."""
         first = frames[0]
         if first.ndim != 3:
             return None
         sub = first[::8, ::8, :3].astype(np.int16)
         if np.abs(np.diff(sub, axis=2)).mean() < 1.0:
             return None  # grey video stored as RGB: colour cannot tell anything apart
-        return stack_median([self._rgb(f) for f in frames])
+        return seed_image(grey, colour=[self._rgb(f) for f in frames])[1]
 
     def _new_tracker(self, select: tuple[float, float] | None) -> FishTracker:
         sel = None
