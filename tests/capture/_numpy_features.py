@@ -598,6 +598,10 @@ def extract_features(
             raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
 
     smooth = efd_smooth(c, harmonics=harmonics)  # §IV C, Eqs. 2–6
+    # Arc length for the decisions about the ends: along the smooth contour (issue 12).
+    s = _cumlen(np.vstack([smooth, smooth[:1]]))
+    total = float(s[-1])
+    s = s[:-1]
 
     # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
     # half (the half of equal arc length not centred on the tail).

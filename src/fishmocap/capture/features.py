@@ -340,6 +340,14 @@ def extract_features(
 
     smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
+    # Arc length along the outline, for every decision about the ends below (halves,
+    # windows near an end, caps), is measured on the smooth contour, point for point:
+    # translucent fins segmented as their rays make a comb of the outline, whose teeth can
+    # double its length (seed 731 of the default scene: 1,000 px against 460), and by the
+    # comb's own arc length the caudal fin's two lobes lie half the outline apart (both
+    # "ends" then on the tail) and the caudal fork's window reaches a pectoral fin.
+    s, total = _contour_arc(smooth)
+
     # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
     # half (the half of equal arc length not centred on the tail).
     ia, ib = _far_points(c, s, total, bx, by)
