@@ -598,16 +598,17 @@ def extract_features(
             raise ValueError(f"prev_m_dir: expected a finite non-zero (2,) vector, got {prev_m_dir!r}")
 
     smooth = efd_smooth(c, harmonics=harmonics)  # §IV C, Eqs. 2–6
-    # Arc length for the decisions about the ends: along the smooth contour (issue 12).
-    s = _cumlen(np.vstack([smooth, smooth[:1]]))
-    total = float(s[-1])
-    s = s[:-1]
+    # Which part of the outline lies opposite which (the far points' halves, the fork's
+    # window): along the smooth contour (issue 12).
+    s_sm = _cumlen(np.vstack([smooth, smooth[:1]]))
+    total_sm = float(s_sm[-1])
+    s_sm = s_sm[:-1]
 
     # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
     # half (the half of equal arc length not centred on the tail).
     d0 = np.hypot(*(c - bary).T)
     ia = int(np.argmax(d0))
-    other = _circ_dist(s, s[ia], total) > 0.25 * total
+    other = _circ_dist(s_sm, s_sm[ia], total_sm) > 0.25 * total_sm
     ib = int(np.argmax(np.where(other, d0, -1.0)))
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
@@ -637,8 +638,8 @@ def extract_features(
     back = _HEADING_BACK * ax.length
     base_a, base_b = ax.point_from_head(back), ax.point_from_tail(back)
     out_a, out_b = _unit(c[ia] - base_a), _unit(c[ib] - base_b)
-    fork_a = _find_fork(c, s, total, ia, ax.length, base_a)
-    fork_b = _find_fork(c, s, total, ib, ax.length, base_b)
+    fork_a = _find_fork(c, s_sm, total_sm, ia, ax.length, base_a)
+    fork_b = _find_fork(c, s_sm, total_sm, ib, ax.length, base_b)
 
     # Head or tail? A fish is blunt at the head and tapers (often forks) to the tail;
     # prev_m_dir, when given and clearly aligned, decides (the paper's calibration).

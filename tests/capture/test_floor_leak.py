@@ -5,7 +5,10 @@ dark blotches (±40 grey levels), a vignette and a ±3 % flicker at 0.7 Hz
 (tests/capture/_scenes.py). Before the fix the region grew into the floor's patches and
 the capture followed the floor (head error median 57–110 % BL, 40–55 head/tail swaps on
 these seeds); a pixel now joins the fish only where it differs from the background model
-(in colour), so errors stay small. Truth from the generator, errors in body lengths.
+(in colour), so errors stay small. Seed 3 then kept 8 swaps in its last 9 frames: the
+grey-image end contrast, 0.95 as the tail crossed a dark patch, overruled continuity;
+now a swap against continuity needs evidence the body's travel does not oppose
+(features.decide_ends). Truth from the generator, errors in body lengths.
 """
 
 from __future__ import annotations
@@ -21,17 +24,7 @@ from ._scenes import blotchy_floor, capture_scene, errors, render_scene, turning
 @pytest.mark.parametrize(
     ("seed", "turn"),
     [
-        pytest.param(
-            3,
-            False,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="issue 12, open: the grey-image end contrast (features, for larvae) "
-                "flips head and tail when the orange fish's tail crosses a dark patch: 8 swaps "
-                "in the last 9 frames (passes with image=None; continuity first breaks the "
-                "stytra tail instead)",
-            ),
-        ),
+        (3, False),  # was 8 swaps: the end contrast over a dark patch against continuity
         (0, True),
     ],
 )

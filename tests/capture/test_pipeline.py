@@ -140,7 +140,7 @@ def test_unexpected_extractor_exception_never_aborts(synth: tuple, monkeypatch: 
     errs = [r.error for r in res if r.error is not None]
     assert len(errs) == len(calls) == s.unexpected_errors
     assert "IndexError" in errs[0] and "out of bounds" in errs[0] and "KeyError" in errs[1]
-    monkeypatch.setattr(pl, "extract_features", buggy)  # the session takes it from there
+    monkeypatch.setattr(pl, "extract_pose", buggy)  # the session takes it from there
     with pytest.warns(RuntimeWarning, match="unexpected IndexError|unexpected KeyError"):
         with pytest.raises(NoFishError):  # every frame failed: still no crash mid-way
             capture_video(MemorySource(images[:8]), CaptureParams(), progress=False)

@@ -1,11 +1,16 @@
-"""The default scene on seeds no tuning looked at (issue 12: score fresh seeds).
+"""Generated scenes on seeds no tuning looked at (issue 12: score fresh seeds).
 
-``benchmarks/accuracy_capture.py`` draws fresh seeds each run; seed 731 is one that came
-out far from the targets (57 head/tail swaps in 4 s) while its neighbours pass, and it is
-kept here so that the failure stays in view until it is fixed: frames whose mask carries
-a wisp of the background's ghost off the snout (the far point then lies on the wisp), and
-frames where weak end contrasts (36 against 61 grey levels) put the head on the caudal
-peduncle. Seed 732 is the control: the same scene, every target met.
+``benchmarks/accuracy_capture.py`` draws fresh seeds each run. Seed 731 came out far from
+the targets (57 head/tail swaps in 4 s of the default scene, 23 in the C-bend cell) while
+its neighbours passed, at confidence 0.95-1.0. Two causes: its fins, translucent, were
+segmented as their rays, a comb that doubled the outline's length, so that by arc length
+the caudal fin's two lobes were "half the outline apart" and both end candidates lay on
+the tail (features: the halves are measured along the smooth contour); and in the 2 s
+clip the background seed held a ghost of the slow fish, its fins and shadow, that cut
+the caudal fin off the mask (background.seed_image). Weak end contrasts (36 against 61
+grey levels) then decided against the previous head (features.decide_ends: continuity
+holds unless the evidence is strong). Seeds 901 (default) and 902 (C-bend) were drawn
+fresh for issue 12's last round and pass; 732 is the old control.
 """
 
 from __future__ import annotations
@@ -21,10 +26,10 @@ from fishmocap.synth.scene import SCENES
 from fishmocap.synth.score import score_capture
 
 
-def _score(seed: int, tmp_path: Path):  # noqa: ANN202 - test helper
-    sc = SCENES["default"]
+def _score(cell: str, seed: int, tmp_path: Path):  # noqa: ANN202 - test helper
+    sc = SCENES[cell]
     video = generate_fish_video(
-        tmp_path / f"default-{seed}.mp4", width=960, height=544, seconds=2.0, seed=seed,
+        tmp_path / f"{cell}-{seed}.mp4", width=960, height=544, seconds=2.0, seed=seed,
         body_length=sc.body_length, scene=sc,
     )
     motion = capture_video(str(video.path), CaptureParams(background="median"), progress=False)
@@ -32,17 +37,11 @@ def _score(seed: int, tmp_path: Path):  # noqa: ANN202 - test helper
 
 
 @pytest.mark.parametrize(
-    "seed",
-    [
-        732,
-        pytest.param(731, marks=pytest.mark.xfail(strict=True, reason=(
-            "issue 12, open: default scene, seed 731, 2 s: 95.6 % tracked, 4 head/tail swaps (a "
-            "ghost wisp off the snout in the first frames; weak end contrasts put the head on "
-            "the peduncle)"
-        ))),
-    ],
+    ("cell", "seed"), [("default", 731), ("default", 732), ("default", 901), ("c-bend", 902)]
 )
-def test_default_scene_on_an_unseen_seed_has_no_swaps(seed: int, tmp_path: Path) -> None:
-    s = _score(seed, tmp_path)
+def test_scene_on_an_unseen_seed_has_no_swaps(cell: str, seed: int, tmp_path: Path) -> None:
+    s = _score(cell, seed, tmp_path)
     assert s.tracked_fraction >= 0.99
-    assert s.head_tail_swaps == 0 and s.head_median <= 0.015
+    assert s.head_tail_swaps == 0  # seed 731: 4 in these 2 s before (57 in 4 s)
+    assert s.head_median <= 0.015 and s.tail_median <= 0.015  # 731: tail median 11 % before
+    assert s.head_p95 <= 0.04

@@ -22,7 +22,7 @@ junction of a fin whose edge bows outward (D), and the caudal fork from the conv
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -56,7 +56,7 @@ from ._kernels_ends import (  # §IV B, D (numba)
 from .efd import _smooth_kernel
 from .tailtrace import end_contrast, grey_crop, trace_tail
 
-__all__ = ["extract_features", "MIN_CONTOUR_POINTS"]
+__all__ = ["Ends", "Extracted", "decide_ends", "extract_features", "extract_pose", "MIN_CONTOUR_POINTS"]
 
 #: Fewer contour points than this cannot describe a fish with fins.
 MIN_CONTOUR_POINTS = 20
@@ -90,6 +90,20 @@ _IMAGE_MIN = 10.0
 _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
+# Head/tail against continuity (issue 12): continuity (the previous head, else the previous
+# m_dir) outvotes a strong image score unless the image is decisive, or the body's travel
+# or its shape agrees with it. A larva's head stands out 0.7-0.9 from its faint tail; a
+# dark fish's head about 0.5 (126 against 65 grey levels), and a weak frame 0.3-0.4.
+_IMAGE_DECISIVE = 0.6
+_TRAVEL_MIN = 0.05  # the body's travel (``travel=``) counts when it moved this×L ...
+_TRAVEL_CONF = 0.5  # ... within acos(this) of the head-tail heading, either way
+_TRAVEL_STRONG = 0.8  # ... within acos(this) against continuity, unopposed: it swaps the ends
+# The decision's share of a frame's confidence (MotionFrame.confidence, docs/capture.md):
+_CONF_AGAINST = 0.5  # a swap against continuity, or continuity kept against a strong image
+_SHAPE_DOUBT = 0.3  # continuity kept while the shape says otherwise by this much (uncurled) ...
+_CONF_DOUBT = 0.7  # ... and the image does not back it
+_CONF_NO_PRIOR = {"image": 0.8, "travel": 0.7, "shape": 0.6, "rule": 0.4}  # no continuity
+_CONF_HEAD_JUMP = 0.3  # the head more than _PREV_HEAD_NEAR×L from the previous head
 _TRACE_MIN_POINTS = 3  # a traced tail shorter than this many px is noise
 
 
@@ -228,6 +242,104 @@ def _first_beyond(a: np.ndarray, limit: float, sign: float) -> int:
     return int(over[0]) if over.size else len(a)
 
 
+class Ends(NamedTuple):
+    """How one frame's head and tail were told apart (:func:`decide_ends`).
+
+    ``cue``: what decided: ``"image"`` (the grey image's end contrast), ``"continuity"``
+    (the previous head), ``"heading"`` (the previous ``m_dir``), ``"travel"`` (the body's
+    travel), ``"shape"`` or ``"rule"`` (the paper's: the farthest point is the tail).
+    ``against``: the head was put against continuity, or continuity was kept against a
+    strong image score. ``confidence``: the decision's factor in [0, 1] of the frame's
+    confidence (1: continuity and every strong cue agree).
+    """
+
+    cue: str
+    against: bool
+    confidence: float
+
+
+class Extracted(NamedTuple):
+    """:func:`extract_pose`'s result: the pose and how its head/tail was decided."""
+
+    pose: FishPose
+    ends: Ends
+
+
+def decide_ends(
+    *,
+    image: float,
+    near: int,
+    prev: float | None,
+    travel: float | None,
+    shape: float,
+    curled: bool,
+) -> tuple[bool, Ends]:
+    """§IV B, head or tail, from the cues of one frame and continuity with the last.
+
+    Parameters (for "end a is the head"; signs toward end a)
+    ----------
+    image : float
+        The grey image's end contrast, (a - b) / max in [-1, 1] (0: none or too faint).
+    near : {-1, 0, 1}
+        +1: end a is clearly nearer the previous head (-1: end b; 0: neither, or none).
+    prev : float or None
+        cos between the previous ``m_dir`` and the head-tail heading toward a.
+    travel : float or None
+        cos between the body's recent travel and that heading (None: not moving enough,
+        curled, or no history).
+    shape : float
+        The width/fork score (> 0: a looks like the head).
+    curled : bool
+        Head-tail chord below ``_CURLED``×L (the shape then says nothing against the head).
+
+    Continuity (``near``, else ``prev`` when clearly aligned) is the prior, and a swap
+    against it needs strong evidence that the travel does not oppose (a fish swims head
+    first; the travel is not used on a curled body): a strong image score against it swaps
+    the ends when the travel agrees with it, or when it is decisive (``_IMAGE_DECISIVE``)
+    or a strong shape agrees; a strong shape alone when the image does not back
+    continuity; the travel alone when it runs clearly against continuity
+    (``_TRAVEL_STRONG``) and the image does not back it. Otherwise continuity holds, and a
+    strong image or the travel against it marks the frame (``against``), a shape that
+    doubts it lowers its confidence less. Without
+    continuity: the image when strong, then the travel, the shape, the paper's rule.
+    """
+    img_strong = abs(image) >= _IMAGE_STRONG
+    img_head = image > 0.0
+    trav = None if travel is None or abs(travel) < _TRAVEL_CONF else travel > 0.0
+    prior: bool | None = None
+    cue = ""
+    if near != 0:
+        prior, cue = near > 0, "continuity"
+    elif prev is not None and abs(prev) >= _PREV_CONF:
+        prior, cue = prev > 0.0, "heading"
+    if prior is not None:
+        shape_against = abs(shape) >= _SHAPE_STRONG and (shape > 0.0) != prior and not (curled and near != 0)
+        img_against = img_strong and img_head != prior
+        img_for = img_strong and img_head == prior
+        trav_for = trav is not None and trav == prior
+        trav_against = trav is not None and trav != prior
+        if img_against and (
+            trav_against or (not trav_for and (abs(image) >= _IMAGE_DECISIVE or shape_against))
+        ):
+            return img_head, Ends("image", True, _CONF_AGAINST)
+        if shape_against and not img_for and not trav_for:
+            return not prior, Ends("shape", True, _CONF_AGAINST)
+        if trav_against and travel is not None and abs(travel) >= _TRAVEL_STRONG and not img_for:
+            return not prior, Ends("travel", True, _CONF_AGAINST)
+        contradicted = img_against or trav_against
+        if contradicted:
+            return prior, Ends(cue, True, _CONF_AGAINST)
+        doubt = abs(shape) >= _SHAPE_DOUBT and (shape > 0.0) != prior and not curled and not img_for
+        return prior, Ends(cue, False, _CONF_DOUBT if doubt else 1.0)
+    if img_strong:
+        return img_head, Ends("image", False, _CONF_NO_PRIOR["image"])
+    if trav is not None:
+        return trav, Ends("travel", False, _CONF_NO_PRIOR["travel"])
+    if abs(shape) >= _SHAPE_MIN:
+        return shape > 0.0, Ends("shape", False, _CONF_NO_PRIOR["shape"])
+    return False, Ends("rule", False, _CONF_NO_PRIOR["rule"])  # the farthest point is the tail
+
+
 # ----------------------------------------------------------------------------- public
 def extract_features(
     contour: np.ndarray,
@@ -240,8 +352,39 @@ def extract_features(
     body_end: bool = True,
     image: np.ndarray | None = None,
     prev_head: np.ndarray | None = None,
+    travel: np.ndarray | None = None,
 ) -> FishPose:
-    """Every Table I attribute of a fish from its closed contour (§IV A–D).
+    """Every Table I attribute of a fish from its closed contour (§IV A–D):
+    :func:`extract_pose`'s pose (the parameters are its)."""
+    return extract_pose(
+        contour,
+        u_num=u_num,
+        l_num=l_num,
+        harmonics=harmonics,
+        prev_m_dir=prev_m_dir,
+        fin_zone=fin_zone,
+        body_end=body_end,
+        image=image,
+        prev_head=prev_head,
+        travel=travel,
+    ).pose
+
+
+def extract_pose(
+    contour: np.ndarray,
+    *,
+    u_num: int = U_NUM,
+    l_num: int = L_NUM,
+    harmonics: int = 5,
+    prev_m_dir: np.ndarray | None = None,
+    fin_zone: tuple[float, float] | str = _FIN_ZONE,
+    body_end: bool = True,
+    image: np.ndarray | None = None,
+    prev_head: np.ndarray | None = None,
+    travel: np.ndarray | None = None,
+) -> Extracted:
+    """Every Table I attribute of a fish from its closed contour (§IV A–D), and how its
+    head and tail were told apart.
 
     Parameters
     ----------
@@ -277,13 +420,19 @@ def extract_features(
     prev_head : (2,) float, optional
         The previous frame's head. An end clearly nearer to it is the head (continuity of
         position, which holds through a C-bend where ``m_dir`` turns over), unless the
-        grey image says otherwise.
+        grey image says otherwise decisively (:func:`decide_ends`).
+    travel : (2,) float, optional
+        The body's recent displacement (its centre now minus a few frames ago, pixels): a
+        fish swims head first, so it backs an image score against continuity, or decides
+        when there is no continuity.
 
     Returns
     -------
-    FishPose
-        With ``contour`` (the input), ``smooth_contour`` (K, 2) and ``medial_axis``
-        (M, 2, dense, head → tail).
+    Extracted
+        ``pose``: a FishPose with ``contour`` (the input), ``smooth_contour`` (K, 2) and
+        ``medial_axis`` (M, 2, dense, head → tail); ``ends``: the head/tail decision
+        (:class:`Ends`), whose ``confidence`` is also lowered when the head lies more
+        than ``_PREV_HEAD_NEAR``×L from ``prev_head`` (it cannot jump so far in a frame).
 
     Raises
     ------
@@ -312,10 +461,10 @@ def extract_features(
         zone_frac = (z0, z1)
     c = np.ascontiguousarray(_validate(contour))
     k = len(c)
-    s, total = _contour_arc(c)
+    s_px, total_px = _contour_arc(c)  # along the outline as segmented
     a2, bx, by, theta = _pca_kernel(c)  # §IV A
     area = 0.5 * float(a2)
-    if not abs(area) > 1e-6 * total * total:
+    if not abs(area) > 1e-6 * total_px * total_px:
         raise FeatureError(f"contour: encloses (almost) zero area ({abs(area):.3g} px²)")
     bary = np.array([bx, by])
     v = np.array([math.cos(theta), math.sin(theta)])
@@ -329,6 +478,11 @@ def extract_features(
         ph = np.asarray(prev_head, dtype=np.float64).reshape(-1)
         if ph.shape != (2,) or not np.all(np.isfinite(ph)):
             raise ValueError(f"prev_head: expected a finite (2,) point, got {prev_head!r}")
+    tr: np.ndarray | None = None
+    if travel is not None:
+        tr = np.asarray(travel, dtype=np.float64).reshape(-1)
+        if tr.shape != (2,) or not np.all(np.isfinite(tr)):
+            raise ValueError(f"travel: expected a finite (2,) vector, got {travel!r}")
     gray: np.ndarray | None = None
     if image is not None:
         gray = np.asarray(image)
@@ -340,17 +494,21 @@ def extract_features(
 
     smooth = _smooth_kernel(c, harmonics)  # §IV C, Eqs. 2–6 (c is valid, total > 0)
 
-    # Arc length along the outline, for every decision about the ends below (halves,
-    # windows near an end, caps), is measured on the smooth contour, point for point:
-    # translucent fins segmented as their rays make a comb of the outline, whose teeth can
-    # double its length (seed 731 of the default scene: 1,000 px against 460), and by the
-    # comb's own arc length the caudal fin's two lobes lie half the outline apart (both
-    # "ends" then on the tail) and the caudal fork's window reaches a pectoral fin.
-    s, total = _contour_arc(smooth)
+    # Which part of the outline lies opposite which (the far points' halves, the caudal
+    # fork's window, the tail half round from the head) is measured along the smooth
+    # contour, point for point (``s_sm``): translucent fins segmented as their rays make a
+    # comb of the outline, whose teeth can double its length (seed 731 of the default
+    # scene: 1,000 px against 460), and by the comb's own arc length the caudal fin's two
+    # lobes lie half the outline apart (both "ends" then on the tail) and the fork's window
+    # reaches a pectoral fin. The local steps (walking an end to its tip, an end's cap, the
+    # snout) stay on the outline as segmented (``s``): the smooth contour cuts a fin or a
+    # curled tail short, and a fin's tip would look like a thick cap there.
+    s, total = s_px, total_px
+    s_sm, total_sm = _contour_arc(smooth)
 
     # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
     # half (the half of equal arc length not centred on the tail).
-    ia, ib = _far_points(c, s, total, bx, by)
+    ia, ib = _far_points(c, s_sm, total_sm, bx, by)
     if ia == ib:
         raise FeatureError("contour: head and tail cannot be told apart")
 
@@ -364,7 +522,7 @@ def extract_features(
     if body_end:
         ea, eb = (
             e
-            if _fork_kernel(c, s, total, e, chord, bx, by).axial
+            if _fork_kernel(c, s_sm, total_sm, e, chord, bx, by).axial
             else _body_end(c, s, total, e, bx, by, reach)
             for e in (ia, ib)
         )
@@ -391,10 +549,10 @@ def extract_features(
             j = _walk_end(c, s, total, j, reach)
             if np.hypot(*(c[j] - ph)) < near_lim:
                 # the tail tip of a thin body: half the perimeter round from the head
-                half = (s[j] + 0.5 * total) % total
-                other = _walk_end(c, s, total, int(np.argmin(np.abs(s - half))), reach)
-                arc = min(abs(s[other] - s[j]), total - abs(s[other] - s[j]))
-                if arc > 0.25 * total:
+                half = (s_sm[j] + 0.5 * total_sm) % total_sm
+                other = _walk_end(c, s, total, int(np.argmin(np.abs(s_sm - half))), reach)
+                arc = min(abs(s_sm[other] - s_sm[j]), total_sm - abs(s_sm[other] - s_sm[j]))
+                if arc > 0.25 * total_sm:
                     ia, ib = j, other
     poly, cum, width, frac, ok = _axis_kernel(smooth, ia, ib, c[ia], c[ib])
     if not ok:
@@ -405,8 +563,8 @@ def extract_features(
     base_b = np.array(_at_len(poly, cum, length - back))
     out_a, out_b = _unit(c[ia] - base_a), _unit(c[ib] - base_b)
     # One search per end: each is evidence for head vs tail, the tail's is then its fork.
-    fork_a = _fork_kernel(c, s, total, ia, length, base_a[0], base_a[1])
-    fork_b = _fork_kernel(c, s, total, ib, length, base_b[0], base_b[1])
+    fork_a = _fork_kernel(c, s_sm, total_sm, ia, length, base_a[0], base_a[1])
+    fork_b = _fork_kernel(c, s_sm, total_sm, ib, length, base_b[0], base_b[1])
 
     # Head or tail? A fish is blunt at the head and tapers (often forks) to the tail;
     # prev_m_dir, when given and clearly aligned, decides (the paper's calibration).
@@ -438,23 +596,13 @@ def extract_features(
         elif db < _PREV_HEAD_RATIO * da and db < _PREV_HEAD_NEAR * length:
             near = -1
     curled = chord < _CURLED * length
-    a_is_head: bool
-    if abs(img_score) >= _IMAGE_STRONG:
-        a_is_head = img_score > 0.0
-    elif near != 0:
-        a_is_head = near > 0
-        if not curled and (
-            (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head)
-        ):
-            a_is_head = not a_is_head
-    elif prev is not None and abs(float(heading @ prev)) / np.hypot(*prev) >= _PREV_CONF:
-        a_is_head = bool(heading @ prev > 0.0)
-        if (score <= -_SHAPE_STRONG and a_is_head) or (score >= _SHAPE_STRONG and not a_is_head):
-            a_is_head = not a_is_head
-    elif abs(score) >= _SHAPE_MIN:
-        a_is_head = score > 0.0
-    else:
-        a_is_head = False  # the paper's rule: the farthest point is the tail
+    prev_cos = None if prev is None else float(heading @ prev) / float(np.hypot(*prev))
+    travel_cos = None
+    if tr is not None and not curled and float(np.hypot(*tr)) >= _TRAVEL_MIN * length:
+        travel_cos = float(heading @ tr) / float(np.hypot(*tr))
+    a_is_head, ends = decide_ends(
+        image=img_score, near=near, prev=prev_cos, travel=travel_cos, shape=float(score), curled=curled
+    )
     if a_is_head:
         h, t, fork = ia, ib, fork_b
     else:
@@ -571,7 +719,7 @@ def extract_features(
         out[f"jun_t{name}"] = c[jt].copy()
         out[f"jun_b{name}"] = c[jb].copy()
 
-    return FishPose(
+    pose = FishPose(
         center=centre,
         m_dir=m_dir,
         head=head,
@@ -583,3 +731,6 @@ def extract_features(
         medial_axis=poly,
         **out,
     )
+    if ph is not None and float(np.hypot(*(head - ph))) > _PREV_HEAD_NEAR * length:
+        ends = ends._replace(confidence=ends.confidence * _CONF_HEAD_JUMP)
+    return Extracted(pose, ends)

@@ -20,6 +20,7 @@ seen so far after 8, 16 and 32 frames (ViBe's spatial propagation also absorbs g
 
 from __future__ import annotations
 
+import collections
 import math
 import time as _time
 from collections.abc import Mapping
@@ -32,7 +33,7 @@ import numpy as np
 from ..errors import FeatureError, FishmocapError
 from ..motion import L_NUM, U_NUM, FishPose
 from .background import BACKGROUND_METHODS, DEFAULT_BACKGROUND, make_background, seed_image
-from .features import extract_features
+from .features import extract_pose
 from .segment import mask_contour, open_mask
 from .track import FishTracker
 
@@ -224,6 +225,9 @@ class Segmented:
 #: in a third or more of them).
 UNSURE_FRACTION = 0.25
 UNSURE_LEVELS = 25
+#: The body's travel given to the feature extraction (``travel=``, head/tail against
+#: continuity): its centre's displacement over this many tracked frames.
+TRAVEL_FRAMES = 5
 
 
 def unsure_background(frames: list[np.ndarray], median: np.ndarray) -> np.ndarray | None:
@@ -289,7 +293,7 @@ class CaptureSession:
         # Exact factors back to source pixels (rounding of the processing size included).
         self._back = np.array([self.width / self.proc_size[0], self.height / self.proc_size[1]])
         self._unit_scale = bool(np.allclose(self._back, 1.0))
-        self._extract = extract_features
+        self._extract = extract_pose
         self._bg = make_background(params.background, **params.background_options)
         pw, ph = self.proc_size
         self.min_area_px = max(4, int(round(params.min_area * pw * ph)))
@@ -308,6 +312,7 @@ class CaptureSession:
         self._freeze: np.ndarray | None = None
         self._prev_m_dir: np.ndarray | None = None
         self._prev_head: np.ndarray | None = None  # processing pixels, as the contour
+        self._centres: collections.deque[np.ndarray] = collections.deque(maxlen=TRAVEL_FRAMES + 1)
         self._epoch = 0  # reselect() count, stamped on each Segmented
         self._finished_epoch = 0
         self._n = 0
@@ -458,7 +463,15 @@ class CaptureSession:
         t2 = _time.perf_counter()
         bg_ms = (t1 - t0) * 1e3 + prep_ms
         return Segmented(
-            index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray,
+            index,
+            fg,
+            tr.mask,
+            tr.state,
+            contour,
+            bg_ms,
+            (t2 - t1) * 1e3,
+            self._epoch,
+            gray,
             tr.confidence,
         )
 
@@ -470,12 +483,15 @@ class CaptureSession:
         if seg.epoch != self._finished_epoch:  # the first frame after a reselect()
             self._prev_m_dir = None
             self._prev_head = None
+            self._centres.clear()
             self._finished_epoch = seg.epoch
         pose: FishPose | None = None
         error: str | None = None
+        ends_conf = 1.0  # the head/tail decision's share of the confidence (features.Ends)
         if contour is not None:
             try:
-                pose = self._extract(
+                cs = self._centres
+                got = self._extract(
                     contour,
                     u_num=self.params.u_num,
                     l_num=self.params.l_num,
@@ -483,7 +499,9 @@ class CaptureSession:
                     prev_m_dir=self._prev_m_dir,
                     image=seg.gray,
                     prev_head=self._prev_head,
+                    travel=cs[-1] - cs[0] if len(cs) == cs.maxlen else None,
                 )
+                pose, ends_conf = got.pose, got.ends.confidence
             except (FeatureError, ValueError, np.linalg.LinAlgError) as exc:
                 # A bad contour is an untracked frame, never a crash.
                 error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -501,12 +519,14 @@ class CaptureSession:
         if pose is not None:
             self._prev_m_dir = pose.m_dir.copy()
             self._prev_head = pose.head.copy()
+            self._centres.append(pose.center.copy())
             if not self._unit_scale:
                 sx, sy = self._back
                 pose = pose.transformed(np.array([[sx, 0.0, 0.0], [0.0, sy, 0.0]]))
         elif seg.fish_mask is None:
             self._prev_m_dir = None
             self._prev_head = None
+            self._centres.clear()
         src_contour = contour * self._back if contour is not None else None
         feat = (t3 - t2) * 1e3
         timings = {
@@ -523,7 +543,7 @@ class CaptureSession:
             fish_mask=seg.fish_mask,
             state=seg.state,
             error=error,
-            confidence=seg.confidence if pose is not None else 0.0,
+            confidence=seg.confidence * ends_conf if pose is not None else 0.0,
         )
 
     @staticmethod
