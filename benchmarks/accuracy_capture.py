@@ -12,7 +12,9 @@ Seeds: by default one seed per run, drawn from the operating system's entropy an
 printed, so the figures are never those of seeds a tuning commit looked at; pass
 ``--seeds`` to repeat a run. Each cell prints PASS or the targets it misses, and the
 overlays of its worst frames (largest head or tail error; capture in the usual Fig. 2
-colours, truth head/tail as green/blue rings) go to ``--out``.
+colours, truth head/tail as green/blue rings) go to ``--out``. The last columns are the
+capture's confidence: its median over the frames within 10 % BL (``conf``), over those
+off by more (``cbad``: swaps, a head on a fin; they should be marked), and their count.
 
 Examples
 --------
@@ -72,6 +74,17 @@ def _row(cell: str, seed: int, s: CaptureScore) -> str:
         cells.append(text)
     verdict = "PASS" if not s.failures() else f"FAIL({len(s.failures())})"
     return f"{cell:<23s}{seed:>11d} " + " ".join(cells) + f" {verdict}"
+
+
+def _confidence(motion, errors: list[tuple[float, int]]) -> str:
+    """The capture's confidence: median over the scored tracked frames, and over those
+    whose head or tail is off by more than 10 % BL (a swap or a point on a fin), which
+    the confidence should mark (docs/capture.md, "Confidence")."""
+    conf = {f.index: f.confidence for f in motion.frames if f.pose is not None}
+    good = [conf[i] for e, i in errors if i in conf and e <= 0.1]
+    bad = [conf[i] for e, i in errors if i in conf and e > 0.1]
+    med = lambda v: f"{np.median(v):4.2f}" if v else "   -"  # noqa: E731
+    return f"{med(good)} {med(bad)} {len(bad):4d}"
 
 
 def _frame_errors(motion, truth, bl: float, skip: float) -> list[tuple[float, int]]:
@@ -189,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("targets: " + ", ".join(f"{n} {op} {lim:g}" for n, op, lim in THRESHOLDS))
     heads = [f"{h:>{len(_cell(f, 0))}s} " for _, h, _, f in COLUMNS]
-    print(f"{'cell':<23s}{'seed':>11s} " + " ".join(heads) + " verdict")
+    header = f"{'cell':<23s}{'seed':>11s} " + " ".join(heads) + " verdict "
+    print(f"{header} conf cbad nbad")
     results = []
     n_fail = 0
     t_start = time.perf_counter()
@@ -222,8 +236,8 @@ def main(argv: list[str] | None = None) -> int:
                     )
                     n_fail += bool(s.failures())
                     label = name if method is None else f"{name}/{method}"
-                    print(_row(label, seed, s), flush=True)
                     errs = _frame_errors(motion, video.truth, video.body_length, args.warmup)
+                    print(f"{_row(label, seed, s):<{len(header)}s} {_confidence(motion, errs)}", flush=True)
                     stem = f"{label.replace('/', '-')}-seed{seed}"
                     pngs = _write_worst(video, motion, errs, args.out, stem, args.worst)
                     results.append(
