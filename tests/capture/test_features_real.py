@@ -67,10 +67,12 @@ def test_larva_cstart_head_stays_on_the_head_through_the_c_bend(cstart) -> None:
 
 def test_larva_cstart_tail_reaches_its_faint_tip(cstart) -> None:
     # The last third of the tail is only some 20-40 grey levels off the dish; read by eye
-    # from 5x crops: the tip in frame 0 at (224, 87), in frame 54 at (121, 90).
+    # from 5x crops: the tip in frame 0 at (224, 87). In frame 54 the tail fades out over
+    # some 15 px: that reading put the tip at (121, 90), the hand labels (data/labels,
+    # LABELS.md, 1.5-5 px) where the dark tail ends, (134, 96); the labels are the truth.
     poses, _ = cstart
     bl = 105.0
-    for i, tip in ((0, (224.0, 87.0)), (54, (121.0, 90.0))):
+    for i, tip in ((0, (224.0, 87.0)), (54, (134.0, 96.0))):
         p = poses[i]
         assert np.hypot(*(p.tail - np.array(tip))) < 0.08 * bl, (i, p.tail)
 

@@ -33,7 +33,6 @@ P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
 XFAIL = {
     ("larva-3fish-1024", "head"): "head 8.9 / 20.6 % BL, 24.3 % at frame 65 (on a corner, C-bend)",
     ("larva-3fish-1024", "tail"): "tail 19.1 / 28.7 % BL, 37.2 % at frame 55: the faint tail is cut",
-    ("larva-cstart", "head"): "head 2.7 / 4.6 % BL, 12.2 % at frame 44 (the C-bend)",
     ("larva-cstart", "tail"): "tail 4.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
     ("larva-cstart-full-1024", "head"): "head 3.1 / 7.0 % BL, 10.7 % at frame 44",
     ("larva-cstart-full-1024", "tail"): "tail 13.7 / 44.5 % BL, 47 % at frame 10: the faint tail is cut",
