@@ -228,7 +228,7 @@ def seed_image(
     lo_mid, hi_mid = (a + b - 1) // 2, (a + b) // 2
     out = med.copy()
     out[ys, xs] = np.round(0.5 * (v[rows, lo_mid] + v[rows, hi_mid])).astype(np.uint8)
-    if rgb is not None:
+    if rgb is not None and colour is not None:
         # Each channel over the same frames: the kept ranks' frames, the others at +inf.
         rank = np.arange(n)[None, :]
         keep = np.zeros(v.shape, bool)
