@@ -503,8 +503,9 @@ def extract_pose(
     # reaches a pectoral fin. The local steps (walking an end to its tip, an end's cap, the
     # snout) stay on the outline as segmented (``s``): the smooth contour cuts a fin or a
     # curled tail short, and a fin's tip would look like a thick cap there.
+    # (Top views only, ``body_end``: a picture's outline is drawn, not segmented.)
     s, total = s_px, total_px
-    s_sm, total_sm = _contour_arc(smooth)
+    s_sm, total_sm = _contour_arc(smooth) if body_end else (s, total)
 
     # §IV B: tail candidate = farthest from the barycentre, head = farthest in the other
     # half (the half of equal arc length not centred on the tail).
