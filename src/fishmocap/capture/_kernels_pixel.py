@@ -13,7 +13,7 @@ from numba import njit
 _JIT = {"cache": True, "nogil": True}
 
 
-@njit(**_JIT)
+@njit(**_JIT, inline="always")
 def cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change, sure=True):
     """As :func:`~.segment.colour_classes` (Horprasert et al. 1999), one pixel: 2 object,
     1 shadow, 0 background. Scalars only: array arguments would cost reference counting
@@ -62,7 +62,7 @@ def colour_classes_kernel(
                 out[y, x] = 0
 
 
-@njit(**_JIT)
+@njit(**_JIT, inline="always")
 def dif_val(gv, rv, r8, g8, b8, br8, bg8, bb8, ts):
     """:func:`~.segment.differs_from_background` at one pixel (scalars, and the
     thresholds of ``ts``): in colour with ``ts.use_cls``, else in grey with
@@ -81,30 +81,36 @@ def dif_val(gv, rv, r8, g8, b8, br8, bg8, bb8, ts):
     return True
 
 
-@njit(**_JIT, inline="always")
-def _cls_at(rgb, bgc, unsure, cls, y, x, ts):
-    # The colour class at (y, x), computed once (cls: 255 = not yet).
-    c = cls[y, x]
-    if c == 255:
-        c = cls_val(
-            rgb[y, x, 0],
-            rgb[y, x, 1],
-            rgb[y, x, 2],
-            bgc[y, x, 0],
-            bgc[y, x, 1],
-            bgc[y, x, 2],
-            ts.shadow_ratio,
-            ts.c2,
-            ts.min_change,
-            unsure[y, x] == 0,
-        )
-        cls[y, x] = c
-    return c
+# The per-pixel helpers below take the crop's images as one named tuple (``im``, a
+# ``_kernels_segment.Crop``) and the pixel, and only read: an inlined helper that binds
+# arrays inside a branch, or takes them one by one and writes, makes numba count their
+# references on every call (atomic increments in the innermost loops, 2-6x slower). The
+# callers keep the computed classes (``Work.cls``: 255 = not yet) themselves.
 
 
 @njit(**_JIT, inline="always")
-def _differs_at(g, ref, rgb, bgc, y, x, ts):
-    # dif_val at pixel (y, x) (ref / rgb / bgc read only when used).
+def cls_px(im, y, x, ts):
+    """The colour class (:func:`cls_val`) of pixel (y, x) of ``im.rgb`` against ``im.bgc``."""
+    rgb, bgc = im.rgb, im.bgc
+    return cls_val(
+        rgb[y, x, 0],
+        rgb[y, x, 1],
+        rgb[y, x, 2],
+        bgc[y, x, 0],
+        bgc[y, x, 1],
+        bgc[y, x, 2],
+        ts.shadow_ratio,
+        ts.c2,
+        ts.min_change,
+        im.unsure[y, x] == 0,
+    )
+
+
+@njit(**_JIT, inline="always")
+def dif_px(im, y, x, ts):
+    """:func:`dif_val` at pixel (y, x) of ``im`` (``ref`` / ``rgb`` / ``bgc`` read only
+    when used)."""
+    g, ref, rgb, bgc = im.g, im.ref, im.rgb, im.bgc
     use_ref, use_cls = ts.use_ref, ts.use_cls
     return dif_val(
         g[y, x],

@@ -46,10 +46,10 @@ import numpy as np
 from numba import njit
 
 from ._kernels_pixel import (  # the per-pixel tests
-    _cls_at,
-    _differs_at,
     _neighbours,
     _reflect,
+    cls_px,
+    dif_px,
     median_of_hist,
     otsu_hist,
 )
@@ -205,13 +205,17 @@ def blob_kernel(fg, gate, min_area, blob, qy, qx):
 @njit(**_STEP)
 def shadow_in_blob(im, ts, wk, sbox):
     """The blob's pixels of the floor's (shadow) colour (colour input, dark fish)."""
-    rgb, bgc, unsure, cls = im.rgb, im.bgc, im.unsure, wk.cls
-    sup = im.sup
+    cls, sup = wk.cls, im.sup
     ns = 0
     for y in range(sbox.y0, sbox.y1):
         for x in range(sbox.x0, sbox.x1):
-            if sup[y, x] != 0 and _cls_at(rgb, bgc, unsure, cls, y, x, ts) == 1:
-                ns += 1
+            if sup[y, x] != 0:
+                c = cls[y, x]
+                if c == 255:
+                    c = cls_px(im, y, x, ts)
+                    cls[y, x] = c
+                if c == 1:
+                    ns += 1
     return ns
 
 
@@ -303,8 +307,7 @@ def candidates(im, ts, wk, split, n_grown, sbox, box):
     level by ``max(3, contrast / 10)``). Marks them ``lab`` 2, lists them in ``sty``,
     ``stx`` (grown first, in queue order); returns their count."""
     g, lab, qy, qx, sty, stx = im.g, wk.lab, wk.qy, wk.qx, wk.sty, wk.stx
-    sup, bgg = im.sup, im.bgg
-    rgb, bgc, unsure, cls = im.rgb, im.bgc, im.unsure, wk.cls
+    sup, bgg, cls = im.sup, im.bgg, wk.cls
     dark, t, bg_level = ts.dark, split.t, split.bg_level
     col = ts.use_cls and dark
     delta = max(3.0, 0.1 * split.contrast)
@@ -313,7 +316,10 @@ def candidates(im, ts, wk, split, n_grown, sbox, box):
         y, x = qy[i], qx[i]
         keep = True
         if col:
-            c = _cls_at(rgb, bgc, unsure, cls, y, x, ts)
+            c = cls[y, x]
+            if c == 255:
+                c = cls_px(im, y, x, ts)
+                cls[y, x] = c
             if c == 1 and bgg[y, x] > t:
                 keep = False
         lab[y, x] = 2 if keep else 0
@@ -329,7 +335,10 @@ def candidates(im, ts, wk, split, n_grown, sbox, box):
             if not ((v < bg_level - delta) if dark else (v > bg_level + delta)):
                 continue
             if col:
-                c = _cls_at(rgb, bgc, unsure, cls, y, x, ts)
+                c = cls[y, x]
+                if c == 255:
+                    c = cls_px(im, y, x, ts)
+                    cls[y, x] = c
                 if c == 1 and bgg[y, x] > t:
                     continue
             lab[y, x] = 2
@@ -344,8 +353,7 @@ def largest_candidate(im, ts, wk, n_starts, box):
     """Step 4: the largest 8-connected component of the candidates, grown from their
     starts; object-coloured pixels join on the way (colour, dark fish). Marks 3."""
     dys, dxs = _neighbours()
-    lab, qy, qx, sty, stx = wk.lab, wk.qy, wk.qx, wk.sty, wk.stx
-    rgb, bgc, unsure, cls = im.rgb, im.bgc, im.unsure, wk.cls
+    lab, qy, qx, sty, stx, cls = wk.lab, wk.qy, wk.qx, wk.sty, wk.stx, wk.cls
     col = ts.use_cls and ts.dark
     best_start, best_len = 0, 0
     tail = 0
@@ -371,7 +379,11 @@ def largest_candidate(im, ts, wk, n_starts, box):
                     continue
                 ok = m == 2
                 if not ok and col:
-                    ok = _cls_at(rgb, bgc, unsure, cls, yy, xx, ts) == 2
+                    c = cls[yy, xx]
+                    if c == 255:
+                        c = cls_px(im, yy, xx, ts)
+                        cls[yy, xx] = c
+                    ok = c == 2
                 if ok:
                     lab[yy, xx] = 3
                     qy[tail] = yy
@@ -461,9 +473,8 @@ def cut_allowed(im, ts, wk, mbox, fl, colour_allowed):
     allowed growth (the support dilated by a cross, the still region, with
     ``colour_allowed`` object colour) and to the pixels that differ from the background
     model (or where it is unsure); into ``out``, marked ``lab`` 4."""
-    g, ref, still, sup, out, lab, dif = im.g, im.ref, im.still, im.sup, wk.out, wk.lab, wk.dif
-    h, w = g.shape
-    rgb, bgc, unsure, cls = im.rgb, im.bgc, im.unsure, wk.cls
+    still, sup, unsure, out, lab, dif, cls = im.still, im.sup, im.unsure, wk.out, wk.lab, wk.dif, wk.cls
+    h, w = im.g.shape
     col = ts.use_cls and ts.dark
     fx0, fy0 = mbox.x0 - 1, mbox.y0 - 1
     for y in range(mbox.y0, mbox.y1):
@@ -480,13 +491,17 @@ def cut_allowed(im, ts, wk, mbox, fl, colour_allowed):
                     or (x < w - 1 and sup[y, x + 1] != 0)
                 )
             if not ok and col and colour_allowed:
-                ok = _cls_at(rgb, bgc, unsure, cls, y, x, ts) == 2
+                c = cls[y, x]
+                if c == 255:
+                    c = cls_px(im, y, x, ts)
+                    cls[y, x] = c
+                ok = c == 2
             if ok:
                 # Only what the background model does not hold (a floor patch as dark as
                 # the fish does not differ from it, whatever Otsu's split said).
                 d = dif[y, x]
                 if d == 255:
-                    d = np.uint8(_differs_at(g, ref, rgb, bgc, y, x, ts))
+                    d = np.uint8(dif_px(im, y, x, ts))
                     dif[y, x] = d
                 # Where the seed frames disagreed (a fish resting there while they were
                 # taken: the background holds it) the Otsu class decides, as before.
@@ -543,8 +558,7 @@ def hysteresis(im, wk, ts, n, hyst_drop, hyst_win):
     the background's colour, differing from the model (or unsure there), and darker than
     the mean of their ``hyst_win`` square by ``hyst_drop``. Returns the new count."""
     dys, dxs = _neighbours()
-    g, ref, out, lab, qy, qx = im.g, im.ref, wk.out, wk.lab, wk.qy, wk.qx
-    rgb, bgc, unsure, cls = im.rgb, im.bgc, im.unsure, wk.cls
+    g, unsure, out, lab, qy, qx, cls = im.g, im.unsure, wk.out, wk.lab, wk.qy, wk.qx, wk.cls
     h, w = g.shape
     tail = n
     r = hyst_win // 2
@@ -558,9 +572,13 @@ def hysteresis(im, wk, ts, n, hyst_drop, hyst_win):
             if not (0 <= yy < h and 0 <= xx < w) or out[yy, xx] != 0 or lab[yy, xx] == 6:
                 continue
             lab[yy, xx] = 6  # tested
-            if _cls_at(rgb, bgc, unsure, cls, yy, xx, ts) == 0:
+            c = cls[yy, xx]
+            if c == 255:
+                c = cls_px(im, yy, xx, ts)
+                cls[yy, xx] = c
+            if c == 0:
                 continue
-            if unsure[yy, xx] == 0 and not _differs_at(g, ref, rgb, bgc, yy, xx, ts):
+            if unsure[yy, xx] == 0 and not dif_px(im, yy, xx, ts):
                 continue
             s = 0
             if r <= yy < h - r and r <= xx < w - r:
