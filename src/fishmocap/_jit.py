@@ -128,7 +128,7 @@ def _warm_features(u_num: int, l_num: int, harmonics: int) -> None:
     from .capture.segment import mask_contour
     from .synth import render_fish_frames
 
-    prev = None
+    prev = head = None
     frames = render_fish_frames(width=320, height=192, fps=30.0, seconds=3 / 30, seed=0,
                                 u_num=u_num, l_num=l_num, supersample=1, shadow=False)
     for image, _ in frames:
@@ -137,12 +137,13 @@ def _warm_features(u_num: int, l_num: int, harmonics: int) -> None:
         contour = mask_contour(mask)
         if contour is None:
             continue
-        try:
+        try:  # with the grey frame, as the capture calls it: the tail trace's kernels too
             pose = extract_features(contour, u_num=u_num, l_num=l_num, harmonics=harmonics,
-                                    prev_m_dir=prev)
+                                    prev_m_dir=prev, image=grey, prev_head=head)
         except Exception:  # noqa: BLE001 - a warm-up frame that fails compiled what it reached
             continue
         prev = np.array(pose.m_dir, dtype=np.float64)
+        head = np.array(pose.head, dtype=np.float64)
 
 
 def warm_up(

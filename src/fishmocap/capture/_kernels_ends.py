@@ -250,13 +250,24 @@ def _hull(p: np.ndarray, idx: np.ndarray) -> np.ndarray:  # pragma: no cover - c
             first[r] = first[r - 1]  # stable sort: equal points keep their order
         else:
             first[r] = o[r]
+    # np.unique of the m - 1 positions (few): sorted by insertion, repeats dropped (a
+    # loop compiles in a fraction of np.unique's sort).
     out = np.empty(max(m - 1, 0), np.int64)
+    nu = 0
     for i in range(m - 1):
-        out[i] = first[rank[st[i]]]
-    out = np.unique(out)
-    if out.shape[0] < 3:
+        v = first[rank[st[i]]]
+        j = nu
+        while j > 0 and out[j - 1] > v:
+            j -= 1
+        if j > 0 and out[j - 1] == v:
+            continue
+        for t in range(nu, j, -1):
+            out[t] = out[t - 1]
+        out[j] = v
+        nu += 1
+    if nu < 3:
         return out[:0]
-    return out
+    return out[:nu]
 
 
 @numba.njit(**_JIT)
@@ -336,8 +347,11 @@ def _fork_kernel(c, s, total, e, axis_len, bx, by):  # pragma: no cover - compil
                     a -= 1
                 while b + 1 < nn and rel[b + 1] == rel[q]:
                     b += 1
-                run = np.concatenate((piece[q : b + 1], piece[a:q]))
-                piece[a : b + 1] = run
+                run = piece[a : b + 1].copy()  # piece[q..b] then piece[a..q-1], by a loop
+                for r in range(b + 1 - q):  # (a slice assignment compiles its shape errors)
+                    piece[a + r] = run[q - a + r]
+                for r in range(q - a):
+                    piece[a + b + 1 - q + r] = run[r]
             break
     if nn < 4:
         return Fork(False, -1, -1, -1, False)

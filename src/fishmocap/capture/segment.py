@@ -31,6 +31,7 @@ __all__ = [
     "Component",
     "colour_classes",
     "differs_from_background",
+    "dilate_near",
     "SegmentError",
     "estimate_polarity",
     "fill_holes",
@@ -94,6 +95,20 @@ def open_mask(mask: np.ndarray, *, radius: int = 1) -> np.ndarray:
     if radius == 0:
         return mask.copy()
     return cv2.morphologyEx(mask, cv2.MORPH_OPEN, _kernel(radius))
+
+
+def dilate_near(mask: np.ndarray, kernel: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """``cv2.dilate(mask, kernel)`` for a mask that is 0 outside ``box`` (x, y, w, h; it
+    may reach past the mask's edges), computed on that box grown by the kernel only (the
+    same pixels: dilation beyond the frame adds nothing, and 0 dilates to 0)."""
+    h, w = mask.shape
+    ky, kx = kernel.shape[0] // 2 + 1, kernel.shape[1] // 2 + 1
+    x0, y0 = max(box[0] - kx, 0), max(box[1] - ky, 0)
+    x1, y1 = min(box[0] + box[2] + kx, w), min(box[1] + box[3] + ky, h)
+    out = np.zeros((h, w), np.uint8)
+    if x0 < x1 and y0 < y1:
+        out[y0:y1, x0:x1] = cv2.dilate(mask[y0:y1, x0:x1], kernel)
+    return out
 
 
 def find_components(mask: np.ndarray, *, min_area: int = 1) -> tuple[np.ndarray, list[Component]]:

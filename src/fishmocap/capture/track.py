@@ -38,6 +38,7 @@ from .segment import (
     ShapeEvidence,
     colour_classes,
     differs_from_background,
+    dilate_near,
     find_components,
     fish_likeness,
     labels_touching,
@@ -592,7 +593,8 @@ class FishTracker(Selection):
             gate = cv2.dilate(pred, _disc(margin))
         slack = _disc(math.ceil(math.hypot(*self._velocity)) + 2)
         blob, n_comp, blob_px = tracked_blob(fg_full[y0:y1, x0:x1], gate, self.min_area)
-        still = cv2.dilate(pred, slack)
+        assert self._box is not None  # pred: the last mask moved, 0 outside its box moved
+        still = dilate_near(pred, slack, (self._box[0] - x0 + dx, self._box[1] - y0 + dy, *self._box[2:]))
         mask, st = segment_tracked(
             gray,
             cv2.bitwise_or(blob, pred),
@@ -679,8 +681,18 @@ class FishTracker(Selection):
             and area >= self.min_area
             and area >= 0.35 * self._ref_area
             and st["in_gate"] >= 0.5 * area
-            and self._looks_like_the_fish(mask, roi)
+            and self._looks_like_the_fish(*self._on_box(mask, st["box"], roi))
         )
+
+    @staticmethod
+    def _on_box(
+        mask: np.ndarray, box: tuple[int, int, int, int], roi: tuple[int, int, int, int]
+    ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+        """``mask`` (on the crop ``roi``) cut to its box, and that box's place in the frame
+        (the same pixels: the mean colour over them is the same, read from fewer)."""
+        bx, by, bw, bh = box
+        x0, y0 = roi[0] + bx, roi[1] + by
+        return mask[by : by + bh, bx : bx + bw], (x0, y0, x0 + bw, y0 + bh)
 
     def _segment_near(
         self,
