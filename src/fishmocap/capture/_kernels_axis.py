@@ -30,7 +30,7 @@ _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 _END_TRIM = 0.1  # Eq. 1 midpoints within this×L of an end must approach it (no hook)
 
 
-@numba.njit(**_JIT)
+@numba.njit("float64(float64[::1], int64, int64)", **_JIT)  # one signature, not one per literal 0
 def _pw_block(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """numpy's pairwise-summation leaf (n <= 128): 8 interleaved accumulators."""
     if n < 8:
@@ -60,7 +60,7 @@ def _pw_block(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - co
     return res
 
 
-@numba.njit(**_JIT)
+@numba.njit("float64(float64[::1], int64, int64)", **_JIT)  # one signature, not one per literal 0
 def _pw_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - compiled
     """numpy's pairwise summation of ``a[lo:lo+n]`` (bitwise the same as ``ndarray.sum``):
     halves (the first a multiple of 8) summed separately above 128 elements. Iterative (an
@@ -93,7 +93,7 @@ def _pw_sum(a: np.ndarray, lo: int, n: int) -> float:  # pragma: no cover - comp
     return vals[0]
 
 
-@numba.njit(**_JIT)
+@numba.njit("float64(float64, float64[::1], float64[:])", **_JIT)  # one signature, not one per layout
 def _interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:  # pragma: no cover - compiled
     """``np.interp(x, xp, fp)`` for one ``x`` (numpy's rules: the last ``xp[j] <= x``, exact
     hits return ``fp[j]``, the NaN fallbacks)."""
