@@ -5,8 +5,9 @@ the working tree and one of ``--baseline REV`` (benchmarks/_baseline.py) each pr
 all of them in this thread, one after the other, ``--repeat`` times. Each stage is timed
 in thread CPU time (``time.thread_time``: what another process on a shared host takes
 from the wall clock is not counted): ``prepare`` (grey and colour images at processing
-scale), ``segment`` (background subtraction and the filter stage; within it, in wall
-time, ``background`` and ``filter``), ``finish`` (feature extraction). The table gives the median over repeats of each stage's mean, ms a frame,
+scale, in capture_video the reader thread's), ``segment`` (background subtraction and
+the filter stage: the capture thread's), ``finish`` (feature extraction: the features
+thread's). The table gives the median over repeats of each stage's mean, ms a frame,
 and the tree's time over the revision's.
 
     python benchmarks/bench_stages.py --baseline HEAD
@@ -33,7 +34,7 @@ from fishmocap.io.sources import open_source
 def stage_times(pl: ModuleType, frames: list, seed: list, size: tuple[int, int], scale: float) -> dict:
     """One capture of ``frames`` with ``pl`` (a capture.pipeline module): mean ms a frame."""
     session = pl.CaptureSession(*size, pl.CaptureParams(scale=scale), seed_frames=seed)
-    tot = {"prepare": 0.0, "segment": 0.0, "finish": 0.0, "background": 0.0, "filter": 0.0}
+    tot = {"prepare": 0.0, "segment": 0.0, "finish": 0.0}
     tracked = 0
     for i, im in enumerate(frames):
         t0 = time.thread_time()
@@ -46,8 +47,6 @@ def stage_times(pl: ModuleType, frames: list, seed: list, size: tuple[int, int],
         tot["prepare"] += t1 - t0
         tot["segment"] += t2 - t1
         tot["finish"] += t3 - t2
-        tot["background"] += 1e-3 * (seg.background_ms - prep.ms)  # wall ms, one thread
-        tot["filter"] += 1e-3 * seg.filter_ms
         tracked += res.pose is not None
     out = {k: 1e3 * v / len(frames) for k, v in tot.items()}
     out["all"] = out["prepare"] + out["segment"] + out["finish"]
@@ -83,8 +82,8 @@ def main() -> None:
     for _ in range(max(1, args.repeat)):
         runs["tree"].append(stage_times(pipeline, frames, seed, size, args.scale))
         runs[args.baseline].append(stage_times(base, frames, seed, size, args.scale))
-    keys = ("prepare", "background", "filter", "segment", "finish", "all")
-    print(f"{'':12s}" + "".join(f"{k[:8]:>9s}" for k in keys) + "  tracked  (thread CPU ms a frame, median)")
+    keys = ("prepare", "segment", "finish", "all")
+    print(f"{'':12s}" + "".join(f"{k:>9s}" for k in keys) + "  tracked  (thread CPU ms a frame, median)")
     med = {name: {k: statistics.median(r[k] for r in rs) for k in keys} for name, rs in runs.items()}
     for name, rs in runs.items():
         print(f"{name:12s}" + "".join(f"{med[name][k]:9.3f}" for k in keys) + f"  {rs[0]['tracked']}")
