@@ -2,8 +2,10 @@
 
 Generates a 960x544 synthetic video, then captures it in a fresh interpreter whose
 ``NUMBA_CACHE_DIR`` is an empty temporary folder, and prints the seconds from the start
-of that interpreter to the first captured frame and to the end of the capture; then the
-same with the cache it just filled (every later run).
+of that interpreter to the first captured frame and to the end of the capture, and the
+CPU seconds it and its warm-up's second process used (on a shared host the wall clock
+also counts what others take; the CPU time much less); then the same with the cache it
+just filled (every later run).
 
     python benchmarks/bench_first_run.py [--seconds 10]
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -46,11 +49,16 @@ def main() -> None:
         cache = Path(tmp) / "numba-cache"
         cache.mkdir()
         env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+        print(f"host load (1, 5, 15 min): {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
         for label in ("empty cache (first run)", "filled cache (later runs)"):
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             out = subprocess.run(
                 [sys.executable, "-c", CHILD, str(video)], env=env, capture_output=True, text=True, check=True
             ).stdout.split()
-            print(f"{label:28s} first captured frame after {out[0]} s, capture done after {out[1]} s")
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
+            print(f"{label:28s} first captured frame after {out[0]} s, capture done after {out[1]} s "
+                  f"(CPU {cpu:.1f} s)")
 
 
 if __name__ == "__main__":
