@@ -159,7 +159,12 @@ class Selection:
         b = bg[y : y + h, x : x + w][m][:, :3].astype(np.float32)
         a = (i * b).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)
         d = i - a[:, None] * b
-        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0))
+        # The chromaticity distortion relative to the pixel's own brightness where it is
+        # brighter than the floor (|I - aB| / |aB|, an angle): measured against the
+        # floor's |B|, a bright larva over a dark dish (a ~ 8) was "coloured" by a tint
+        # of 1-2 % and followed as a dark fish (its dark surroundings grown, Otsu's class
+        # the floor, the fish a filled hole: twice its area, the head 8 % BL off).
+        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)) / np.maximum(a, 1.0)
         if float(np.median(chroma)) > 0.08:
             return "dark"  # a coloured fish: the colour path decides, not its grey level
         return "dark" if float(np.median(a)) <= 1.0 else "bright"

@@ -54,6 +54,14 @@ _RELATIVE = 0.3
 _START_STEPS = 4
 #: Longest trace, as a fraction of the silhouette's medial-axis length.
 _MAX_FRACTION = 0.8
+#: The tip (:func:`_tip_kernel`): where the ridge falls below this fraction of the tail's
+#: level (half the height of a blurred line's end lies at the end) ...
+_TIP_HALF = 0.5
+#: ... that level: the median response of the trace's points this many back from its end
+#: (not the last few: the trace's look-ahead ends them where the tip already fades) ...
+_TIP_LEVEL = (12, 4)
+#: ... and the tip is sought from that window's start to this many px past the last point.
+_TIP_AHEAD = 6
 
 
 class GreyCrop:
@@ -312,6 +320,98 @@ def _trace_kernel(
     return out[:n]
 
 
+@numba.njit(**_JIT)
+def _tip_kernel(
+    img: np.ndarray, pts: np.ndarray, side: float, pol: float, thr: float
+) -> tuple[int, float, float, float]:  # pragma: no cover - compiled
+    """The tail's tip on a traced ridge ``pts`` (N, 2), crop pixels: ``(k, x, y, ok)``, the
+    tip after the first ``k`` points of ``pts`` (``ok`` 0: leave the trace as it is).
+
+    The trace stops when the mean response over the ``_AHEAD`` px *ahead* of a step falls
+    below its threshold: near the tip most of that window lies beyond it, so the trace
+    ends 1-2 px short of the tip (3 % of a larva's length), or, on a noisy floor, may run
+    on past it. The tip is where the ridge's own response (the mean of 3 samples 1 px
+    apart, centred: no bias along the tail) falls below ``_TIP_HALF`` of the tail's
+    level just before the end for the last time, searched along the trace's last
+    ``_TIP_LEVEL[1]`` points and on straight ahead of it; interpolated between samples.
+    """
+    n = pts.shape[0]
+    i0 = max(0, n - _TIP_LEVEL[0])
+    m = n - i0 + _TIP_AHEAD
+    path = np.empty((m, 2))
+    for i in range(n - i0):
+        path[i, 0], path[i, 1] = pts[i0 + i, 0], pts[i0 + i, 1]
+    ux, uy = pts[n - 1, 0] - pts[max(n - 4, 0), 0], pts[n - 1, 1] - pts[max(n - 4, 0), 1]
+    un = math.hypot(ux, uy)
+    if not un > 0.0:
+        return n, 0.0, 0.0, 0.0
+    ux, uy = ux / un, uy / un
+    for k in range(_TIP_AHEAD):
+        path[n - i0 + k, 0] = pts[n - 1, 0] + (k + 1) * _STEP * ux
+        path[n - i0 + k, 1] = pts[n - 1, 1] + (k + 1) * _STEP * uy
+    r = np.full(m, np.nan)
+    for i in range(m):
+        a, b = max(i - 1, 0), min(i + 1, m - 1)
+        tx, ty = path[b, 0] - path[a, 0], path[b, 1] - path[a, 1]
+        tn = math.hypot(tx, ty)
+        if not tn > 0.0:
+            continue
+        tx, ty = tx / tn, ty / tn
+        acc = 0.0
+        for d in (-1.0, 0.0, 1.0):
+            v = _ridge(img, path[i, 0] + d * tx, path[i, 1] + d * ty, -ty, tx, side, pol)
+            if v != v:
+                acc = np.nan
+                break
+            acc += v
+        r[i] = acc / 3.0
+    n_lvl = max(n - _TIP_LEVEL[1] - i0, min(3, n - i0))
+    lvl = np.empty(n_lvl)
+    c = 0
+    for i in range(n_lvl):
+        if r[i] == r[i]:
+            lvl[c] = r[i]
+            c += 1
+    if c == 0:
+        return n, 0.0, 0.0, 0.0
+    level = np.median(lvl[:c])
+    if not level >= thr:
+        return n, 0.0, 0.0, 0.0  # no clear ridge to measure the tip against
+    half = _TIP_HALF * level
+    # the last fall below half from the level's window on (a dip along the tail, a spot
+    # or the floor seen through it, is no tip)
+    j = m - 1
+    while j >= n_lvl and not r[j] >= half:
+        j -= 1
+    if j < n_lvl or j == m - 1 or r[j + 1] != r[j + 1]:
+        return n, 0.0, 0.0, 0.0  # faded before the window, on past it, or the crop's edge
+    i = j + 1
+    f = (r[j] - half) / (r[j] - r[i])
+    x = path[j, 0] + f * (path[i, 0] - path[j, 0])
+    y = path[j, 1] + f * (path[i, 1] - path[j, 1])
+    return i0 + min(i, n - i0), x, y, 1.0
+
+
+def _to_tip(img: np.ndarray, pts: np.ndarray, side: float, pol: float, thr: float) -> np.ndarray:
+    """``pts`` (crop pixels) cut back to, or run on straight to, the tip (:func:`_tip_kernel`)."""
+    if len(pts) < 3:
+        return pts
+    k, x, y, ok = _tip_kernel(img, np.ascontiguousarray(pts), side, pol, thr)
+    if not ok:
+        return pts
+    tip = np.array([[x, y]])
+    head = pts[:k]
+    if k == len(pts):  # beyond the last point: straight on, _STEP apart
+        gap = float(np.hypot(*(tip[0] - pts[-1])))
+        steps = int(gap / _STEP)
+        if steps:
+            u = (tip[0] - pts[-1]) / gap
+            head = np.vstack([pts, pts[-1] + np.arange(1, steps + 1)[:, None] * _STEP * u])
+    if len(head) and float(np.hypot(*(tip[0] - head[-1]))) < 0.25 * _STEP:
+        head = head[:-1]
+    return np.vstack([head, tip])
+
+
 def trace_tail(
     crop: GreyCrop,
     tail: np.ndarray,
@@ -349,8 +449,9 @@ def trace_tail(
     Returns
     -------
     (N, 2) float
-        Points along the tail beyond ``tail``, ``_STEP`` apart, in order; N = 0 when the
-        grey image shows no tail there.
+        Points along the tail beyond ``tail``, ``_STEP`` apart, in order, the last one on
+        the tip (where the ridge falls to half its height: :func:`_tip_kernel`); N = 0
+        when the grey image shows no tail there.
     """
     side = max(_SIDE_MIN, 1.5 * float(half_width))
     thr = max(_ABS_MIN, _NOISE_K * crop.noise, float(floor))
@@ -374,6 +475,7 @@ def trace_tail(
         float(max_fraction) * float(axis_length),
         blocked,
     )
+    pts = _to_tip(crop.img, pts, side, crop.polarity, thr)
     return pts + np.array([crop.x0, crop.y0], np.float64)
 
 
