@@ -15,6 +15,10 @@ import numpy as np
 import pytest
 
 from fishmocap.capture.features import extract_features
+from fishmocap.capture.pipeline import CaptureParams
+from fishmocap.io.videocapture import capture_video
+from fishmocap.synth import SCENES, generate_fish_video
+from fishmocap.synth.score import score_capture
 
 
 def _arc_chord(turn: float) -> float:
@@ -264,3 +268,52 @@ def test_head_between_the_eyes_on_the_midline(faint):
         gray, contour, snout, _ = draw_larva(angle=angle, seed=k, faint=faint, eyes=True)
         errs.append(_err(extract_features(contour, image=gray).head, snout, 120.0))
     assert np.median(errs) < 0.015 and max(errs) < 0.025, np.round(errs, 3)
+
+
+@pytest.mark.parametrize("cell", ["larva", "larva-c-bend"])
+def test_generated_larva_head_and_tail_on_the_truth(cell, tmp_path):
+    # The scene matrix's larva (bright, 56 px, its last third of tail 20-40 grey levels
+    # over a dark dish; straight swimming and C-bends), captured as a user would and scored
+    # against the generator's exact snout and tail tip. Before (issue 12, seed 731, 4 s):
+    # head 8.2 % BL median: in colour, the larva's 1-2 % tint against the dark floor made
+    # the acquisition call it "coloured" and follow it as a dark fish, whose mask was the
+    # dark floor around it with the larva a filled hole (twice its area); tails 1.6 px
+    # short of the tip (the trace stopped where its look-ahead window left the tail).
+    sc = SCENES[cell]
+    video = generate_fish_video(
+        tmp_path / f"{cell}.mp4", width=320, height=320, seconds=2.0, seed=923,
+        body_length=sc.body_length, scene=sc,
+    )
+    motion = capture_video(str(video.path), CaptureParams(background="median"), progress=False)
+    s = score_capture(motion, video.truth, body_length=video.body_length, skip_seconds=0.5)
+    assert s.tracked_fraction >= 0.99 and s.head_tail_swaps == 0, s
+    assert s.head_median <= 0.015 and s.head_p95 <= 0.04, s
+    assert s.tail_median <= 0.015 and s.tail_p95 <= 0.04, s
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.5, 2.0])
+def test_trace_ends_on_the_tip(angle):
+    # A faint straight tail (1.5 px wide, 25 grey levels over a dark dish, sensor noise 2)
+    # traced from inside: the trace ends on its tip, where the ridge falls to half its
+    # height. Before: 1.2-1.8 px short (its look-ahead window of 8 px left the tail first).
+    from fishmocap.capture.tailtrace import grey_crop, trace_tail
+
+    z, size = 8, 96
+    u = np.array([np.cos(angle), np.sin(angle)])
+    start = np.array([48.0, 48.0]) - 25.0 * u
+    tip = start + 50.0 * u
+    big = np.zeros((size * z, size * z), np.float32)
+    n = 0.75 * np.array([-u[1], u[0]])  # a square-ended band 1.5 px wide
+    quad = np.array([start + n, tip + n, tip - n, start - n])
+    cv2.fillConvexPoly(big, np.round(((quad + 0.5) * z - 0.5) * 16).astype(np.int32), 25.0, cv2.LINE_8, 4)
+    errs = []
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        img = 25.0 + cv2.resize(big, (size, size), interpolation=cv2.INTER_AREA)
+        gray = np.clip(np.round(img + rng.normal(0, 2.0, img.shape)), 0, 255).astype(np.uint8)
+        bg = np.clip(np.round(25.0 + rng.normal(0, 0.5, img.shape)), 0, 255).astype(np.uint8)
+        from_ = start + 10.0 * u
+        crop = grey_crop(gray, np.array([from_, tip + 10 * u]), 14.0, from_[None], polarity=-1.0, background=bg)
+        pts = trace_tail(crop, from_, u, axis_length=60.0, half_width=1.0)
+        errs.append(float((pts[-1] - tip) @ u))
+    assert max(abs(e) for e in errs) < 0.7, np.round(errs, 2)

@@ -57,6 +57,10 @@ LOOK_JUMP = 40.0
 #: level that stands for its contrast with the floor (a larva's bright head, not its
 #: faint tail).
 FLOOR_PERCENTILE = 90
+#: Colour polarity: a fish whose median brightness ratio to the floor under it is at
+#: least this is bright, whatever its colour (a brighter-coloured fish: an orange one
+#: over a grey floor's dark patches, about 1.0-1.3, stays on the colour path).
+CLEARLY_BRIGHTER = 1.5
 
 
 def disc(radius: int) -> np.ndarray:
@@ -159,15 +163,17 @@ class Selection:
         b = bg[y : y + h, x : x + w][m][:, :3].astype(np.float32)
         a = (i * b).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)
         d = i - a[:, None] * b
-        # The chromaticity distortion relative to the pixel's own brightness where it is
-        # brighter than the floor (|I - aB| / |aB|, an angle): measured against the
-        # floor's |B|, a bright larva over a dark dish (a ~ 8) was "coloured" by a tint
-        # of 1-2 % and followed as a dark fish (its dark surroundings grown, Otsu's class
-        # the floor, the fish a filled hole: twice its area, the head 8 % BL off).
-        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0)) / np.maximum(a, 1.0)
+        chroma = np.sqrt((d * d).sum(axis=1) / ((b * b).sum(axis=1) + 1.0))
+        a_med = float(np.median(a))
+        if a_med >= CLEARLY_BRIGHTER:
+            # Far brighter than the floor, whatever its tint: a larva over a dark dish (a ~
+            # 6-8; its 5-10 % warmer hue made it "coloured", followed as a dark fish, its
+            # dark surroundings grown into a mask twice its area with the larva a filled
+            # hole, the head 8-26 % BL off). The colour path follows dark fish only.
+            return "bright"
         if float(np.median(chroma)) > 0.08:
             return "dark"  # a coloured fish: the colour path decides, not its grey level
-        return "dark" if float(np.median(a)) <= 1.0 else "bright"
+        return "dark" if a_med <= 1.0 else "bright"
 
     @staticmethod
     def _scene_polarity(gray: np.ndarray, seed: np.ndarray) -> Polarity:

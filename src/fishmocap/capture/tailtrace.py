@@ -397,7 +397,9 @@ def _to_tip(img: np.ndarray, pts: np.ndarray, side: float, pol: float, thr: floa
     if len(pts) < 3:
         return pts
     k, x, y, ok = _tip_kernel(img, np.ascontiguousarray(pts), side, pol, thr)
-    if not ok:
+    if not ok or k < len(pts):
+        # run on only: a real larva's tail fades toward its tip, so its half height lies
+        # before the visible end (cut back there, stytra-arena's tails were 1 px shorter)
         return pts
     tip = np.array([[x, y]])
     head = pts[:k]
