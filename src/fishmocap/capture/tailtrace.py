@@ -375,9 +375,9 @@ def _tip_kernel(
     if c == 0:
         return n, 0.0, 0.0, 0.0
     level = np.median(lvl[:c])
-    if not level >= thr:
-        return n, 0.0, 0.0, 0.0  # no clear ridge to measure the tip against
     half = _TIP_HALF * level
+    if not half >= thr:
+        return n, 0.0, 0.0, 0.0  # its half height within the noise: no tip to tell
     # the last fall below half from the level's window on (a dip along the tail, a spot
     # or the floor seen through it, is no tip)
     j = m - 1
