@@ -60,8 +60,9 @@ _TIP_HALF = 0.5
 #: ... that level: the median response of the trace's points this many back from its end
 #: (not the last few: the trace's look-ahead ends them where the tip already fades) ...
 _TIP_LEVEL = (12, 4)
-#: ... and the tip is sought from that window's start to this many px past the last point.
-_TIP_AHEAD = 6
+#: ... and the tip is sought from that window's start to this many px past the last point
+#: (the look-ahead ends a sharp tail 1-2 px short; more is a tail the trace lost, or noise).
+_TIP_AHEAD = 3
 
 
 class GreyCrop:
@@ -328,9 +329,9 @@ def _tip_kernel(
     tip after the first ``k`` points of ``pts`` (``ok`` 0: leave the trace as it is).
 
     The trace stops when the mean response over the ``_AHEAD`` px *ahead* of a step falls
-    below its threshold: near the tip most of that window lies beyond it, so the trace
-    ends 1-2 px short of the tip (3 % of a larva's length), or, on a noisy floor, may run
-    on past it. The tip is where the ridge's own response (the mean of 3 samples 1 px
+    below its threshold: near the tip most of that window lies beyond it, so on a tail
+    with a sharp end the trace ends 1-2 px short of the tip (3 % of a larva's length).
+    The tip is where the ridge's own response (the mean of 3 samples 1 px
     apart, centred: no bias along the tail) falls below ``_TIP_HALF`` of the tail's
     level just before the end for the last time, searched along the trace's last
     ``_TIP_LEVEL[1]`` points and on straight ahead of it; interpolated between samples.
@@ -393,7 +394,8 @@ def _tip_kernel(
 
 
 def _to_tip(img: np.ndarray, pts: np.ndarray, side: float, pol: float, thr: float) -> np.ndarray:
-    """``pts`` (crop pixels) cut back to, or run on straight to, the tip (:func:`_tip_kernel`)."""
+    """``pts`` (crop pixels) run on straight to the tip (:func:`_tip_kernel`) when it lies
+    beyond their last point; else as they are."""
     if len(pts) < 3:
         return pts
     k, x, y, ok = _tip_kernel(img, np.ascontiguousarray(pts), side, pol, thr)
@@ -402,13 +404,12 @@ def _to_tip(img: np.ndarray, pts: np.ndarray, side: float, pol: float, thr: floa
         # before the visible end (cut back there, stytra-arena's tails were 1 px shorter)
         return pts
     tip = np.array([[x, y]])
-    head = pts[:k]
-    if k == len(pts):  # beyond the last point: straight on, _STEP apart
-        gap = float(np.hypot(*(tip[0] - pts[-1])))
-        steps = int(gap / _STEP)
-        if steps:
-            u = (tip[0] - pts[-1]) / gap
-            head = np.vstack([pts, pts[-1] + np.arange(1, steps + 1)[:, None] * _STEP * u])
+    head = pts
+    gap = float(np.hypot(*(tip[0] - pts[-1])))
+    steps = int(gap / _STEP)
+    if steps:  # straight on, _STEP apart
+        u = (tip[0] - pts[-1]) / gap
+        head = np.vstack([pts, pts[-1] + np.arange(1, steps + 1)[:, None] * _STEP * u])
     if len(head) and float(np.hypot(*(tip[0] - head[-1]))) < 0.25 * _STEP:
         head = head[:-1]
     return np.vstack([head, tip])
@@ -451,9 +452,9 @@ def trace_tail(
     Returns
     -------
     (N, 2) float
-        Points along the tail beyond ``tail``, ``_STEP`` apart, in order, the last one on
-        the tip (where the ridge falls to half its height: :func:`_tip_kernel`); N = 0
-        when the grey image shows no tail there.
+        Points along the tail beyond ``tail``, ``_STEP`` apart, in order, run on to the
+        tip where the ridge falls to half its height just past the trace's end
+        (:func:`_tip_kernel`); N = 0 when the grey image shows no tail there.
     """
     side = max(_SIDE_MIN, 1.5 * float(half_width))
     thr = max(_ABS_MIN, _NOISE_K * crop.noise, float(floor))
