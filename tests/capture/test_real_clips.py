@@ -36,15 +36,16 @@ XFAIL = {
         "is in the seed's background) and the head after the C-start (50-97)"
     ),
     ("larva-3fish-1024", "tail"): (
-        "tail 10.4 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start)"
+        "tail 11.5 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start; the run-on "
+        "to the tip added ~1 px where the trace already passed the label)"
     ),
-    ("larva-cstart", "tail"): "tail 3.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
+    ("larva-cstart", "tail"): "tail 3.4 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
     ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
     ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 25.2 % at frame 44 (the C-bend's loop)",
     ("stytra-arena", "head"): "head 3.8 / 8.4 % BL, 11.0 % at frame 30",
-    ("stytra-arena", "tail"): "tail 6.5 / 12.4 % BL, 14.2 % at frame 30",
+    ("stytra-arena", "tail"): "tail 7.9 / 14.2 % BL, 16.4 % at frame 30 (the trace runs past the label; was 6.5 %)",
     ("stytra-free-swim-crop", "head"): "head 4.4 / 8.7 % BL, 9.0 % at frame 370",
-    ("stytra-free-swim-crop", "tail"): "tail 2.9 / 7.9 % BL, 8.5 % at frame 160",
+    ("stytra-free-swim-crop", "tail"): "tail 2.5 / 7.2 % BL, 7.6 % at frame 200",
     ("stytra-head-restrained-tail", "tail"): (
         "tail 1.4 / 6.2 % BL, 6.7 % at frame 60 (tracked from frame 0 by the backward pass)"
     ),
