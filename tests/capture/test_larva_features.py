@@ -281,8 +281,13 @@ def test_generated_larva_head_and_tail_on_the_truth(cell, tmp_path):
     # short of the tip (the trace stopped where its look-ahead window left the tail).
     sc = SCENES[cell]
     video = generate_fish_video(
-        tmp_path / f"{cell}.mp4", width=320, height=320, seconds=2.0, seed=923,
-        body_length=sc.body_length, scene=sc,
+        tmp_path / f"{cell}.mp4",
+        width=320,
+        height=320,
+        seconds=2.0,
+        seed=923,
+        body_length=sc.body_length,
+        scene=sc,
     )
     motion = capture_video(str(video.path), CaptureParams(background="median"), progress=False)
     s = score_capture(motion, video.truth, body_length=video.body_length, skip_seconds=0.5)
@@ -313,7 +318,9 @@ def test_trace_ends_on_the_tip(angle):
         gray = np.clip(np.round(img + rng.normal(0, 2.0, img.shape)), 0, 255).astype(np.uint8)
         bg = np.clip(np.round(25.0 + rng.normal(0, 0.5, img.shape)), 0, 255).astype(np.uint8)
         from_ = start + 10.0 * u
-        crop = grey_crop(gray, np.array([from_, tip + 10 * u]), 14.0, from_[None], polarity=-1.0, background=bg)
+        crop = grey_crop(
+            gray, np.array([from_, tip + 10 * u]), 14.0, from_[None], polarity=-1.0, background=bg
+        )
         pts = trace_tail(crop, from_, u, axis_length=60.0, half_width=1.0)
         errs.append(float((pts[-1] - tip) @ u))
     assert max(abs(e) for e in errs) < 0.7, np.round(errs, 2)

@@ -43,7 +43,9 @@ XFAIL = {
     ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
     ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 25.2 % at frame 44 (the C-bend's loop)",
     ("stytra-arena", "head"): "head 3.8 / 8.4 % BL, 11.0 % at frame 30",
-    ("stytra-arena", "tail"): "tail 7.9 / 14.2 % BL, 16.4 % at frame 30 (the trace runs past the label; was 6.5 %)",
+    ("stytra-arena", "tail"): (
+        "tail 7.9 / 14.2 % BL, 16.4 % at frame 30 (the trace runs past the label; was 6.5 %)"
+    ),
     ("stytra-free-swim-crop", "head"): "head 4.4 / 8.7 % BL, 9.0 % at frame 370",
     ("stytra-free-swim-crop", "tail"): "tail 2.5 / 7.2 % BL, 7.6 % at frame 200",
     ("stytra-head-restrained-tail", "tail"): (
