@@ -36,9 +36,10 @@ XFAIL = {
         "is in the seed's background) and the head after the C-start (50-97)"
     ),
     ("larva-3fish-1024", "tail"): (
-        "tail 10.4 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start)"
+        "tail 11.5 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start; the run-on "
+        "to the tip added ~1 px where the trace already passed the label)"
     ),
-    ("larva-cstart", "tail"): "tail 3.5 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
+    ("larva-cstart", "tail"): "tail 3.4 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
     ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
     ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 25.2 % at frame 44 (the C-bend's loop)",
     # (stytra heads pass since their labels were re-placed at LABELS.md's eye point: 3.8 and
