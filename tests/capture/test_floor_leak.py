@@ -8,7 +8,7 @@ these seeds); a pixel now joins the fish only where it differs from the backgrou
 (in colour), so errors stay small. Seed 3 then kept 8 swaps in its last 9 frames: the
 grey-image end contrast, 0.95 as the tail crossed a dark patch, overruled continuity;
 now a swap against continuity needs evidence the body's travel does not oppose
-(features.decide_ends). Truth from the generator, errors in body lengths.
+(ends.decide_ends). Truth from the generator, errors in body lengths.
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fishmocap.capture.features import Ends, decide_ends, extract_pose
+from fishmocap.capture.ends import Ends, decide_ends
+from fishmocap.capture.features import extract_pose
 
 from .test_features import BL, make_fish
 

@@ -80,13 +80,13 @@ def test_grey_splash_beside_an_orange_fish_is_not_the_fish(monkeypatch: pytest.M
         splash=Splash(start=25, frames=20, offset=(0.0, 0.35), radius=0.18, delta=-60.0),
     )
     held: dict[int, bool] = {}
-    extract = pipeline_mod.extract_features
+    extract = pipeline_mod.extract_pose
 
     def spy(contour, **kw):  # noqa: ANN001, ANN202 - test spy
         held[len(held)] = kw.get("held", False)
         return extract(contour, **kw)
 
-    monkeypatch.setattr(pipeline_mod, "extract_features", spy)
+    monkeypatch.setattr(pipeline_mod, "extract_pose", spy)
     motion = capture_video(MemorySource(scene.frames), CaptureParams(), progress=False)
     assert all(f.pose is not None for f in motion.frames)
     head = [

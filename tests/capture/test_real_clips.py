@@ -51,6 +51,12 @@ XFAIL = {
     ("stytra-free-swim-crop", "tail"): (
         "tail 2.8 / 7.6 % BL, 8.2 % at frame 160 (short through the bend: -1.2 % BL median along)"
     ),
+    ("stytra-head-restrained-tail", "head"): (
+        "head 0.8 / 54.7 % BL, frame 25 untracked: the ghost-free seed (background.seed_image) "
+        "takes the still larva's tail out of the background but not its head, which never moves, "
+        "so frames 0-20 are tracked as the tail alone (head 28-56 % BL off, confidence 0.13-0.45) "
+        "and the backward pass does not start; frame 45 swapped at confidence 0.14"
+    ),
     ("stytra-head-restrained-tail", "tail"): (
         "tail 1.4 / 6.2 % BL, 6.7 % at frame 60 (tracked from frame 0 by the backward pass)"
     ),

@@ -8,7 +8,7 @@ the caudal fin's two lobes were "half the outline apart" and both end candidates
 the tail (features: the halves are measured along the smooth contour); and in the 2 s
 clip the background seed held a ghost of the slow fish, its fins and shadow, that cut
 the caudal fin off the mask (background.seed_image). Weak end contrasts (36 against 61
-grey levels) then decided against the previous head (features.decide_ends: continuity
+grey levels) then decided against the previous head (ends.decide_ends: continuity
 holds unless the evidence is strong). Seeds 901 (default) and 902 (C-bend) were drawn
 fresh for issue 12's last round and pass; 732 is the old control.
 """

@@ -54,19 +54,17 @@ from ._kernels_ends import (  # §IV B, D (numba)
     _walk_end,
 )
 from .efd import _smooth_kernel
+from .ends import IMAGE_STRONG, Ends, decide_ends
 from .tailtrace import end_contrast, grey_crop, trace_tail
 
-__all__ = ["Ends", "Extracted", "decide_ends", "extract_features", "extract_pose", "MIN_CONTOUR_POINTS"]
+__all__ = ["Extracted", "extract_features", "extract_pose", "MIN_CONTOUR_POINTS"]
 
 #: Fewer contour points than this cannot describe a fish with fins.
 MIN_CONTOUR_POINTS = 20
 
 # §IV B — where the paper is silent. Fractions of the medial-axis length L or perimeter T.
 _LOCAL_CENTRE = 0.045  # an end's local centre: this×T of arc either side (≈ 0.1 L)
-_SHAPE_MIN = 0.08  # |shape score| below this is no evidence: the paper's far-point rule
-_SHAPE_STRONG = 0.65  # |shape score| above this overrules a confident prev_m_dir
 _FORK_WEIGHT = 0.4  # a fork at one end only adds this to the score toward "that is the tail"
-_PREV_CONF = 0.3  # |cos| between prev_m_dir and the head-tail heading needed to trust it
 _HEADING_BACK = 0.3  # heading at an end: from the axis point this×L back to the end
 # §IV D
 _FIN_ZONE = (0.0, 0.6)  # video default: pectoral fin tips lie in the front 60 % of the axis
@@ -89,7 +87,6 @@ _SNOUT_BAND = 0.08  # ... its front: the outline within this×L of that line, fa
 _SNOUT_MOVE = 0.2  # ... kept when within this×L of the far-point head
 _SNOUT_OFF = 0.03  # ... sought when the far point lies this×L or more off that line
 _END_ZONE = (0.02, 0.22)  # an end's contrast: the axis (and ±1/3 of its width) over these ×L
-_IMAGE_STRONG = 0.3  # (head - tail)/max contrast above this decides head vs tail
 # ... when the more contrasted end stands out by at least this many grey levels (a larva's
 # head by 60-130): ends within the noise of the background say nothing, whatever their
 # ratio (a curled larva cut by the segmentation: 8 against 0, the head put on the tail).
@@ -97,19 +94,7 @@ _IMAGE_MIN = 10.0
 _PREV_HEAD_RATIO = 0.5  # an end this much nearer the previous head than the other is the head
 _PREV_HEAD_NEAR = 0.35  # ... and within this×L of it
 _CURLED = 0.6  # head-tail chord below this×L: the shape is no evidence against continuity
-# Head/tail against continuity (issue 12): continuity (the previous head, else the previous
-# m_dir) outvotes a strong image score unless the image is decisive, or the body's travel
-# or its shape agrees with it. A larva's head stands out 0.7-0.9 from its faint tail; a
-# dark fish's head about 0.5 (126 against 65 grey levels), and a weak frame 0.3-0.4.
-_IMAGE_DECISIVE = 0.6
-_TRAVEL_MIN = 0.05  # the body's travel (``travel=``) counts when it moved this×L ...
-_TRAVEL_CONF = 0.5  # ... within acos(this) of the head-tail heading, either way
-_TRAVEL_STRONG = 0.8  # ... within acos(this) against continuity, unopposed: it swaps the ends
-# The decision's share of a frame's confidence (MotionFrame.confidence, docs/capture.md):
-_CONF_AGAINST = 0.5  # a swap against continuity, or continuity kept against a strong image
-_SHAPE_DOUBT = 0.3  # continuity kept while the shape says otherwise by this much (uncurled) ...
-_CONF_DOUBT = 0.7  # ... and the image does not back it
-_CONF_NO_PRIOR = {"image": 0.8, "travel": 0.7, "shape": 0.6, "rule": 0.4}  # no continuity
+_TRAVEL_MIN = 0.05  # the body's travel (``travel=``) counts when it moved this×L (ends.py)
 _CONF_HEAD_JUMP = 0.3  # the head more than _PREV_HEAD_NEAR×L from the previous head
 _TRACE_MIN_POINTS = 3  # a traced tail shorter than this many px is noise
 #: The faint tail is followed up to this×L beyond the silhouette for a larva-like fish (its head
@@ -350,102 +335,11 @@ def _hidden_fin(
     return nearest(widest), nearest(widest - half), nearest(widest + half)
 
 
-class Ends(NamedTuple):
-    """How one frame's head and tail were told apart (:func:`decide_ends`).
-
-    ``cue``: what decided: ``"image"`` (the grey image's end contrast), ``"continuity"``
-    (the previous head), ``"heading"`` (the previous ``m_dir``), ``"travel"`` (the body's
-    travel), ``"shape"`` or ``"rule"`` (the paper's: the farthest point is the tail).
-    ``against``: the head was put against continuity, or continuity was kept against a
-    strong image score. ``confidence``: the decision's factor in [0, 1] of the frame's
-    confidence (1: continuity and every strong cue agree).
-    """
-
-    cue: str
-    against: bool
-    confidence: float
-
-
 class Extracted(NamedTuple):
     """:func:`extract_pose`'s result: the pose and how its head/tail was decided."""
 
     pose: FishPose
     ends: Ends
-
-
-def decide_ends(
-    *,
-    image: float,
-    near: int,
-    prev: float | None,
-    travel: float | None,
-    shape: float,
-    curled: bool,
-) -> tuple[bool, Ends]:
-    """§IV B, head or tail, from the cues of one frame and continuity with the last.
-
-    Parameters (for "end a is the head"; signs toward end a)
-    ----------
-    image : float
-        The grey image's end contrast, (a - b) / max in [-1, 1] (0: none or too faint).
-    near : {-1, 0, 1}
-        +1: end a is clearly nearer the previous head (-1: end b; 0: neither, or none).
-    prev : float or None
-        cos between the previous ``m_dir`` and the head-tail heading toward a.
-    travel : float or None
-        cos between the body's recent travel and that heading (None: not moving enough,
-        curled, or no history).
-    shape : float
-        The width/fork score (> 0: a looks like the head).
-    curled : bool
-        Head-tail chord below ``_CURLED``×L (the shape then says nothing against the head).
-
-    Continuity (``near``, else ``prev`` when clearly aligned) is the prior, and a swap
-    against it needs strong evidence that the travel does not oppose (a fish swims head
-    first; the travel is not used on a curled body): a strong image score against it swaps
-    the ends when the travel agrees with it, or when it is decisive (``_IMAGE_DECISIVE``)
-    or a strong shape agrees; a strong shape alone when the image does not back
-    continuity; the travel alone when it runs clearly against continuity
-    (``_TRAVEL_STRONG``) and the image does not back it. Otherwise continuity holds, and a
-    strong image or the travel against it marks the frame (``against``), a shape that
-    doubts it lowers its confidence less. Without
-    continuity: the image when strong, then the travel, the shape, the paper's rule.
-    """
-    img_strong = abs(image) >= _IMAGE_STRONG
-    img_head = image > 0.0
-    trav = None if travel is None or abs(travel) < _TRAVEL_CONF else travel > 0.0
-    prior: bool | None = None
-    cue = ""
-    if near != 0:
-        prior, cue = near > 0, "continuity"
-    elif prev is not None and abs(prev) >= _PREV_CONF:
-        prior, cue = prev > 0.0, "heading"
-    if prior is not None:
-        shape_against = abs(shape) >= _SHAPE_STRONG and (shape > 0.0) != prior and not (curled and near != 0)
-        img_against = img_strong and img_head != prior
-        img_for = img_strong and img_head == prior
-        trav_for = trav is not None and trav == prior
-        trav_against = trav is not None and trav != prior
-        if img_against and (
-            trav_against or (not trav_for and (abs(image) >= _IMAGE_DECISIVE or shape_against))
-        ):
-            return img_head, Ends("image", True, _CONF_AGAINST)
-        if shape_against and not img_for and not trav_for:
-            return not prior, Ends("shape", True, _CONF_AGAINST)
-        if trav_against and travel is not None and abs(travel) >= _TRAVEL_STRONG and not img_for:
-            return not prior, Ends("travel", True, _CONF_AGAINST)
-        contradicted = img_against or trav_against
-        if contradicted:
-            return prior, Ends(cue, True, _CONF_AGAINST)
-        doubt = abs(shape) >= _SHAPE_DOUBT and (shape > 0.0) != prior and not curled and not img_for
-        return prior, Ends(cue, False, _CONF_DOUBT if doubt else 1.0)
-    if img_strong:
-        return img_head, Ends("image", False, _CONF_NO_PRIOR["image"])
-    if trav is not None:
-        return trav, Ends("travel", False, _CONF_NO_PRIOR["travel"])
-    if abs(shape) >= _SHAPE_MIN:
-        return shape > 0.0, Ends("shape", False, _CONF_NO_PRIOR["shape"])
-    return False, Ends("rule", False, _CONF_NO_PRIOR["rule"])  # the farthest point is the tail
 
 
 # ----------------------------------------------------------------------------- public
@@ -777,7 +671,7 @@ def extract_pose(
     # Cut back from what it touches (held), only a larva-like fish (an end far more
     # contrasted than the other: the faint tail) is followed beyond the cut; for one whose
     # ends are alike the grey image there is what it touches (a splash's rim).
-    faint_tail = not held or abs(img_score) >= _IMAGE_STRONG
+    faint_tail = not held or abs(img_score) >= IMAGE_STRONG
     if crop is not None and gray is not None and not fork.found and faint_tail:
         # The faint tail beyond the silhouette, to its tip: the axis runs on along it.
         more = _faint_tail(gray, bgimg, poly, cum, width, crop.polarity, c, reach=TRACE_REACH)

@@ -492,7 +492,7 @@ class CaptureSession:
             self._finished_epoch = seg.epoch
         pose: FishPose | None = None
         error: str | None = None
-        ends_conf = 1.0  # the head/tail decision's share of the confidence (features.Ends)
+        ends_conf = 1.0  # the head/tail decision's share of the confidence (ends.Ends)
         if contour is not None:
             try:
                 cs = self._centres
