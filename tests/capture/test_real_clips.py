@@ -29,28 +29,27 @@ LABELS = Path(__file__).parent / "data" / "labels"
 CLIPS = sorted(p.stem for p in LABELS.glob("*.json"))
 P95, MEDIAN = 0.04, 0.015  # fishmocap.synth.score.THRESHOLDS for head and tail
 
-# Measured after the larva round of 2026-12-18 (benchmarks/real_clips.py): median / p95 / worst % BL.
+# Measured after all of this session's rounds were merged (2026-12-18, main; benchmarks/real_clips.py):
+# median / p95 / worst % BL.
 XFAIL = {
     ("larva-3fish-1024", "head"): (
-        "head 9.9 / 20.6 % BL, 24.3 % at frame 65: the silhouette misses an eye (still 0-45, the fish "
-        "is in the seed's background) and the head after the C-start (50-97)"
+        "head 5.6 / 20.1 % BL, 20.3 % at frame 70: the head after the C-start (50-97) on a corner of a "
+        "partial silhouette"
     ),
-    ("larva-3fish-1024", "tail"): (
-        "tail 11.5 / 25.4 % BL, 30.1 % at frame 55 (partial silhouette after the C-start; the run-on "
-        "to the tip added ~1 px where the trace already passed the label)"
-    ),
-    ("larva-cstart", "tail"): "tail 3.4 / 38.3 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
-    ("larva-cstart-full-1024", "head"): "head 2.4 / 6.0 % BL, 11.6 % at frame 44 (the C-bend)",
-    ("larva-cstart-full-1024", "tail"): "tail 6.2 / 21.6 % BL, 25.2 % at frame 44 (the C-bend's loop)",
+    (
+        "larva-3fish-1024",
+        "tail",
+    ): "tail 8.5 / 33.7 % BL, 42.0 % at frame 60 (partial silhouette after the C-start)",
+    ("larva-cstart", "tail"): "tail 3.5 / 19.9 % BL, 38.7 % at frame 46 (a tight C: the end part-way round)",
+    ("larva-cstart-full-1024", "head"): "head 1.3 / 6.0 % BL, 6.1 % at frame 40 (the C-bend)",
+    ("larva-cstart-full-1024", "tail"): "tail 6.5 / 35.9 % BL, 39.6 % at frame 46 (the C-bend's loop)",
     # (stytra heads pass since their labels were re-placed at LABELS.md's eye point: 3.8 and
     # 4.4 % BL median before, the hand readings' own offset; benchmarks/real_clips_signed.py)
     ("stytra-arena", "tail"): (
-        "tail 6.7 / 12.7 % BL, 14.5 % at frame 30 (errors along and across both ways, +2.8 / -0.7 % BL "
-        "median signed: no systematic offset; several labels lie beside the faint tail's line)"
+        "tail 10.0 / 14.2 % BL, 16.7 % at frame 30 (the trace runs past several labels, which lie "
+        "beside the faint tail's line; 6.5 % before the tip run-on)"
     ),
-    ("stytra-free-swim-crop", "tail"): (
-        "tail 2.8 / 7.6 % BL, 8.2 % at frame 160 (short through the bend: -1.2 % BL median along)"
-    ),
+    ("stytra-free-swim-crop", "tail"): "tail 2.4 / 6.7 % BL, 7.3 % at frame 200 (short through the bend)",
     ("stytra-head-restrained-tail", "head"): (
         "head 0.8 / 54.7 % BL, frame 25 untracked: the ghost-free seed (background.seed_image) "
         "takes the still larva's tail out of the background but not its head, which never moves, "
@@ -58,7 +57,7 @@ XFAIL = {
         "and the backward pass does not start; frame 45 swapped at confidence 0.14"
     ),
     ("stytra-head-restrained-tail", "tail"): (
-        "tail 1.4 / 6.2 % BL, 6.7 % at frame 60 (tracked from frame 0 by the backward pass)"
+        "tail 1.7 / 21.1 % BL, frame 25 untracked (frames 0-20: the tail alone, see the head)"
     ),
     ("tracktor-faststart-overlay", "head"): (
         "head 4.2 / 9.3 % BL, 9.5 % at frame 286 (the head ~4 px ahead of the snout in the motion blur, "
@@ -66,8 +65,8 @@ XFAIL = {
         "labels on or below the snout's lower edge (130, 312-390, 520)"
     ),
     ("tracktor-faststart-overlay", "tail"): (
-        "tail 6.1 / 22.7 % BL, 29.7 % at frame 156 (the splash's bits in the outline; 22.7 % at 442, "
-        "the caudal fin's faint end; was 83.3 % at frame 182, the faint-tail trace along the splash's rim)"
+        "tail 6.0 / 12.0 % BL, 22.7 % at 442 (the caudal fin's faint end: the trace runs +6 % BL past "
+        "the labels in the median; was 83.3 % at frame 182, the faint-tail trace along the splash's rim)"
     ),
 }
 _cache: dict[str, tuple[ClipLabels, object]] = {}
