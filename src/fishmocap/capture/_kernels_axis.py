@@ -154,13 +154,8 @@ def _cumlen_k(p: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 def _contour_arc(c: np.ndarray) -> tuple[np.ndarray, float]:  # pragma: no cover - compiled
     """Arc length ``s`` (K,) of each point along the closed contour, and the perimeter."""
     k = c.shape[0]
-    s = np.empty(k)
-    s[0] = 0.0
-    acc = 0.0
-    for i in range(1, k):
-        acc += math.hypot(c[i, 0] - c[i - 1, 0], c[i, 1] - c[i - 1, 1])
-        s[i] = acc
-    total = acc + math.hypot(c[0, 0] - c[k - 1, 0], c[0, 1] - c[k - 1, 1])
+    s = _cumlen_k(c)
+    total = s[k - 1] + math.hypot(c[0, 0] - c[k - 1, 0], c[0, 1] - c[k - 1, 1])
     return s, total
 
 

@@ -14,16 +14,23 @@ _JIT = {"cache": True, "nogil": True}
 
 
 @njit(**_JIT, inline="always")
-def cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change, sure=True):
-    """As :func:`~.segment.colour_classes` (Horprasert et al. 1999), one pixel: 2 object,
-    1 shadow, 0 background. Scalars only: array arguments would cost reference counting
-    on every call."""
+def _distortion(r8, g8, b8, br8, bg8, bb8):
+    """Horprasert et al. (1999) at one pixel against its background colour: the brightness
+    distortion ``a`` and the squared chromaticity distortion ``cd`` (scalars only)."""
     r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
     br, bgg, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
     nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
     a = (r * br + g * bgg + b * bb) / nb
     dr, dg, db = r - a * br, g - a * bgg, b - a * bb
-    cd = (dr * dr + dg * dg + db * db) / nb
+    return a, (dr * dr + dg * dg + db * db) / nb
+
+
+@njit(**_JIT, inline="always")
+def cls_val(r8, g8, b8, br8, bg8, bb8, shadow_ratio, c2, min_change, sure=True):
+    """As :func:`~.segment.colour_classes` (Horprasert et al. 1999), one pixel: 2 object,
+    1 shadow, 0 background. Scalars only: array arguments would cost reference counting
+    on every call."""
+    a, cd = _distortion(r8, g8, b8, br8, bg8, bb8)
     if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
         return np.uint8(2)
     if a < 1.0 - min_change:
@@ -47,19 +54,11 @@ def colour_classes_kernel(
     c2 = chroma * chroma
     for y in range(h):
         for x in range(w):
-            r, g, b = np.float32(rgb[y, x, 0]), np.float32(rgb[y, x, 1]), np.float32(rgb[y, x, 2])
-            br, bgg, bb = np.float32(bg[y, x, 0]), np.float32(bg[y, x, 1]), np.float32(bg[y, x, 2])
-            nb = br * br + bgg * bgg + bb * bb + np.float32(1.0)
-            a = (r * br + g * bgg + b * bb) / nb  # brightness distortion
-            dr, dg, db = r - a * br, g - a * bgg, b - a * bb
-            cd = (dr * dr + dg * dg + db * db) / nb  # squared chromaticity distortion
             sure = not (use_unsure and unsure[y, x] != 0)
-            if a < shadow_ratio or (cd > c2 and (sure or a < 1.0 - min_change)):
-                out[y, x] = 2
-            elif a < 1.0 - min_change:
-                out[y, x] = 1
-            else:
-                out[y, x] = 0
+            out[y, x] = cls_val(
+                rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], bg[y, x, 0], bg[y, x, 1], bg[y, x, 2],
+                shadow_ratio, c2, min_change, sure,
+            )  # fmt: skip
 
 
 @njit(**_JIT, inline="always")
@@ -68,12 +67,7 @@ def dif_val(gv, rv, r8, g8, b8, br8, bg8, bb8, ts):
     thresholds of ``ts``): in colour with ``ts.use_cls``, else in grey with
     ``ts.use_ref``, else True."""
     if ts.use_cls:
-        r, g, b = np.float32(r8), np.float32(g8), np.float32(b8)
-        br, bgn, bb = np.float32(br8), np.float32(bg8), np.float32(bb8)
-        nb = br * br + bgn * bgn + bb * bb + np.float32(1.0)
-        a = (r * br + g * bgn + b * bb) / nb
-        dr, dg, db = r - a * br, g - a * bgn, b - a * bb
-        cd = (dr * dr + dg * dg + db * db) / nb
+        a, cd = _distortion(r8, g8, b8, br8, bg8, bb8)
         return cd > ts.dc2 or a < 1.0 - ts.m_lo or a > 1.0 + ts.m_lo
     if ts.use_ref:
         v = np.int32(gv) - np.int32(rv)

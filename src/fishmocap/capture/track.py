@@ -679,24 +679,17 @@ class FishTracker(Selection):
             # Touching debris or another fish: keep to the last clean shape, moved on
             # (_held_shifts), until the two separate again (as _follow).
             moving = blob
+            # The colour classes may join the fish to an object-coloured splash bigger than
+            # it (the largest region is chosen before the cut to the fish's shape): then,
+            # within that shape, the grey levels and the background model.
+            tries = [colour]
+            if "rgb" in colour:
+                tries.append({k: v for k, v in colour.items() if k in ("reference", "unsure")})
+            found = False
             for sx, sy in self._held_shifts():
                 clean = cv2.dilate(_shift(self._clean_mask[y0:y1, x0:x1], sx, sy), slack)
                 blob = cv2.bitwise_and(moving, clean)
-                mask, st = segment_tracked(
-                    gray,
-                    cv2.bitwise_or(blob, clean),
-                    blob,
-                    clean,
-                    gate,
-                    polarity=self._polarity,
-                    colour_allowed=False,
-                    **colour,
-                )
-                if "rgb" in colour and not self._is_the_fish(mask, st, roi):
-                    # The colour classes joined the fish to an object-coloured splash bigger
-                    # than it (the largest region is chosen before the cut to the fish's
-                    # shape): within that shape, the grey levels and the background model.
-                    grey_only = {k: v for k, v in colour.items() if k in ("reference", "unsure")}
+                for opts in tries:
                     mask, st = segment_tracked(
                         gray,
                         cv2.bitwise_or(blob, clean),
@@ -705,9 +698,12 @@ class FishTracker(Selection):
                         gate,
                         polarity=self._polarity,
                         colour_allowed=False,
-                        **grey_only,
+                        **opts,
                     )
-                if self._is_the_fish(mask, st, roi):
+                    found = self._is_the_fish(mask, st, roi)
+                    if found:
+                        break
+                if found:
                     break
         area = st["area"]
         if not self._is_the_fish(mask, st, roi):
