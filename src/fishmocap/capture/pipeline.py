@@ -476,8 +476,18 @@ class CaptureSession:
         t2 = _time.perf_counter()
         bg_ms = (t1 - t0) * 1e3 + prep_ms
         return Segmented(
-            index, fg, tr.mask, tr.state, contour, bg_ms, (t2 - t1) * 1e3, self._epoch, gray,
-            tr.confidence, background=self._seed_ref, merged=tr.merged,
+            index,
+            fg,
+            tr.mask,
+            tr.state,
+            contour,
+            bg_ms,
+            (t2 - t1) * 1e3,
+            self._epoch,
+            gray,
+            tr.confidence,
+            background=self._seed_ref,
+            merged=tr.merged,
         )
 
     def finish(self, seg: Segmented) -> CaptureResult:
